@@ -1,0 +1,99 @@
+//! The headless command line: argument types shared by the subcommands and the dispatcher.
+
+mod info;
+
+use crate::volume::{Endian, LoadOptions, RawOptions, VoxelType};
+use clap::{Args, Parser, Subcommand};
+
+/// volstudio: a studio for direct volume rendering.
+#[derive(Debug, Parser)]
+#[command(name = "volstudio", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print a volume's dimensions, spacing, voxel type, value range, NaN/Inf count and memory.
+    Info(info::InfoArgs),
+}
+
+/// The VOLUME argument every subcommand takes, with the options for headerless raw data.
+#[derive(Debug, Args, Clone)]
+pub struct VolumeArgs {
+    /// A file, a folder (DICOM series, slice stack), a glob (quoted), or a built-in phantom
+    /// `synth:NAME[:N]` (sphere, radial2, marschner-lobb, shepp-logan, torus, tissue-bone, constant).
+    #[arg(default_value = "synth:shepp-logan")]
+    pub volume: String,
+    /// Read headerless raw samples of this type: u8, i8, u16, i16, u32, i32, f32 or f64.
+    #[arg(long, value_name = "TYPE", value_parser = parse_type)]
+    pub raw: Option<VoxelType>,
+    /// Raw dimensions: X,Y for a stack of slice files, X,Y,Z[,T] for one file.
+    #[arg(long, value_name = "X,Y[,Z[,T]]", value_delimiter = ',', requires = "raw")]
+    pub dims: Vec<usize>,
+    /// Byte order of raw samples.
+    #[arg(long, value_name = "big|little", default_value = "little", value_parser = parse_endian)]
+    pub endian: Endian,
+    /// Raw voxel spacing in world units.
+    #[arg(long, value_name = "X,Y,Z", value_delimiter = ',', num_args = 1)]
+    pub spacing: Vec<f64>,
+    /// Bytes to skip at the start of each raw file.
+    #[arg(long, value_name = "BYTES", default_value_t = 0)]
+    pub skip: u64,
+}
+
+fn parse_type(s: &str) -> Result<VoxelType, String> {
+    VoxelType::parse(s).ok_or_else(|| format!("unknown voxel type {s:?}: expected one of u8, i8, u16, i16, u32, i32, f32, f64"))
+}
+
+fn parse_endian(s: &str) -> Result<Endian, String> {
+    match s {
+        "big" | "be" => Ok(Endian::Big),
+        "little" | "le" => Ok(Endian::Little),
+        _ => Err(format!("expected big or little, found {s:?}")),
+    }
+}
+
+impl VolumeArgs {
+    pub fn load_options(&self) -> anyhow::Result<LoadOptions> {
+        let raw = match self.raw {
+            None => {
+                if !self.dims.is_empty() {
+                    anyhow::bail!("--dims needs --raw TYPE");
+                }
+                None
+            }
+            Some(voxel_type) => {
+                if !(2..=4).contains(&self.dims.len()) {
+                    anyhow::bail!("--raw needs --dims X,Y (slice stack) or X,Y,Z[,T] (one file)");
+                }
+                let spacing = match self.spacing.as_slice() {
+                    [] => None,
+                    [x, y, z] => Some([*x, *y, *z]),
+                    s => anyhow::bail!("--spacing needs three numbers X,Y,Z, found {s:?}"),
+                };
+                Some(RawOptions { voxel_type, dims: self.dims.clone(), endian: self.endian, spacing, skip: self.skip })
+            }
+        };
+        Ok(LoadOptions { raw })
+    }
+
+    /// Loads the volume.
+    pub fn load(&self) -> anyhow::Result<crate::volume::Volume> {
+        Ok(crate::volume::load(&self.volume, &self.load_options()?)?)
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Some(Command::Info(a)) => info::run(&a),
+        None => {
+            use clap::CommandFactory;
+            Cli::command().print_help()?;
+            println!();
+            Ok(())
+        }
+    }
+}

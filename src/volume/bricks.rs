@@ -1,0 +1,69 @@
+//! The min/max brick grid for empty-space skipping (SPEC §11): per brick of `brick³` voxels the
+//! range of the data, enlarged by the reconstruction footprint (`halo` voxels on each side), so a
+//! brick whose range the transfer function maps to zero opacity can be skipped without cracks.
+
+use super::{Sample, Volume};
+use rayon::prelude::*;
+
+#[derive(Clone, Debug)]
+pub struct BrickGrid {
+    /// Voxels per brick edge.
+    pub brick: usize,
+    /// Halo voxels included on each side.
+    pub halo: usize,
+    /// Bricks per axis.
+    pub bricks: [usize; 3],
+    /// Per brick (x fastest): [min, max] in data units; NaN samples are ignored; an all-NaN brick is
+    /// [+∞, −∞] (empty).
+    pub ranges: Vec<[f32; 2]>,
+}
+
+impl BrickGrid {
+    /// Bricks of `brick` voxels (≥ 1) with a halo of `halo` voxels, for timestep `t`.
+    pub fn build(vol: &Volume, t: usize, brick: usize, halo: usize) -> BrickGrid {
+        let brick = brick.max(1);
+        let bricks = vol.dims.map(|d| d.div_ceil(brick));
+        let n = vol.voxel_count();
+        let ranges = crate::with_samples!(&vol.data, v => ranges_of(&v[t * n..(t + 1) * n], vol, brick, halo, bricks));
+        BrickGrid { brick, halo, bricks, ranges }
+    }
+
+    /// Flags the bricks for which `visible(min, max)` is false (empty for the current transfer
+    /// function; see SPEC §11: a prefix-sum test of the opacity table).
+    pub fn empty_mask(&self, visible: impl Fn(f32, f32) -> bool + Sync) -> Vec<bool> {
+        self.ranges.par_iter().map(|r| r[0] > r[1] || !visible(r[0], r[1])).collect()
+    }
+}
+
+fn ranges_of<T: Sample>(v: &[T], vol: &Volume, brick: usize, halo: usize, bricks: [usize; 3]) -> Vec<[f32; 2]> {
+    let [nx, ny, nz] = vol.dims;
+    let (scale, offset) = (vol.value_scale, vol.value_offset);
+    (0..bricks[0] * bricks[1] * bricks[2])
+        .into_par_iter()
+        .map(|b| {
+            let bc = [b % bricks[0], (b / bricks[0]) % bricks[1], b / (bricks[0] * bricks[1])];
+            let lo = [0, 1, 2].map(|a| (bc[a] * brick).saturating_sub(halo));
+            let hi = [0, 1, 2].map(|a| ((bc[a] + 1) * brick + halo).min(vol.dims[a]));
+            let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+            for z in lo[2]..hi[2] {
+                for y in lo[1]..hi[1] {
+                    let row = nx * (y + ny * z);
+                    for s in &v[row + lo[0]..row + hi[0]] {
+                        let x = s.to_f64();
+                        if x.is_finite() {
+                            mn = mn.min(x);
+                            mx = mx.max(x);
+                        }
+                    }
+                }
+            }
+            let _ = nz;
+            if mn > mx {
+                [f32::INFINITY, f32::NEG_INFINITY]
+            } else {
+                let (a, b) = ((mn * scale + offset) as f32, (mx * scale + offset) as f32);
+                [a.min(b), a.max(b)]
+            }
+        })
+        .collect()
+}

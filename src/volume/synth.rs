@@ -1,0 +1,144 @@
+//! Built-in phantoms `synth:NAME[:N]`: N³ f32 samples on [-1, 1]³ (spacing 2/(N-1)), generated in
+//! parallel. Edges of the piecewise-constant phantoms are pre-antialiased over about one voxel so
+//! that they render without staircase artefacts.
+
+use super::{Volume, VolumeError, VoxelData};
+use rayon::prelude::*;
+
+/// The phantoms, with their default N.
+pub const PHANTOMS: &[(&str, usize, &str)] = &[
+    ("sphere", 64, "distance to the centre, f = |x|"),
+    ("radial2", 64, "f = x² + y² + z²"),
+    ("marschner-lobb", 41, "the Marschner–Lobb test signal (f_M = 6, α = 0.25)"),
+    ("shepp-logan", 256, "the 3D Shepp–Logan head phantom of Kak & Slaney, smoothed over one voxel"),
+    ("torus", 128, "a pre-antialiased torus (R = 0.6, r = 0.25), 1 inside, 0 outside"),
+    ("tissue-bone", 128, "air 0, soft tissue 0.3 (r < 0.8) around a bone core 1.0 (r < 0.4)"),
+    ("constant", 32, "f = 1"),
+];
+
+/// The largest N accepted (1024³ f32 is 4 GiB).
+pub const MAX_N: usize = 1024;
+
+/// Parses `NAME[:N]` and generates the phantom.
+pub fn from_spec(spec: &str) -> Result<Volume, VolumeError> {
+    let (name, n) = match spec.split_once(':') {
+        Some((a, b)) => (a, Some(b)),
+        None => (spec, None),
+    };
+    let path = format!("synth:{spec}");
+    let Some(&(_, default_n, _)) = PHANTOMS.iter().find(|(p, _, _)| *p == name) else {
+        let names: Vec<&str> = PHANTOMS.iter().map(|p| p.0).collect();
+        return Err(VolumeError::field(&path, "NAME", format!("one of {}", names.join(", ")), name));
+    };
+    let n = match n {
+        None => default_n,
+        Some(s) => s.parse::<usize>().ok().filter(|n| (2..=MAX_N).contains(n)).ok_or_else(|| {
+            VolumeError::field(&path, "N", format!("an integer from 2 to {MAX_N}"), s)
+        })?,
+    };
+    Ok(generate(name, n).expect("phantom name checked above"))
+}
+
+/// Generates phantom `name` at N³; `None` for an unknown name.
+pub fn generate(name: &str, n: usize) -> Option<Volume> {
+    let h = 2.0 / (n as f64 - 1.0);
+    let f: Box<dyn Fn(f64, f64, f64) -> f64 + Sync> = match name {
+        "sphere" => Box::new(|x, y, z| (x * x + y * y + z * z).sqrt()),
+        "radial2" => Box::new(|x, y, z| x * x + y * y + z * z),
+        "marschner-lobb" => Box::new(marschner_lobb),
+        "shepp-logan" => Box::new(move |x, y, z| shepp_logan(x, y, z, h)),
+        "torus" => Box::new(move |x, y, z| {
+            let q = (x * x + y * y).sqrt() - 0.6;
+            smooth_inside((q * q + z * z).sqrt() - 0.25, h)
+        }),
+        "tissue-bone" => Box::new(move |x, y, z| {
+            let r = (x * x + y * y + z * z).sqrt();
+            0.3 * smooth_inside(r - 0.8, h) + 0.7 * smooth_inside(r - 0.4, h)
+        }),
+        "constant" => Box::new(|_, _, _| 1.0),
+        _ => return None,
+    };
+    let mut data = vec![0f32; n * n * n];
+    data.par_chunks_mut(n * n).enumerate().for_each(|(k, slab)| {
+        let z = -1.0 + k as f64 * h;
+        for j in 0..n {
+            let y = -1.0 + j as f64 * h;
+            for i in 0..n {
+                slab[i + n * j] = f(-1.0 + i as f64 * h, y, z) as f32;
+            }
+        }
+    });
+    let mut v = Volume::new(format!("synth:{name}:{n}"), [n, n, n], 1, VoxelData::F32(data));
+    v.spacing = [h; 3];
+    v.origin = [-1.0; 3];
+    Some(v)
+}
+
+/// The Marschner–Lobb signal (SPEC §8.1), range [0, 1].
+pub fn marschner_lobb(x: f64, y: f64, z: f64) -> f64 {
+    const FM: f64 = 6.0;
+    const ALPHA: f64 = 0.25;
+    let r = (x * x + y * y).sqrt();
+    let rho_r = (2.0 * std::f64::consts::PI * FM * (std::f64::consts::PI * r / 2.0).cos()).cos();
+    ((1.0 - (std::f64::consts::PI * z / 2.0).sin()) + ALPHA * (1.0 + rho_r)) / (2.0 * (1.0 + ALPHA))
+}
+
+/// Analytic gradient of [`marschner_lobb`] (SPEC §8.1), with the r = 0 limit.
+pub fn marschner_lobb_gradient(x: f64, y: f64, z: f64) -> [f64; 3] {
+    use std::f64::consts::PI;
+    const FM: f64 = 6.0;
+    const ALPHA: f64 = 0.25;
+    let r = (x * x + y * y).sqrt();
+    // sin(π r / 2) / r → π/2 as r → 0.
+    let sinc = if r < 1e-12 { PI / 2.0 } else { (PI * r / 2.0).sin() / r };
+    let k = ALPHA / (2.0 * (1.0 + ALPHA)) * PI * PI * FM * (2.0 * PI * FM * (PI * r / 2.0).cos()).sin() * sinc;
+    [k * x, k * y, -(PI / 2.0) * (PI * z / 2.0).cos() / (2.0 * (1.0 + ALPHA))]
+}
+
+/// 1 well inside, 0 well outside, a C1 smoothstep across `d = 0` of width two voxels `h`
+/// (`d` is a signed distance, negative inside).
+fn smooth_inside(d: f64, h: f64) -> f64 {
+    let t = (0.5 - d / (2.0 * h)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// The ellipsoids of Kak & Slaney's 3D Shepp–Logan phantom: centre (x, y, z), semi-axes (a, b, c),
+/// rotation φ about z in degrees, and the density added inside.
+pub const SHEPP_LOGAN: [([f64; 3], [f64; 3], f64, f64); 10] = [
+    ([0.0, 0.0, 0.0], [0.69, 0.92, 0.9], 0.0, 2.0),
+    ([0.0, -0.0184, 0.0], [0.6624, 0.874, 0.88], 0.0, -0.98),
+    ([-0.22, 0.0, -0.25], [0.41, 0.16, 0.21], 108.0, -0.02),
+    ([0.22, 0.0, -0.25], [0.31, 0.11, 0.22], 72.0, -0.02),
+    ([0.0, 0.35, -0.25], [0.21, 0.25, 0.5], 0.0, 0.01),
+    ([0.0, 0.1, -0.25], [0.046, 0.046, 0.046], 0.0, 0.01),
+    ([-0.08, -0.65, -0.25], [0.046, 0.023, 0.02], 0.0, 0.01),
+    ([0.06, -0.65, -0.25], [0.046, 0.023, 0.02], 90.0, 0.01),
+    ([0.06, -0.105, 0.625], [0.056, 0.04, 0.1], 90.0, 0.02),
+    ([0.0, 0.1, 0.625], [0.056, 0.056, 0.1], 0.0, -0.02),
+];
+
+fn shepp_logan(x: f64, y: f64, z: f64, h: f64) -> f64 {
+    let mut f = 0.0;
+    for &(c, ax, phi, rho) in &SHEPP_LOGAN {
+        let (s, co) = phi.to_radians().sin_cos();
+        let (dx, dy, dz) = (x - c[0], y - c[1], z - c[2]);
+        let u = [dx * co + dy * s, -dx * s + dy * co, dz];
+        let q = (u[0] / ax[0]).powi(2) + (u[1] / ax[1]).powi(2) + (u[2] / ax[2]).powi(2);
+        let min_axis = ax[0].min(ax[1]).min(ax[2]);
+        let outer = 1.0 + 2.0 * h / min_axis;
+        if q >= outer * outer {
+            continue;
+        }
+        let rho_n = q.sqrt();
+        let inside = if rho_n < 0.5 {
+            1.0
+        } else {
+            // First-order signed distance to the surface: (ρ - 1) / |∇ρ|.
+            let g = [u[0] / (ax[0] * ax[0]), u[1] / (ax[1] * ax[1]), u[2] / (ax[2] * ax[2])];
+            let gn = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt() / rho_n;
+            smooth_inside((rho_n - 1.0) / gn, h)
+        };
+        f += rho * inside;
+    }
+    f
+}
