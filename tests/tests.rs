@@ -1,1 +1,10 @@
+//! The one integration-test binary of volstudio; one module per topic.
 
+mod common;
+
+mod bad_input;
+mod cli;
+mod derived;
+mod formats;
+mod phantoms;
+mod readers;

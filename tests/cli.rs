@@ -1,0 +1,57 @@
+//! The `volstudio` binary: `info` in text and JSON, and exit status 2 with the file named on error.
+
+use std::process::Command;
+
+fn volstudio(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_volstudio")).args(args).output().expect("run volstudio")
+}
+
+#[test]
+fn info_json_has_the_documented_fields() {
+    let out = volstudio(&["info", "synth:sphere:9", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["dims"], serde_json::json!([9, 9, 9]));
+    assert_eq!(j["timesteps"], 1);
+    assert_eq!(j["spacing"], serde_json::json!([0.25, 0.25, 0.25]));
+    assert_eq!(j["voxel_type"], "f32");
+    assert_eq!(j["min"], 0.0);
+    assert!((j["max"].as_f64().unwrap() - 3f64.sqrt()).abs() < 1e-6);
+    assert_eq!(j["nan_count"], 0);
+}
+
+#[test]
+fn info_text_on_the_default_volume() {
+    let out = volstudio(&["info"]);
+    assert!(out.status.success());
+    let s = String::from_utf8_lossy(&out.stdout);
+    for want in ["synth:shepp-logan:256", "256 × 256 × 256", "f32", "64.0 MiB"] {
+        assert!(s.contains(want), "{want:?} missing from\n{s}");
+    }
+}
+
+#[test]
+fn raw_flags_read_headerless_data() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("v.bin");
+    std::fs::write(&p, (0u16..24).flat_map(|x| x.to_be_bytes()).collect::<Vec<u8>>()).unwrap();
+    let out = volstudio(&["info", p.to_str().unwrap(), "--raw", "u16", "--dims", "4,3,2", "--endian", "big", "--spacing", "1,2,3", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((j["max"].as_f64(), j["voxel_type"].as_str()), (Some(23.0), Some("u16")));
+    assert_eq!(j["spacing"], serde_json::json!([1.0, 2.0, 3.0]));
+}
+
+#[test]
+fn errors_exit_with_status_2_and_name_the_file() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("broken.nrrd");
+    std::fs::write(&p, "NRRD0004\ntype: float\ndimension: 3\nsizes: 10 10 10\nendian: little\nencoding: raw\n\n1234").unwrap();
+    let out = volstudio(&["info", p.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("broken.nrrd") && e.contains("sizes") && e.contains("truncated"), "{e}");
+    let out = volstudio(&["info", "x.raw", "--raw", "q7", "--dims", "1,1,1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown voxel type"));
+}

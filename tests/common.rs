@@ -1,0 +1,42 @@
+//! Helpers shared by the test modules: the real-data folder, volume checks.
+
+use std::path::PathBuf;
+use volstudio::volume::{load, LoadOptions, Volume};
+
+/// `../shared/data` beside the project. Absent on a user's fresh clone: the test is skipped
+/// loudly; absent when `CI` is set: the test fails.
+pub fn data_dir() -> Option<PathBuf> {
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    if d.is_dir() {
+        Some(d)
+    } else if std::env::var_os("CI").is_some() {
+        panic!("CI is set but the real-data folder {} is missing", d.display());
+    } else {
+        eprintln!("SKIPPED (no {}): this test needs the real volumes of shared/data", d.display());
+        None
+    }
+}
+
+/// Returns from the test (skipping loudly) when the data folder is absent.
+macro_rules! need_data {
+    () => {
+        match $crate::common::data_dir() {
+            Some(d) => d,
+            None => return,
+        }
+    };
+}
+pub(crate) use need_data;
+
+pub fn open(spec: &str) -> Volume {
+    load(spec, &LoadOptions::default()).unwrap_or_else(|e| panic!("{spec}: {e}"))
+}
+
+/// Sum of all samples in data units (all timesteps).
+pub fn sum(v: &Volume) -> f64 {
+    (0..v.data.len()).map(|i| v.to_data_units(v.data.get_f64(i))).sum()
+}
+
+pub fn assert_close(a: f64, b: f64, tol: f64, what: &str) {
+    assert!((a - b).abs() <= tol, "{what}: {a} vs {b} (tolerance {tol})");
+}

@@ -1,0 +1,99 @@
+//! The built-in phantoms against their formulas.
+
+use crate::common::{assert_close, open};
+use volstudio::volume::synth::{self, marschner_lobb, marschner_lobb_gradient, SHEPP_LOGAN};
+use volstudio::volume::VoxelType;
+
+fn coord(i: usize, n: usize) -> f64 {
+    -1.0 + 2.0 * i as f64 / (n - 1) as f64
+}
+
+#[test]
+fn sphere_radial2_and_constant_match_their_formulas_at_every_sample() {
+    let n = 17;
+    for (name, f) in [
+        ("sphere", &(|x: f64, y: f64, z: f64| (x * x + y * y + z * z).sqrt()) as &dyn Fn(f64, f64, f64) -> f64),
+        ("radial2", &|x, y, z| x * x + y * y + z * z),
+        ("constant", &|_, _, _| 1.0),
+    ] {
+        let v = open(&format!("synth:{name}:{n}"));
+        assert_eq!((v.dims, v.voxel_type()), ([n; 3], VoxelType::F32));
+        assert_close(v.spacing[0], 2.0 / 16.0, 1e-15, "spacing 2/(N-1)");
+        assert_eq!(v.origin, [-1.0; 3]);
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let want = f(coord(x, n), coord(y, n), coord(z, n));
+                    assert_close(v.value(x, y, z, 0), want, 1e-6, name);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn marschner_lobb_defaults_to_41_and_matches_spec_values() {
+    let v = open("synth:marschner-lobb");
+    assert_eq!(v.dims, [41; 3], "SPEC §8: spacing 0.05, 41 samples");
+    assert_close(v.spacing[0], 0.05, 1e-15, "spacing");
+    for (i, j, k) in [(0, 0, 0), (20, 20, 20), (7, 33, 12), (40, 3, 29)] {
+        let want = marschner_lobb(coord(i, 41), coord(j, 41), coord(k, 41));
+        assert_close(v.value(i, j, k, 0), want, 1e-6, "ML sample");
+    }
+    assert!(v.stats.min >= 0.0 && v.stats.max <= 1.0);
+    // SPEC §8.4: the analytic gradient at (0.3, −0.2, 0.1) and at r = 0.
+    let g = marschner_lobb_gradient(0.3, -0.2, 0.1);
+    for (a, b) in g.iter().zip([1.0218751, -0.6812500, -0.6205829]) {
+        assert_close(*a, b, 1e-6, "ML analytic gradient");
+    }
+    let g0 = marschner_lobb_gradient(0.0, 0.0, 0.3);
+    assert_close(g0[0], 0.0, 1e-12, "r = 0");
+    assert_close(g0[2], -0.5598359, 1e-6, "r = 0");
+    // And the analytic gradient agrees with finite differences of the signal.
+    let h = 1e-6;
+    let fd = (marschner_lobb(0.3 + h, -0.2, 0.1) - marschner_lobb(0.3 - h, -0.2, 0.1)) / (2.0 * h);
+    assert_close(fd, g[0], 1e-5, "finite difference");
+}
+
+#[test]
+fn shepp_logan_mass_equals_the_sum_of_its_ellipsoids() {
+    let n = 129;
+    let v = open(&format!("synth:shepp-logan:{n}"));
+    // ∫ f dV = Σ ρ · (4/3)π abc; the antialiased edges are symmetric, so the sampled integral
+    // converges at second order. At h = 1/64 the error is well under 0.5 %.
+    let exact: f64 = SHEPP_LOGAN.iter().map(|(_, ax, _, rho)| rho * 4.0 / 3.0 * std::f64::consts::PI * ax[0] * ax[1] * ax[2]).sum();
+    let h = v.spacing[0];
+    let sampled: f64 = crate::common::sum(&v) * h * h * h;
+    assert_close(sampled, exact, 0.005 * exact, "mass");
+    // Centre: skull (2) + brain (−0.98) = 1.02; the corner is air; the range is the skull's 2.
+    assert_close(v.value(64, 64, 64, 0), 1.02, 1e-6, "centre");
+    assert_eq!(v.value(0, 0, 0, 0), 0.0);
+    assert_close(v.stats.max, 2.0, 1e-6, "max");
+    assert_eq!(open("synth:shepp-logan").dims, [256; 3], "the studio's default volume is 256³");
+}
+
+#[test]
+fn torus_and_tissue_bone_are_antialiased_indicators() {
+    let t = open("synth:torus:65");
+    assert_close(t.value(32 + 19, 32, 32, 0), 1.0, 1e-6, "inside the tube (x ≈ 0.6)");
+    assert_eq!(t.value(32, 32, 32, 0), 0.0, "the hole");
+    // Across the tube surface the value falls through (0, 1) over about one voxel each side.
+    let partial = (0..65).filter(|&i| {
+        let x = t.value(i, 32, 32, 0);
+        x > 0.0 && x < 1.0
+    }).count();
+    assert!((2..=8).contains(&partial), "{partial} partial voxels along a line through 4 surfaces");
+    let b = open("synth:tissue-bone:65");
+    assert_close(b.value(32, 32, 32, 0), 1.0, 1e-6, "bone core");
+    assert_close(b.value(32 + 19, 32, 32, 0), 0.3, 1e-6, "tissue at r ≈ 0.6");
+    assert_eq!(b.value(0, 32, 32, 0), 0.0, "air");
+}
+
+#[test]
+fn unknown_phantoms_and_sizes_are_refused() {
+    let e = synth::from_spec("teapot").unwrap_err().to_string();
+    assert!(e.contains("synth:teapot") && e.contains("NAME") && e.contains("shepp-logan"), "{e}");
+    let e = synth::from_spec("sphere:1").unwrap_err().to_string();
+    assert!(e.contains("`N`") && e.contains("2 to 1024"), "{e}");
+    assert!(synth::from_spec("sphere:100000").is_err());
+}
