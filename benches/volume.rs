@@ -1,1 +1,133 @@
-fn main(){}
+//! Volume-layer benchmark: `cargo bench --bench volume`.
+//!
+//! Reads a 512³ u16 volume (raw and NRRD gzip) and computes gradients plus 1D and 2D histograms of
+//! 256³ and 512³ volumes, each case in a fresh child process so that its peak memory (VmHWM) is
+//! its own. Prints a Markdown table (the one in the README). Test files go to `target/bench-data`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use volstudio::volume::gradient::{self, GradientMethod};
+use volstudio::volume::histogram::{histogram_1d, histogram_2d};
+use volstudio::volume::{load, Endian, LoadOptions, RawOptions, VoxelType};
+
+const N: usize = 512;
+
+fn data_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-data")
+}
+
+/// A smooth u16 field with some texture (compresses like real CT, not like zeros).
+fn sample(x: usize, y: usize, z: usize) -> u16 {
+    let (fx, fy, fz) = (x as f32 / N as f32 - 0.5, y as f32 / N as f32 - 0.5, z as f32 / N as f32 - 0.5);
+    let r = (fx * fx + fy * fy + fz * fz).sqrt();
+    let base = if r < 0.4 { 1000.0 + 2000.0 * (1.0 - r / 0.4) } else { 0.0 };
+    (base + ((x * 7 + y * 13 + z * 3) % 17) as f32) as u16
+}
+
+fn prepare() -> (PathBuf, PathBuf) {
+    let dir = data_dir();
+    std::fs::create_dir_all(&dir).expect("create target/bench-data");
+    let raw = dir.join("v512.raw");
+    let nrrd = dir.join("v512.nrrd");
+    if !raw.exists() || !nrrd.exists() {
+        eprintln!("writing {} and {} (once)…", raw.display(), nrrd.display());
+        let mut bytes = Vec::with_capacity(N * N * N * 2);
+        for z in 0..N {
+            for y in 0..N {
+                for x in 0..N {
+                    bytes.extend(sample(x, y, z).to_le_bytes());
+                }
+            }
+        }
+        std::fs::write(&raw, &bytes).expect("write raw");
+        let f = std::fs::File::create(&nrrd).expect("create nrrd");
+        let mut w = std::io::BufWriter::new(f);
+        write!(w, "NRRD0004\ntype: uint16\ndimension: 3\nsizes: {N} {N} {N}\nendian: little\nencoding: gzip\n\n").unwrap();
+        let mut gz = flate2::write::GzEncoder::new(w, flate2::Compression::fast());
+        gz.write_all(&bytes).unwrap();
+        gz.finish().unwrap();
+    }
+    (raw, nrrd)
+}
+
+fn peak_rss_bytes() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|k| k.parse::<u64>().ok())
+        .map(|k| k * 1024)
+        .unwrap_or(0)
+}
+
+/// Runs one case in this process; prints `seconds voxel_bytes` for the parent.
+fn run_case(case: &str, raw: &Path, nrrd: &Path) {
+    let raw_opt = LoadOptions { raw: Some(RawOptions { voxel_type: VoxelType::U16, dims: vec![N, N, N], endian: Endian::Little, spacing: None, skip: 0 }) };
+    let (secs, bytes) = match case {
+        "raw" => {
+            let t = Instant::now();
+            let v = load(raw.to_str().unwrap(), &raw_opt).unwrap();
+            (t.elapsed().as_secs_f64(), v.data.byte_len())
+        }
+        "nrrd-gzip" => {
+            let t = Instant::now();
+            let v = load(nrrd.to_str().unwrap(), &LoadOptions::default()).unwrap();
+            (t.elapsed().as_secs_f64(), v.data.byte_len())
+        }
+        "derived-256" | "derived-512" => {
+            let v = if case == "derived-256" { load("synth:shepp-logan:256", &LoadOptions::default()).unwrap() } else { load(raw.to_str().unwrap(), &raw_opt).unwrap() };
+            let t = Instant::now();
+            let g = gradient::compute(&v, 0, GradientMethod::CentralDifference);
+            let h1 = histogram_1d(&v, 0, 256);
+            let h2 = histogram_2d(&v, 0, &g, 256, 256);
+            std::hint::black_box((&h1, &h2));
+            (t.elapsed().as_secs_f64(), v.data.byte_len())
+        }
+        "packed-512" => {
+            let v = load(raw.to_str().unwrap(), &raw_opt).unwrap();
+            let t = Instant::now();
+            let g = gradient::compute_packed(&v, 0, GradientMethod::CentralDifference);
+            let h1 = histogram_1d(&v, 0, 256);
+            std::hint::black_box((&g.data[0], &h1));
+            (t.elapsed().as_secs_f64(), v.data.byte_len())
+        }
+        other => panic!("unknown case {other}"),
+    };
+    println!("{secs} {bytes} {}", peak_rss_bytes());
+}
+
+fn main() {
+    let (raw, nrrd) = prepare();
+    if let Ok(case) = std::env::var("VOLSTUDIO_BENCH_CASE") {
+        run_case(&case, &raw, &nrrd);
+        return;
+    }
+    // Warm the page cache so that "raw read" measures the reader, not the disk.
+    let _ = std::fs::read(&raw);
+    let exe = std::env::current_exe().unwrap();
+    println!("| case | time (median of 3) | throughput | peak memory / voxel bytes |");
+    println!("|---|---|---|---|");
+    for (case, label, goal) in [
+        ("raw", "read 512³ u16 raw", "≥ 500 MB/s"),
+        ("nrrd-gzip", "read 512³ u16 NRRD gzip", ""),
+        ("derived-256", "gradient + 1D + 2D histograms, 256³ f32", "≤ 0.5 s"),
+        ("derived-512", "gradient + 1D + 2D histograms, 512³ u16", ""),
+        ("packed-512", "packed gradient (4 B/voxel) + 1D histogram, 512³ u16", ""),
+    ] {
+        let mut runs: Vec<(f64, f64, f64)> = (0..3)
+            .map(|_| {
+                let out = std::process::Command::new(&exe).env("VOLSTUDIO_BENCH_CASE", case).output().expect("run case");
+                let s = String::from_utf8_lossy(&out.stdout);
+                let f: Vec<f64> = s.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+                assert_eq!(f.len(), 3, "case {case}: {s} {}", String::from_utf8_lossy(&out.stderr));
+                (f[0], f[1], f[2])
+            })
+            .collect();
+        runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (t, bytes, peak) = runs[1];
+        let mbs = bytes / t / 1e6;
+        let goal = if goal.is_empty() { String::new() } else { format!(" (goal {goal})") };
+        println!("| {label}{goal} | {t:.3} s | {mbs:.0} MB/s | {:.2}× |", peak / bytes);
+    }
+}

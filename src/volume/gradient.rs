@@ -169,6 +169,22 @@ fn gradient_row<T: Sample>(src: &[T], vol: &Volume, method: GradientMethod, y: u
     let inv_h = [0, 1, 2].map(|a| scale / vol.spacing[a] as f32);
     let f = |x: usize, y: usize, z: usize| src[x + nx * (y + ny * z)].to_f32();
     match method.transverse() {
+        None if nx >= 3 && y > 0 && y + 1 < ny && z > 0 && z + 1 < nz => {
+            // Interior row: direct slices of the six neighbouring rows, one-sided only at x ends.
+            let row = |yy: usize, zz: usize| &src[nx * (yy + ny * zz)..nx * (yy + ny * zz) + nx];
+            let (c, ym, yp, zm, zp) = (row(y, z), row(y - 1, z), row(y + 1, z), row(y, z - 1), row(y, z + 1));
+            let h = [0.5 * inv_h[0], 0.5 * inv_h[1], 0.5 * inv_h[2]];
+            out[0] = [(c[1].to_f32() - c[0].to_f32()) * inv_h[0], (yp[0].to_f32() - ym[0].to_f32()) * h[1], (zp[0].to_f32() - zm[0].to_f32()) * h[2]];
+            for x in 1..nx - 1 {
+                out[x] = [
+                    (c[x + 1].to_f32() - c[x - 1].to_f32()) * h[0],
+                    (yp[x].to_f32() - ym[x].to_f32()) * h[1],
+                    (zp[x].to_f32() - zm[x].to_f32()) * h[2],
+                ];
+            }
+            let l = nx - 1;
+            out[l] = [(c[l].to_f32() - c[l - 1].to_f32()) * inv_h[0], (yp[l].to_f32() - ym[l].to_f32()) * h[1], (zp[l].to_f32() - zm[l].to_f32()) * h[2]];
+        }
         None => {
             for (x, o) in out.iter_mut().enumerate() {
                 *o = [
