@@ -8,7 +8,10 @@
 //! Modules:
 //! - [`volume`]: the volume model, readers for every supported format, built-in phantoms and
 //!   derived fields (no egui, no wgpu).
+//! - [`spectrum`]: the contour spectrum (area, volume, gradient integral, components for every
+//!   isovalue at once).
 //! - [`cli`]: the headless command-line subcommands.
 
 pub mod cli;
+pub mod spectrum;
 pub mod volume;

@@ -7,6 +7,10 @@ fn main() -> std::process::ExitCode {
     let cli = volstudio::cli::Cli::parse();
     match volstudio::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        // A closed pipe (`volstudio spectrum … | head`) is the reader's choice, not an error.
+        Err(e) if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)) => {
+            std::process::ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::from(2)

@@ -55,3 +55,22 @@ fn errors_exit_with_status_2_and_name_the_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown voxel type"));
 }
+
+#[test]
+fn spectrum_json_and_csv() {
+    let out = volstudio(&["spectrum", "synth:sphere:17", "--isovalues", "12", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["isovalues", "area", "volume_below", "volume_above", "gradient_integral", "components"] {
+        assert_eq!(j[key].as_array().map(|a| a.len()), Some(12), "{key}");
+    }
+    let out = volstudio(&["spectrum", "synth:sphere:17", "-k", "4", "--range", "0.2:0.8", "--csv", "--no-components"]);
+    let s = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = s.lines().collect();
+    assert_eq!(lines[0], "isovalue,area,volume_below,volume_above,gradient_integral,components");
+    assert_eq!(lines.len(), 5);
+    assert!(lines[1].starts_with("0.2,"), "{}", lines[1]);
+    let out = volstudio(&["spectrum", "synth:sphere:17", "--range", "3:1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("LO ≤ HI"));
+}

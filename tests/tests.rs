@@ -8,3 +8,4 @@ mod derived;
 mod formats;
 mod phantoms;
 mod readers;
+mod spectrum;

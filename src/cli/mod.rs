@@ -1,6 +1,7 @@
 //! The headless command line: argument types shared by the subcommands and the dispatcher.
 
 mod info;
+mod spectrum;
 
 use crate::volume::{Endian, LoadOptions, RawOptions, VoxelType};
 use clap::{Args, Parser, Subcommand};
@@ -17,6 +18,9 @@ pub struct Cli {
 pub enum Command {
     /// Print a volume's dimensions, spacing, voxel type, value range, NaN/Inf count and memory.
     Info(info::InfoArgs),
+    /// Contour spectrum: isosurface area, volume below/above, gradient integral and component
+    /// count for K isovalues at once.
+    Spectrum(spectrum::SpectrumArgs),
 }
 
 /// The VOLUME argument every subcommand takes, with the options for headerless raw data.
@@ -89,6 +93,7 @@ impl VolumeArgs {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Info(a)) => info::run(&a),
+        Some(Command::Spectrum(a)) => spectrum::run(&a),
         None => {
             use clap::CommandFactory;
             Cli::command().print_help()?;

@@ -1,0 +1,379 @@
+//! The contour spectrum against SPEC §7.5's oracles, analytic fields, the coarea identities, a
+//! brute-force marching-tetrahedra area on real data, and component counts.
+
+use crate::common::{assert_close, need_data, open};
+use std::sync::Arc;
+use volstudio::spectrum::job::{SpectrumCache, SpectrumJob};
+use volstudio::spectrum::tet::{cdf_density, sort4, triangle};
+use volstudio::spectrum::{compute, Control, SpectrumError, SpectrumParams};
+use volstudio::volume::{Volume, VoxelData};
+
+fn params(k: usize, range: Option<(f64, f64)>, components: bool) -> SpectrumParams {
+    SpectrumParams { isovalues: k, range, components }
+}
+
+fn grid(dims: [usize; 3], spacing: [f64; 3], f: impl Fn(f64, f64, f64) -> f64) -> Volume {
+    let mut d = Vec::new();
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                d.push(f(x as f64 * spacing[0], y as f64 * spacing[1], z as f64 * spacing[2]));
+            }
+        }
+    }
+    let mut v = Volume::new("grid", dims, 1, VoxelData::F64(d));
+    v.spacing = spacing;
+    v
+}
+
+#[test]
+fn unit_tetrahedron_oracle_with_repeated_knots() {
+    // SPEC §7.5: (0,0,0),(1,0,0),(0,1,0),(0,0,1), f = x + y + z, knots 0,1,1,1.
+    let (vol, g) = (1.0 / 6.0, 3f64.sqrt());
+    for w in [0.1, 0.37, 0.5, 0.93] {
+        let (f, m) = cdf_density([0.0, 1.0, 1.0, 1.0], w);
+        assert_close(g * vol * m, 3f64.sqrt() / 2.0 * w * w, 1e-14, "A(w) = (√3/2) w²");
+        assert_close(vol * f, w * w * w / 6.0, 1e-15, "V(w) = w³/6");
+        assert_close(g * g * vol * m, 1.5 * w * w, 1e-14, "G(w) = (3/2) w²");
+        assert_close(vol * m, g * vol * m / 3f64.sqrt(), 1e-15, "V' = A/√3");
+    }
+}
+
+#[test]
+fn unit_triangle_oracle() {
+    // SPEC §7.5: (0,0),(1,0),(0,1), f = x + y: L = √2 w, enclosed area w²/2, G = 2w.
+    for w in [0.2, 0.5, 0.8] {
+        let (l, a, g) = triangle([0.0, 1.0, 1.0], 0.5, 2f64.sqrt(), w);
+        assert_close(l, 2f64.sqrt() * w, 1e-14, "L(w)");
+        assert_close(a, w * w / 2.0, 1e-14, "enclosed area");
+        assert_close(g, 2.0 * w, 1e-14, "G(w)");
+    }
+}
+
+/// The cross-section area of the plane f = w through a tetrahedron, by clipping its edges.
+fn section_area(p: [[f64; 3]; 4], f: [f64; 4], w: f64) -> f64 {
+    let mut pts = Vec::new();
+    for i in 0..4 {
+        for j in i + 1..4 {
+            if (f[i] < w) != (f[j] < w) {
+                let t = (w - f[i]) / (f[j] - f[i]);
+                pts.push([0, 1, 2].map(|c| p[i][c] + t * (p[j][c] - p[i][c])));
+            }
+        }
+    }
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let norm = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    match pts.len() {
+        3 => 0.5 * norm(cross(sub(pts[1], pts[0]), sub(pts[2], pts[0]))),
+        4 => {
+            // A convex quadrilateral: pts from edges (0 of one side); order it around its centroid.
+            let c = [0, 1, 2].map(|k| pts.iter().map(|q| q[k]).sum::<f64>() / 4.0);
+            let n = cross(sub(pts[1], pts[0]), sub(pts[2], pts[0]));
+            let (u, v) = {
+                let u = sub(pts[0], c);
+                (u, cross(n, u))
+            };
+            let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+            pts.sort_by(|a, b| {
+                let (da, db) = (sub(*a, c), sub(*b, c));
+                dot(da, v).atan2(dot(da, u)).total_cmp(&dot(db, v).atan2(dot(db, u)))
+            });
+            0.5 * norm(cross(sub(pts[1], pts[0]), sub(pts[2], pts[0]))) + 0.5 * norm(cross(sub(pts[2], pts[0]), sub(pts[3], pts[0])))
+        }
+        _ => 0.0,
+    }
+}
+
+#[test]
+fn random_tetrahedra_match_geometric_cross_sections() {
+    let mut s = 42u64;
+    let mut rnd = || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..200 {
+        let p: [[f64; 3]; 4] = std::array::from_fn(|_| [rnd(), rnd(), rnd()]);
+        let f: [f64; 4] = std::array::from_fn(|_| rnd() * 4.0 - 1.0);
+        // Volume and gradient of the linear interpolant.
+        let e = [0, 1, 2].map(|i| [p[i + 1][0] - p[0][0], p[i + 1][1] - p[0][1], p[i + 1][2] - p[0][2]]);
+        let det = e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0]) + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0]);
+        if det.abs() < 1e-3 {
+            continue;
+        }
+        // ∇f solves E ∇f = Δf (rows of E are the edge vectors); Cramer's rule.
+        let df = [f[1] - f[0], f[2] - f[0], f[3] - f[0]];
+        let det3 = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        let g = [0, 1, 2].map(|k| {
+            let mut m = e;
+            (0..3).for_each(|i| m[i][k] = df[i]);
+            det3(m) / det
+        });
+        let gm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let vol = det.abs() / 6.0;
+        let sv = sort4(f);
+        for q in 1..8 {
+            let w = sv[0] + (sv[3] - sv[0]) * q as f64 / 8.0 + 1e-7;
+            let (_, m) = cdf_density(sv, w);
+            let a = section_area(p, f, w);
+            assert_close(gm * vol * m, a, 1e-9 * (1.0 + a), "B-spline area vs clipped cross-section");
+        }
+    }
+}
+
+#[test]
+fn degenerate_knots_give_a_monotone_cdf_and_a_unit_integral_density() {
+    for v in [[0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0], [0.0, 1e-12, 1.0, 1.0 + 1e-12], [0.0, 0.5, 0.5 + 1e-15, 1.0]] {
+        let n = 20000;
+        let (mut prev, mut integral) = (0.0, 0.0);
+        for i in 0..n {
+            let w = (i as f64 + 0.5) / n as f64;
+            let (f, m) = cdf_density(v, w);
+            assert!(f.is_finite() && m.is_finite() && m >= 0.0 && (0.0..=1.0).contains(&f), "{v:?} at {w}: {f} {m}");
+            assert!(f >= prev - 1e-12, "{v:?}: F not monotone at {w}");
+            prev = f;
+            integral += m / n as f64;
+        }
+        assert_close(integral, 1.0, 2e-3, &format!("∫M for knots {v:?}"));
+        // Continuity at the inner knots.
+        for &k in &v[1..3] {
+            let (a, _) = cdf_density(v, k - 1e-9);
+            let (b, _) = cdf_density(v, k + 1e-9);
+            assert_close(a, b, 1e-6, &format!("F continuous at {k} for {v:?}"));
+        }
+    }
+    // A constant tetrahedron: no area, a volume step at its value.
+    assert_eq!(cdf_density([0.5; 4], 0.4), (0.0, 0.0));
+    assert_eq!(cdf_density([0.5; 4], 0.5), (1.0, 0.0));
+}
+
+#[test]
+fn linear_field_on_an_anisotropic_box_is_exact() {
+    // f = x on [0, 3]×[0, 1.5]×[0, 2] sampled at spacing (0.5, 0.25, 1): A = 3, V = 3w, G = A.
+    let v = grid([7, 7, 3], [0.5, 0.25, 1.0], |x, _, _| x);
+    let s = compute(&v, 0, &params(31, Some((0.0, 3.0)), false), &Control::default()).unwrap();
+    for i in 1..30 {
+        let w = s.isovalues[i];
+        assert_close(s.area[i], 3.0, 1e-12, &format!("A({w})"));
+        assert_close(s.volume_below[i], 3.0 * w, 1e-12, &format!("V({w})"));
+        assert_close(s.volume_above[i], 9.0 - 3.0 * w, 1e-12, "volume above");
+        assert_close(s.gradient_integral[i], 3.0, 1e-12, "G");
+    }
+    assert_close(s.total_volume, 9.0, 1e-12, "|Ω|");
+    // The corner of the unit cube under f = x + y + z: V = w³/6, A = (√3/2) w² for w < 1.
+    let c = grid([2, 2, 2], [1.0; 3], |x, y, z| x + y + z);
+    let s = compute(&c, 0, &params(31, Some((0.0, 3.0)), false), &Control::default()).unwrap();
+    for i in 1..10 {
+        let w = s.isovalues[i];
+        assert_close(s.volume_below[i], w * w * w / 6.0, 1e-14, "corner volume");
+        assert_close(s.area[i], 3f64.sqrt() / 2.0 * w * w, 1e-14, "corner area");
+    }
+}
+
+#[test]
+fn wide_tetrahedra_use_the_polynomial_path_and_agree_with_direct_evaluation() {
+    // A coarse grid with many isovalues makes every tetrahedron span dozens of isovalues, which
+    // go through the difference arrays; compare with isovalues few enough for direct evaluation.
+    let v = grid([4, 4, 4], [1.0; 3], |x, y, z| (x * 0.7 + y * y * 0.3 - z * 0.2).sin());
+    let fine = compute(&v, 0, &params(4001, None, false), &Control::default()).unwrap();
+    let coarse = compute(&v, 0, &params(5, None, false), &Control::default()).unwrap();
+    for i in 0..5 {
+        let j = i * 1000;
+        assert_close(fine.isovalues[j], coarse.isovalues[i], 1e-12, "isovalue grid");
+        for (a, b, what) in [(fine.area[j], coarse.area[i], "A"), (fine.volume_below[j], coarse.volume_below[i], "V"), (fine.gradient_integral[j], coarse.gradient_integral[i], "G")] {
+            assert_close(a, b, 1e-7 * (1.0 + b.abs()), what);
+        }
+    }
+}
+
+#[test]
+fn sphere_distance_field_converges_at_second_order() {
+    // f = |x|: A = 4πw², V = (4/3)πw³, G → A (|∇f| = 1).
+    let w = 0.5;
+    let mut errs = Vec::new();
+    for n in [17, 33, 65] {
+        let v = open(&format!("synth:sphere:{n}"));
+        let s = compute(&v, 0, &params(1, Some((w, w)), false), &Control::default()).unwrap();
+        let pi = std::f64::consts::PI;
+        let (ea, ev, eg) = ((s.area[0] - 4.0 * pi * w * w).abs() / (4.0 * pi * w * w), (s.volume_below[0] - 4.0 / 3.0 * pi * w.powi(3)).abs() / (4.0 / 3.0 * pi * w.powi(3)), (s.gradient_integral[0] - s.area[0]).abs() / s.area[0]);
+        errs.push((ea, ev, eg));
+    }
+    for k in 0..2 {
+        let ratio_a = errs[k].0 / errs[k + 1].0;
+        let ratio_v = errs[k].1 / errs[k + 1].1;
+        assert!(ratio_a > 3.0 && ratio_v > 3.0, "errors should fall about 4× per halving of h: {errs:?}");
+    }
+    assert!(errs[2].0 < 0.01 && errs[2].1 < 0.01 && errs[2].2 < 0.01, "{errs:?}");
+}
+
+#[test]
+fn radial2_equals_marching_tetrahedra_and_converges_at_second_order() {
+    // The PL (Kuhn) interpolant of r² on n cells per axis of [-1, 1]³ at w = 0.5 (analytic 2π).
+    // Measured here: −5.42 %, −1.32 %, −0.32 % for n = 8, 16, 32 — biased low as SPEC §7.5 says,
+    // second order, identical to brute-force marching tetrahedra. (SPEC §7.5 lists −38.0 %,
+    // −9.98 %, −2.58 % for its own set-up, which these grids do not reproduce.)
+    let mut errs = Vec::new();
+    for n in [8usize, 16, 32] {
+        let v = open(&format!("synth:radial2:{}", n + 1));
+        let s = compute(&v, 0, &params(1, Some((0.5, 0.5)), false), &Control::default()).unwrap();
+        let mt = marching_tetrahedra_area(&v, 0.5);
+        assert_close(s.area[0], mt, 1e-10 * mt, &format!("A(0.5) vs marching tetrahedra on {n} cells"));
+        errs.push(1.0 - s.area[0] / (2.0 * std::f64::consts::PI));
+    }
+    assert!(errs.iter().all(|&e| e > 0.0), "biased low: {errs:?}");
+    for k in 0..2 {
+        let order = (errs[k] / errs[k + 1]).log2();
+        assert_close(order, 2.0, 0.15, &format!("convergence order {errs:?}"));
+    }
+    let v = open("synth:radial2:129");
+    let s = compute(&v, 0, &params(1, Some((0.25, 0.25)), false), &Control::default()).unwrap();
+    let (w, pi) = (0.25f64, std::f64::consts::PI);
+    assert_close(s.area[0], 4.0 * pi * w, 0.01 * 4.0 * pi * w, "A = 4πw");
+    assert_close(s.volume_below[0], 4.0 / 3.0 * pi * w.powf(1.5), 0.01 * 4.0 / 3.0 * pi * w.powf(1.5), "V = (4/3)π w^{3/2}");
+    assert_close(s.gradient_integral[0], 8.0 * pi * w.powf(1.5), 0.01 * 8.0 * pi * w.powf(1.5), "G = 8π w^{3/2}");
+}
+
+#[test]
+fn coarea_identities_hold() {
+    // ∫A dw = ∫|∇f_PL| dV and ∫G dw = ∫|∇f_PL|² dV, the right sides summed here tet by tet.
+    let v = open("synth:marschner-lobb:17");
+    let k = 20001;
+    let s = compute(&v, 0, &params(k, None, false), &Control::default()).unwrap();
+    let dw = s.isovalues[1] - s.isovalues[0];
+    let trap = |y: &[f64]| dw * (y.iter().sum::<f64>() - 0.5 * (y[0] + y[k - 1]));
+    let h = v.spacing[0];
+    let (mut ga, mut gg) = (0.0, 0.0);
+    for z in 0..16 {
+        for y in 0..16 {
+            for x in 0..16 {
+                let c = |b: usize| v.value(x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1), 0);
+                for p in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+                    let b1 = 1 << p[0];
+                    let b2 = b1 | (1 << p[1]);
+                    let d = [(c(b1) - c(0)) / h, (c(b2) - c(b1)) / h, (c(7) - c(b2)) / h];
+                    let g2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    ga += g2.sqrt() * h * h * h / 6.0;
+                    gg += g2 * h * h * h / 6.0;
+                }
+            }
+        }
+    }
+    assert_close(trap(&s.area), ga, 1e-4 * ga, "∫A dw = ∫|∇f| dV");
+    assert_close(trap(&s.gradient_integral), gg, 1e-4 * gg, "∫G dw = ∫|∇f|² dV");
+    assert_close(s.volume_below[k - 1], 8.0, 1e-9, "V(max) = |Ω| (a sum of 24 576 tetrahedra)");
+    assert_close(s.volume_below[0], 0.0, 1e-9, "V(min) = 0");
+}
+
+/// Marching tetrahedra on the same Kuhn decomposition: the sum of the clipped cross-sections.
+fn marching_tetrahedra_area(v: &Volume, w: f64) -> f64 {
+    let [nx, ny, nz] = v.dims;
+    let h = v.spacing;
+    let mut total = 0.0;
+    for z in 0..nz - 1 {
+        for y in 0..ny - 1 {
+            for x in 0..nx - 1 {
+                let corner = |b: usize| [(b & 1) as f64 * h[0], ((b >> 1) & 1) as f64 * h[1], ((b >> 2) & 1) as f64 * h[2]];
+                let val = |b: usize| v.value(x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1), 0);
+                for p in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+                    let b1 = 1 << p[0];
+                    let b2 = b1 | (1 << p[1]);
+                    let ids = [0, b1, b2, 7];
+                    total += section_area(ids.map(corner), ids.map(val), w);
+                }
+            }
+        }
+    }
+    total
+}
+
+#[test]
+fn agrees_with_brute_force_marching_tetrahedra_on_real_data() {
+    let d = need_data!();
+    let v = open(d.join("voreen_nucleon/nucleon.nrrd").to_str().unwrap());
+    // Isovalues off the integer sample values, so that no vertex lies on the surface.
+    let ws = [20.5, 60.5, 100.5, 150.5, 200.5];
+    let s = compute(&v, 0, &params(5, Some((20.5, 220.5)), false), &Control::default()).unwrap();
+    for (i, w) in ws.iter().enumerate().take(4) {
+        let want = marching_tetrahedra_area(&v, *w);
+        let j = s.isovalues.iter().position(|x| (x - w).abs() < 1e-9);
+        if let Some(j) = j {
+            assert_close(s.area[j], want, 1e-9 * want, &format!("A({w})"));
+        } else {
+            let one = compute(&v, 0, &params(1, Some((*w, *w)), false), &Control::default()).unwrap();
+            assert_close(one.area[0], want, 1e-9 * want, &format!("A({w}) (#{i})"));
+        }
+        assert!(want > 0.0);
+    }
+}
+
+#[test]
+fn components_count_separate_and_merged_surfaces() {
+    // Two spheres around (±0.4, 0, 0): two surfaces below the merge value 0.4, one above.
+    let n = 41;
+    let c = |i: usize| -1.0 + 2.0 * i as f64 / (n - 1) as f64;
+    let mut d = Vec::new();
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let (px, py, pz) = (c(x), c(y), c(z));
+                let r1 = ((px - 0.4).powi(2) + py * py + pz * pz).sqrt();
+                let r2 = ((px + 0.4).powi(2) + py * py + pz * pz).sqrt();
+                d.push(r1.min(r2));
+            }
+        }
+    }
+    let v = Volume::new("two spheres", [n; 3], 1, VoxelData::F64(d));
+    let s = compute(&v, 0, &SpectrumParams { isovalues: 3, range: Some((0.2, 0.55)), components: true }, &Control::default()).unwrap();
+    let comps = s.components.unwrap();
+    assert_eq!(comps[0], 2, "w = 0.2: two spheres");
+    assert_eq!(comps[2], 1, "w = 0.55: merged");
+    // One sphere |x| in the box: one surface until it leaves through the faces; past √2 only the
+    // eight corners remain.
+    let v = open("synth:sphere:33");
+    let s = compute(&v, 0, &SpectrumParams { isovalues: 3, range: Some((0.5, 1.55)), components: true }, &Control::default()).unwrap();
+    assert_eq!(s.components.unwrap(), vec![1, 1, 8]);
+}
+
+#[test]
+fn nan_cells_constant_and_thin_volumes() {
+    let mut v = grid([4, 4, 4], [1.0; 3], |x, _, _| x);
+    if let VoxelData::F64(d) = &mut v.data {
+        d[0] = f64::NAN;
+    }
+    v.update_stats();
+    let s = compute(&v, 0, &params(7, None, true), &Control::default()).unwrap();
+    assert_eq!(s.skipped_cells, 1);
+    assert_close(s.total_volume, 26.0, 1e-12, "27 cells less the one with a NaN corner");
+    assert!(s.area.iter().chain(&s.volume_below).chain(&s.gradient_integral).all(|x| x.is_finite()));
+    let c = open("synth:constant:8");
+    let s = compute(&c, 0, &params(4, None, true), &Control::default()).unwrap();
+    assert!(s.area.iter().all(|&a| a == 0.0));
+    assert_close(s.volume_below[0], 8.0, 1e-12, "everything is ≤ the constant");
+    let thin = grid([5, 5, 1], [1.0; 3], |x, y, _| x + y);
+    let s = compute(&thin, 0, &params(4, None, true), &Control::default()).unwrap();
+    assert!(s.area.iter().all(|&a| a == 0.0) && s.total_volume == 0.0);
+    assert!(compute(&thin, 0, &params(0, None, false), &Control::default()).is_err());
+    let e = compute(&thin, 0, &params(4, Some((f64::NAN, 1.0)), false), &Control::default()).unwrap_err();
+    assert!(e.to_string().contains("range"), "{e}");
+}
+
+#[test]
+fn background_job_reports_progress_cancels_and_caches() {
+    let v = Arc::new(open("synth:sphere:64"));
+    let job = SpectrumJob::spawn(v.clone(), 0, params(64, None, true));
+    let s = job.wait().unwrap();
+    assert_eq!(s.isovalues.len(), 64);
+    let mut cache = SpectrumCache::default();
+    let p = params(64, None, true);
+    assert!(cache.get(&v, 0, &p).is_none());
+    cache.insert(&v, 0, p.clone(), s.clone());
+    assert_eq!(*cache.get(&v, 0, &p).unwrap(), s);
+    let other = Arc::new(open("synth:sphere:64"));
+    assert!(cache.get(&other, 0, &p).is_none(), "another volume object never hits");
+    // A cancelled job stops with Cancelled.
+    let big = Arc::new(open("synth:sphere:160"));
+    let job = SpectrumJob::spawn(big, 0, params(256, None, true));
+    job.cancel();
+    assert_eq!(job.wait().unwrap_err(), SpectrumError::Cancelled);
+}
+
