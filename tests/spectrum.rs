@@ -5,6 +5,7 @@ use crate::common::{assert_close, need_data, open};
 use std::sync::Arc;
 use volstudio::spectrum::job::{SpectrumCache, SpectrumJob};
 use volstudio::spectrum::tet::{cdf_density, sort4, triangle};
+use volstudio::spectrum::decomposition::CELL_TETS;
 use volstudio::spectrum::{compute, Control, SpectrumError, SpectrumParams};
 use volstudio::volume::{Volume, VoxelData};
 
@@ -208,10 +209,10 @@ fn sphere_distance_field_converges_at_second_order() {
 
 #[test]
 fn radial2_equals_marching_tetrahedra_and_converges_at_second_order() {
-    // The PL (Kuhn) interpolant of r² on n cells per axis of [-1, 1]³ at w = 0.5 (analytic 2π).
-    // Measured here: −5.42 %, −1.32 %, −0.32 % for n = 8, 16, 32 — biased low as SPEC §7.5 says,
-    // second order, identical to brute-force marching tetrahedra. (SPEC §7.5 lists −38.0 %,
-    // −9.98 %, −2.58 % for its own set-up, which these grids do not reproduce.)
+    // The PL interpolant of r² on n cells per axis of [-1, 1]³ at w = 0.5 (analytic 2π): biased
+    // low as SPEC §7.5 says, second order, identical to brute-force marching tetrahedra.
+    // (SPEC §7.5 lists −38.0 %, −9.98 %, −2.58 % for its own Kuhn set-up; Kuhn tetrahedra on these
+    // grids gave −5.42 %, −1.32 %, −0.32 %, so those figures are not reproduced.)
     let mut errs = Vec::new();
     for n in [8usize, 16, 32] {
         let v = open(&format!("synth:radial2:{}", n + 1));
@@ -247,13 +248,21 @@ fn coarea_identities_hold() {
         for y in 0..16 {
             for x in 0..16 {
                 let c = |b: usize| v.value(x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1), 0);
-                for p in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
-                    let b1 = 1 << p[0];
-                    let b2 = b1 | (1 << p[1]);
-                    let d = [(c(b1) - c(0)) / h, (c(b2) - c(b1)) / h, (c(7) - c(b2)) / h];
-                    let g2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    ga += g2.sqrt() * h * h * h / 6.0;
-                    gg += g2 * h * h * h / 6.0;
+                let pos = |b: usize| [(b & 1) as f64 * h, ((b >> 1) & 1) as f64 * h, ((b >> 2) & 1) as f64 * h];
+                for t in &CELL_TETS[(x + y + z) % 2] {
+                    // ∇f of the tetrahedron by Cramer's rule on its edge vectors, and its volume.
+                    let e = [1, 2, 3].map(|i| [0, 1, 2].map(|k| pos(t[i])[k] - pos(t[0])[k]));
+                    let df = [1, 2, 3].map(|i| c(t[i]) - c(t[0]));
+                    let det3 = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+                    let det = det3(e);
+                    let g = [0, 1, 2].map(|k| {
+                        let mut m = e;
+                        (0..3).for_each(|i| m[i][k] = df[i]);
+                        det3(m) / det
+                    });
+                    let g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+                    ga += g2.sqrt() * det.abs() / 6.0;
+                    gg += g2 * det.abs() / 6.0;
                 }
             }
         }
@@ -264,7 +273,7 @@ fn coarea_identities_hold() {
     assert_close(s.volume_below[0], 0.0, 1e-9, "V(min) = 0");
 }
 
-/// Marching tetrahedra on the same Kuhn decomposition: the sum of the clipped cross-sections.
+/// Marching tetrahedra on the same decomposition: the sum of the clipped cross-sections.
 fn marching_tetrahedra_area(v: &Volume, w: f64) -> f64 {
     let [nx, ny, nz] = v.dims;
     let h = v.spacing;
@@ -274,10 +283,7 @@ fn marching_tetrahedra_area(v: &Volume, w: f64) -> f64 {
             for x in 0..nx - 1 {
                 let corner = |b: usize| [(b & 1) as f64 * h[0], ((b >> 1) & 1) as f64 * h[1], ((b >> 2) & 1) as f64 * h[2]];
                 let val = |b: usize| v.value(x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1), 0);
-                for p in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
-                    let b1 = 1 << p[0];
-                    let b2 = b1 | (1 << p[1]);
-                    let ids = [0, b1, b2, 7];
+                for ids in &CELL_TETS[(x + y + z) % 2] {
                     total += section_area(ids.map(corner), ids.map(val), w);
                 }
             }

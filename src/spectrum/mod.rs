@@ -1,14 +1,15 @@
 //! The contour spectrum (Bajaj, Pascucci & Schikore 1997; SPEC §7): for K isovalues w at once, the
 //! isosurface area A(w), the volume below V(w) and above, the gradient integral
-//! G(w) = ∫_{f=w} |∇f| dA — exact for the piecewise-linear interpolant of the grid on the Kuhn
-//! (Freudenthal) decomposition of each cell into six tetrahedra (conforming, no cracks), in world
-//! units with anisotropic spacing — and the number of connected components of each isosurface
-//! from the contour tree ([`topology`]).
+//! G(w) = ∫_{f=w} |∇f| dA — exact for the piecewise-linear interpolant of the grid on the
+//! alternating five-tetrahedron decomposition of each cell ([`decomposition`]; conforming, no
+//! cracks), in world units with anisotropic spacing — and the number of connected components of
+//! each isosurface from the contour tree ([`topology`]).
 //!
 //! One pass over the cells, O(n + K): each tetrahedron adds its closed-form cubic (SPEC §7.1) at
 //! the few isovalues its value range spans; an interval spanning many isovalues is added once as
 //! polynomial coefficients to difference arrays instead, so the cost never grows as n·K.
 
+pub mod decomposition;
 pub mod job;
 pub mod tet;
 pub mod topology;
@@ -209,8 +210,6 @@ impl Acc {
     }
 }
 
-/// The six Kuhn tetrahedra of a cell: the axis order of the path from corner 000 to corner 111.
-const KUHN: [[usize; 3]; 6] = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
 
 /// Computes the geometric spectrum (and, if asked, the components) of timestep `t`.
 pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Result<Spectrum, SpectrumError> {
@@ -266,12 +265,16 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
     }
     let h = vol.spacing;
     let cell_volume = h[0] * h[1] * h[2];
+    // Corner tetrahedra hold 1/6 of the cell, the central one 1/3.
     let tet_volume = cell_volume / 6.0;
     let inv_h = h.map(|x| 1.0 / x);
     let (scale, offset) = (vol.value_scale, vol.value_offset);
     ctl.total.store(nz - 1, Ordering::Relaxed);
     let corner_offsets: [usize; 8] = std::array::from_fn(|b| (b & 1) + nx * (((b >> 1) & 1) + ny * ((b >> 2) & 1)));
     let k = grid.k;
+    if k > u32::MAX as usize - 1 {
+        return Err(SpectrumError::Invalid { volume: vol.name.clone(), field: "isovalues", expected: format!("at most {}", u32::MAX - 1), found: k.to_string() });
+    }
     (0..nz - 1)
         .into_par_iter()
         .try_fold(
@@ -280,18 +283,22 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
                 if ctl.cancelled() {
                     return Err(SpectrumError::Cancelled);
                 }
+                // Values and isovalue indices of the slab's two vertex planes, once per vertex (the
+                // first isovalue at or above a corner: a tetrahedron spans the isovalues from its
+                // lowest to its highest corner's index).
+                let plane = nx * ny;
+                let vals: Vec<f64> = src[plane * z..plane * (z + 2)].iter().map(|s| s.to_f64() * scale + offset).collect();
+                let kis: Vec<u32> = vals.iter().map(|&v| if v.is_finite() { grid.first_ge(v) as u32 } else { 0 }).collect();
                 for y in 0..ny - 1 {
                     for x in 0..nx - 1 {
-                        let base = x + nx * (y + ny * z);
-                        let c: [f64; 8] = std::array::from_fn(|b| src[base + corner_offsets[b]].to_f64() * scale + offset);
+                        let base = x + nx * y;
+                        let c: [f64; 8] = std::array::from_fn(|b| vals[base + corner_offsets[b]]);
                         if c.iter().any(|v| !v.is_finite()) {
                             acc.skipped += 1;
                             continue;
                         }
                         acc.total += cell_volume;
-                        // The first isovalue at or above each corner: a tetrahedron spans the
-                        // isovalues from its lowest to its highest corner's index.
-                        let ki: [usize; 8] = std::array::from_fn(|b| grid.first_ge(c[b]));
+                        let ki: [usize; 8] = std::array::from_fn(|b| kis[base + corner_offsets[b]] as usize);
                         let (mut k_lo, mut k_hi) = (ki[0], ki[0]);
                         for &q in &ki[1..] {
                             k_lo = k_lo.min(q);
@@ -302,16 +309,18 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
                             acc.step[k_hi] += cell_volume;
                             continue;
                         }
-                        for path in &KUHN {
-                            let (b1, b2) = (1usize << path[0], (1usize << path[0]) | (1 << path[1]));
-                            let (ka, kb) = (ki[0].min(ki[b1]).min(ki[b2]).min(ki[7]), ki[0].max(ki[b1]).max(ki[b2]).max(ki[7]));
-                            acc.step[kb] += tet_volume;
-                            if ka == kb {
+                        let parity = (x + y + z) & 1;
+                        let (tets, central) = (&decomposition::CELL_TETS[parity], decomposition::CENTRAL[parity]);
+                        for (ti, t) in tets.iter().enumerate() {
+                            // first_ge is monotone, so the sorted indices are those of the sorted values.
+                            let kk = sort4_usize([ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]]);
+                            let tv = if ti == central { tet_volume * 2.0 } else { tet_volume };
+                            acc.step[kk[3]] += tv;
+                            if kk[0] == kk[3] {
                                 continue;
                             }
-                            let d = [(c[b1] - c[0]) * inv_h[path[0]], (c[b2] - c[b1]) * inv_h[path[1]], (c[7] - c[b2]) * inv_h[path[2]]];
-                            let g2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                            add_tet(&mut acc, grid, tet::sort4([c[0], c[b1], c[b2], c[7]]), tet_volume, g2, ka, kb);
+                            let g2 = decomposition::gradient_squared(&c, t, ti == central, inv_h);
+                            add_tet(&mut acc, grid, tet::sort4([c[t[0]], c[t[1]], c[t[2]], c[t[3]]]), kk, tv, g2);
                         }
                     }
                 }
@@ -322,33 +331,19 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
         .try_reduce(|| Acc::new(k), |a, b| Ok(a.merge(b)))
 }
 
-/// Adds one tetrahedron (sorted values `v`, isovalues `ka..kb` inside its range; its volume step
-/// at `kb` is already added).
+/// Adds one tetrahedron: sorted values `v` and their isovalue indices `k` (the first isovalue at or
+/// above each value, so knot interval j holds the isovalues `k[j]..k[j+1]`). Its volume step at
+/// `k[3]` is added by the caller.
 #[inline]
-fn add_tet(acc: &mut Acc, grid: &Grid, v: [f64; 4], vol: f64, g2: f64, ka: usize, kb: usize) {
+fn add_tet(acc: &mut Acc, grid: &Grid, v: [f64; 4], k: [usize; 4], vol: f64, g2: f64) {
     let g = g2.sqrt();
-    let direct = |acc: &mut Acc, from: usize, to: usize| {
-        for i in from..to {
-            let (f, m) = tet::cdf_density(v, grid.ws[i]);
-            acc.vol[i] += vol * f;
-            acc.area[i] += g * vol * m;
-            acc.grad[i] += g2 * vol * m;
-        }
-    };
-    if kb - ka <= DIRECT_SPAN {
-        direct(acc, ka, kb);
-        return;
-    }
-    // Wide tetrahedron: per knot interval, a cubic in x added to the difference arrays.
-    let mut from = ka;
     for j in 0..3 {
-        let to = if j == 2 { kb } else { grid.first_ge(v[j + 1]) };
-        if to <= from {
+        let (from, to) = (k[j], k[j + 1]);
+        if from == to {
             continue;
         }
-        if to - from <= DIRECT_SPAN {
-            direct(acc, from, to);
-        } else {
+        if to - from > DIRECT_SPAN {
+            // Wide interval: its cubic in x goes to the difference arrays, O(1) whatever its span.
             let c = interval_cubic(grid, v, v[j], v[j + 1]);
             for (q, wgt) in [vol, g * vol, g2 * vol].into_iter().enumerate() {
                 for e in 0..4 {
@@ -356,9 +351,30 @@ fn add_tet(acc: &mut Acc, grid: &Grid, v: [f64; 4], vol: f64, g2: f64, ka: usize
                     acc.poly[q][to][e] -= wgt * c[e];
                 }
             }
+            continue;
         }
-        from = to;
+        let piece = match j {
+            0 => tet::Piece::lower(v),
+            1 => tet::Piece::middle(v),
+            _ => tet::Piece::upper(v),
+        };
+        for i in from..to {
+            let (f, m) = piece.eval(v, grid.ws[i]);
+            acc.vol[i] += vol * f;
+            acc.area[i] += g * vol * m;
+            acc.grad[i] += g2 * vol * m;
+        }
     }
+}
+
+/// [`tet::sort4`] for indices (compiles to conditional moves).
+#[inline(always)]
+fn sort4_usize(v: [usize; 4]) -> [usize; 4] {
+    let (a, b) = (v[0].min(v[1]), v[0].max(v[1]));
+    let (c, d) = (v[2].min(v[3]), v[2].max(v[3]));
+    let (lo, m1) = (a.min(c), a.max(c));
+    let (m2, hi) = (b.min(d), b.max(d));
+    [lo, m1.min(m2), m1.max(m2), hi]
 }
 
 /// The monomial coefficients in x of the cubic F on the knot interval [a, b), from four exact

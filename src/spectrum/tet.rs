@@ -10,57 +10,86 @@
 /// (right limits at the knots). `v` must be sorted ascending.
 #[inline]
 pub fn cdf_density(v: [f64; 4], w: f64) -> (f64, f64) {
-    let [v0, v1, v2, v3] = v;
-    if w < v0 {
-        return (0.0, 0.0);
+    if w < v[0] {
+        (0.0, 0.0)
+    } else if w >= v[3] {
+        (1.0, 0.0)
+    } else if w < v[1] {
+        Piece::lower(v).eval(v, w)
+    } else if w >= v[2] {
+        Piece::upper(v).eval(v, w)
+    } else {
+        Piece::middle(v).eval(v, w)
     }
-    if w >= v3 {
-        return (1.0, 0.0);
-    }
-    // Here v0 ≤ w < v3, so v3 − v0 > 0. Each branch divides once, by a product of the
-    // non-negative differences that bound its numerator.
-    let d30 = v3 - v0;
-    if w < v1 {
-        // Triangle cross-section near v0: F = (w−v0)³ / ((v1−v0)(v2−v0)(v3−v0)).
-        let t = w - v0;
-        let q = t * t / ((v1 - v0) * (v2 - v0) * d30);
-        return (q * t, 3.0 * q);
-    }
-    if w >= v2 {
-        // Triangle cross-section near v3: F = 1 − (v3−w)³ / ((v3−v0)(v3−v1)(v3−v2)).
-        let t = v3 - w;
-        let q = t * t / (d30 * (v3 - v1) * (v3 - v2));
-        return (1.0 - q * t, 3.0 * q);
-    }
-    // Quadrilateral cross-section, v1 ≤ w < v2 (so v2 > v1). With a = v1−v0, L = v2−v1,
-    // b = v3−v1, u = w−v1, s = u/L ∈ [0, 1):
-    // F = a²/(d20 d30) + 3[a u (1 − s/2) + u² (1/2 − s/3)]/(d30 d20) + 3 u s (b/2 − u/3)/(d30 b)
-    // M = 3[(w−v0)(1 − s)/d20 + (v3−w) s/b]/d30, every term non-negative.
-    let (a, l, b, d20) = (v1 - v0, v2 - v1, v3 - v1, v2 - v0);
-    let u = w - v1;
-    let r = 1.0 / (l * d20 * b * d30);
-    let s = u * (d20 * b * d30) * r;
-    let (inv_d30d20, inv_d30b) = (l * b * r, l * d20 * r);
-    let f = (a * a + 3.0 * (a * u * (1.0 - 0.5 * s) + u * u * (0.5 - s / 3.0))) * inv_d30d20 + 3.0 * u * s * (0.5 * b - u / 3.0) * inv_d30b;
-    let m = 3.0 * ((w - v0) * (1.0 - s) * inv_d30d20 + (v3 - w) * s * inv_d30b);
-    (f.min(1.0), m)
 }
 
-/// Sorts four values ascending (a fixed 5-comparator network).
-#[inline]
-pub fn sort4(mut v: [f64; 4]) -> [f64; 4] {
+/// One knot interval of F with its reciprocals computed once, for evaluating many isovalues of
+/// that interval without branches or divisions (the spectrum's hot loop). Each constructor divides
+/// once, by a product of the non-negative differences that bound the numerators, so no formula
+/// cancels.
+#[derive(Clone, Copy, Debug)]
+pub enum Piece {
+    /// v0 ≤ w < v1: F = (w−v0)³ / ((v1−v0)(v2−v0)(v3−v0)), a triangle cross-section.
+    Lower { inv: f64 },
+    /// v1 ≤ w < v2, a quadrilateral: with a = v1−v0, L = v2−v1, b = v3−v1, u = w−v1, s = u/L,
+    /// F = a²/(d20 d30) + 3[a u (1 − s/2) + u² (1/2 − s/3)]/(d30 d20) + 3 u s (b/2 − u/3)/(d30 b),
+    /// M = 3[(w−v0)(1 − s)/d20 + (v3−w) s/b]/d30; every term is non-negative.
+    Middle { inv_l: f64, inv_d30d20: f64, inv_d30b: f64 },
+    /// v2 ≤ w < v3: F = 1 − (v3−w)³ / ((v3−v0)(v3−v1)(v3−v2)).
+    Upper { inv: f64 },
+}
+
+impl Piece {
     #[inline]
-    fn cs(v: &mut [f64; 4], i: usize, j: usize) {
-        if v[j] < v[i] {
-            v.swap(i, j);
+    pub fn lower(v: [f64; 4]) -> Piece {
+        Piece::Lower { inv: 1.0 / ((v[1] - v[0]) * (v[2] - v[0]) * (v[3] - v[0])) }
+    }
+    #[inline]
+    pub fn upper(v: [f64; 4]) -> Piece {
+        Piece::Upper { inv: 1.0 / ((v[3] - v[0]) * (v[3] - v[1]) * (v[3] - v[2])) }
+    }
+    #[inline]
+    pub fn middle(v: [f64; 4]) -> Piece {
+        let (l, d20, b, d30) = (v[2] - v[1], v[2] - v[0], v[3] - v[1], v[3] - v[0]);
+        let r = 1.0 / (l * d20 * b * d30);
+        Piece::Middle { inv_l: d20 * b * d30 * r, inv_d30d20: l * b * r, inv_d30b: l * d20 * r }
+    }
+
+    /// (F(w), M(w)) for w inside this piece's interval.
+    #[inline(always)]
+    pub fn eval(&self, v: [f64; 4], w: f64) -> (f64, f64) {
+        match *self {
+            Piece::Lower { inv } => {
+                let t = w - v[0];
+                let q = t * t * inv;
+                (q * t, 3.0 * q)
+            }
+            Piece::Upper { inv } => {
+                let t = v[3] - w;
+                let q = t * t * inv;
+                (1.0 - q * t, 3.0 * q)
+            }
+            Piece::Middle { inv_l, inv_d30d20, inv_d30b } => {
+                let (a, b, u) = (v[1] - v[0], v[3] - v[1], w - v[1]);
+                let s = u * inv_l;
+                let f = (a * a + 3.0 * (a * u * (1.0 - 0.5 * s) + u * u * (0.5 - s / 3.0))) * inv_d30d20
+                    + 3.0 * u * s * (0.5 * b - u / 3.0) * inv_d30b;
+                let m = 3.0 * ((w - v[0]) * (1.0 - s) * inv_d30d20 + (v[3] - w) * s * inv_d30b);
+                (f.min(1.0), m)
+            }
         }
     }
-    cs(&mut v, 0, 1);
-    cs(&mut v, 2, 3);
-    cs(&mut v, 0, 2);
-    cs(&mut v, 1, 3);
-    cs(&mut v, 1, 2);
-    v
+}
+
+/// Sorts four values ascending: a 5-comparator network of branch-free min/max (the inputs of the
+/// spectrum are never NaN), since data-dependent branches mispredict half the time here.
+#[inline(always)]
+pub fn sort4(v: [f64; 4]) -> [f64; 4] {
+    let (a, b) = (v[0].min(v[1]), v[0].max(v[1]));
+    let (c, d) = (v[2].min(v[3]), v[2].max(v[3]));
+    let (lo, m1) = (a.min(c), a.max(c));
+    let (m2, hi) = (b.min(d), b.max(d));
+    [lo, m1.min(m2), m1.max(m2), hi]
 }
 
 /// The level-set length `L(w)`, the enclosed area below w and the gradient integral `G(w)` of a

@@ -4,8 +4,9 @@
 //! one component of {f = w}. Ties between equal values are broken by vertex index (simulation of
 //! simplicity), so flat regions and integer data need no special case.
 //!
-//! The mesh is the Kuhn decomposition used for the geometry: each vertex has 14 neighbours
-//! (±x, ±y, ±z, ±(x+y), ±(x+z), ±(y+z), ±(x+y+z)). NaN and infinite voxels are left out.
+//! The mesh is the five-tetrahedron decomposition used for the geometry: every vertex joins its 6
+//! axis neighbours, and a vertex of even parity also the 12 face-diagonal ones. NaN and infinite
+//! voxels are left out.
 
 use super::{Control, SpectrumError};
 use crate::volume::{Sample, Volume};
@@ -71,28 +72,30 @@ pub fn contour_tree(values: &[f64], dims: [usize; 3], ctl: &Control) -> Result<V
     Ok(arcs)
 }
 
-/// The 14 Freudenthal neighbours of a grid vertex.
+/// The mesh neighbours of a grid vertex (see the module comment).
 struct Neighbours {
     dims: [usize; 3],
-    offsets: [[i64; 3]; 14],
 }
+
+const AXIS: [[i64; 3]; 6] = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]];
+const DIAGONAL: [[i64; 3]; 12] = [
+    [1, 1, 0], [1, -1, 0], [-1, 1, 0], [-1, -1, 0],
+    [1, 0, 1], [1, 0, -1], [-1, 0, 1], [-1, 0, -1],
+    [0, 1, 1], [0, 1, -1], [0, -1, 1], [0, -1, -1],
+];
 
 impl Neighbours {
     fn new(dims: [usize; 3]) -> Self {
-        let base = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1]];
-        let mut offsets = [[0i64; 3]; 14];
-        for (i, b) in base.iter().enumerate() {
-            offsets[2 * i] = *b;
-            offsets[2 * i + 1] = b.map(|c| -c);
-        }
-        Neighbours { dims, offsets }
+        Neighbours { dims }
     }
     #[inline]
     fn for_each(&self, v: u32, mut f: impl FnMut(u32)) {
         let [nx, ny, nz] = self.dims;
         let v = v as usize;
         let (x, y, z) = ((v % nx) as i64, ((v / nx) % ny) as i64, (v / (nx * ny)) as i64);
-        for o in &self.offsets {
+        let even = (x + y + z) % 2 == 0;
+        let diag: &[[i64; 3]] = if even { &DIAGONAL } else { &[] };
+        for o in AXIS.iter().chain(diag) {
             let (a, b, c) = (x + o[0], y + o[1], z + o[2]);
             if a >= 0 && b >= 0 && c >= 0 && a < nx as i64 && b < ny as i64 && c < nz as i64 {
                 f((a as usize + nx * (b as usize + ny * c as usize)) as u32);
@@ -155,7 +158,7 @@ fn merge(order: &[u32], mut jparent: Vec<u32>, mut sparent: Vec<u32>, ctl: &Cont
     let n = jparent.len();
     // Up-degree in the join tree, down-degree in the split tree, and the XOR of the children's ids
     // (which names the child when exactly one is left).
-    let mut up_j = vec![0u8; n];
+    let mut up_j = vec![0u8; n]; // degrees ≤ 18
     let mut down_s = vec![0u8; n];
     let mut jx = vec![0u32; n];
     let mut sx = vec![0u32; n];

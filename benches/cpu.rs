@@ -1,8 +1,11 @@
-//! Volume-layer benchmark: `cargo bench --bench volume`.
+//! CPU benchmarks of the volume layer and the contour spectrum: `cargo bench --bench cpu`
+//! (or `cargo bench --bench cpu -- volume` / `-- spectrum` for one group).
 //!
-//! Reads a 512³ u16 volume (raw and NRRD gzip) and computes gradients plus 1D and 2D histograms of
-//! 256³ and 512³ volumes, each case in a fresh child process so that its peak memory (VmHWM) is
-//! its own. Prints a Markdown table (the one in the README). Test files go to `target/bench-data`.
+//! Volume: reads a 512³ u16 volume (raw and NRRD gzip) and computes gradients plus 1D and 2D
+//! histograms of 256³ and 512³ volumes. Spectrum: A, V and G of a 256³ f32 sphere field for 1, 16
+//! and 256 isovalues (VTK's FlyingEdges3D + MassProperties figures are in the README), 512³ u16, and
+//! the component counts. Each case runs in a fresh child process so that its peak memory (VmHWM)
+//! is its own; each prints a Markdown table row. Test files go to `target/bench-data`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -92,6 +95,17 @@ fn run_case(case: &str, raw: &Path, nrrd: &Path) {
             std::hint::black_box((&g.data[0], &h1));
             (t.elapsed().as_secs_f64(), v.data.byte_len())
         }
+        c if c.starts_with("spectrum-") => {
+            use volstudio::spectrum::{compute, Control, SpectrumParams};
+            let parts: Vec<&str> = c.split('-').collect();
+            let k: usize = parts[2].parse().unwrap();
+            let v = if parts[1] == "256" { load("synth:sphere:256", &LoadOptions::default()).unwrap() } else { load(raw.to_str().unwrap(), &raw_opt).unwrap() };
+            let p = SpectrumParams { isovalues: k, range: None, components: parts.get(3) == Some(&"components") };
+            let t = Instant::now();
+            let s = compute(&v, 0, &p, &Control::default()).unwrap();
+            std::hint::black_box(&s);
+            (t.elapsed().as_secs_f64(), v.data.byte_len())
+        }
         other => panic!("unknown case {other}"),
     };
     println!("{secs} {bytes} {}", peak_rss_bytes());
@@ -106,6 +120,7 @@ fn main() {
     // Warm the page cache so that "raw read" measures the reader, not the disk.
     let _ = std::fs::read(&raw);
     let exe = std::env::current_exe().unwrap();
+    let group = std::env::args().skip(1).find(|a| !a.starts_with('-')).unwrap_or_default();
     println!("| case | time (median of 3) | throughput | peak memory / voxel bytes |");
     println!("|---|---|---|---|");
     for (case, label, goal) in [
@@ -114,7 +129,16 @@ fn main() {
         ("derived-256", "gradient + 1D + 2D histograms, 256³ f32", "≤ 0.5 s"),
         ("derived-512", "gradient + 1D + 2D histograms, 512³ u16", ""),
         ("packed-512", "packed gradient (4 B/voxel) + 1D histogram, 512³ u16", ""),
+        ("spectrum-256-1", "spectrum A+V+G, 256³ f32 sphere, 1 isovalue", "VTK 0.034 s"),
+        ("spectrum-256-16", "spectrum A+V+G, 256³ f32 sphere, 16 isovalues", "VTK 0.62 s"),
+        ("spectrum-256-256", "spectrum A+V+G, 256³ f32 sphere, 256 isovalues", "≤ 0.6 s; VTK 9.7 s"),
+        ("spectrum-512-256", "spectrum A+V+G, 512³ u16, 256 isovalues", "≤ 5 s, ≤ 1.5× memory"),
+        ("spectrum-256-256-components", "spectrum + components (contour tree), 256³ f32, 256 isovalues", ""),
     ] {
+        let in_group = group.is_empty() || case.starts_with(group.as_str()) || (group == "volume" && !case.starts_with("spectrum"));
+        if !in_group {
+            continue;
+        }
         let mut runs: Vec<(f64, f64, f64)> = (0..3)
             .map(|_| {
                 let out = std::process::Command::new(&exe).env("VOLSTUDIO_BENCH_CASE", case).output().expect("run case");
@@ -127,7 +151,7 @@ fn main() {
         runs.sort_by(|a, b| a.0.total_cmp(&b.0));
         let (t, bytes, peak) = runs[1];
         let mbs = bytes / t / 1e6;
-        let goal = if goal.is_empty() { String::new() } else { format!(" (goal {goal})") };
+        let goal = if goal.is_empty() { String::new() } else if goal.starts_with("VTK") { format!(" ({goal})") } else { format!(" (goal {goal})") };
         println!("| {label}{goal} | {t:.3} s | {mbs:.0} MB/s | {:.2}× |", peak / bytes);
     }
 }
