@@ -1,6 +1,7 @@
 //! The headless command line: argument types shared by the subcommands and the dispatcher.
 
 mod info;
+pub mod render;
 mod spectrum;
 
 use crate::volume::{Endian, LoadOptions, RawOptions, VoxelType};
@@ -21,6 +22,10 @@ pub enum Command {
     /// Contour spectrum: isosurface area, volume below/above, gradient integral and component
     /// count for K isovalues at once.
     Spectrum(spectrum::SpectrumArgs),
+    /// Render a volume with a preset to PNG.
+    Render(render::RenderArgs),
+    /// Print the default preset or the preset JSON Schema, or check a preset file.
+    Preset(render::PresetArgs),
 }
 
 /// The VOLUME argument every subcommand takes, with the options for headerless raw data.
@@ -94,6 +99,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Info(a)) => info::run(&a),
         Some(Command::Spectrum(a)) => spectrum::run(&a),
+        Some(Command::Render(a)) => render::run(&a),
+        Some(Command::Preset(a)) => render::run_preset(&a),
         None => {
             use clap::CommandFactory;
             Cli::command().print_help()?;

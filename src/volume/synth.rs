@@ -10,7 +10,9 @@ pub const PHANTOMS: &[(&str, usize, &str)] = &[
     ("sphere", 64, "distance to the centre, f = |x|"),
     ("radial2", 64, "f = x² + y² + z²"),
     ("marschner-lobb", 41, "the Marschner–Lobb test signal (f_M = 6, α = 0.25)"),
+    ("marschner-lobb-u8", 256, "Marschner–Lobb quantised to u8 as round(ρ·255) (the benchmark scene's volume)"),
     ("shepp-logan", 256, "the 3D Shepp–Logan head phantom of Kak & Slaney, smoothed over one voxel"),
+    ("ct-head", 256, "the Shepp–Logan head in Hounsfield units: air −1000, brain 40, ventricles 10, lesions 80, skull 1000"),
     ("torus", 128, "a pre-antialiased torus (R = 0.6, r = 0.25), 1 inside, 0 outside"),
     ("tissue-bone", 128, "air 0, soft tissue 0.3 (r < 0.8) around a bone core 1.0 (r < 0.4)"),
     ("constant", 32, "f = 1"),
@@ -45,8 +47,9 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
     let f: Box<dyn Fn(f64, f64, f64) -> f64 + Sync> = match name {
         "sphere" => Box::new(|x, y, z| (x * x + y * y + z * z).sqrt()),
         "radial2" => Box::new(|x, y, z| x * x + y * y + z * z),
-        "marschner-lobb" => Box::new(marschner_lobb),
+        "marschner-lobb" | "marschner-lobb-u8" => Box::new(marschner_lobb),
         "shepp-logan" => Box::new(move |x, y, z| shepp_logan(x, y, z, h)),
+        "ct-head" => Box::new(move |x, y, z| hounsfield(shepp_logan(x, y, z, h))),
         "torus" => Box::new(move |x, y, z| {
             let q = (x * x + y * y).sqrt() - 0.6;
             smooth_inside((q * q + z * z).sqrt() - 0.25, h)
@@ -68,9 +71,18 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
             }
         }
     });
-    let mut v = Volume::new(format!("synth:{name}:{n}"), [n, n, n], 1, VoxelData::F32(data));
+    let data = if name == "marschner-lobb-u8" {
+        // Quantised as round(ρ·255), as VTK's benchmark scene is.
+        VoxelData::U8(data.iter().map(|&x| (x as f64 * 255.0).round().clamp(0.0, 255.0) as u8).collect())
+    } else {
+        VoxelData::F32(data)
+    };
+    let mut v = Volume::new(format!("synth:{name}:{n}"), [n, n, n], 1, data);
     v.spacing = [h; 3];
     v.origin = [-1.0; 3];
+    if name == "ct-head" {
+        v.value_unit = Some("HU".into());
+    }
     Some(v)
 }
 
@@ -116,6 +128,22 @@ pub const SHEPP_LOGAN: [([f64; 3], [f64; 3], f64, f64); 10] = [
     ([0.06, -0.105, 0.625], [0.056, 0.04, 0.1], 90.0, 0.02),
     ([0.0, 0.1, 0.625], [0.056, 0.056, 0.1], 0.0, -0.02),
 ];
+
+/// Maps Shepp–Logan densities to plausible Hounsfield units, piecewise linearly (keeps the
+/// antialiased edges): 0 → −1000 (air), 0.98 → 0, 1.0 → 10 (CSF), 1.02 → 40 (brain),
+/// 1.04 → 80 (lesions), 2 → 1000 (bone).
+fn hounsfield(d: f64) -> f64 {
+    const P: [(f64, f64); 6] = [(0.0, -1000.0), (0.98, 0.0), (1.0, 10.0), (1.02, 40.0), (1.04, 80.0), (2.0, 1000.0)];
+    if d <= P[0].0 {
+        return P[0].1;
+    }
+    for w in P.windows(2) {
+        if d <= w[1].0 {
+            return w[0].1 + (w[1].1 - w[0].1) * (d - w[0].0) / (w[1].0 - w[0].0);
+        }
+    }
+    P[5].1 + (d - 2.0) * 1000.0
+}
 
 fn shepp_logan(x: f64, y: f64, z: f64, h: f64) -> f64 {
     let mut f = 0.0;

@@ -1,0 +1,118 @@
+//! `volstudio render VOLUME --preset P --out F.png [--size WxH] [--renderer cpu|gpu|slices]
+//! [--set PATH=JSON]...` and `volstudio preset --default | --schema | --check P`.
+
+use super::VolumeArgs;
+use crate::preset::Preset;
+use crate::render::image::{PNG_PRESET_KEY, PNG_VOLUME_KEY};
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Renderer {
+    /// The f64 CPU reference renderer.
+    Cpu,
+    /// The wgpu ray marcher.
+    Gpu,
+    /// The texture-slicing renderer.
+    Slices,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub volume: VolumeArgs,
+    /// Preset JSON file (the built-in default if omitted).
+    #[arg(long)]
+    pub preset: Option<std::path::PathBuf>,
+    /// Output PNG (the preset and volume name are embedded as text chunks).
+    #[arg(long, short)]
+    pub out: std::path::PathBuf,
+    /// Image size.
+    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    pub size: (usize, usize),
+    /// Renderer.
+    #[arg(long, value_enum, default_value_t = Renderer::Cpu)]
+    pub renderer: Renderer,
+    /// Override a preset field by dotted path, e.g. `--set optics.model='"absorption-only"'`.
+    #[arg(long = "set", value_name = "PATH=JSON")]
+    pub set: Vec<String>,
+    /// Timestep of a 4D volume.
+    #[arg(long, default_value_t = 0)]
+    pub timestep: usize,
+}
+
+pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH, found {s:?}"))?;
+    let (w, h): (usize, usize) = (w.trim().parse().map_err(|_| format!("bad width in {s:?}"))?, h.trim().parse().map_err(|_| format!("bad height in {s:?}"))?);
+    if !(1..=16384).contains(&w) || !(1..=16384).contains(&h) {
+        return Err(format!("width and height must be 1 to 16384, found {w}x{h}"));
+    }
+    Ok((w, h))
+}
+
+/// Loads a preset (or the default) and applies `--set` overrides; prints warnings to stderr.
+pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) -> anyhow::Result<Preset> {
+    let (mut preset, origin) = match path {
+        Some(p) => {
+            let l = Preset::load(p)?;
+            for w in &l.warnings {
+                eprintln!("warning: {}: unknown field `{w}` ignored", p.display());
+            }
+            (l.preset, p.display().to_string())
+        }
+        None => (crate::preset::studio_default(), "(default preset)".to_string()),
+    };
+    for s in sets {
+        let (k, v) = s.split_once('=').with_context(|| format!("--set {s:?}: expected PATH=JSON"))?;
+        preset = preset.set(k.trim(), v.trim(), &origin)?;
+    }
+    Ok(preset)
+}
+
+pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
+    let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    if a.renderer != Renderer::Cpu {
+        anyhow::bail!("--renderer {:?} is not available in this build yet; use --renderer cpu", a.renderer);
+    }
+    let vol = a.volume.load()?.reoriented_to_ras();
+    if a.timestep >= vol.timesteps {
+        anyhow::bail!("--timestep {}: {} has {} timesteps", a.timestep, vol.name, vol.timesteps);
+    }
+    let (w, h) = a.size;
+    let t0 = std::time::Instant::now();
+    let img = crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h);
+    let secs = t0.elapsed().as_secs_f64();
+    img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.volume)])
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!("rendered {} with {:?} ({}) at {w}x{h} in {secs:.2} s → {}", vol.name, a.renderer, preset.name, a.out.display());
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["default", "schema", "check"])))]
+pub struct PresetArgs {
+    /// Print the default preset.
+    #[arg(long)]
+    pub default: bool,
+    /// Print the JSON Schema of the preset format.
+    #[arg(long)]
+    pub schema: bool,
+    /// Load, validate and report on a preset file.
+    #[arg(long, value_name = "FILE")]
+    pub check: Option<std::path::PathBuf>,
+}
+
+pub fn run_preset(a: &PresetArgs) -> anyhow::Result<()> {
+    if a.default {
+        println!("{}", crate::preset::studio_default().to_json());
+    } else if a.schema {
+        println!("{}", serde_json::to_string_pretty(&Preset::schema())?);
+    } else if let Some(p) = &a.check {
+        let l = Preset::load(p)?;
+        for w in &l.warnings {
+            println!("warning: unknown field `{w}` ignored");
+        }
+        println!("{}: valid preset {:?} (version {})", p.display(), l.preset.name, l.preset.version);
+    }
+    Ok(())
+}

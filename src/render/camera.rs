@@ -1,0 +1,100 @@
+//! Camera rays from [`Camera`]: an orbit eye around the target with view-up +z.
+
+use super::params::{Camera, Projection};
+
+pub type V3 = [f64; 3];
+
+#[inline]
+pub fn add(a: V3, b: V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+#[inline]
+pub fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline]
+pub fn scale(a: V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+#[inline]
+pub fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline]
+pub fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+#[inline]
+pub fn normalize(a: V3) -> V3 {
+    let n = dot(a, a).sqrt();
+    if n > 0.0 && n.is_finite() { scale(a, 1.0 / n) } else { [0.0, 0.0, 1.0] }
+}
+
+/// The camera's frame and projection, ready to make rays.
+#[derive(Clone, Copy, Debug)]
+pub struct View {
+    pub eye: V3,
+    pub forward: V3,
+    pub right: V3,
+    pub up: V3,
+    pub projection: Projection,
+    /// tan(fov_y/2) for perspective, half the view height for orthographic.
+    pub half_height: f64,
+    pub aspect: f64,
+}
+
+impl View {
+    pub fn new(c: &Camera, width: usize, height: usize) -> View {
+        let (a, e) = (c.azimuth_deg.to_radians(), c.elevation_deg.clamp(-89.999, 89.999).to_radians());
+        let dir = [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()];
+        let distance = if c.distance.is_finite() && c.distance > 0.0 { c.distance } else { 1.0 };
+        let eye = add(c.target, scale(dir, distance));
+        let forward = scale(dir, -1.0);
+        let right = normalize(cross(forward, [0.0, 0.0, 1.0]));
+        let up = cross(right, forward);
+        let half_height = match c.projection {
+            Projection::Perspective => (c.fov_y_deg.clamp(1e-3, 179.0).to_radians() / 2.0).tan(),
+            Projection::Orthographic => (c.ortho_height.abs().max(1e-9)) / 2.0,
+        };
+        View { eye, forward, right, up, projection: c.projection, half_height, aspect: width as f64 / height.max(1) as f64 }
+    }
+
+    /// The ray through pixel centre (px, py) of a `width × height` image (py = 0 at the top):
+    /// origin and unit direction.
+    pub fn ray(&self, px: f64, py: f64, width: usize, height: usize) -> (V3, V3) {
+        let x = (2.0 * (px + 0.5) / width as f64 - 1.0) * self.aspect;
+        let y = 1.0 - 2.0 * (py + 0.5) / height as f64;
+        match self.projection {
+            Projection::Perspective => {
+                let d = add(self.forward, add(scale(self.right, x * self.half_height), scale(self.up, y * self.half_height)));
+                (self.eye, normalize(d))
+            }
+            Projection::Orthographic => {
+                let o = add(self.eye, add(scale(self.right, x * self.half_height), scale(self.up, y * self.half_height)));
+                (o, self.forward)
+            }
+        }
+    }
+
+    /// A view-space direction (x right, y up, z toward the eye) in world space.
+    pub fn to_world(&self, d: V3) -> V3 {
+        normalize(add(add(scale(self.right, d[0]), scale(self.up, d[1])), scale(self.forward, -d[2])))
+    }
+}
+
+/// Entry and exit distances of a ray through the box [-half, half]; `None` if it misses.
+pub fn intersect_box(o: V3, d: V3, half: V3) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if d[k].abs() < 1e-300 {
+            if o[k] < -half[k] || o[k] > half[k] {
+                return None;
+            }
+        } else {
+            let (a, b) = ((-half[k] - o[k]) / d[k], (half[k] - o[k]) / d[k]);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    (t1 > t0).then_some((t0, t1))
+}

@@ -1,0 +1,379 @@
+//! `RenderParams`: the one plain description of a frame that every renderer, the GUI and the CLI
+//! share, and the body of a preset. Every field has a default (`#[serde(default)]`), so older
+//! presets keep loading; every illustration coefficient's default is its identity.
+//!
+//! World frame: the volume's box, centred on the origin and scaled so that its largest side spans
+//! [-1, 1] (a phantom on [-1, 1]³ keeps its own coordinates). Distances in world units refer to
+//! this frame, so presets carry over between volumes of any size.
+
+use crate::optics::phase::Phase;
+use crate::transfer::{TransferFunction1D, TransferFunction2D};
+use crate::volume::gradient::GradientMethod;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// A frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct RenderParams {
+    pub camera: Camera,
+    pub transfer: Transfer,
+    pub optics: Optics,
+    pub shading: Shading,
+    pub illustration: Illustration,
+    pub quality: Quality,
+    /// Background colour (linear RGB); the image is composited over it last.
+    pub background: [f64; 3],
+    /// Leave the background transparent (alpha = accumulated opacity) in exported images.
+    pub transparent_background: bool,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        RenderParams {
+            camera: Camera::default(),
+            transfer: Transfer::default(),
+            optics: Optics::default(),
+            shading: Shading::default(),
+            illustration: Illustration::default(),
+            quality: Quality::default(),
+            background: [0.0, 0.0, 0.0],
+            transparent_background: false,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projection {
+    Perspective,
+    Orthographic,
+}
+
+/// An orbit camera around `target`, view-up +z.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Camera {
+    /// Degrees about +z from +x toward +y: the eye is at
+    /// `target + distance · (cos e cos a, cos e sin a, sin e)`.
+    pub azimuth_deg: f64,
+    /// Degrees above the xy plane.
+    pub elevation_deg: f64,
+    /// Eye distance from the target (world units).
+    pub distance: f64,
+    pub target: [f64; 3],
+    pub projection: Projection,
+    /// Vertical field of view for perspective (degrees).
+    pub fov_y_deg: f64,
+    /// Height of the view for orthographic projection (world units).
+    pub ortho_height: f64,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Camera {
+            azimuth_deg: 35.0,
+            elevation_deg: 25.0,
+            distance: 5.0,
+            target: [0.0; 3],
+            projection: Projection::Perspective,
+            fov_y_deg: 30.0,
+            ortho_height: 2.4,
+        }
+    }
+}
+
+/// Which transfer function classifies samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum TransferKind {
+    /// 1D over value (optionally modulated by gradient magnitude).
+    OneD,
+    /// 2D over (value, |∇f|) widgets.
+    TwoD,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Transfer {
+    pub kind: TransferKind,
+    pub one_d: TransferFunction1D,
+    pub two_d: TransferFunction2D,
+}
+
+impl Default for Transfer {
+    fn default() -> Self {
+        Transfer { kind: TransferKind::OneD, one_d: TransferFunction1D::default(), two_d: TransferFunction2D::default() }
+    }
+}
+
+/// The optical model (Max 1995) or a projection mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum OpticalModel {
+    /// I = I0 · T: the background seen through an absorbing medium.
+    AbsorptionOnly,
+    /// I = I0 + ∫ g ds: glow without attenuation (may exceed 1).
+    EmissionOnly,
+    /// I = I0 T + ∫ g T ds, the standard DVR model.
+    EmissionAbsorption,
+    /// External light scattered once toward the eye, lit without shadows (i = i0).
+    SingleScattering,
+    /// Single scattering with shadows: the light ray is marched through the volume.
+    SingleScatteringShadows,
+    /// Full transport by progressive Monte Carlo path tracing (delta tracking).
+    MultipleScattering,
+    /// Maximum intensity projection.
+    Mip,
+    /// Minimum intensity projection.
+    Minip,
+    /// Average intensity along the ray.
+    Average,
+    /// The first crossing of `optics.isovalue`, shaded as a surface.
+    Isosurface,
+}
+
+/// How samples are classified and interpolated (SPEC §1, §2, §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Classification {
+    /// Interpolate the value, then classify it.
+    PostClassified,
+    /// Levoy 1988: classify at voxels, interpolate colour and opacity separately (for reproduction:
+    /// colour bleeds from transparent voxels).
+    PreSeparate,
+    /// Wittenbrink et al. 1998: classify at voxels, interpolate α and αC.
+    PreOpacityWeighted,
+    /// Engel et al. 2001 segment integrals from an exact (Lum-style incremental) table.
+    PreIntegrated,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Compositing {
+    FrontToBack,
+    BackToFront,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Optics {
+    pub model: OpticalModel,
+    pub classification: Classification,
+    pub compositing: Compositing,
+    /// Apply α' = 1 − (1 − α)^(ds/ds0) (SPEC §3); off uses the transfer function's α per sample.
+    pub opacity_correction: bool,
+    /// Phase function for the scattering models.
+    pub phase: Phase,
+    /// Single-scattering albedo in [0, 1].
+    pub albedo: f64,
+    /// Isovalue of the isosurface model, in data units.
+    pub isovalue: f64,
+    /// Samples per pixel for multiple scattering (progressive renders add to these).
+    pub samples_per_pixel: u32,
+    /// Maximum scattering events per path.
+    pub max_bounces: u32,
+}
+
+impl Default for Optics {
+    fn default() -> Self {
+        Optics {
+            model: OpticalModel::EmissionAbsorption,
+            classification: Classification::PostClassified,
+            compositing: Compositing::FrontToBack,
+            opacity_correction: true,
+            phase: Phase::Isotropic,
+            albedo: 1.0,
+            isovalue: 0.5,
+            samples_per_pixel: 16,
+            max_bounces: 8,
+        }
+    }
+}
+
+/// A directional light.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Light {
+    /// Attached to the camera (a headlight): `direction` is in view space (x right, y up, z back
+    /// toward the eye); otherwise in world space. Points toward the light.
+    pub headlight: bool,
+    pub direction: [f64; 3],
+    pub color: [f64; 3],
+    pub intensity: f64,
+}
+
+impl Default for Light {
+    fn default() -> Self {
+        Light { headlight: true, direction: [0.0, 0.0, 1.0], color: [1.0; 3], intensity: 1.0 }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShadingModel {
+    /// The classified colour, unlit.
+    None,
+    /// Blinn–Phong with the normalised gradient as normal (two-sided).
+    BlinnPhong,
+    /// Blinn 1982's thin-layer brightness for each sample (SPEC §5).
+    BlinnGaseous,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Shading {
+    pub model: ShadingModel,
+    pub ambient: f64,
+    pub diffuse: f64,
+    pub specular: f64,
+    pub specular_power: f64,
+    pub lights: Vec<Light>,
+}
+
+impl Default for Shading {
+    fn default() -> Self {
+        Shading { model: ShadingModel::None, ambient: 0.2, diffuse: 0.7, specular: 0.2, specular_power: 10.0, lights: vec![Light::default()] }
+    }
+}
+
+/// The volume-illustration terms of Rheingans & Ebert (SPEC §6). Each technique has an on/off
+/// switch; a technique that is off costs nothing. Defaults are the identities.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Illustration {
+    /// Boundary enhancement: o_g = o_v (k_gc + k_gs |∇f|^k_ge).
+    pub boundary: bool,
+    pub k_gc: f64,
+    pub k_gs: f64,
+    pub k_ge: f64,
+    /// Silhouette enhancement: o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se).
+    pub silhouette: bool,
+    pub k_sc: f64,
+    pub k_ss: f64,
+    pub k_se: f64,
+    /// Oriented fading: o = o_v (1 − |∇f_n·V|)^k_oe.
+    pub oriented_fading: bool,
+    pub k_oe: f64,
+    /// Boundary saturation/value change in HSV: S += k_bs |∇f|^k_be, V += k_bv |∇f|^k_be.
+    pub boundary_color: bool,
+    pub k_bs: f64,
+    pub k_bv: f64,
+    pub k_be: f64,
+    /// Distance colour blending: c = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b.
+    pub distance_color: bool,
+    pub k_ds: f64,
+    pub k_de: f64,
+    pub c_b: [f64; 3],
+    /// Feature halos (SPEC §6.1): neighbour window radius in voxels, exponents, strength, colour.
+    pub halos: bool,
+    pub k_hpe: f64,
+    pub k_hse: f64,
+    pub halo_strength: f64,
+    pub halo_color: [f64; 3],
+    pub halo_radius_voxels: u32,
+    /// Tone shading: c = k_ta c_v + Σ (I_t + k_td I_o), warm (k_ty, k_ty, 0), cool (0, 0, k_tb).
+    pub tone: bool,
+    pub k_ta: f64,
+    pub k_td: f64,
+    pub k_ty: f64,
+    pub k_tb: f64,
+    /// |∇f| normaliser in data units per world unit; the volume's largest |∇f| if `None`.
+    pub gradient_normaliser: Option<f64>,
+}
+
+impl Default for Illustration {
+    fn default() -> Self {
+        Illustration {
+            boundary: false,
+            k_gc: 1.0,
+            k_gs: 0.0,
+            k_ge: 1.0,
+            silhouette: false,
+            k_sc: 1.0,
+            k_ss: 0.0,
+            k_se: 1.0,
+            oriented_fading: false,
+            k_oe: 1.0,
+            boundary_color: false,
+            k_bs: 0.0,
+            k_bv: 0.0,
+            k_be: 1.0,
+            distance_color: false,
+            k_ds: 0.0,
+            k_de: 1.0,
+            c_b: [0.0, 0.0, 0.0],
+            halos: false,
+            k_hpe: 1.0,
+            k_hse: 2.0,
+            halo_strength: 1.0,
+            halo_color: [0.0, 0.0, 0.0],
+            halo_radius_voxels: 2,
+            tone: false,
+            k_ta: 1.0,
+            k_td: 0.6,
+            k_ty: 0.3,
+            k_tb: 0.3,
+            gradient_normaliser: None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Reconstruction {
+    Trilinear,
+    /// Tricubic B-spline (approximating, C2).
+    TricubicBSpline,
+    /// Tricubic Catmull–Rom (interpolating, C1; overshoot clamped to the data range).
+    CatmullRom,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Quality {
+    /// Ray step in voxels (of the smallest spacing).
+    pub step_voxels: f64,
+    /// Stop a ray when its transmittance falls to this (0 = never).
+    pub early_termination: f64,
+    /// Jitter each ray's first sample by a per-pixel random fraction of a step.
+    pub jitter: bool,
+    pub gradient: GradientMethod,
+    pub reconstruction: Reconstruction,
+    /// Pre-integration table resolution per axis.
+    pub preintegration_size: usize,
+    /// 1D lookup-table resolution used by the GPU (the CPU reference evaluates exactly).
+    pub lut_size: usize,
+}
+
+impl Default for Quality {
+    fn default() -> Self {
+        Quality {
+            step_voxels: 0.5,
+            early_termination: 0.0,
+            jitter: false,
+            gradient: GradientMethod::CentralDifference,
+            reconstruction: Reconstruction::Trilinear,
+            preintegration_size: 256,
+            lut_size: 1024,
+        }
+    }
+}
+
+impl RenderParams {
+    /// Whether any enabled term needs gradients (shading, illustration, gradient opacity, a 2D
+    /// transfer function, the isosurface normal); gradients are computed only then.
+    pub fn needs_gradients(&self) -> bool {
+        let il = &self.illustration;
+        self.shading.model != ShadingModel::None
+            || il.boundary
+            || il.silhouette
+            || il.oriented_fading
+            || il.boundary_color
+            || il.halos
+            || il.tone
+            || self.transfer.kind == TransferKind::TwoD
+            || self.transfer.one_d.gradient_opacity.is_some()
+            || self.optics.model == OpticalModel::Isosurface
+    }
+}

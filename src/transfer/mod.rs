@@ -1,0 +1,254 @@
+//! Transfer functions in data units (so a CT preset in Hounsfield units works on every CT):
+//! a 1D function of colour control points (interpolated in linear RGB or CIELAB) and an opacity
+//! curve whose opacities hold for a reference ray length `ds0` (SPEC §3), optionally modulated by
+//! gradient magnitude; a 2D function of widgets over (value, |∇f|). Both bake to lookup tables.
+
+pub mod preintegration;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// A colour control point: linear RGB at a data value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ColorPoint {
+    pub value: f64,
+    pub color: [f64; 3],
+}
+
+/// An opacity control point: opacity per reference distance `ds0` at a data value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct OpacityPoint {
+    pub value: f64,
+    pub opacity: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum ColorSpace {
+    /// Interpolate the RGB components linearly.
+    Rgb,
+    /// Interpolate in CIELAB (perceptually even ramps), converting back to linear RGB.
+    Lab,
+}
+
+/// A 1D transfer function.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct TransferFunction1D {
+    /// Colour points, sorted by value; constant beyond the ends.
+    pub color: Vec<ColorPoint>,
+    pub color_space: ColorSpace,
+    /// Opacity points, sorted by value; constant beyond the ends.
+    pub opacity: Vec<OpacityPoint>,
+    /// The ray length (world units) for which the opacities hold.
+    pub opacity_unit_distance: f64,
+    /// A factor over normalised gradient magnitude |∇f| ∈ [0, 1] (points with `value` = |∇f|),
+    /// multiplying the opacity; off if `None`.
+    pub gradient_opacity: Option<Vec<OpacityPoint>>,
+}
+
+impl Default for TransferFunction1D {
+    /// Grey ramp over [0, 1], opacity ramp from 0.1 to 0.9.
+    fn default() -> Self {
+        TransferFunction1D {
+            color: vec![ColorPoint { value: 0.0, color: [0.0; 3] }, ColorPoint { value: 1.0, color: [1.0; 3] }],
+            color_space: ColorSpace::Rgb,
+            opacity: vec![OpacityPoint { value: 0.1, opacity: 0.0 }, OpacityPoint { value: 0.9, opacity: 0.8 }],
+            opacity_unit_distance: 1.0 / 64.0,
+            gradient_opacity: None,
+        }
+    }
+}
+
+/// Piecewise-linear interpolation of sorted points, constant beyond the ends.
+fn piecewise<T: Copy>(xs: &[f64], ys: &[T], x: f64, lerp: impl Fn(T, T, f64) -> T, zero: T) -> T {
+    match xs.len() {
+        0 => zero,
+        1 => ys[0],
+        n => {
+            if !(x > xs[0]) {
+                return ys[0];
+            }
+            if x >= xs[n - 1] {
+                return ys[n - 1];
+            }
+            let i = xs.partition_point(|&p| p <= x).clamp(1, n - 1);
+            let (x0, x1) = (xs[i - 1], xs[i]);
+            let t = if x1 > x0 { (x - x0) / (x1 - x0) } else { 1.0 };
+            lerp(ys[i - 1], ys[i], t)
+        }
+    }
+}
+
+/// Evaluates an opacity curve.
+pub fn opacity_at(points: &[OpacityPoint], x: f64) -> f64 {
+    let xs: Vec<f64> = points.iter().map(|p| p.value).collect();
+    let ys: Vec<f64> = points.iter().map(|p| p.opacity).collect();
+    piecewise(&xs, &ys, x, |a, b, t| a + (b - a) * t, 0.0)
+}
+
+impl TransferFunction1D {
+    /// Straight colour and reference-distance opacity at a data value.
+    pub fn eval(&self, value: f64) -> ([f64; 3], f64) {
+        (self.color_at(value), opacity_at(&self.opacity, value).clamp(0.0, 1.0))
+    }
+
+    pub fn color_at(&self, value: f64) -> [f64; 3] {
+        let xs: Vec<f64> = self.color.iter().map(|p| p.value).collect();
+        match self.color_space {
+            ColorSpace::Rgb => {
+                let ys: Vec<[f64; 3]> = self.color.iter().map(|p| p.color).collect();
+                piecewise(&xs, &ys, value, lerp3, [0.0; 3])
+            }
+            ColorSpace::Lab => {
+                let ys: Vec<[f64; 3]> = self.color.iter().map(|p| rgb_to_lab(p.color)).collect();
+                lab_to_rgb(piecewise(&xs, &ys, value, lerp3, [0.0; 3]))
+            }
+        }
+    }
+
+    /// The gradient-magnitude factor at normalised |∇f| (1 when off).
+    pub fn gradient_factor(&self, g: f64) -> f64 {
+        self.gradient_opacity.as_ref().map(|p| opacity_at(p, g).max(0.0)).unwrap_or(1.0)
+    }
+
+    /// Bakes `n` entries over [lo, hi] (entry i at lo + (hi − lo)·i/(n − 1)): straight RGB and α.
+    pub fn bake(&self, lo: f64, hi: f64, n: usize) -> Vec<[f32; 4]> {
+        let n = n.max(2);
+        (0..n)
+            .map(|i| {
+                let v = lo + (hi - lo) * i as f64 / (n - 1) as f64;
+                let (c, a) = self.eval(v);
+                [c[0] as f32, c[1] as f32, c[2] as f32, a as f32]
+            })
+            .collect()
+    }
+}
+
+pub fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+}
+
+/// Linear RGB (D65) to CIELAB.
+pub fn rgb_to_lab(c: [f64; 3]) -> [f64; 3] {
+    let x = 0.4124564 * c[0] + 0.3575761 * c[1] + 0.1804375 * c[2];
+    let y = 0.2126729 * c[0] + 0.7151522 * c[1] + 0.0721750 * c[2];
+    let z = 0.0193339 * c[0] + 0.1191920 * c[1] + 0.9503041 * c[2];
+    let f = |t: f64| if t > 216.0 / 24389.0 { t.cbrt() } else { (24389.0 / 27.0 * t + 16.0) / 116.0 };
+    let (fx, fy, fz) = (f(x / 0.95047), f(y), f(z / 1.08883));
+    [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
+}
+
+/// CIELAB to linear RGB (D65), unclamped.
+pub fn lab_to_rgb(l: [f64; 3]) -> [f64; 3] {
+    let fy = (l[0] + 16.0) / 116.0;
+    let (fx, fz) = (fy + l[1] / 500.0, fy - l[2] / 200.0);
+    let inv = |t: f64| if t * t * t > 216.0 / 24389.0 { t * t * t } else { (116.0 * t - 16.0) * 27.0 / 24389.0 };
+    let (x, y, z) = (inv(fx) * 0.95047, inv(fy), inv(fz) * 1.08883);
+    [
+        3.2404542 * x - 1.5371385 * y - 0.4985314 * z,
+        -0.9692660 * x + 1.8760108 * y + 0.0415560 * z,
+        0.0556434 * x - 0.2040259 * y + 1.0572252 * z,
+    ]
+}
+
+/// The shape of a 2D widget over (value, normalised |∇f| ∈ [0, 1]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+pub enum WidgetShape {
+    /// Constant inside [value_min, value_max] × [gradient_min, gradient_max].
+    Box { value_min: f64, value_max: f64, gradient_min: f64, gradient_max: f64 },
+    /// Kniss-style triangle: apex at (value, 0), widening to ±half_width at |∇f| = gradient_max;
+    /// opacity falls linearly from the centre line to the edges.
+    Triangle { value: f64, half_width: f64, gradient_min: f64, gradient_max: f64 },
+    /// An axis-aligned Gaussian ellipse.
+    Gaussian { value: f64, gradient: f64, sigma_value: f64, sigma_gradient: f64 },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Widget {
+    pub shape: WidgetShape,
+    pub color: [f64; 3],
+    /// Peak opacity per reference distance.
+    pub opacity: f64,
+}
+
+/// A 2D transfer function. Overlapping widgets combine as independent layers: the opacity is
+/// `1 − Π(1 − α_i)` and the colour the α-weighted mean of the widgets' colours.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct TransferFunction2D {
+    pub widgets: Vec<Widget>,
+    pub opacity_unit_distance: f64,
+}
+
+impl Default for TransferFunction2D {
+    fn default() -> Self {
+        TransferFunction2D { widgets: Vec::new(), opacity_unit_distance: 1.0 / 64.0 }
+    }
+}
+
+impl Widget {
+    /// This widget's opacity at (value, g).
+    pub fn alpha(&self, v: f64, g: f64) -> f64 {
+        let a = match self.shape {
+            WidgetShape::Box { value_min, value_max, gradient_min, gradient_max } => {
+                f64::from(v >= value_min && v <= value_max && g >= gradient_min && g <= gradient_max)
+            }
+            WidgetShape::Triangle { value, half_width, gradient_min, gradient_max } => {
+                if g < gradient_min || g > gradient_max || gradient_max <= 0.0 {
+                    0.0
+                } else {
+                    let w = half_width * g / gradient_max;
+                    if w <= 0.0 {
+                        f64::from(v == value)
+                    } else {
+                        (1.0 - (v - value).abs() / w).max(0.0)
+                    }
+                }
+            }
+            WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } => {
+                let dv = (v - value) / sigma_value.max(1e-300);
+                let dg = (g - gradient) / sigma_gradient.max(1e-300);
+                (-0.5 * (dv * dv + dg * dg)).exp()
+            }
+        };
+        (a * self.opacity).clamp(0.0, 1.0)
+    }
+}
+
+impl TransferFunction2D {
+    /// Straight colour and reference opacity at (value, normalised |∇f|).
+    pub fn eval(&self, v: f64, g: f64) -> ([f64; 3], f64) {
+        let (mut t, mut wsum, mut c) = (1.0, 0.0, [0.0; 3]);
+        for w in &self.widgets {
+            let a = w.alpha(v, g);
+            if a > 0.0 {
+                t *= 1.0 - a;
+                wsum += a;
+                for k in 0..3 {
+                    c[k] += a * w.color[k];
+                }
+            }
+        }
+        if wsum > 0.0 {
+            c = c.map(|x| x / wsum);
+        }
+        (c, 1.0 - t)
+    }
+
+    /// Bakes an `nv × ng` table (value fastest) over [lo, hi] × [0, 1].
+    pub fn bake(&self, lo: f64, hi: f64, nv: usize, ng: usize) -> Vec<[f32; 4]> {
+        let (nv, ng) = (nv.max(2), ng.max(2));
+        let mut out = Vec::with_capacity(nv * ng);
+        for j in 0..ng {
+            let g = j as f64 / (ng - 1) as f64;
+            for i in 0..nv {
+                let v = lo + (hi - lo) * i as f64 / (nv - 1) as f64;
+                let (c, a) = self.eval(v, g);
+                out.push([c[0] as f32, c[1] as f32, c[2] as f32, a as f32]);
+            }
+        }
+        out
+    }
+}
