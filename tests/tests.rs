@@ -6,6 +6,8 @@ mod bad_input;
 mod cli;
 mod derived;
 mod formats;
+mod optics;
 mod phantoms;
 mod readers;
+mod render;
 mod spectrum;

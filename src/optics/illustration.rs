@@ -52,11 +52,16 @@ pub fn tone(c_v: [f64; 3], n: [f64; 3], lights: &[([f64; 3], f64)], k_ta: f64, k
     c
 }
 
-/// Boundary colour modification in HSV: S += k_bs g^k_be, V += k_bv g^k_be, clamped to [0, 1].
+/// Boundary colour modification in HSV: S += k_bs g^k_be, V += k_bv g^k_be, clamped to [0, 1]
+/// (V to [0, max(V, 1)] so lit colours above 1 are kept).
 pub fn boundary_hsv(c: [f64; 3], g: f64, k_bs: f64, k_bv: f64, k_be: f64) -> [f64; 3] {
     let w = safe_pow(g.clamp(0.0, 1.0), k_be);
+    if k_bs * w == 0.0 && k_bv * w == 0.0 {
+        return c; // the identity, exactly
+    }
     let [h, s, v] = rgb_to_hsv(c);
-    hsv_to_rgb([h, (s + k_bs * w).clamp(0.0, 1.0), (v + k_bv * w).clamp(0.0, 1.0)])
+    // V may exceed 1 after lighting; the clamp keeps such values rather than cutting them to 1.
+    hsv_to_rgb([h, (s + k_bs * w).clamp(0.0, 1.0), (v + k_bv * w).clamp(0.0, v.max(1.0))])
 }
 
 /// The halo contribution of one neighbour at offset `d = P_i − P_n` (world units) with unit

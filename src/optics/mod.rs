@@ -119,3 +119,34 @@ pub fn blinn_layer(omega0: f64, phase: f64, mu: f64, mu0: f64, tau: f64) -> (f64
     let b = omega0 * phase * mu0 / (mu + mu0) * -(-(tau * (1.0 / mu + 1.0 / mu0))).exp_m1();
     (b, (-tau / mu).exp())
 }
+
+/// A ray integral I = ∫₀ᴰ c(s) τ(s) exp(−∫₀ˢ τ) ds (front at s = 0, no background) by N steps of
+/// a quadrature scheme (SPEC §4.1), for measuring convergence orders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quadrature {
+    /// Sample at each segment's front end: α = 1 − e^{−τ ds}, Ĉ = c α (first order).
+    LeftRiemann,
+    /// Sample at each segment's midpoint (second order).
+    Midpoint,
+    /// Average τ and c of both segment ends (second order).
+    Trapezoid,
+}
+
+pub fn ray_integral(tau: impl Fn(f64) -> f64, c: impl Fn(f64) -> f64, d: f64, n: usize, q: Quadrature) -> f64 {
+    let ds = d / n as f64;
+    let mut acc = FrontToBack::default();
+    for i in 0..n {
+        let (s0, s1) = (i as f64 * ds, (i + 1) as f64 * ds);
+        let (t, col) = match q {
+            Quadrature::LeftRiemann => (tau(s0), c(s0)),
+            Quadrature::Midpoint => {
+                let m = 0.5 * (s0 + s1);
+                (tau(m), c(m))
+            }
+            Quadrature::Trapezoid => (0.5 * (tau(s0) + tau(s1)), 0.5 * (c(s0) + c(s1))),
+        };
+        let a = -(-t * ds).exp_m1();
+        acc.add(Rgba { c: [col * a; 3], a });
+    }
+    acc.c[0]
+}

@@ -107,12 +107,18 @@ fn tabulated(values: &[f64], x: f64) -> f64 {
         let t = f - i as f64;
         (values[i] * (1.0 - t) + values[j] * t).max(0.0)
     };
-    // Normalise: (1/2)∫ Φ sin θ dθ = 1, by the midpoint rule on 512 intervals.
-    let m = 512;
-    let avg: f64 = (0..m).map(|k| {
-        let th = (k as f64 + 0.5) * PI / m as f64;
-        eval(th) * th.sin()
-    }).sum::<f64>() * PI / m as f64 * 0.5;
+    // Normalise: (1/2)∫ Φ sin θ dθ = 1, exactly for the piecewise-linear table:
+    // ∫ (v0 + m(θ − θ0)) sin θ dθ = [−(v0 + m(θ − θ0)) cos θ + m sin θ] over each piece.
+    let h = PI / (values.len().max(2) - 1) as f64;
+    let mut integral = 0.0;
+    for i in 0..values.len().saturating_sub(1) {
+        let (t0, t1) = (i as f64 * h, (i + 1) as f64 * h);
+        let (v0, v1) = (values[i].max(0.0), values[i + 1].max(0.0));
+        let m = (v1 - v0) / h;
+        let f = |t: f64| -(v0 + m * (t - t0)) * t.cos() + m * t.sin();
+        integral += f(t1) - f(t0);
+    }
+    let avg = if values.len() == 1 { values[0].max(0.0) } else { 0.5 * integral };
     if avg <= 0.0 {
         return 1.0 / (4.0 * PI);
     }

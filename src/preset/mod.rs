@@ -64,7 +64,7 @@ impl Preset {
                 return Err(PresetError::Invalid { path: origin.into(), field: "version".into(), message: format!("this build reads versions up to {VERSION}, found {v}") });
             }
         }
-        let preset: Preset = serde_path_to_error(&value).map_err(|(field, message)| PresetError::Invalid { path: origin.into(), field, message })?;
+        let preset = parse(&value).map_err(|(field, message)| PresetError::Invalid { path: origin.into(), field, message })?;
         let known = serde_json::to_value(&preset).map_err(|e| PresetError::Parse { path: origin.into(), message: e.to_string() })?;
         let mut warnings = Vec::new();
         unknown_fields(&value, &known, "", &mut warnings);
@@ -269,12 +269,39 @@ fn validate_phase(ph: &crate::optics::phase::Phase, f: &str) -> Result<(), (Stri
     }
 }
 
-/// Deserialises with the dotted path of the first bad field.
-fn serde_path_to_error(v: &serde_json::Value) -> Result<Preset, (String, String)> {
-    serde_path_to_error::deserialize(v).map_err(|e| {
+/// Deserialises the metadata and the `RenderParams` body separately (serde's `flatten` would lose
+/// the path of a bad field), with the dotted path of the first bad field.
+fn parse(v: &serde_json::Value) -> Result<Preset, (String, String)> {
+    let serde_json::Value::Object(map) = v else {
+        return Err(("(top level)".into(), "a preset is a JSON object".into()));
+    };
+    let mut body = map.clone();
+    let d = Preset::default();
+    let mut take = |k: &str| body.remove(k);
+    let field = |k: &str, e: String| (k.to_string(), e);
+    let version = match take("version") {
+        None => d.version,
+        Some(x) => x.as_u64().and_then(|x| u32::try_from(x).ok()).ok_or_else(|| field("version", format!("expected a whole number, found {x}")))?,
+    };
+    let text = |x: Option<serde_json::Value>, k: &str, def: String| -> Result<String, (String, String)> {
+        match x {
+            None => Ok(def),
+            Some(serde_json::Value::String(s)) => Ok(s),
+            Some(o) => Err(field(k, format!("expected a string, found {o}"))),
+        }
+    };
+    let name = text(take("name"), "name", d.name)?;
+    let description = text(take("description"), "description", d.description)?;
+    let volume = match take("volume") {
+        None | Some(serde_json::Value::Null) => None,
+        Some(serde_json::Value::String(s)) => Some(s),
+        Some(o) => return Err(field("volume", format!("expected a string, found {o}"))),
+    };
+    let params: RenderParams = serde_path_to_error::deserialize(serde_json::Value::Object(body)).map_err(|e| {
         let path = e.path().to_string();
         (if path == "." { "(top level)".into() } else { path }, e.into_inner().to_string())
-    })
+    })?;
+    Ok(Preset { version, name, description, volume, params })
 }
 
 /// Collects the dotted paths present in `input` but not in `known` (the preset re-serialised).

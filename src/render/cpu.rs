@@ -341,19 +341,11 @@ impl<'a> Scene<'a> {
             Classification::PostClassified | Classification::PreIntegrated => self.classify_value(self.value(x), g),
             Classification::PreSeparate | Classification::PreOpacityWeighted => {
                 let ow = self.params.optics.classification == Classification::PreOpacityWeighted;
-                let (mut c, mut a) = ([0.0; 3], 0.0);
-                for (i, w) in self.corners(self.voxel_coords(x)) {
-                    let (ci, ai) = self.classify_value(self.values[i] as f64, g);
-                    a += w * ai;
-                    // Levoy interpolates C; Wittenbrink interpolates αC.
-                    let k = if ow { w * ai } else { w };
-                    (0..3).for_each(|q| c[q] += k * ci[q]);
-                }
-                if ow {
-                    // Straight colour for shading; αC/α is exact where α > 0 and unused where α = 0.
-                    c = if a > 1e-12 { c.map(|q| q / a) } else { [0.0; 3] };
-                }
-                (c, a.clamp(0.0, 1.0))
+                let corners = self.corners(self.voxel_coords(x)).map(|(i, w)| {
+                    let (c, a) = self.classify_value(self.values[i] as f64, g);
+                    (w, c, a)
+                });
+                blend_preclassified(&corners, ow)
             }
         }
     }
@@ -741,6 +733,22 @@ impl<'a> Scene<'a> {
             tr *= 1.0 - tau / tau_max;
         }
     }
+}
+
+/// Interpolates voxel classifications `(weight, straight colour, opacity)` at a sample: Levoy's
+/// separate interpolation of C and α, or Wittenbrink's opacity-weighted interpolation of α and αC.
+/// Returns the straight colour (αC/α where α > 0; unused where α = 0) and α.
+pub fn blend_preclassified(corners: &[(f64, [f64; 3], f64)], opacity_weighted: bool) -> ([f64; 3], f64) {
+    let (mut c, mut a) = ([0.0; 3], 0.0);
+    for &(w, ci, ai) in corners {
+        a += w * ai;
+        let k = if opacity_weighted { w * ai } else { w };
+        (0..3).for_each(|q| c[q] += k * ci[q]);
+    }
+    if opacity_weighted {
+        c = if a > 1e-12 { c.map(|q| q / a) } else { [0.0; 3] };
+    }
+    (c, a.clamp(0.0, 1.0))
 }
 
 /// A direction at angle acos(cos) from `d`, azimuth `phi`.

@@ -1,9 +1,10 @@
 //! Pre-integration tables (Engel, Kraus & Ertl 2001) built exactly and in O(n²) by Lum, Wilson &
 //! Ma's incremental sub-range integration (SPEC §4): every entry of index distance k composites
 //! the k transfer-function entries of its window with per-entry opacity corrected by the exponent
-//! r/k (r = segment length / ds0); each diagonal slides its window by one entry, popping the front
-//! entry and pushing the next. Windows: s_f < s_b composites entries s_f … s_b−1 front to back,
-//! s_f > s_b entries s_f … s_b+1, and s_f = s_b the single entry with exponent r.
+//! r/k (r = segment length / ds0); each diagonal slides its window by one entry. The window of
+//! (s_f, s_b) is the k entries min … max − 1 of the index range, composited from the s_f side:
+//! ascending for s_f < s_b, descending for s_f > s_b (so opacity is symmetric and colour is not),
+//! and s_f = s_b is the single entry with exponent r.
 
 /// A table of associated colour and opacity, `n × n`, indexed `[s_f + n·s_b]`.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,11 +29,8 @@ impl PreIntegrationTable {
             let a = corrected((e[3] as f64).clamp(0.0, 1.0), r);
             entries[i + n * i] = [e[0] as f64 * a, e[1] as f64 * a, e[2] as f64 * a, a];
         }
-        // Ascending windows (s_f < s_b) from the table itself; descending windows (s_f > s_b)
-        // composite s_f … s_b+1, which is an ascending window of the reversed table.
-        let reversed: Vec<[f32; 4]> = lut.iter().rev().copied().collect();
-        ascending(lut, r, |f, b, v| entries[f + n * b] = v);
-        ascending(&reversed, r, |f, b, v| entries[(n - 1 - f) + n * (n - 1 - b)] = v);
+        slide(lut, r, true, |f, b, v| entries[f + n * b] = v);
+        slide(lut, r, false, |f, b, v| entries[f + n * b] = v);
         PreIntegrationTable { n, entries }
     }
 
@@ -47,7 +45,7 @@ impl PreIntegrationTable {
                 } else if sf < sb {
                     (sf..sb).collect()
                 } else {
-                    (sb + 1..=sf).rev().collect()
+                    (sb..sf).rev().collect()
                 };
                 let e = if sf == sb { r } else { r / window.len() as f64 };
                 let mut acc = [0.0f64; 4];
@@ -66,45 +64,70 @@ impl PreIntegrationTable {
     }
 }
 
-/// Fills every ascending entry (f, f + k), k ≥ 1, by sliding windows: pop the front entry, push the
-/// next one; a window is rebuilt from scratch every 64 steps (against drift) and whenever the
-/// entry to pop is nearly opaque (the pop divides by 1 − α).
-fn ascending(lut: &[[f32; 4]], r: f64, mut set: impl FnMut(usize, usize, [f64; 4])) {
+/// Fills every entry with s_f < s_b (`ascending`) or s_f > s_b by sliding each diagonal's window
+/// [lo, lo + k) up one entry at a time. Ascending windows are composited from their low end: pop
+/// the front entry (lo − 1), push the back one (lo + k − 1). Descending windows from their high end:
+/// put the new entry lo + k − 1 in front (over), take the old lowest lo − 1 off the back (the inverse
+/// of `acc = A over B`: α_A = (α − α_B)/(1 − α_B), Ĉ_A = Ĉ − (1 − α_A) Ĉ_B). A window is rebuilt
+/// from scratch every 64 steps (against drift) and whenever an entry to remove is nearly opaque
+/// (both inverses divide by 1 − α).
+fn slide(lut: &[[f32; 4]], r: f64, ascending: bool, mut set: impl FnMut(usize, usize, [f64; 4])) {
     let n = lut.len();
     for k in 1..n {
         let e = r / k as f64;
         let alpha = |j: usize| corrected((lut[j][3] as f64).clamp(0.0, 1.0), e);
-        let push = |acc: &mut [f64; 4], j: usize| {
+        let entry = |j: usize| -> [f64; 4] {
             let a = alpha(j);
-            let t = 1.0 - acc[3];
-            for c in 0..3 {
-                acc[c] += t * a * lut[j][c] as f64;
+            [lut[j][0] as f64 * a, lut[j][1] as f64 * a, lut[j][2] as f64 * a, a]
+        };
+        let over = |front: [f64; 4], back: [f64; 4]| -> [f64; 4] {
+            let t = 1.0 - front[3];
+            [front[0] + t * back[0], front[1] + t * back[1], front[2] + t * back[2], front[3] + t * back[3]]
+        };
+        let build = |lo: usize| -> [f64; 4] {
+            let mut acc = [0.0f64; 4];
+            let order: Vec<usize> = if ascending { (lo..lo + k).collect() } else { (lo..lo + k).rev().collect() };
+            for j in order {
+                acc = over(acc, entry(j));
             }
-            acc[3] += t * a;
+            acc
         };
         let mut acc = [0.0f64; 4];
-        let mut since_rebuild = 0;
-        for f in 0..n - k {
-            let pop = if f == 0 { None } else { Some(f - 1) };
-            match pop {
+        let mut since_rebuild = 64;
+        for lo in 0..n - k {
+            let out = lo.checked_sub(1);
+            match out {
                 Some(j) if since_rebuild < 64 && alpha(j) <= 1.0 - 1e-4 => {
-                    let a = alpha(j);
-                    for c in 0..3 {
-                        acc[c] = (acc[c] - a * lut[j][c] as f64) / (1.0 - a);
+                    let ej = entry(j);
+                    let a = ej[3];
+                    if ascending {
+                        // Pop the front: acc = e_j over rest → rest = (acc − e_j)/(1 − α_j).
+                        for c in 0..4 {
+                            acc[c] = (acc[c] - ej[c]) / (1.0 - a);
+                        }
+                        acc = over(acc, entry(lo + k - 1));
+                    } else {
+                        // Take e_j off the back, then put the new entry in front.
+                        let alpha_a = ((acc[3] - a) / (1.0 - a)).clamp(0.0, 1.0);
+                        for c in 0..3 {
+                            acc[c] -= (1.0 - alpha_a) * ej[c];
+                        }
+                        acc[3] = alpha_a;
+                        acc = over(entry(lo + k - 1), acc);
                     }
-                    acc[3] = (acc[3] - a) / (1.0 - a);
-                    push(&mut acc, f + k - 1);
                     since_rebuild += 1;
                 }
                 _ => {
-                    acc = [0.0; 4];
-                    for j in f..f + k {
-                        push(&mut acc, j);
-                    }
+                    acc = build(lo);
                     since_rebuild = 0;
                 }
             }
-            set(f, f + k, [acc[0].max(0.0), acc[1].max(0.0), acc[2].max(0.0), acc[3].clamp(0.0, 1.0)]);
+            let v = [acc[0].max(0.0), acc[1].max(0.0), acc[2].max(0.0), acc[3].clamp(0.0, 1.0)];
+            if ascending {
+                set(lo, lo + k, v);
+            } else {
+                set(lo + k, lo, v);
+            }
         }
     }
 }

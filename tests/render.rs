@@ -1,0 +1,375 @@
+//! The CPU reference renderer against closed forms and properties (issue: optics §9, §10), and
+//! every shipped preset loaded and rendered.
+
+use crate::common::{assert_close, data_dir};
+use volstudio::preset::Preset;
+use volstudio::render::cpu::render;
+use volstudio::render::params::*;
+use volstudio::render::Image;
+use volstudio::transfer::{ColorPoint, OpacityPoint};
+use volstudio::volume::{load, LoadOptions, Volume, VoxelData};
+
+fn open(spec: &str) -> Volume {
+    load(spec, &LoadOptions::default()).unwrap().reoriented_to_ras()
+}
+
+fn tf(colors: &[(f64, [f64; 3])], opacity: &[(f64, f64)], ds0: f64) -> volstudio::transfer::TransferFunction1D {
+    volstudio::transfer::TransferFunction1D {
+        color: colors.iter().map(|&(value, color)| ColorPoint { value, color }).collect(),
+        opacity: opacity.iter().map(|&(value, opacity)| OpacityPoint { value, opacity }).collect(),
+        opacity_unit_distance: ds0,
+        ..Default::default()
+    }
+}
+
+/// Looking down −x at the box, orthographic, so every ray inside crosses 2 world units.
+fn ortho_along_x() -> Camera {
+    Camera { azimuth_deg: 0.0, elevation_deg: 0.0, distance: 4.0, projection: Projection::Orthographic, ortho_height: 1.0, ..Default::default() }
+}
+
+fn centre(img: &Image) -> [f64; 4] {
+    img.pixels[img.width / 2 + img.width * (img.height / 2)]
+}
+
+#[test]
+fn constant_slab_gives_exp_minus_tau_d_in_every_pixel() {
+    let v = open("synth:constant:9");
+    let alpha_ref = 0.05;
+    let ds0 = 0.1;
+    let mut p = RenderParams { camera: ortho_along_x(), background: [1.0; 3], ..Default::default() };
+    p.transfer.one_d = tf(&[(0.0, [0.3, 0.6, 0.9])], &[(0.0, alpha_ref)], ds0);
+    p.optics.model = OpticalModel::AbsorptionOnly;
+    let tau = -(1.0f64 - alpha_ref).ln() / ds0;
+    let want = (-tau * 2.0).exp();
+    for step in [0.37, 0.5, 1.0, 3.0] {
+        p.quality.step_voxels = step;
+        let img = render(&v, 0, &p, 9, 9);
+        for px in &img.pixels {
+            // Exact up to rounding: the last partial step is corrected with its true length.
+            assert_close(px[0], want, 1e-9, &format!("T = exp(−τD) at step {step}"));
+        }
+    }
+    // g = Cτ: I = I0 T + C (1 − T), exactly, for emission–absorption.
+    p.optics.model = OpticalModel::EmissionAbsorption;
+    p.background = [0.9; 3];
+    let img = render(&v, 0, &p, 5, 5);
+    let i = 0.9 * want + 0.3 * (1.0 - want);
+    assert_close(centre(&img)[0], i, 1e-9, "I0 T + C(1 − T)");
+}
+
+#[test]
+fn front_to_back_equals_back_to_front_on_a_real_scene() {
+    let v = open("synth:shepp-logan:48");
+    let mut p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/default.json"))).unwrap().preset.params;
+    p.quality.jitter = false;
+    let a = render(&v, 0, &p, 24, 24);
+    p.optics.compositing = Compositing::BackToFront;
+    let b = render(&v, 0, &p, 24, 24);
+    let e = volstudio::render::image::compare(&a, &b);
+    assert!(e.max_abs < 1e-12, "FTB vs BTF max |Δ| {}", e.max_abs);
+}
+
+#[test]
+fn opacity_weighted_images_ignore_the_colour_of_transparent_voxels() {
+    let v = open("synth:tissue-bone:32");
+    let mut p = RenderParams::default();
+    p.camera.distance = 5.0;
+    let make = |air: [f64; 3], c: Classification| {
+        let mut p = p.clone();
+        p.optics.classification = c;
+        // Air (value 0) is transparent with an arbitrary colour; tissue and bone are visible.
+        // Every visible value (≥ 0.05) has a colour independent of the air colour.
+        p.transfer.one_d = tf(&[(0.0, air), (0.05, [0.9, 0.1, 0.1]), (0.3, [0.9, 0.1, 0.1]), (1.0, [1.0; 3])], &[(0.0, 0.0), (0.05, 0.0), (0.3, 0.05), (1.0, 0.9)], 1.0 / 64.0);
+        p
+    };
+    for (c, same) in [(Classification::PreOpacityWeighted, true), (Classification::PreSeparate, false)] {
+        let a = render(&v, 0, &make([0.0, 1.0, 0.0], c), 20, 20);
+        let b = render(&v, 0, &make([0.0, 0.0, 1.0], c), 20, 20);
+        let d = volstudio::render::image::compare(&a, &b).max_abs;
+        if same {
+            assert!(d < 1e-12, "opacity-weighted images differ by {d}");
+        } else {
+            assert!(d > 1e-3, "separate interpolation should bleed the air colour ({d})");
+        }
+    }
+}
+
+/// A linear ramp f = (x + 1)/2 on [-1, 1] along x, seen orthographically along x: s runs 0 → 1
+/// along each ray (front at x = +1, so s = 1 − t/2).
+fn ramp() -> Volume {
+    let n = 33;
+    let mut d = Vec::new();
+    for _z in 0..n {
+        for _y in 0..n {
+            for x in 0..n {
+                d.push(x as f32 / (n - 1) as f32);
+            }
+        }
+    }
+    let mut v = Volume::new("ramp", [n, n, n], 1, VoxelData::F32(d));
+    v.spacing = [2.0 / (n - 1) as f64; 3];
+    v
+}
+
+#[test]
+fn preintegration_is_exact_on_the_thin_spike_at_every_step() {
+    // SPEC §4.4: τ = 25 per world unit on s ∈ [0.503, 0.513] (0.02 world units of ray), c = 1:
+    // α = 1 − e^{−0.5} = 0.3935 whatever the step; point sampling misses the spike at large steps.
+    let v = ramp();
+    let eps = 1e-9;
+    let a = 1.0 - (-25.0f64).exp(); // per ds0 = 1 world unit
+    let mut p = RenderParams { camera: ortho_along_x(), transparent_background: true, ..Default::default() };
+    p.transfer.one_d = tf(&[(0.0, [1.0; 3])], &[(0.503 - eps, 0.0), (0.503, a), (0.513, a), (0.513 + eps, 0.0)], 1.0);
+    p.shading.model = ShadingModel::None;
+    let want = 1.0 - (-0.5f64).exp();
+    for step in [8.0, 4.0, 2.0, 1.0, 0.5, 0.25] {
+        p.quality.step_voxels = step;
+        p.optics.classification = Classification::PreIntegrated;
+        let got = centre(&render(&v, 0, &p, 3, 3))[3];
+        assert_close(got, want, 1e-3, &format!("pre-integrated α at step {step} voxels"));
+        if step >= 4.0 {
+            p.optics.classification = Classification::PostClassified;
+            let post = centre(&render(&v, 0, &p, 3, 3))[3];
+            assert!((post - want).abs() > 0.1, "point sampling at step {step} should miss the spike (got {post})");
+        }
+    }
+}
+
+#[test]
+fn the_renderers_riemann_sum_converges_at_first_order() {
+    // τ = 4s² + 1 per world unit, c = s along a ray of length 1 world unit… here the ray crosses
+    // 2 world units while s runs over [0, 1], so τ per world unit is (4s² + 1)/2 and the exact
+    // integral is SPEC's 0.42383405336518637 (with c = s, front at s = 0).
+    let v = ramp();
+    let mut p = RenderParams { camera: Camera { azimuth_deg: 180.0, ..ortho_along_x() }, transparent_background: true, ..Default::default() };
+    // The opacity per ds0 = 1e-3 world units of τ(s) = (4s² + 1)/2, tabulated finely.
+    let ds0 = 1e-3;
+    let pts: Vec<(f64, f64)> = (0..=2000).map(|i| {
+        let s = i as f64 / 2000.0;
+        (s, -(-(4.0 * s * s + 1.0) / 2.0 * ds0).exp_m1())
+    }).collect();
+    p.transfer.one_d = tf(&[(0.0, [0.0; 3]), (1.0, [1.0; 3])], &pts, ds0);
+    let exact = 0.42383405336518637;
+    let err = |step: f64, p: &mut RenderParams| {
+        p.quality.step_voxels = step;
+        centre(&render(&v, 0, p, 3, 3))[0] - exact
+    };
+    let (e1, e2) = (err(1.0, &mut p), err(0.25, &mut p));
+    let order = (e1.abs() / e2.abs()).log2() / 2.0;
+    assert_close(order, 1.0, 0.15, &format!("Riemann order from errors {e1:e}, {e2:e}"));
+}
+
+#[test]
+fn illustration_identity_settings_give_the_unenhanced_image_exactly() {
+    let v = open("synth:ct-head:32");
+    let base = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/ct-soft-tissue.json"))).unwrap().preset.params;
+    let plain = render(&v, 0, &base, 16, 16);
+    let mut p = base.clone();
+    let il = &mut p.illustration;
+    // Every technique switched on with its identity coefficients.
+    il.boundary = true;
+    il.silhouette = true;
+    il.distance_color = true;
+    il.boundary_color = true;
+    (il.k_gc, il.k_gs, il.k_sc, il.k_ss, il.k_ds, il.k_bs, il.k_bv) = (1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0);
+    let same = render(&v, 0, &p, 16, 16);
+    let d = volstudio::render::image::compare(&plain, &same).max_abs;
+    assert!(d < 1e-12, "identity illustration changed the image by {d}");
+    // And a real coefficient does change it.
+    p.illustration.k_gs = 10.0;
+    assert!(volstudio::render::image::compare(&plain, &render(&v, 0, &p, 16, 16)).max_abs > 1e-3);
+}
+
+#[test]
+fn jitter_off_is_deterministic_and_jitter_is_reproducible() {
+    let v = open("synth:torus:24");
+    let mut p = RenderParams::default();
+    let a = render(&v, 0, &p, 12, 12);
+    assert_eq!(a, render(&v, 0, &p, 12, 12));
+    p.quality.jitter = true;
+    let j = render(&v, 0, &p, 12, 12);
+    assert_eq!(j, render(&v, 0, &p, 12, 12), "jitter comes from a per-pixel hash");
+    assert_ne!(a, j);
+}
+
+#[test]
+fn multiple_scattering_converges_as_samples_grow() {
+    let v = open("synth:sphere:16");
+    let mut p = RenderParams::default();
+    p.optics.model = OpticalModel::MultipleScattering;
+    p.transfer.one_d = tf(&[(0.0, [1.0; 3])], &[(0.0, 0.02), (0.9, 0.02), (0.95, 0.0)], 1.0 / 64.0);
+    p.background = [0.2; 3];
+    let reference = {
+        p.optics.samples_per_pixel = 2048;
+        render(&v, 0, &p, 6, 6)
+    };
+    let mut errs = Vec::new();
+    for spp in [16, 256] {
+        p.optics.samples_per_pixel = spp;
+        let img = render(&v, 0, &p, 6, 6);
+        assert!(img.is_finite());
+        errs.push(volstudio::render::image::compare(&img, &reference).rmse);
+    }
+    // Monte Carlo error falls as 1/√N: 16× the samples, about a quarter of the error.
+    assert!(errs[1] < errs[0] * 0.5, "{errs:?}");
+}
+
+fn assert_finite_image(v: &Volume, p: &RenderParams, what: &str) {
+    let img = render(v, 0, p, 6, 6);
+    assert!(img.is_finite(), "{what}: NaN or Inf pixel");
+    assert!(img.pixels.iter().all(|px| px[3] >= 0.0 && px[3] <= 1.0), "{what}: alpha out of range");
+}
+
+#[test]
+fn extremes_give_finite_images_or_validation_errors() {
+    // Zero-gradient, constant, 1-voxel-thick and NaN volumes with every term on.
+    let mut nan = open("synth:sphere:8");
+    if let VoxelData::F32(d) = &mut nan.data {
+        d[100] = f32::NAN;
+        d[3] = f32::INFINITY;
+    }
+    nan.update_stats();
+    let thin = Volume::new("thin", [6, 6, 1], 1, VoxelData::F32(vec![0.5; 36]));
+    let vols = [open("synth:constant:8"), thin, nan, open("synth:tissue-bone:8")];
+    let mut p = RenderParams::default();
+    let il = &mut p.illustration;
+    (il.boundary, il.silhouette, il.oriented_fading, il.boundary_color, il.distance_color, il.halos, il.tone) = (true, true, true, true, true, true, true);
+    (il.k_ge, il.k_se, il.k_de, il.k_oe, il.k_be, il.k_hpe, il.k_hse) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    (il.k_gs, il.k_ss) = (1e3, 1e3);
+    p.shading.model = ShadingModel::BlinnPhong;
+    p.shading.specular_power = 0.0;
+    for model in [OpticalModel::EmissionAbsorption, OpticalModel::AbsorptionOnly, OpticalModel::EmissionOnly, OpticalModel::SingleScatteringShadows, OpticalModel::MultipleScattering, OpticalModel::Mip, OpticalModel::Minip, OpticalModel::Average, OpticalModel::Isosurface] {
+        for c in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted, Classification::PreIntegrated] {
+            for v in &vols {
+                let mut q = p.clone();
+                q.optics.model = model;
+                q.optics.classification = c;
+                q.optics.samples_per_pixel = 2;
+                q.optics.phase = volstudio::optics::phase::Phase::HenyeyGreenstein { g: 0.999 };
+                assert_finite_image(v, &q, &format!("{model:?} {c:?} on {}", v.name));
+            }
+        }
+    }
+    // Tiny and huge steps.
+    for step in [0.01, 100.0] {
+        let mut q = p.clone();
+        q.quality.step_voxels = step;
+        assert_finite_image(&vols[3], &q, &format!("step {step}"));
+    }
+}
+
+#[test]
+fn invalid_values_are_refused_with_the_field_named() {
+    let p = Preset::default();
+    for (path, json, field) in [
+        ("illustration.k_gs", "-1", "illustration.k_gs"),
+        ("illustration.k_bs", "3", "illustration.k_bs"),
+        ("quality.step_voxels", "0", "quality.step_voxels"),
+        ("quality.step_voxels", "1e9", "quality.step_voxels"),
+        ("optics.albedo", "1.5", "optics.albedo"),
+        ("optics.phase", r#"{"type":"henyey-greenstein","g":1.0}"#, "optics.phase.g"),
+        ("transfer.one_d.opacity_unit_distance", "0", "transfer.one_d.opacity_unit_distance"),
+        ("camera.fov_y_deg", "0", "camera.fov_y_deg"),
+        ("background", "[0, -1, 0]", "background.1"),
+    ] {
+        let e = p.set(path, json, "test").unwrap_err().to_string();
+        assert!(e.contains(field), "{path}={json}: {e}");
+    }
+    // A wrong type names its path; NaN is not JSON at all.
+    let e = Preset::from_json(r#"{"optics": {"albedo": "high"}}"#, "p.json").unwrap_err().to_string();
+    assert!(e.contains("p.json") && e.contains("optics.albedo"), "{e}");
+    let e = Preset::from_json(r#"{"illustration": {"k_gc": NaN}}"#, "p.json").unwrap_err().to_string();
+    assert!(e.contains("p.json") && e.contains("not valid preset JSON"), "{e}");
+    let e = p.set("optics.no_such_field", "1", "test").unwrap_err().to_string();
+    assert!(e.contains("no_such_field"), "{e}");
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngSeed};
+
+    fn coefficient() -> impl Strategy<Value = f64> {
+        prop_oneof![Just(0.0), Just(1e-9), Just(1.0), Just(10.0), Just(100.0), 0.0..50.0f64]
+    }
+
+    proptest! {
+        #![proptest_config(Config { cases: 48, rng_seed: RngSeed::Fixed(20261213), failure_persistence: None, ..Config::default() })]
+        #[test]
+        fn random_valid_presets_render_finite_images(
+            k in proptest::collection::vec(coefficient(), 12),
+            flags in proptest::collection::vec(any::<bool>(), 8),
+            model in 0usize..6, class in 0usize..4, step in prop_oneof![Just(0.01), Just(0.5), Just(7.0), 0.05..4.0f64],
+            g in -0.999..0.999f64, vol in 0usize..3,
+        ) {
+            let mut p = RenderParams::default();
+            let il = &mut p.illustration;
+            (il.boundary, il.silhouette, il.oriented_fading, il.boundary_color, il.distance_color, il.halos, il.tone) = (flags[0], flags[1], flags[2], flags[3], flags[4], flags[5], flags[6]);
+            (il.k_gc, il.k_gs, il.k_ge, il.k_sc, il.k_ss, il.k_se, il.k_de, il.k_oe, il.k_be, il.k_hpe, il.k_hse, il.halo_strength) = (k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10], k[11]);
+            il.k_ds = k[0].min(1.0);
+            p.shading.model = if flags[7] { ShadingModel::BlinnPhong } else { ShadingModel::BlinnGaseous };
+            p.optics.model = [OpticalModel::EmissionAbsorption, OpticalModel::AbsorptionOnly, OpticalModel::EmissionOnly, OpticalModel::SingleScattering, OpticalModel::Isosurface, OpticalModel::Mip][model];
+            p.optics.classification = [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted, Classification::PreIntegrated][class];
+            p.optics.phase = volstudio::optics::phase::Phase::HenyeyGreenstein { g };
+            p.quality.step_voxels = step;
+            let preset = Preset { params: p.clone(), ..Preset::default() };
+            prop_assert!(preset.validate().is_ok(), "{:?}", preset.validate());
+            let v = [open("synth:sphere:6"), open("synth:constant:5"), open("synth:tissue-bone:7")][vol].clone();
+            let img = render(&v, 0, &p, 4, 4);
+            prop_assert!(img.is_finite());
+        }
+    }
+}
+
+#[test]
+fn every_shipped_preset_loads_and_renders() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "json")).collect();
+    files.sort();
+    assert!(files.len() >= 28, "presets/ holds {} presets", files.len());
+    for f in files {
+        let loaded = Preset::load(&f).unwrap_or_else(|e| panic!("{e}"));
+        assert!(loaded.warnings.is_empty(), "{}: unknown fields {:?}", f.display(), loaded.warnings);
+        let p = loaded.preset;
+        let spec = p.volume.clone().expect("every shipped preset names its volume");
+        let vol = if let Some(s) = spec.strip_prefix("synth:") {
+            // The phantom at a small size keeps the test quick.
+            let name = s.split(':').next().unwrap();
+            open(&format!("synth:{name}:24"))
+        } else {
+            match data_dir() {
+                Some(_) => open(dir.join(&spec).to_str().unwrap()),
+                None => continue,
+            }
+        };
+        let mut params = p.params.clone();
+        params.optics.samples_per_pixel = params.optics.samples_per_pixel.min(4);
+        let img = render(&vol, 0, &params, 12, 12);
+        assert!(img.is_finite(), "{}: NaN pixel", f.display());
+        let bg = img.pixels[0];
+        assert!(img.pixels.iter().any(|px| (0..3).any(|k| (px[k] - bg[k]).abs() > 1e-3)), "{}: an empty image", f.display());
+    }
+}
+
+#[test]
+fn presets_keep_loading_and_report_unknown_fields() {
+    // An old preset: only a version and one section.
+    let l = Preset::from_json(r#"{"version": 1, "optics": {"model": "mip"}}"#, "old.json").unwrap();
+    assert_eq!(l.preset.params.optics.model, OpticalModel::Mip);
+    assert_eq!(l.preset.params.quality, Quality::default());
+    let l = Preset::from_json(r#"{"version": 1, "future_field": 3, "optics": {"shiny": true}}"#, "new.json").unwrap();
+    assert_eq!(l.warnings, vec!["future_field".to_string(), "optics.shiny".to_string()]);
+    let e = Preset::from_json(r#"{"version": 99}"#, "v99.json").unwrap_err().to_string();
+    assert!(e.contains("version") && e.contains("99"), "{e}");
+    // Round trip through an atomic save.
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("p.json");
+    let mut p = volstudio::preset::studio_default();
+    p.params.illustration.k_gs = 4.5;
+    p.save(&path).unwrap();
+    assert_eq!(Preset::load(&path).unwrap().preset, p);
+    assert!(std::fs::read_dir(d.path()).unwrap().count() == 1, "no temporary file left behind");
+    // The schema describes the sections.
+    let s = Preset::schema();
+    assert!(s.to_string().contains("illustration") && s.to_string().contains("k_hse"));
+}
