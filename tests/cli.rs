@@ -74,3 +74,38 @@ fn spectrum_json_and_csv() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("LO ≤ HI"));
 }
+
+#[test]
+fn render_writes_a_png_carrying_the_preset_and_applies_set() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("r.png");
+    let preset = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
+    let o = volstudio(&["render", "synth:shepp-logan:24", "--preset", preset, "--out", out.to_str().unwrap(), "--size", "20x10", "--set", "background=[0.5,0,0]"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(&out).unwrap().to_rgba8();
+    assert_eq!((img.width(), img.height()), (20, 10));
+    assert_eq!(img.get_pixel(0, 0).0, [128, 0, 0, 255], "the background set with --set");
+    let text = volstudio::render::image::png_text(&out).unwrap();
+    let json = &text.iter().find(|(k, _)| k == volstudio::render::image::PNG_PRESET_KEY).unwrap().1;
+    let p = volstudio::preset::Preset::from_json(json, "png").unwrap().preset;
+    assert_eq!(p.params.background, [0.5, 0.0, 0.0]);
+    assert_eq!(p.name, "optics-mip");
+    assert!(text.iter().any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == "synth:shepp-logan:24"));
+    // An unknown path is refused with status 2; so is an unavailable renderer.
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--set", "optics.colour=1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("optics.colour"));
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "gpu"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn preset_default_and_schema() {
+    let o = volstudio(&["preset", "--default"]);
+    assert!(o.status.success());
+    let p = volstudio::preset::Preset::from_json(&String::from_utf8_lossy(&o.stdout), "stdout").unwrap();
+    assert_eq!(p.preset.version, 1);
+    let o = volstudio(&["preset", "--schema"]);
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(s["properties"]["optics"].is_object() || s.to_string().contains("\"optics\""), "{s}");
+}

@@ -373,3 +373,66 @@ fn presets_keep_loading_and_report_unknown_fields() {
     let s = Preset::schema();
     assert!(s.to_string().contains("illustration") && s.to_string().contains("k_hse"));
 }
+
+#[test]
+fn two_d_widgets_combine_as_independent_layers() {
+    use volstudio::transfer::{TransferFunction2D, Widget, WidgetShape};
+    let w = |shape, color, opacity| Widget { shape, color, opacity };
+    let tf = TransferFunction2D {
+        widgets: vec![
+            w(WidgetShape::Box { value_min: 0.2, value_max: 0.6, gradient_min: 0.0, gradient_max: 1.0 }, [1.0, 0.0, 0.0], 0.5),
+            w(WidgetShape::Gaussian { value: 0.5, gradient: 0.5, sigma_value: 0.1, sigma_gradient: 0.1 }, [0.0, 0.0, 1.0], 0.5),
+            w(WidgetShape::Triangle { value: 0.8, half_width: 0.1, gradient_min: 0.0, gradient_max: 1.0 }, [0.0, 1.0, 0.0], 1.0),
+        ],
+        ..Default::default()
+    };
+    // Both the box and the Gaussian's peak: α = 1 − (1 − ½)(1 − ½), colour their α-weighted mean.
+    let (c, a) = tf.eval(0.5, 0.5);
+    assert_close(a, 0.75, 1e-12, "1 − Π(1 − α)");
+    assert_close(c[0], 0.5, 1e-12, "red share");
+    assert_close(c[2], 0.5, 1e-12, "blue share");
+    // The triangle alone: full at its centre line, half at half its width, narrower lower down.
+    let tri = &tf.widgets[2];
+    assert_close(tri.alpha(0.8, 1.0), 1.0, 1e-12, "triangle centre");
+    assert_close(tri.alpha(0.85, 1.0), 0.5, 1e-12, "triangle half width");
+    assert_close(tri.alpha(0.85, 0.4), 0.0, 1e-12, "narrower at lower |∇f|");
+    assert!(tf.eval(0.1, 0.0).1 < 1e-9, "only the Gaussian's far tail out here");
+    // Rendered through the 2D classification path.
+    let v = open("synth:tissue-bone:16");
+    let mut p = RenderParams::default();
+    p.transfer.kind = TransferKind::TwoD;
+    p.transfer.two_d = tf;
+    assert!(render(&v, 0, &p, 8, 8).is_finite());
+}
+
+#[test]
+fn lab_colour_ramps_keep_their_end_points_and_differ_from_rgb_inside() {
+    let mut t = tf(&[(0.0, [0.230, 0.299, 0.754]), (1.0, [0.706, 0.016, 0.150])], &[(0.0, 1.0)], 1.0);
+    t.color_space = volstudio::transfer::ColorSpace::Lab;
+    for (x, want) in [(0.0, [0.230, 0.299, 0.754]), (1.0, [0.706, 0.016, 0.150])] {
+        let c = t.color_at(x);
+        (0..3).for_each(|k| assert_close(c[k], want[k], 1e-12, "Lab round trip"));
+    }
+    let lab = t.color_at(0.5);
+    t.color_space = volstudio::transfer::ColorSpace::Rgb;
+    let rgb = t.color_at(0.5);
+    assert!((0..3).any(|k| (lab[k] - rgb[k]).abs() > 0.01), "{lab:?} vs {rgb:?}");
+}
+
+#[test]
+fn converged_reference_is_close_to_a_fine_render() {
+    let v = open("synth:marschner-lobb:24");
+    let p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/bench-ml.json"))).unwrap().preset.params;
+    let mut p = p;
+    // bench-ml's transfer function is in u8 units; the f32 phantom runs 0…1.
+    for q in p.transfer.one_d.opacity.iter_mut() {
+        q.value /= 255.0;
+    }
+    for q in p.transfer.one_d.color.iter_mut() {
+        q.value /= 255.0;
+    }
+    let reference = render(&v, 0, &p.converged(), 16, 16);
+    let coarse = render(&v, 0, &p, 16, 16);
+    let e = volstudio::render::image::compare(&coarse, &reference);
+    assert!(e.psnr > 25.0 && e.psnr.is_finite(), "step 0.5 against the converged reference: {e:?}");
+}

@@ -361,6 +361,21 @@ impl Default for Quality {
 }
 
 impl RenderParams {
+    /// The converged reference of this frame for error measurement: a step of 1/16 voxel, segments
+    /// integrated exactly between transfer-function knots (pre-integration), trilinear
+    /// reconstruction, no jitter and no early termination; everything else unchanged.
+    pub fn converged(&self) -> RenderParams {
+        let mut p = self.clone();
+        p.quality.step_voxels = 1.0 / 16.0;
+        p.quality.jitter = false;
+        p.quality.early_termination = 0.0;
+        p.quality.reconstruction = Reconstruction::Trilinear;
+        if matches!(p.optics.classification, Classification::PostClassified) {
+            p.optics.classification = Classification::PreIntegrated;
+        }
+        p
+    }
+
     /// Whether any enabled term needs gradients (shading, illustration, gradient opacity, a 2D
     /// transfer function, the isosurface normal); gradients are computed only then.
     pub fn needs_gradients(&self) -> bool {

@@ -129,11 +129,27 @@ pub fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
+/// Linear sRGB to XYZ (D65).
+const RGB_TO_XYZ: [[f64; 3]; 3] = [[0.4124564, 0.3575761, 0.1804375], [0.2126729, 0.7151522, 0.0721750], [0.0193339, 0.1191920, 0.9503041]];
+
+/// The exact inverse of [`RGB_TO_XYZ`] (so that RGB → Lab → RGB round-trips to rounding).
+fn xyz_to_rgb_matrix() -> [[f64; 3]; 3] {
+    let m = RGB_TO_XYZ;
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    let c = |r: usize, k: usize| {
+        let (r1, r2, k1, k2) = ((r + 1) % 3, (r + 2) % 3, (k + 1) % 3, (k + 2) % 3);
+        m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]
+    };
+    // inverse[i][j] = cofactor(j, i) / det
+    std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det))
+}
+
 /// Linear RGB (D65) to CIELAB.
 pub fn rgb_to_lab(c: [f64; 3]) -> [f64; 3] {
-    let x = 0.4124564 * c[0] + 0.3575761 * c[1] + 0.1804375 * c[2];
-    let y = 0.2126729 * c[0] + 0.7151522 * c[1] + 0.0721750 * c[2];
-    let z = 0.0193339 * c[0] + 0.1191920 * c[1] + 0.9503041 * c[2];
+    let m = RGB_TO_XYZ;
+    let x = m[0][0] * c[0] + m[0][1] * c[1] + m[0][2] * c[2];
+    let y = m[1][0] * c[0] + m[1][1] * c[1] + m[1][2] * c[2];
+    let z = m[2][0] * c[0] + m[2][1] * c[1] + m[2][2] * c[2];
     let f = |t: f64| if t > 216.0 / 24389.0 { t.cbrt() } else { (24389.0 / 27.0 * t + 16.0) / 116.0 };
     let (fx, fy, fz) = (f(x / 0.95047), f(y), f(z / 1.08883));
     [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
@@ -145,11 +161,8 @@ pub fn lab_to_rgb(l: [f64; 3]) -> [f64; 3] {
     let (fx, fz) = (fy + l[1] / 500.0, fy - l[2] / 200.0);
     let inv = |t: f64| if t * t * t > 216.0 / 24389.0 { t * t * t } else { (116.0 * t - 16.0) * 27.0 / 24389.0 };
     let (x, y, z) = (inv(fx) * 0.95047, inv(fy), inv(fz) * 1.08883);
-    [
-        3.2404542 * x - 1.5371385 * y - 0.4985314 * z,
-        -0.9692660 * x + 1.8760108 * y + 0.0415560 * z,
-        0.0556434 * x - 0.2040259 * y + 1.0572252 * z,
-    ]
+    let m = xyz_to_rgb_matrix();
+    [0, 1, 2].map(|r| m[r][0] * x + m[r][1] * y + m[r][2] * z)
 }
 
 /// The shape of a 2D widget over (value, normalised |∇f| ∈ [0, 1]).
