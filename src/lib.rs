@@ -12,11 +12,13 @@
 //! - [`optics`]: optical models, compositing, phase functions, illustration terms (plain functions).
 //! - [`render`]: `RenderParams`, the camera and the CPU reference renderer.
 //! - [`preset`]: versioned JSON presets with validation, warnings for unknown fields, atomic saves.
+//! - [`gpu`]: wgpu device, shader composition per feature set, the compute ray marcher.
 //! - [`spectrum`]: the contour spectrum (area, volume, gradient integral, components for every
 //!   isovalue at once).
 //! - [`cli`]: the headless command-line subcommands.
 
 pub mod cli;
+pub mod gpu;
 pub mod optics;
 pub mod preset;
 pub mod render;

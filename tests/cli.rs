@@ -95,8 +95,12 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--set", "optics.colour=1"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("optics.colour"));
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "gpu"]);
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "slices"]);
     assert_eq!(o.status.code(), Some(2));
+    let ms = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json");
+    let o = volstudio(&["render", "synth:sphere:8", "--preset", ms, "--out", out.to_str().unwrap(), "--renderer", "gpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not support the optical model MultipleScattering"));
 }
 
 #[test]

@@ -6,6 +6,7 @@ mod bad_input;
 mod cli;
 mod derived;
 mod formats;
+mod gpu;
 mod optics;
 mod phantoms;
 mod readers;

@@ -71,8 +71,11 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
 
 pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
-    if a.renderer != Renderer::Cpu {
-        anyhow::bail!("--renderer {:?} is not available in this build yet; use --renderer cpu", a.renderer);
+    if a.renderer == Renderer::Slices {
+        anyhow::bail!("--renderer slices is not available in this build yet; use --renderer gpu or cpu");
+    }
+    if a.renderer == Renderer::Gpu {
+        crate::gpu::compose::Features::of(&preset.params)?;
     }
     let vol = a.volume.load()?.reoriented_to_ras();
     if a.timestep >= vol.timesteps {
@@ -80,7 +83,10 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     }
     let (w, h) = a.size;
     let t0 = std::time::Instant::now();
-    let img = crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h);
+    let img = match a.renderer {
+        Renderer::Gpu => crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?,
+        _ => crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
+    };
     let secs = t0.elapsed().as_secs_f64();
     img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.volume)])
         .with_context(|| format!("writing {}", a.out.display()))?;

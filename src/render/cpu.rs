@@ -112,6 +112,48 @@ impl<'a> Scene<'a> {
         s
     }
 
+    /// Data-unit values (x fastest), NaN/Inf replaced.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    pub fn value_range(&self) -> (f64, f64) {
+        (self.vmin, self.vmax)
+    }
+    /// Gradients in the normalised world frame, when a term needs them.
+    pub fn gradients(&self) -> Option<&Gradients> {
+        self.grads.as_ref()
+    }
+    pub fn gradient_normaliser(&self) -> f64 {
+        self.gnorm
+    }
+    /// The per-voxel halo field for this view, when halos are on.
+    pub fn halo(&self) -> Option<&[f32]> {
+        self.halo.as_deref()
+    }
+    pub fn half_extents(&self) -> V3 {
+        self.half
+    }
+    pub fn voxel_world(&self) -> V3 {
+        self.voxel_world
+    }
+    /// The ray step in world units.
+    pub fn step(&self) -> f64 {
+        self.ds
+    }
+    pub fn view(&self) -> &View {
+        &self.view
+    }
+    /// Lights in world space: (direction toward the light, intensity, colour).
+    pub fn lights(&self) -> &[(V3, f64, V3)] {
+        &self.lights
+    }
+    pub fn opacity_unit(&self) -> f64 {
+        self.opacity_unit_distance()
+    }
+
     /// Renders the image.
     pub fn render(&self, width: usize, height: usize) -> Image {
         let pixels: Vec<[f64; 4]> = (0..width * height)
@@ -787,15 +829,18 @@ impl Pcg {
     }
 }
 
-/// A deterministic per-pixel value in [0, 1).
-fn hash01(x: u64, y: u64, s: u64) -> f64 {
-    let mut h = x.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ s.wrapping_mul(0x1656_67B1_9E37_79F9);
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xff51afd7ed558ccd);
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xc4ceb9fe1a85ec53);
-    h ^= h >> 33;
-    (h >> 11) as f64 / (1u64 << 53) as f64
+/// The PCG hash of one 32-bit word (shared with `shaders/raymarch.wgsl`, which computes the same).
+#[inline]
+pub fn pcg_hash(v: u32) -> u32 {
+    let state = v.wrapping_mul(747796405).wrapping_add(2891336453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277803737);
+    (word >> 22) ^ word
+}
+
+/// A deterministic per-pixel value in [0, 1) (24 bits, exact in f32 on the GPU as well).
+pub fn hash01(x: u64, y: u64, s: u64) -> f64 {
+    let h = pcg_hash((x as u32).wrapping_add(pcg_hash((y as u32).wrapping_add(pcg_hash(s as u32)))));
+    (h >> 8) as f64 / 16777216.0
 }
 
 /// Renders `params` on timestep `t` of `vol` at `width × height` (the volume should already be

@@ -1,0 +1,520 @@
+// The GPU ray marcher: one compute invocation per pixel, the same math as the CPU reference
+// (src/render/cpu.rs) in f32. Composed per feature set by src/gpu/compose.rs: lines between
+// `// #if NAME` and `// #endif` (with `// #else`) are kept only when NAME is enabled, so a variant
+// with a feature off contains none of its code.
+
+// Keep in sync with `Uniforms` in src/gpu/uniforms.rs (every member is a vec4<f32>).
+struct Uniforms {
+    eye: vec4<f32>,
+    forward: vec4<f32>,
+    right: vec4<f32>,
+    up: vec4<f32>,
+    // xyz: half extents of the box; w: ray step ds (world units)
+    half_ds: vec4<f32>,
+    // xyz: world units per voxel; w: 1/ds0
+    voxel_runit: vec4<f32>,
+    // xyz: volume dims; w: LUT entries
+    dims_lut: vec4<f32>,
+    // width, height, half_height (tan(fov/2) or ortho half height), aspect
+    image: vec4<f32>,
+    // tile origin x, y; full width, height
+    tile: vec4<f32>,
+    // LUT value range lo, hi; gradient normaliser; orthographic (1) or perspective (0)
+    lut_range: vec4<f32>,
+    // early termination threshold; isovalue; data min; data max
+    misc: vec4<f32>,
+    // background rgb; transparent (1) or not
+    background: vec4<f32>,
+    // ambient, diffuse, specular, specular power
+    shading: vec4<f32>,
+    // number of lights in x
+    light_count: vec4<f32>,
+    // per light: direction toward the light (xyz) + intensity, colour (xyz)
+    lights: array<vec4<f32>, 8>,
+    boundary: vec4<f32>,    // k_gc, k_gs, k_ge
+    silhouette: vec4<f32>,  // k_sc, k_ss, k_se, k_oe
+    bcolor: vec4<f32>,      // k_bs, k_bv, k_be
+    distance: vec4<f32>,    // k_ds, k_de
+    c_b: vec4<f32>,
+    tone: vec4<f32>,        // k_ta, k_td, k_ty, k_tb
+    halo: vec4<f32>,        // strength
+    halo_color: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> u: Uniforms;
+@group(0) @binding(1) var values: texture_3d<f32>;
+@group(0) @binding(2) var<storage, read> lut: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
+// #if GRADIENTS
+@group(0) @binding(4) var grads: texture_3d<f32>;
+// #endif
+// #if HALOS
+@group(0) @binding(5) var halos: texture_3d<f32>;
+// #endif
+
+// 0^0 := 1 and negative bases clamp to 0 (SPEC §0): WGSL's pow(0, 0) is undefined.
+fn safe_pow(x: f32, e: f32) -> f32 {
+    if (e == 0.0) {
+        return 1.0;
+    }
+    return pow(max(x, 0.0), e);
+}
+
+fn pcg_hash(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn opacity_correct(a: f32, r: f32) -> f32 {
+    let aa = clamp(a, 0.0, 1.0);
+    if (r <= 0.0) {
+        return 0.0;
+    }
+    if (aa >= 1.0) {
+        return 1.0;
+    }
+    // 1 − (1 − α)^r; in f32 the direct form is accurate enough at the opacities images use.
+    return clamp(1.0 - exp(r * log(1.0 - aa)), 0.0, 1.0);
+}
+
+fn voxel_coords(x: vec3<f32>) -> vec3<f32> {
+    return (x + u.half_ds.xyz) / u.voxel_runit.xyz;
+}
+
+fn load_value(i: vec3<i32>) -> f32 {
+    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
+    return textureLoad(values, clamp(i, vec3<i32>(0), d), 0).x;
+}
+
+// Trilinear reconstruction by hand (R32Float is not filterable everywhere).
+fn value_at(x: vec3<f32>) -> f32 {
+    let p = voxel_coords(x);
+    let b = floor(p);
+    let f = p - b;
+    let i = vec3<i32>(b);
+    var v = 0.0;
+    for (var c = 0; c < 8; c++) {
+        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
+        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        v += w * load_value(i + o);
+    }
+    return v;
+}
+
+// #if GRADIENTS
+fn gradient_at(x: vec3<f32>) -> vec3<f32> {
+    let p = voxel_coords(x);
+    let b = floor(p);
+    let f = p - b;
+    let i = vec3<i32>(b);
+    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
+    var g = vec3<f32>(0.0);
+    for (var c = 0; c < 8; c++) {
+        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
+        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        g += w * textureLoad(grads, clamp(i + o, vec3<i32>(0), d), 0).xyz;
+    }
+    return g;
+}
+// #endif
+
+// #if HALOS
+fn halo_at(x: vec3<f32>) -> f32 {
+    let p = voxel_coords(x);
+    let b = floor(p);
+    let f = p - b;
+    let i = vec3<i32>(b);
+    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
+    var h = 0.0;
+    for (var c = 0; c < 8; c++) {
+        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
+        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        h += w * textureLoad(halos, clamp(i + o, vec3<i32>(0), d), 0).x;
+    }
+    return h;
+}
+// #endif
+
+// The transfer function: straight rgb and reference α, linear between LUT entries.
+fn classify(v: f32) -> vec4<f32> {
+    let n = u32(u.dims_lut.w);
+    let lo = u.lut_range.x;
+    let hi = u.lut_range.y;
+    var t = 0.0;
+    if (hi > lo) {
+        t = clamp((v - lo) / (hi - lo), 0.0, 1.0) * f32(n - 1u);
+    }
+    let i = min(u32(floor(t)), n - 2u);
+    let f = t - f32(i);
+    return mix(lut[i], lut[i + 1u], f);
+}
+
+// #if CLASS_PRE
+fn classify_pre(x: vec3<f32>) -> vec4<f32> {
+    let p = voxel_coords(x);
+    let b = floor(p);
+    let f = p - b;
+    let i = vec3<i32>(b);
+    var c = vec3<f32>(0.0);
+    var a = 0.0;
+    for (var k = 0; k < 8; k++) {
+        let o = vec3<i32>(k & 1, (k >> 1u) & 1, (k >> 2u) & 1);
+        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        let s = classify(load_value(i + o));
+        a += w * s.a;
+// #if CLASS_OW
+        c += w * s.a * s.rgb;
+// #else
+        c += w * s.rgb;
+// #endif
+    }
+// #if CLASS_OW
+    if (a > 1e-12) {
+        c = c / a;
+    } else {
+        c = vec3<f32>(0.0);
+    }
+// #endif
+    return vec4<f32>(c, clamp(a, 0.0, 1.0));
+}
+// #endif
+
+fn rgb_to_hsv(c: vec3<f32>) -> vec3<f32> {
+    let mx = max(c.r, max(c.g, c.b));
+    let mn = min(c.r, min(c.g, c.b));
+    let d = mx - mn;
+    var h = 0.0;
+    if (d > 0.0) {
+        if (mx == c.r) {
+            h = (c.g - c.b) / d;
+            h = h - 6.0 * floor(h / 6.0);
+        } else if (mx == c.g) {
+            h = (c.b - c.r) / d + 2.0;
+        } else {
+            h = (c.r - c.g) / d + 4.0;
+        }
+        h = h / 6.0;
+    }
+    var s = 0.0;
+    if (mx > 0.0) {
+        s = d / mx;
+    }
+    return vec3<f32>(h, s, mx);
+}
+
+fn hsv_to_rgb(hsv: vec3<f32>) -> vec3<f32> {
+    let h6 = fract(hsv.x) * 6.0;
+    let i = floor(h6);
+    let f = h6 - i;
+    let v = hsv.z;
+    let p = v * (1.0 - hsv.y);
+    let q = v * (1.0 - hsv.y * f);
+    let t = v * (1.0 - hsv.y * (1.0 - f));
+    let k = i32(i) % 6;
+    if (k == 0) { return vec3<f32>(v, t, p); }
+    if (k == 1) { return vec3<f32>(q, v, p); }
+    if (k == 2) { return vec3<f32>(p, v, t); }
+    if (k == 3) { return vec3<f32>(p, q, v); }
+    if (k == 4) { return vec3<f32>(t, p, v); }
+    return vec3<f32>(v, p, q);
+}
+
+fn blinn_phong(c: vec3<f32>, n_in: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    var n = n_in;
+    if (dot(n, v) < 0.0) {
+        n = -n;
+    }
+    var o = c * u.shading.x;
+    for (var i = 0u; i < u32(u.light_count.x); i++) {
+        let l = u.lights[2u * i].xyz;
+        let inten = u.lights[2u * i].w;
+        let lc = u.lights[2u * i + 1u].xyz;
+        let nl = max(dot(n, l), 0.0);
+        let h = normalize(l + v);
+        var spec = 0.0;
+        if (nl > 0.0) {
+            spec = safe_pow(max(dot(n, h), 0.0), u.shading.w);
+        }
+        o += inten * lc * (u.shading.y * nl * c + u.shading.z * spec);
+    }
+    return o;
+}
+
+// One sample: associated rgb and α for a step of r reference distances (SPEC §6.3 order).
+fn shade_sample(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32) -> vec4<f32> {
+    let v = -d;
+    var g = 0.0;
+    var has_normal = false;
+    var n = vec3<f32>(0.0, 0.0, 1.0);
+// #if GRADIENTS
+    let gv = gradient_at(x);
+    let gm = length(gv);
+    g = clamp(gm / u.lut_range.z, 0.0, 1.0);
+    if (g > 1e-6 && gm > 0.0) {
+        has_normal = true;
+        n = gv / gm;
+    }
+// #endif
+// #if CLASS_PRE
+    let s = classify_pre(x);
+// #else
+    let s = classify(value_at(x));
+// #endif
+    var c = s.rgb;
+    var a = s.a;
+// #if BOUNDARY
+    a *= u.boundary.x + u.boundary.y * safe_pow(g, u.boundary.z);
+// #endif
+// #if SILHOUETTE
+    if (has_normal) {
+        a *= u.silhouette.x + u.silhouette.y * safe_pow(clamp(1.0 - abs(dot(n, v)), 0.0, 1.0), u.silhouette.z);
+    } else {
+        a *= u.silhouette.x;
+    }
+// #endif
+// #if FADING
+    if (has_normal) {
+        a *= safe_pow(clamp(1.0 - abs(dot(n, v)), 0.0, 1.0), u.silhouette.w);
+    }
+// #endif
+    a = clamp(a, 0.0, 1.0);
+// #if HALOS
+    let oh = clamp(halo_at(x) * u.halo.x, 0.0, 1.0);
+    if (oh > 0.0) {
+        c = mix(c, u.halo_color.rgb, oh);
+        a = a + oh * (1.0 - a);
+    }
+// #endif
+// #if TONE
+    if (has_normal) {
+        var nn = n;
+        if (dot(nn, v) < 0.0) {
+            nn = -nn;
+        }
+        var t = c * u.tone.x;
+        for (var i = 0u; i < u32(u.light_count.x); i++) {
+            let l = u.lights[2u * i].xyz;
+            let inten = u.lights[2u * i].w;
+            let nl = clamp(dot(nn, l), -1.0, 1.0);
+            let w = (1.0 + nl) / 2.0;
+            let warm = vec3<f32>(u.tone.z, u.tone.z, 0.0);
+            let cool = vec3<f32>(0.0, 0.0, u.tone.w);
+            t += w * warm + (1.0 - w) * cool + u.tone.y * max(nl, 0.0) * inten * c;
+        }
+        c = t;
+    }
+// #else
+// #if PHONG
+    if (has_normal) {
+        c = blinn_phong(c, n, v);
+    }
+// #endif
+// #endif
+// #if BCOLOR
+    let wb = safe_pow(g, u.bcolor.z);
+    if (u.bcolor.x * wb != 0.0 || u.bcolor.y * wb != 0.0) {
+        let hsv = rgb_to_hsv(c);
+        c = hsv_to_rgb(vec3<f32>(hsv.x, clamp(hsv.y + u.bcolor.x * wb, 0.0, 1.0), clamp(hsv.z + u.bcolor.y * wb, 0.0, max(hsv.z, 1.0))));
+    }
+// #endif
+// #if DISTANCE
+    let wd = clamp(u.distance.x * safe_pow(clamp(dv, 0.0, 1.0), u.distance.y), 0.0, 1.0);
+    c = (1.0 - wd) * c + wd * u.c_b.rgb;
+// #endif
+// #if OPACITY_CORRECTION
+    let ac = opacity_correct(a, r);
+// #else
+    let ac = select(0.0, min(a, 1.0), r > 0.0);
+// #endif
+    return vec4<f32>(max(c, vec3<f32>(0.0)) * ac, ac);
+}
+
+fn finish(c: vec3<f32>, a_in: f32) -> vec4<f32> {
+    let a = clamp(a_in, 0.0, 1.0);
+    let cc = max(c, vec3<f32>(0.0));
+    if (u.background.w > 0.5) {
+        return vec4<f32>(cc, a);
+    }
+    return vec4<f32>(cc + (1.0 - a) * u.background.rgb, 1.0);
+}
+
+fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
+    var t0 = 0.0;
+    var t1 = 1e30;
+    for (var k = 0; k < 3; k++) {
+        let h = u.half_ds[k];
+        if (abs(d[k]) < 1e-30) {
+            if (o[k] < -h || o[k] > h) {
+                return vec2<f32>(1.0, 0.0);
+            }
+        } else {
+            let a = (-h - o[k]) / d[k];
+            let b = (h - o[k]) / d[k];
+            t0 = max(t0, min(a, b));
+            t1 = min(t1, max(a, b));
+        }
+    }
+    return vec2<f32>(t0, t1);
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let tw = u32(u.image.x);
+    let th = u32(u.image.y);
+    if (gid.x >= tw || gid.y >= th) {
+        return;
+    }
+    let px = f32(gid.x) + u.tile.x;
+    let py = f32(gid.y) + u.tile.y;
+    let fw = u.tile.z;
+    let fh = u.tile.w;
+    let xs = (2.0 * (px + 0.5) / fw - 1.0) * u.image.w;
+    let ys = 1.0 - 2.0 * (py + 0.5) / fh;
+    var o = u.eye.xyz;
+    var d = u.forward.xyz;
+    if (u.lut_range.w > 0.5) {
+        o = u.eye.xyz + u.right.xyz * (xs * u.image.z) + u.up.xyz * (ys * u.image.z);
+    } else {
+        d = normalize(u.forward.xyz + u.right.xyz * (xs * u.image.z) + u.up.xyz * (ys * u.image.z));
+    }
+    let idx = gid.x + gid.y * tw;
+    let tt = intersect_box(o, d);
+    if (!(tt.y > tt.x)) {
+        out_pixels[idx] = finish(vec3<f32>(0.0), 0.0);
+        return;
+    }
+    let t0 = tt.x;
+    let t1 = tt.y;
+    let ds = u.half_ds.w;
+    var jitter = 0.0;
+// #if JITTER
+    let h = pcg_hash(u32(px) + pcg_hash(u32(py) + pcg_hash(0u)));
+    jitter = f32(h >> 8u) / 16777216.0;
+// #endif
+    let len = t1 - t0;
+    let n = min(u32(max(floor(len / ds - jitter), 0.0)) + 1u, 200000u);
+// #if MODEL_PROJECTION
+    // MIP, MinIP or average over the samples the transfer function makes visible.
+    var acc = 0.0;
+// #if MODEL_MIP
+    acc = -3.0e38;
+// #endif
+// #if MODEL_MINIP
+    acc = 3.0e38;
+// #endif
+    var count = 0u;
+    for (var i = 0u; i < n; i++) {
+        let v = value_at(o + d * (t0 + (f32(i) + jitter) * ds));
+        if (classify(v).a <= 0.0) {
+            continue;
+        }
+        count += 1u;
+// #if MODEL_MIP
+        acc = max(acc, v);
+// #endif
+// #if MODEL_MINIP
+        acc = min(acc, v);
+// #endif
+// #if MODEL_AVERAGE
+        acc += v;
+// #endif
+    }
+    if (count == 0u) {
+        out_pixels[idx] = finish(vec3<f32>(0.0), 0.0);
+        return;
+    }
+// #if MODEL_AVERAGE
+    acc /= f32(count);
+// #endif
+    out_pixels[idx] = finish(classify(acc).rgb, 1.0);
+// #endif
+// #if MODEL_ISO
+    let iso = u.misc.y;
+    var tp = t0;
+    var vp = 0.0;
+    for (var i = 0u; i < n; i++) {
+        let t = t0 + (f32(i) + jitter) * ds;
+        let v = value_at(o + d * t);
+        if (i > 0u && (vp - iso) * (v - iso) <= 0.0 && vp != v) {
+            var a = tp;
+            var b = t;
+            var va = vp;
+            for (var k = 0; k < 24; k++) {
+                let m = 0.5 * (a + b);
+                let vm = value_at(o + d * m);
+                if ((va - iso) * (vm - iso) <= 0.0) {
+                    b = m;
+                } else {
+                    a = m;
+                    va = vm;
+                }
+            }
+            let x = o + d * (0.5 * (a + b));
+            var c = classify(iso).rgb;
+// #if GRADIENTS
+            let gv = gradient_at(x);
+            if (dot(gv, gv) > 0.0) {
+                c = blinn_phong(c, normalize(gv), -d);
+            }
+// #endif
+            out_pixels[idx] = finish(c, 1.0);
+            return;
+        }
+        tp = t;
+        vp = v;
+    }
+    out_pixels[idx] = finish(vec3<f32>(0.0), 0.0);
+// #endif
+// #if MODEL_INTEGRAL
+    let r_unit = u.voxel_runit.w;
+    var c = vec3<f32>(0.0);
+    var trans = 1.0;
+// #if BTF
+    // Back to front over the same sample positions.
+    for (var j = 0u; j < n; j++) {
+        let i = n - 1u - j;
+// #else
+    for (var i = 0u; i < n; i++) {
+// #endif
+        let t = t0 + (f32(i) + jitter) * ds;
+        let x = o + d * t;
+        let dv = clamp((t - t0) / max(len, 1e-30), 0.0, 1.0);
+        let seg = clamp(t1 - t, 0.0, ds);
+        let s = shade_sample(x, d, dv, seg * r_unit);
+// #if MODEL_EMISSION
+        c += s.rgb;
+// #endif
+// #if MODEL_ABSORPTION
+        trans *= 1.0 - s.a;
+// #endif
+// #if MODEL_EA
+// #if BTF
+        c = s.rgb + (1.0 - s.a) * c;
+        trans *= 1.0 - s.a;
+// #else
+        c += trans * s.rgb;
+        trans *= 1.0 - s.a;
+// #endif
+// #endif
+// #if EARLY_TERMINATION
+        if (trans <= u.misc.x) {
+            break;
+        }
+// #endif
+    }
+// #if MODEL_EMISSION
+    out_pixels[idx] = finish(c, 0.0);
+// #endif
+// #if MODEL_ABSORPTION
+    if (u.background.w > 0.5) {
+        out_pixels[idx] = vec4<f32>(0.0, 0.0, 0.0, 1.0 - trans);
+    } else {
+        out_pixels[idx] = vec4<f32>(u.background.rgb * trans, 1.0);
+    }
+// #endif
+// #if MODEL_EA
+    out_pixels[idx] = finish(c, 1.0 - trans);
+// #endif
+// #endif
+}

@@ -1,0 +1,153 @@
+//! Shader composition: the WGSL in `shaders/` is specialised per feature set by a line-level
+//! preprocessor (`// #if NAME`, `// #else`, `// #endif`, nestable), so a variant with a feature off
+//! contains none of its code, and each variant is one cached pipeline.
+
+use crate::render::params::*;
+use std::collections::BTreeSet;
+
+/// The ray marcher's WGSL source, as shipped.
+pub const RAYMARCH_WGSL: &str = include_str!("../../shaders/raymarch.wgsl");
+
+/// The features a frame needs: the names tested by `// #if` in the shader.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Features(pub BTreeSet<&'static str>);
+
+/// Why a frame cannot run on the GPU ray marcher (yet); never silently substituted.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("the GPU ray marcher does not support {0} yet; use --renderer cpu")]
+pub struct Unsupported(pub String);
+
+impl Features {
+    /// The feature set of a frame.
+    pub fn of(p: &RenderParams) -> Result<Features, Unsupported> {
+        let mut f = BTreeSet::new();
+        let no = |what: &str| Err(Unsupported(what.to_string()));
+        match p.optics.model {
+            OpticalModel::EmissionAbsorption => {
+                f.insert("MODEL_INTEGRAL");
+                f.insert("MODEL_EA");
+            }
+            OpticalModel::AbsorptionOnly => {
+                f.insert("MODEL_INTEGRAL");
+                f.insert("MODEL_ABSORPTION");
+            }
+            OpticalModel::EmissionOnly => {
+                f.insert("MODEL_INTEGRAL");
+                f.insert("MODEL_EMISSION");
+            }
+            OpticalModel::Mip => {
+                f.insert("MODEL_PROJECTION");
+                f.insert("MODEL_MIP");
+            }
+            OpticalModel::Minip => {
+                f.insert("MODEL_PROJECTION");
+                f.insert("MODEL_MINIP");
+            }
+            OpticalModel::Average => {
+                f.insert("MODEL_PROJECTION");
+                f.insert("MODEL_AVERAGE");
+            }
+            OpticalModel::Isosurface => {
+                f.insert("MODEL_ISO");
+            }
+            m => return no(&format!("the optical model {m:?}")),
+        }
+        match p.optics.classification {
+            Classification::PostClassified => {}
+            Classification::PreSeparate => {
+                f.insert("CLASS_PRE");
+            }
+            Classification::PreOpacityWeighted => {
+                f.insert("CLASS_PRE");
+                f.insert("CLASS_OW");
+            }
+            Classification::PreIntegrated => return no("pre-integrated classification"),
+        }
+        if p.transfer.kind == TransferKind::TwoD {
+            return no("2D transfer functions");
+        }
+        if p.transfer.one_d.gradient_opacity.is_some() {
+            return no("gradient-magnitude opacity modulation");
+        }
+        if p.quality.reconstruction != Reconstruction::Trilinear {
+            return no(&format!("{:?} reconstruction", p.quality.reconstruction));
+        }
+        if p.shading.model == ShadingModel::BlinnGaseous {
+            return no("Blinn's gaseous shading");
+        }
+        if p.shading.lights.len() > 4 {
+            return no("more than 4 lights");
+        }
+        let integral = f.contains("MODEL_INTEGRAL");
+        if integral {
+            let il = &p.illustration;
+            for (on, name) in [(il.boundary, "BOUNDARY"), (il.silhouette, "SILHOUETTE"), (il.oriented_fading, "FADING"), (il.boundary_color, "BCOLOR"), (il.distance_color, "DISTANCE"), (il.halos, "HALOS"), (il.tone, "TONE")] {
+                if on {
+                    f.insert(name);
+                }
+            }
+            if p.shading.model == ShadingModel::BlinnPhong {
+                f.insert("PHONG");
+            }
+            if p.optics.opacity_correction {
+                f.insert("OPACITY_CORRECTION");
+            }
+            if p.optics.compositing == Compositing::BackToFront && f.contains("MODEL_EA") {
+                f.insert("BTF");
+            }
+            if p.quality.early_termination > 0.0 && !f.contains("BTF") {
+                f.insert("EARLY_TERMINATION");
+            }
+        }
+        if p.quality.jitter {
+            f.insert("JITTER");
+        }
+        if p.needs_gradients() && (integral || f.contains("MODEL_ISO")) {
+            f.insert("GRADIENTS");
+        }
+        Ok(Features(f))
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.0.contains(name)
+    }
+}
+
+/// Keeps the lines of `src` whose `// #if` conditions hold for `enabled`.
+pub fn preprocess(src: &str, enabled: &dyn Fn(&str) -> bool) -> Result<String, String> {
+    let mut out = String::with_capacity(src.len());
+    // Each open #if: (this branch active, parent active).
+    let mut stack: Vec<(bool, bool)> = Vec::new();
+    for (n, line) in src.lines().enumerate() {
+        let t = line.trim();
+        let active = stack.last().map(|s| s.0 && s.1).unwrap_or(true);
+        if let Some(name) = t.strip_prefix("// #if ") {
+            stack.push((enabled(name.trim()), active));
+        } else if t == "// #else" {
+            let top = stack.last_mut().ok_or(format!("line {}: #else without #if", n + 1))?;
+            top.0 = !top.0;
+        } else if t == "// #endif" {
+            stack.pop().ok_or(format!("line {}: #endif without #if", n + 1))?;
+        } else if active {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    if !stack.is_empty() {
+        return Err("unterminated #if".into());
+    }
+    Ok(out)
+}
+
+/// The WGSL of the ray marcher for a feature set.
+pub fn raymarch_source(f: &Features) -> String {
+    preprocess(RAYMARCH_WGSL, &|name| f.has(name)).expect("shaders/raymarch.wgsl has balanced #if blocks")
+}
+
+/// Every feature name the shader tests.
+pub fn feature_names() -> Vec<String> {
+    let mut v: Vec<String> = RAYMARCH_WGSL.lines().filter_map(|l| l.trim().strip_prefix("// #if ").map(|s| s.trim().to_string())).collect();
+    v.sort();
+    v.dedup();
+    v
+}

@@ -1,0 +1,227 @@
+//! The GPU layer (wgpu, no egui): the device, shader composition, the uniform mirror and the
+//! compute ray marcher with headless readback. The CLI and tests own their own device; the studio
+//! will share the renderer through egui-wgpu.
+
+pub mod compose;
+pub mod uniforms;
+
+use crate::render::cpu::Scene;
+use crate::render::params::RenderParams;
+use crate::render::Image;
+use compose::{Features, Unsupported};
+use std::collections::HashMap;
+use wgpu::util::DeviceExt;
+
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error(
+        "no GPU adapter found ({0}). On Debian/Ubuntu install a software Vulkan driver with \
+         `apt-get install mesa-vulkan-drivers`, or use --renderer cpu"
+    )]
+    NoAdapter(String),
+    #[error("the GPU device could not be created: {0}")]
+    Device(String),
+    #[error(transparent)]
+    Unsupported(#[from] Unsupported),
+    #[error("GPU readback failed: {0}")]
+    Readback(String),
+}
+
+/// A device and queue, with the adapter's description.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter_info: wgpu::AdapterInfo,
+}
+
+impl GpuContext {
+    /// Prefers a hardware adapter and falls back to a software one (lavapipe);
+    /// `VOLSTUDIO_ADAPTER=hardware|software` forces one.
+    pub fn new() -> Result<GpuContext, GpuError> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::PRIMARY, ..wgpu::InstanceDescriptor::new_without_display_handle() });
+        let want = std::env::var("VOLSTUDIO_ADAPTER").unwrap_or_default().to_ascii_lowercase();
+        let adapters: Vec<wgpu::Adapter> = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::PRIMARY));
+        let is_software = |a: &wgpu::Adapter| a.get_info().device_type == wgpu::DeviceType::Cpu;
+        let pick = match want.as_str() {
+            "software" => adapters.into_iter().find(is_software),
+            "hardware" => adapters.into_iter().find(|a| !is_software(a)),
+            _ => {
+                let mut v = adapters;
+                v.sort_by_key(|a| is_software(a));
+                v.into_iter().next()
+            }
+        };
+        let adapter = pick.ok_or_else(|| GpuError::NoAdapter(if want.is_empty() { "none at all".into() } else { format!("none of kind {want:?}") }))?;
+        let adapter_info = adapter.get_info();
+        let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
+        let limits = wgpu::Limits { max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size, max_buffer_size: adapter.limits().max_buffer_size, ..limits };
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("volstudio"),
+            required_limits: limits,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        Ok(GpuContext { device, queue, adapter_info })
+    }
+}
+
+/// The compute ray marcher: pipelines cached per feature set.
+pub struct RayMarcher {
+    pipelines: HashMap<Features, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>,
+}
+
+impl Default for RayMarcher {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The largest tile rendered in one dispatch (keeps the output buffer within binding limits).
+pub const MAX_TILE: usize = 1024;
+
+impl RayMarcher {
+    pub fn new() -> RayMarcher {
+        RayMarcher { pipelines: HashMap::new() }
+    }
+
+    fn pipeline(&mut self, ctx: &GpuContext, f: &Features) -> &(wgpu::ComputePipeline, wgpu::BindGroupLayout) {
+        self.pipelines.entry(f.clone()).or_insert_with(|| {
+            let src = compose::raymarch_source(f);
+            let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("raymarch"), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            let tex = |binding| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false },
+                count: None,
+            };
+            let buf = |binding, read_only| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            };
+            let mut entries = vec![
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                    count: None,
+                },
+                tex(1),
+                buf(2, true),
+                buf(3, false),
+            ];
+            if f.has("GRADIENTS") {
+                entries.push(tex(4));
+            }
+            if f.has("HALOS") {
+                entries.push(tex(5));
+            }
+            let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("raymarch"), entries: &entries });
+            let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("raymarch"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
+            let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("raymarch"),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            (pipeline, bgl)
+        })
+    }
+
+    /// Renders a prepared scene (tiled for large images) and reads the image back.
+    pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+        let f = Features::of(p)?;
+        let dims = scene.dims();
+        let (lo, hi) = scene.value_range();
+        let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
+        let dev = &ctx.device;
+        let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
+        let make = |label: &str, format: wgpu::TextureFormat, data: &[u8]| -> wgpu::TextureView {
+            dev.create_texture_with_data(
+                &ctx.queue,
+                &wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                data,
+            )
+            .create_view(&wgpu::TextureViewDescriptor::default())
+        };
+        let values = make("values", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()));
+        let grads = f.has("GRADIENTS").then(|| {
+            let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
+            make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
+        });
+        let halos = f.has("HALOS").then(|| {
+            let h = scene.halo().map(|h| h.to_vec()).unwrap_or_else(|| vec![0.0; scene.values().len()]);
+            make("halos", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&h))
+        });
+        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&lut), usage: wgpu::BufferUsages::STORAGE });
+        let (pipeline, bgl) = {
+            let (pl, bgl) = self.pipeline(ctx, &f);
+            (pl.clone(), bgl.clone())
+        };
+        let mut pixels = vec![[0f64; 4]; width * height];
+        for y0 in (0..height).step_by(MAX_TILE) {
+            for x0 in (0..width).step_by(MAX_TILE) {
+                let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
+                let u = uniforms::Uniforms::new(scene, p, lut.len(), width, height, x0, y0, tw, th);
+                let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
+                let bytes = (tw * th * 16) as u64;
+                let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+                let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+                let mut entries = vec![
+                    wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&values) },
+                    wgpu::BindGroupEntry { binding: 2, resource: lut_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
+                ];
+                if let Some(g) = &grads {
+                    entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(g) });
+                }
+                if let Some(h) = &halos {
+                    entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
+                }
+                let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raymarch"), timestamp_writes: None });
+                    pass.set_pipeline(&pipeline);
+                    pass.set_bind_group(0, &bg, &[]);
+                    pass.dispatch_workgroups(tw.div_ceil(8) as u32, th.div_ceil(8) as u32, 1);
+                }
+                enc.copy_buffer_to_buffer(&out, 0, &staging, 0, bytes);
+                ctx.queue.submit([enc.finish()]);
+                let slice = staging.slice(..);
+                let (tx, rx) = std::sync::mpsc::channel();
+                slice.map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = tx.send(r);
+                });
+                dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
+                rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
+                {
+                    let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+                    let px: &[[f32; 4]] = bytemuck::cast_slice(&data);
+                    for y in 0..th {
+                        for x in 0..tw {
+                            let q = px[x + tw * y];
+                            pixels[(x0 + x) + width * (y0 + y)] = q.map(|c| if c.is_finite() { c as f64 } else { 0.0 });
+                        }
+                    }
+                }
+                staging.unmap();
+            }
+        }
+        Ok(Image { width, height, pixels })
+    }
+}
+
+/// Renders with a fresh device: prepares the scene on the CPU (values, gradients and halo field
+/// only when needed) and ray-marches it on the GPU.
+pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+    Features::of(p)?;
+    let ctx = GpuContext::new()?;
+    let scene = Scene::new(vol, t, p, width, height);
+    RayMarcher::new().render(&ctx, &scene, p, width, height)
+}

@@ -1,0 +1,79 @@
+//! The uniform block of the ray marcher. Keep in sync with `struct Uniforms` in
+//! `shaders/raymarch.wgsl`; a test checks the size against naga's layout of the WGSL struct.
+
+use crate::render::cpu::Scene;
+use crate::render::params::{Projection, RenderParams};
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Uniforms {
+    pub eye: [f32; 4],
+    pub forward: [f32; 4],
+    pub right: [f32; 4],
+    pub up: [f32; 4],
+    pub half_ds: [f32; 4],
+    pub voxel_runit: [f32; 4],
+    pub dims_lut: [f32; 4],
+    pub image: [f32; 4],
+    pub tile: [f32; 4],
+    pub lut_range: [f32; 4],
+    pub misc: [f32; 4],
+    pub background: [f32; 4],
+    pub shading: [f32; 4],
+    pub light_count: [f32; 4],
+    pub lights: [[f32; 4]; 8],
+    pub boundary: [f32; 4],
+    pub silhouette: [f32; 4],
+    pub bcolor: [f32; 4],
+    pub distance: [f32; 4],
+    pub c_b: [f32; 4],
+    pub tone: [f32; 4],
+    pub halo: [f32; 4],
+    pub halo_color: [f32; 4],
+}
+
+fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
+    [a[0] as f32, a[1] as f32, a[2] as f32, w as f32]
+}
+
+impl Uniforms {
+    /// From the prepared scene and its parameters, for a tile at (x0, y0) of a `width × height`
+    /// image whose tile is `tw × th`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(s: &Scene, p: &RenderParams, lut_len: usize, width: usize, height: usize, x0: usize, y0: usize, tw: usize, th: usize) -> Uniforms {
+        let v = s.view();
+        let dims = s.dims();
+        let (lo, hi) = s.value_range();
+        let il = &p.illustration;
+        let mut lights = [[0f32; 4]; 8];
+        for (i, (d, inten, c)) in s.lights().iter().take(4).enumerate() {
+            lights[2 * i] = v4(*d, *inten);
+            lights[2 * i + 1] = v4(*c, 0.0);
+        }
+        Uniforms {
+            eye: v4(v.eye, 0.0),
+            forward: v4(v.forward, 0.0),
+            right: v4(v.right, 0.0),
+            up: v4(v.up, 0.0),
+            half_ds: v4(s.half_extents(), s.step()),
+            voxel_runit: v4(s.voxel_world(), 1.0 / s.opacity_unit()),
+            dims_lut: [dims[0] as f32, dims[1] as f32, dims[2] as f32, lut_len as f32],
+            image: [tw as f32, th as f32, v.half_height as f32, v.aspect as f32],
+            tile: [x0 as f32, y0 as f32, width as f32, height as f32],
+            lut_range: [lo as f32, hi as f32, s.gradient_normaliser() as f32, if v.projection == Projection::Orthographic { 1.0 } else { 0.0 }],
+            misc: [p.quality.early_termination as f32, p.optics.isovalue as f32, lo as f32, hi as f32],
+            background: v4(p.background, if p.transparent_background { 1.0 } else { 0.0 }),
+            shading: [p.shading.ambient as f32, p.shading.diffuse as f32, p.shading.specular as f32, p.shading.specular_power as f32],
+            light_count: [s.lights().len().min(4) as f32, 0.0, 0.0, 0.0],
+            lights,
+            boundary: [il.k_gc as f32, il.k_gs as f32, il.k_ge as f32, 0.0],
+            silhouette: [il.k_sc as f32, il.k_ss as f32, il.k_se as f32, il.k_oe as f32],
+            bcolor: [il.k_bs as f32, il.k_bv as f32, il.k_be as f32, 0.0],
+            distance: [il.k_ds as f32, il.k_de as f32, 0.0, 0.0],
+            c_b: v4(il.c_b, 0.0),
+            tone: [il.k_ta as f32, il.k_td as f32, il.k_ty as f32, il.k_tb as f32],
+            halo: [il.halo_strength as f32, 0.0, 0.0, 0.0],
+            halo_color: v4(il.halo_color, 0.0),
+        }
+    }
+}

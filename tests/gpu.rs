@@ -1,0 +1,226 @@
+//! The GPU ray marcher: every composed shader variant validated by naga, the uniform mirror
+//! against naga's layout, feature-off variants free of the feature's code, and GPU vs CPU reference
+//! images on whatever adapter there is (lavapipe in CI). GPU tests skip loudly without an adapter
+//! and fail when `CI` is set.
+
+use volstudio::gpu::compose::{self, Features};
+use volstudio::gpu::uniforms::Uniforms;
+use volstudio::gpu::{GpuContext, RayMarcher};
+use volstudio::preset::Preset;
+use volstudio::render::cpu::{render as cpu_render, Scene};
+use volstudio::render::image::compare;
+use volstudio::render::params::*;
+use volstudio::volume::{load, LoadOptions, Volume};
+
+fn validate(src: &str) -> naga::Module {
+    let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("WGSL parse error: {}", e.emit_to_string(src)));
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("WGSL validation error: {e:?}"));
+    module
+}
+
+/// Feature sets covering every model, classification, term and blend mode, one at a time and all
+/// together.
+fn variants() -> Vec<RenderParams> {
+    let mut out = Vec::new();
+    for model in [OpticalModel::EmissionAbsorption, OpticalModel::AbsorptionOnly, OpticalModel::EmissionOnly, OpticalModel::Mip, OpticalModel::Minip, OpticalModel::Average, OpticalModel::Isosurface] {
+        for class in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted] {
+            let mut p = RenderParams::default();
+            p.optics.model = model;
+            p.optics.classification = class;
+            out.push(p);
+        }
+    }
+    let terms: [fn(&mut RenderParams); 12] = [
+        |p| p.illustration.boundary = true,
+        |p| p.illustration.silhouette = true,
+        |p| p.illustration.oriented_fading = true,
+        |p| p.illustration.boundary_color = true,
+        |p| p.illustration.distance_color = true,
+        |p| p.illustration.halos = true,
+        |p| p.illustration.tone = true,
+        |p| p.shading.model = ShadingModel::BlinnPhong,
+        |p| p.optics.compositing = Compositing::BackToFront,
+        |p| p.quality.early_termination = 0.02,
+        |p| p.quality.jitter = true,
+        |p| p.optics.opacity_correction = false,
+    ];
+    let mut all = RenderParams::default();
+    for t in terms {
+        let mut p = RenderParams::default();
+        t(&mut p);
+        out.push(p);
+        t(&mut all);
+    }
+    all.optics.compositing = Compositing::FrontToBack;
+    out.push(all);
+    out
+}
+
+#[test]
+fn every_composed_shader_variant_parses_and_validates() {
+    let vs = variants();
+    assert!(vs.len() > 30, "the variant list must not be empty");
+    let mut seen = std::collections::BTreeSet::new();
+    for p in &vs {
+        let f = Features::of(p).unwrap();
+        if seen.insert(f.clone()) {
+            validate(&compose::raymarch_source(&f));
+        }
+    }
+    // Every feature name in the shader is exercised by some variant.
+    let used: std::collections::BTreeSet<String> = seen.iter().flat_map(|f| f.0.iter().map(|s| s.to_string())).collect();
+    for name in compose::feature_names() {
+        if name != "CLASS_PRE" || used.contains("CLASS_PRE") {
+            assert!(used.contains(&name), "no variant enables {name}");
+        }
+    }
+}
+
+#[test]
+fn uniform_mirror_matches_nagas_layout() {
+    let f = Features::of(&RenderParams::default()).unwrap();
+    let module = validate(&compose::raymarch_source(&f));
+    let ty = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Uniforms")).map(|(_, t)| t).expect("struct Uniforms");
+    let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("Uniforms is not a struct") };
+    assert_eq!(*span as usize, std::mem::size_of::<Uniforms>(), "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl");
+    assert_eq!(members.len(), 23);
+    assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("lights")).map(|m| m.offset), Some(14 * 16));
+}
+
+#[test]
+fn a_feature_that_is_off_contains_none_of_its_code() {
+    let base = RenderParams::default();
+    let off = compose::raymarch_source(&Features::of(&base).unwrap());
+    for (set, needle) in [
+        (|p: &mut RenderParams| p.illustration.boundary = true, "u.boundary.y"),
+        (|p: &mut RenderParams| p.illustration.halos = true, "halo_at("),
+        (|p: &mut RenderParams| p.illustration.tone = true, "u.tone.z"),
+        (|p: &mut RenderParams| p.shading.model = ShadingModel::BlinnPhong, "c = blinn_phong(c, n, v)"),
+        (|p: &mut RenderParams| p.quality.jitter = true, "pcg_hash(u32(px)"),
+    ] as [(fn(&mut RenderParams), &str); 5] {
+        let mut p = base.clone();
+        set(&mut p);
+        let on = compose::raymarch_source(&Features::of(&p).unwrap());
+        assert!(on.contains(needle), "{needle} missing when on");
+        assert!(!off.contains(needle), "{needle} present when off");
+    }
+    // Gradients are bound only when a term needs them.
+    assert!(!off.contains("var grads"));
+    // Unsupported features are refused by name, never substituted.
+    let mut p = base.clone();
+    p.optics.model = OpticalModel::MultipleScattering;
+    assert!(Features::of(&p).unwrap_err().to_string().contains("MultipleScattering"));
+}
+
+/// A device, or a loud skip (a failure when `CI` is set).
+fn device() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => {
+            eprintln!("GPU tests on {} ({:?})", c.adapter_info.name, c.adapter_info.device_type);
+            Some(c)
+        }
+        Err(e) if std::env::var_os("CI").is_some() => panic!("CI is set but there is no GPU adapter: {e}"),
+        Err(e) => {
+            eprintln!("SKIPPED (no GPU adapter): {e}");
+            None
+        }
+    }
+}
+
+fn open(spec: &str) -> Volume {
+    load(spec, &LoadOptions::default()).unwrap().reoriented_to_ras()
+}
+
+/// Compares GPU and CPU images; on failure writes both and their difference under target/.
+fn check(ctx: &GpuContext, rm: &mut RayMarcher, v: &Volume, p: &RenderParams, name: &str, mean_tol: f64, p99_tol: f64) {
+    let (w, h) = (32, 32);
+    let scene = Scene::new(v, 0, p, w, h);
+    let gpu = rm.render(ctx, &scene, p, w, h).unwrap();
+    let cpu = cpu_render(v, 0, p, w, h);
+    assert!(gpu.is_finite(), "{name}: NaN on the GPU");
+    let first = cpu.pixels[0];
+    assert!(cpu.pixels.iter().any(|q| (0..3).any(|k| (q[k] - first[k]).abs() > 1e-3)), "{name}: the reference image is empty");
+    let e = compare(&gpu, &cpu);
+    eprintln!("{name}: mean |Δ| {:.2e}, p99 {:.2e}, max {:.2e}", e.mean_abs, e.p99, e.max_abs);
+    if e.mean_abs > mean_tol || e.p99 > p99_tol {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/gpu-test-failures");
+        std::fs::create_dir_all(&dir).ok();
+        let diff = volstudio::render::Image { width: w, height: h, pixels: gpu.pixels.iter().zip(&cpu.pixels).map(|(a, b)| [(a[0] - b[0]).abs() * 10.0, (a[1] - b[1]).abs() * 10.0, (a[2] - b[2]).abs() * 10.0, 1.0]).collect() };
+        for (img, suffix) in [(&gpu, "gpu"), (&cpu, "cpu"), (&diff, "diff-x10")] {
+            img.save_png(&dir.join(format!("{name}-{suffix}.png")), &[]).ok();
+        }
+        panic!("{name}: GPU vs CPU mean |Δ| {:.5} (≤ {mean_tol}), p99 {:.5} (≤ {p99_tol}); images in {}", e.mean_abs, e.p99, dir.display());
+    }
+}
+
+/// Tolerances, with their reasons: the GPU computes in f32 instead of f64 and accumulates over a
+/// few hundred samples (measured here: mean |Δ| ≤ 1e-6, p99 ≤ 1e-5 on lavapipe), and classifies
+/// through a 1024-entry LUT interpolated linearly while the CPU evaluates the transfer function
+/// exactly (no error for the piecewise-linear ramps used here when their knots fall on entries, at
+/// most |TF''|·Δ²/8 otherwise). Smooth transfer functions: mean 2e-5, p99 2e-4 (about 20× the
+/// measured worst case).
+const MEAN: f64 = 2e-5;
+const P99: f64 = 2e-4;
+
+#[test]
+fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
+    let Some(ctx) = device() else { return };
+    let mut rm = RayMarcher::new();
+    let v = open("synth:tissue-bone:24");
+    let smooth = |p: &mut RenderParams| {
+        p.transfer.one_d.color = vec![
+            volstudio::transfer::ColorPoint { value: 0.0, color: [0.2, 0.3, 0.9] },
+            volstudio::transfer::ColorPoint { value: 1.0, color: [1.0, 0.8, 0.5] },
+        ];
+        p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: 0.0 }, volstudio::transfer::OpacityPoint { value: 1.0, opacity: 0.3 }];
+    };
+    for (i, mut p) in variants().into_iter().enumerate() {
+        smooth(&mut p);
+        p.camera.distance = 5.0;
+        p.optics.isovalue = 0.6;
+        // Grey, so that absorption-only images are not black on black.
+        p.background = [0.5, 0.5, 0.5];
+        let name = format!("variant-{i}-{:?}-{:?}", p.optics.model, p.optics.classification);
+        check(&ctx, &mut rm, &v, &p, &name, MEAN, P99);
+    }
+}
+
+#[test]
+fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
+    let Some(ctx) = device() else { return };
+    let mut rm = RayMarcher::new();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let mut count = 0;
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    for f in files {
+        let p = Preset::load(&f).unwrap().preset;
+        if Features::of(&p.params).is_err() {
+            continue;
+        }
+        let Some(spec) = p.volume.as_deref().and_then(|s| s.strip_prefix("synth:")) else { continue };
+        let v = open(&format!("synth:{}:32", spec.split(':').next().unwrap()));
+        // Presets use sharp transfer functions (Shepp–Logan's features 0.01 wide over a range of 2,
+        // close to the LUT spacing; thin skull ramps), where the LUT and f32 sample positions move
+        // single samples across a feature edge. Measured worst: mean 7e-4, p99 1.7e-2 (default);
+        // allowed: mean 2e-3, p99 4e-2.
+        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 2e-3, 4e-2);
+        count += 1;
+    }
+    assert!(count >= 15, "only {count} presets ran on the GPU");
+}
+
+#[test]
+fn large_images_render_in_tiles() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:sphere:16");
+    let p = RenderParams::default();
+    let (w, h) = (volstudio::gpu::MAX_TILE + 37, 40);
+    let scene = Scene::new(&v, 0, &p, w, h);
+    let img = RayMarcher::new().render(&ctx, &scene, &p, w, h).unwrap();
+    let cpu = cpu_render(&v, 0, &p, w, h);
+    let e = compare(&img, &cpu);
+    assert!(e.mean_abs < MEAN && e.p99 < P99, "tiled render differs: {e:?}");
+}
