@@ -113,3 +113,16 @@ fn preset_default_and_schema() {
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(s["properties"]["optics"].is_object() || s.to_string().contains("\"optics\""), "{s}");
 }
+
+#[test]
+fn bench_explain_lists_what_a_preset_computes() {
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/illustration-halos.json");
+    let o = volstudio(&["bench", "--preset", p, "--explain"]);
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("needed by shading, boundary enhancement, silhouettes, halos"), "{s}");
+    assert!(s.contains("halo field: computed per view"));
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
+    let s = String::from_utf8_lossy(&volstudio(&["bench", "--preset", p, "--explain"]).stdout).to_string();
+    assert!(s.contains("gradients: not computed") && s.contains("halo field: not computed"), "{s}");
+}

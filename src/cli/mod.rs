@@ -1,5 +1,6 @@
 //! The headless command line: argument types shared by the subcommands and the dispatcher.
 
+mod bench;
 mod info;
 pub mod render;
 mod spectrum;
@@ -26,6 +27,9 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Print the default preset or the preset JSON Schema, or check a preset file.
     Preset(render::PresetArgs),
+    /// Time frames of a preset on the GPU (or CPU) with the camera turning; --explain lists what
+    /// the preset computes.
+    Bench(bench::BenchArgs),
 }
 
 /// The VOLUME argument every subcommand takes, with the options for headerless raw data.
@@ -101,6 +105,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Spectrum(a)) => spectrum::run(&a),
         Some(Command::Render(a)) => render::run(&a),
         Some(Command::Preset(a)) => render::run_preset(&a),
+        Some(Command::Bench(a)) => bench::run(&a),
         None => {
             use clap::CommandFactory;
             Cli::command().print_help()?;

@@ -65,9 +65,12 @@ impl GpuContext {
     }
 }
 
-/// The compute ray marcher: pipelines cached per feature set.
+/// The compute ray marcher: pipelines cached per feature set, volume textures cached per scene
+/// (uploaded again only when the samples change; the halo field follows the view).
 pub struct RayMarcher {
     pipelines: HashMap<Features, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>,
+    /// (scene id, gradients present) → values and gradient views.
+    uploaded: Option<((u64, bool), wgpu::TextureView, Option<wgpu::TextureView>)>,
 }
 
 impl Default for RayMarcher {
@@ -81,7 +84,7 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new() }
+        RayMarcher { pipelines: HashMap::new(), uploaded: None }
     }
 
     fn pipeline(&mut self, ctx: &GpuContext, f: &Features) -> &(wgpu::ComputePipeline, wgpu::BindGroupLayout) {
@@ -148,11 +151,19 @@ impl RayMarcher {
             )
             .create_view(&wgpu::TextureViewDescriptor::default())
         };
-        let values = make("values", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()));
-        let grads = f.has("GRADIENTS").then(|| {
-            let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
-            make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
-        });
+        let key = (scene.id(), f.has("GRADIENTS"));
+        if self.uploaded.as_ref().map(|u| u.0) != Some(key) {
+            let values = make("values", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()));
+            let grads = f.has("GRADIENTS").then(|| {
+                let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
+                make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
+            });
+            self.uploaded = Some((key, values, grads));
+        }
+        let (values, grads) = {
+            let u = self.uploaded.as_ref().expect("uploaded above");
+            (u.1.clone(), u.2.clone())
+        };
         let halos = f.has("HALOS").then(|| {
             let h = scene.halo().map(|h| h.to_vec()).unwrap_or_else(|| vec![0.0; scene.values().len()]);
             make("halos", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&h))

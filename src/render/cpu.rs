@@ -22,6 +22,8 @@ pub const MAX_SAMPLES_PER_RAY: usize = 200_000;
 /// What a render needs from the volume, prepared once.
 pub struct Scene<'a> {
     pub params: &'a RenderParams,
+    /// Unique per prepared scene (never reused), so GPU uploads can be cached by it.
+    id: u64,
     dims: [usize; 3],
     /// Data-unit values of the timestep; NaN/Inf voxels replaced by the lowest finite value.
     values: Vec<f32>,
@@ -91,8 +93,10 @@ impl<'a> Scene<'a> {
             .or_else(|| grads.as_ref().map(|g| g.max_magnitude as f64))
             .filter(|g| *g > 0.0)
             .unwrap_or(1.0);
+        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let mut s = Scene {
             params,
+            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             dims: vol.dims,
             values,
             vmin: vol.stats.min,
@@ -110,6 +114,27 @@ impl<'a> Scene<'a> {
             s.halo = Some(s.halo_field());
         }
         s
+    }
+
+    /// Moves the camera (turntables, interaction) without preparing the volume again; the
+    /// view-dependent halo field is recomputed when halos are on.
+    pub fn set_camera(&mut self, camera: &Camera, width: usize, height: usize) {
+        self.view = View::new(camera, width, height);
+        self.lights = self
+            .params
+            .shading
+            .lights
+            .iter()
+            .map(|l| (if l.headlight { self.view.to_world(l.direction) } else { normalize(l.direction) }, l.intensity, l.color))
+            .collect();
+        if self.params.illustration.halos {
+            self.halo = Some(self.halo_field());
+        }
+    }
+
+    /// This scene's identity: the same for its lifetime (camera moves included), never reused.
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     /// Data-unit values (x fastest), NaN/Inf replaced.

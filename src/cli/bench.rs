@@ -1,0 +1,140 @@
+//! `volstudio bench VOLUME --preset P [--size WxH] [--frames N] [--renderer gpu|cpu] [--json]`:
+//! time per frame with the camera turning as in a turntable, first-frame time (upload and pipeline
+//! creation included), samples per second; `--explain` lists what the preset computes and why.
+
+use super::render::{parse_size, preset_with_overrides, Renderer};
+use super::VolumeArgs;
+use crate::render::cpu::Scene;
+use crate::render::params::RenderParams;
+use clap::Args;
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub volume: VolumeArgs,
+    #[arg(long)]
+    pub preset: Option<std::path::PathBuf>,
+    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    pub size: (usize, usize),
+    /// Frames timed after the first; the camera turns 360°/frames… by `--turn` degrees a frame.
+    #[arg(long, default_value_t = 10)]
+    pub frames: usize,
+    /// Azimuth step per frame (degrees).
+    #[arg(long, default_value_t = 36.0)]
+    pub turn: f64,
+    #[arg(long, value_enum, default_value_t = Renderer::Gpu)]
+    pub renderer: Renderer,
+    #[arg(long = "set", value_name = "PATH=JSON")]
+    pub set: Vec<String>,
+    #[arg(long)]
+    pub json: bool,
+    /// List what this preset computes (derived data, shader features) and why, then exit.
+    #[arg(long)]
+    pub explain: bool,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+}
+
+/// What a frame computes and why.
+pub fn explain(p: &RenderParams) -> Vec<String> {
+    let mut out = Vec::new();
+    let il = &p.illustration;
+    if p.needs_gradients() {
+        let mut why = Vec::new();
+        if p.shading.model != crate::render::params::ShadingModel::None {
+            why.push("shading");
+        }
+        for (on, n) in [(il.boundary, "boundary enhancement"), (il.silhouette, "silhouettes"), (il.oriented_fading, "oriented fading"), (il.boundary_color, "boundary colour"), (il.halos, "halos"), (il.tone, "tone shading")] {
+            if on {
+                why.push(n);
+            }
+        }
+        if p.transfer.kind == crate::render::params::TransferKind::TwoD {
+            why.push("the 2D transfer function");
+        }
+        if p.transfer.one_d.gradient_opacity.is_some() {
+            why.push("gradient opacity");
+        }
+        if p.optics.model == crate::render::params::OpticalModel::Isosurface {
+            why.push("isosurface normals");
+        }
+        out.push(format!("gradients ({:?}): needed by {}", p.quality.gradient, why.join(", ")));
+    } else {
+        out.push("gradients: not computed (no enabled term needs them)".into());
+    }
+    out.push(if il.halos { "halo field: computed per view (halos on)".into() } else { "halo field: not computed (halos off)".into() });
+    out.push(if p.optics.classification == crate::render::params::Classification::PreIntegrated { "pre-integration: segments integrated between transfer-function knots".into() } else { "pre-integration: off".into() });
+    match crate::gpu::compose::Features::of(p) {
+        Ok(f) => out.push(format!("GPU shader variant: {}", f.0.iter().cloned().collect::<Vec<_>>().join(" "))),
+        Err(e) => out.push(format!("GPU: {e}")),
+    }
+    out
+}
+
+pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
+    let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    if a.explain {
+        for l in explain(&preset.params) {
+            println!("{l}");
+        }
+        return Ok(());
+    }
+    let vol = a.volume.load()?.reoriented_to_ras();
+    let (w, h) = a.size;
+    let mut p = preset.params.clone();
+    let mut times = Vec::new();
+    let t_first;
+    let device;
+    match a.renderer {
+        Renderer::Gpu => {
+            crate::gpu::compose::Features::of(&p)?;
+            let t0 = std::time::Instant::now();
+            let ctx = crate::gpu::GpuContext::new()?;
+            device = format!("{} ({:?})", ctx.adapter_info.name, ctx.adapter_info.device_type);
+            let mut rm = crate::gpu::RayMarcher::new();
+            let params = p.clone();
+            let mut scene = Scene::new(&vol, 0, &params, w, h);
+            rm.render(&ctx, &scene, &params, w, h)?;
+            t_first = t0.elapsed().as_secs_f64();
+            for _ in 0..a.frames {
+                p.camera.azimuth_deg += a.turn;
+                let t = std::time::Instant::now();
+                scene.set_camera(&p.camera, w, h);
+                rm.render(&ctx, &scene, &params, w, h)?;
+                times.push(t.elapsed().as_secs_f64());
+            }
+        }
+        Renderer::Cpu => {
+            device = format!("CPU reference, {} threads", rayon::current_num_threads());
+            let t0 = std::time::Instant::now();
+            crate::render::cpu::render(&vol, 0, &p, w, h);
+            t_first = t0.elapsed().as_secs_f64();
+            for _ in 0..a.frames {
+                p.camera.azimuth_deg += a.turn;
+                let t = std::time::Instant::now();
+                crate::render::cpu::render(&vol, 0, &p, w, h);
+                times.push(t.elapsed().as_secs_f64());
+            }
+        }
+        Renderer::Slices => anyhow::bail!("--renderer slices is not available in this build yet"),
+    }
+    let med = median(&mut times);
+    // Samples per frame: rays × (diagonal / step), an upper bound for rays through the box.
+    let scene = Scene::new(&vol, 0, &preset.params, w, h);
+    let diag = 2.0 * (scene.half_extents().iter().map(|x| x * x).sum::<f64>()).sqrt();
+    let samples = (w * h) as f64 * diag / scene.step();
+    if a.json {
+        println!("{}", serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med}));
+    } else {
+        println!("device         {device}");
+        println!("scene          {} with {} at {w}×{h}", vol.name, preset.name);
+        println!("first frame    {t_first:.3} s (device, upload, pipeline, halo/gradient preparation)");
+        println!("frame (median) {med:.4} s over {} frames turning {}° each ({:.1} fps)", a.frames, a.turn, 1.0 / med);
+        println!("samples/s      ≤ {:.3e}", samples / med);
+        println!("note           wall time per frame after a finish, readback included (no timestamp queries yet)");
+    }
+    Ok(())
+}
