@@ -436,3 +436,21 @@ fn converged_reference_is_close_to_a_fine_render() {
     let e = volstudio::render::image::compare(&coarse, &reference);
     assert!(e.psnr > 25.0 && e.psnr.is_finite(), "step 0.5 against the converged reference: {e:?}");
 }
+
+#[test]
+fn trade_marks_the_pareto_front_and_measures_convergence_orders() {
+    use volstudio::cli::trade::{mark_pareto, measure, order, Row};
+    let row = |s: f64, e: f64| Row { label: String::new(), renderer: "cpu".into(), step_voxels: 1.0, seconds: s, rmse: e, max_abs: 0.0, psnr: 0.0, delta_e: 0.0, pareto: false };
+    let mut rows = vec![row(1.0, 1.0), row(2.0, 0.5), row(2.0, 2.0), row(0.5, 3.0)];
+    mark_pareto(&mut rows);
+    assert_eq!(rows.iter().map(|r| r.pareto).collect::<Vec<_>>(), vec![true, true, false, true]);
+    assert_close(order(&[(2.0, 8.0), (1.0, 2.0), (0.5, 0.5)]), 2.0, 1e-12, "slope of a pure power law");
+    // On the benchmark scene the post-classified Riemann sum converges at first order (±0.15);
+    // 64³ at 32×32 is in the asymptotic range (coarser grids measure 0.83–0.88 over these steps).
+    let v = open("synth:marschner-lobb-u8:64");
+    let p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/bench-ml.json"))).unwrap().preset.params;
+    let (rows, orders) = measure(&v, &p, 32, 32, false).unwrap();
+    assert!(rows.iter().any(|r| r.pareto) && rows.iter().all(|r| r.rmse.is_finite()));
+    let post = orders.iter().find(|(k, _)| k.starts_with("post")).unwrap().1;
+    assert_close(post, 1.0, 0.15, "post-classified step order");
+}

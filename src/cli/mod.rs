@@ -4,6 +4,7 @@ mod bench;
 mod info;
 pub mod render;
 mod spectrum;
+pub mod trade;
 
 use crate::volume::{Endian, LoadOptions, RawOptions, VoxelType};
 use clap::{Args, Parser, Subcommand};
@@ -30,6 +31,9 @@ pub enum Command {
     /// Time frames of a preset on the GPU (or CPU) with the camera turning; --explain lists what
     /// the preset computes.
     Bench(bench::BenchArgs),
+    /// Measure the speed/accuracy trade of a preset's quality knobs against its converged
+    /// reference: a table with the Pareto front, convergence orders and an optional plot.
+    Trade(trade::TradeArgs),
 }
 
 /// The VOLUME argument every subcommand takes, with the options for headerless raw data.
@@ -106,6 +110,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(a)) => render::run(&a),
         Some(Command::Preset(a)) => render::run_preset(&a),
         Some(Command::Bench(a)) => bench::run(&a),
+        Some(Command::Trade(a)) => trade::run(&a),
         None => {
             use clap::CommandFactory;
             Cli::command().print_help()?;
