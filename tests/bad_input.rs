@@ -202,3 +202,97 @@ fn nan_voxels_are_counted_and_excluded_from_the_range() {
     let h = volstudio::volume::histogram::histogram_1d(&v, 0, 9);
     assert_eq!(h.total(), 5, "NaN and Inf are not counted");
 }
+
+/// An enhanced multi-frame DICOM: 3 frames, positions in the per-frame functional groups
+/// (sequences of undefined length), listed out of order.
+#[test]
+fn dicom_multi_frame_with_per_frame_positions() {
+    fn el(o: &mut Vec<u8>, g: u16, e: u16, vr: &[u8; 2], v: &[u8]) {
+        let mut v = v.to_vec();
+        if v.len() % 2 == 1 {
+            v.push(if vr == b"UI" { 0 } else { b' ' });
+        }
+        o.extend(g.to_le_bytes());
+        o.extend(e.to_le_bytes());
+        o.extend(vr);
+        if matches!(vr, b"OB" | b"OW") {
+            o.extend([0, 0]);
+            o.extend((v.len() as u32).to_le_bytes());
+        } else {
+            o.extend((v.len() as u16).to_le_bytes());
+        }
+        o.extend(v);
+    }
+    fn seq_start(o: &mut Vec<u8>, g: u16, e: u16) {
+        o.extend(g.to_le_bytes());
+        o.extend(e.to_le_bytes());
+        o.extend(b"SQ");
+        o.extend([0, 0]);
+        o.extend(0xFFFF_FFFFu32.to_le_bytes());
+    }
+    fn item(o: &mut Vec<u8>, body: &[u8]) {
+        o.extend(0xFFFEu16.to_le_bytes());
+        o.extend(0xE000u16.to_le_bytes());
+        o.extend(0xFFFF_FFFFu32.to_le_bytes());
+        o.extend(body);
+        o.extend(0xFFFEu16.to_le_bytes());
+        o.extend(0xE00Du16.to_le_bytes());
+        o.extend(0u32.to_le_bytes());
+    }
+    fn seq_end(o: &mut Vec<u8>) {
+        o.extend(0xFFFEu16.to_le_bytes());
+        o.extend(0xE0DDu16.to_le_bytes());
+        o.extend(0u32.to_le_bytes());
+    }
+    let mut o = vec![0u8; 128];
+    o.extend(b"DICM");
+    el(&mut o, 0x0002, 0x0010, b"UI", b"1.2.840.10008.1.2.1");
+    el(&mut o, 0x0008, 0x0060, b"CS", b"MR");
+    el(&mut o, 0x0028, 0x0002, b"US", &1u16.to_le_bytes());
+    el(&mut o, 0x0028, 0x0008, b"IS", b"3");
+    el(&mut o, 0x0028, 0x0010, b"US", &2u16.to_le_bytes());
+    el(&mut o, 0x0028, 0x0011, b"US", &2u16.to_le_bytes());
+    el(&mut o, 0x0028, 0x0100, b"US", &16u16.to_le_bytes());
+    el(&mut o, 0x0028, 0x0103, b"US", &0u16.to_le_bytes());
+    // Shared groups: orientation and pixel measures.
+    seq_start(&mut o, 0x5200, 0x9229);
+    let mut shared = Vec::new();
+    seq_start(&mut shared, 0x0020, 0x9116);
+    let mut iop = Vec::new();
+    el(&mut iop, 0x0020, 0x0037, b"DS", b"1\\0\\0\\0\\1\\0");
+    item(&mut shared, &iop);
+    seq_end(&mut shared);
+    seq_start(&mut shared, 0x0028, 0x9110);
+    let mut pm = Vec::new();
+    el(&mut pm, 0x0028, 0x0030, b"DS", b"0.7\\0.7");
+    item(&mut shared, &pm);
+    seq_end(&mut shared);
+    item(&mut o, &shared);
+    seq_end(&mut o);
+    // Per-frame positions: frame 0 at z = 4, frame 1 at z = 0, frame 2 at z = 2.
+    seq_start(&mut o, 0x5200, 0x9230);
+    for z in ["4", "0", "2"] {
+        let mut fg = Vec::new();
+        seq_start(&mut fg, 0x0020, 0x9113);
+        let mut pp = Vec::new();
+        el(&mut pp, 0x0020, 0x0032, b"DS", format!("0\\0\\{z}").as_bytes());
+        item(&mut fg, &pp);
+        seq_end(&mut fg);
+        let mut it = Vec::new();
+        item(&mut it, &fg);
+        o.extend(it);
+    }
+    seq_end(&mut o);
+    // Frame k holds the value 10·(k+1) in all 4 pixels.
+    let px: Vec<u8> = [10u16, 20, 30].iter().flat_map(|&v| std::iter::repeat_n(v, 4)).flat_map(|v| v.to_le_bytes()).collect();
+    el(&mut o, 0x7FE0, 0x0010, b"OW", &px);
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("mf.dcm");
+    std::fs::write(&p, o).unwrap();
+    let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
+    assert_eq!((v.dims, v.voxel_type()), ([2, 2, 3], VoxelType::U16));
+    assert_eq!(v.spacing, [0.7, 0.7, 2.0], "in-plane from the shared group, z from the frame positions");
+    // Sorted by position: z = 0 (frame 1), 2 (frame 2), 4 (frame 0).
+    assert_eq!([v.value(0, 0, 0, 0), v.value(1, 1, 1, 0), v.value(0, 1, 2, 0)], [20.0, 30.0, 10.0]);
+    assert_eq!(v.value_unit, None, "MR values have no unit");
+}
