@@ -78,6 +78,11 @@ fn opacity_correct(a: f32, r: f32) -> f32 {
     return clamp(1.0 - exp(r * log(1.0 - aa)), 0.0, 1.0);
 }
 
+// The trilinear weight of corner offset `o` (0 or 1 per axis) at fractional position `f`.
+fn corner_weight(f: vec3<f32>, o: vec3<i32>) -> f32 {
+    return select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+}
+
 fn voxel_coords(x: vec3<f32>) -> vec3<f32> {
     return (x + u.half_ds.xyz) / u.voxel_runit.xyz;
 }
@@ -96,7 +101,7 @@ fn value_at(x: vec3<f32>) -> f32 {
     var v = 0.0;
     for (var c = 0; c < 8; c++) {
         let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        let w = corner_weight(f, o);
         v += w * load_value(i + o);
     }
     return v;
@@ -112,7 +117,7 @@ fn gradient_at(x: vec3<f32>) -> vec3<f32> {
     var g = vec3<f32>(0.0);
     for (var c = 0; c < 8; c++) {
         let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        let w = corner_weight(f, o);
         g += w * textureLoad(grads, clamp(i + o, vec3<i32>(0), d), 0).xyz;
     }
     return g;
@@ -129,7 +134,7 @@ fn halo_at(x: vec3<f32>) -> f32 {
     var h = 0.0;
     for (var c = 0; c < 8; c++) {
         let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        let w = corner_weight(f, o);
         h += w * textureLoad(halos, clamp(i + o, vec3<i32>(0), d), 0).x;
     }
     return h;
@@ -160,7 +165,7 @@ fn classify_pre(x: vec3<f32>) -> vec4<f32> {
     var a = 0.0;
     for (var k = 0; k < 8; k++) {
         let o = vec3<i32>(k & 1, (k >> 1u) & 1, (k >> 2u) & 1);
-        let w = select(1.0 - f.x, f.x, o.x == 1) * select(1.0 - f.y, f.y, o.y == 1) * select(1.0 - f.z, f.z, o.z == 1);
+        let w = corner_weight(f, o);
         let s = classify(load_value(i + o));
         a += w * s.a;
 // #if CLASS_OW

@@ -119,24 +119,26 @@ fn an_empty_folder_is_an_error() {
     assert_mentions(&err(&d.path().join("missing.nrrd")), &["missing.nrrd", "no such file"]);
 }
 
+/// Appends one explicit-VR little-endian element (padded to even length).
+fn el(o: &mut Vec<u8>, g: u16, e: u16, vr: &[u8; 2], v: &[u8]) {
+    let mut v = v.to_vec();
+    if v.len() % 2 == 1 {
+        v.push(if vr == b"UI" { 0 } else { b' ' });
+    }
+    o.extend(g.to_le_bytes());
+    o.extend(e.to_le_bytes());
+    o.extend(vr);
+    if matches!(vr, b"OB" | b"OW") {
+        o.extend([0, 0]);
+        o.extend((v.len() as u32).to_le_bytes());
+    } else {
+        o.extend((v.len() as u16).to_le_bytes());
+    }
+    o.extend(v);
+}
+
 /// A minimal explicit-VR little-endian DICOM image.
 fn dicom(rows: u16, cols: u16, z: f64, instance: u32, pixels: &[i16], slope: &str) -> Vec<u8> {
-    fn el(o: &mut Vec<u8>, g: u16, e: u16, vr: &[u8; 2], v: &[u8]) {
-        let mut v = v.to_vec();
-        if v.len() % 2 == 1 {
-            v.push(if vr == b"UI" { 0 } else { b' ' });
-        }
-        o.extend(g.to_le_bytes());
-        o.extend(e.to_le_bytes());
-        o.extend(vr);
-        if matches!(vr, b"OB" | b"OW") {
-            o.extend([0, 0]);
-            o.extend((v.len() as u32).to_le_bytes());
-        } else {
-            o.extend((v.len() as u16).to_le_bytes());
-        }
-        o.extend(v);
-    }
     let mut o = vec![0u8; 128];
     o.extend(b"DICM");
     el(&mut o, 0x0002, 0x0010, b"UI", b"1.2.840.10008.1.2.1");
@@ -207,22 +209,6 @@ fn nan_voxels_are_counted_and_excluded_from_the_range() {
 /// (sequences of undefined length), listed out of order.
 #[test]
 fn dicom_multi_frame_with_per_frame_positions() {
-    fn el(o: &mut Vec<u8>, g: u16, e: u16, vr: &[u8; 2], v: &[u8]) {
-        let mut v = v.to_vec();
-        if v.len() % 2 == 1 {
-            v.push(if vr == b"UI" { 0 } else { b' ' });
-        }
-        o.extend(g.to_le_bytes());
-        o.extend(e.to_le_bytes());
-        o.extend(vr);
-        if matches!(vr, b"OB" | b"OW") {
-            o.extend([0, 0]);
-            o.extend((v.len() as u32).to_le_bytes());
-        } else {
-            o.extend((v.len() as u16).to_le_bytes());
-        }
-        o.extend(v);
-    }
     fn seq_start(o: &mut Vec<u8>, g: u16, e: u16) {
         o.extend(g.to_le_bytes());
         o.extend(e.to_le_bytes());
