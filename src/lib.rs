@@ -15,6 +15,7 @@
 //! - [`gpu`]: wgpu device, shader composition per feature set, the compute ray marcher.
 //! - [`spectrum`]: the contour spectrum (area, volume, gradient integral, components for every
 //!   isovalue at once).
+//! - [`ui`]: the eframe/egui studio (the only module where the model, renderers and egui meet).
 //! - [`cli`]: the headless command-line subcommands.
 
 pub mod cli;
@@ -24,4 +25,5 @@ pub mod preset;
 pub mod render;
 pub mod spectrum;
 pub mod transfer;
+pub mod ui;
 pub mod volume;

@@ -12,3 +12,4 @@ mod phantoms;
 mod readers;
 mod render;
 mod spectrum;
+mod ui;

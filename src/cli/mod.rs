@@ -15,6 +15,12 @@ use clap::{Args, Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// With no subcommand: open the studio on this volume (the built-in Shepp–Logan phantom if
+    /// omitted).
+    pub volume: Option<String>,
+    /// With no subcommand: the preset to open the studio with.
+    #[arg(long)]
+    pub preset: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -112,10 +118,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(a)) => bench::run(&a),
         Some(Command::Trade(a)) => trade::run(&a),
         None => {
-            use clap::CommandFactory;
-            Cli::command().print_help()?;
-            println!();
-            Ok(())
+            let spec = cli.volume.clone().unwrap_or_else(|| "synth:shepp-logan:128".into());
+            let volume = crate::volume::load(&spec, &Default::default())?;
+            let (preset, path) = match &cli.preset {
+                Some(p) => (crate::preset::Preset::load(p)?.preset, p.display().to_string()),
+                None => (crate::preset::studio_default(), "presets/default.json".into()),
+            };
+            crate::ui::run(volume, &spec, preset, &path)
         }
     }
 }

@@ -1,0 +1,351 @@
+//! The studio (eframe/egui): the only module where the model, the renderers and egui meet.
+//! UI widgets edit the [`Preset`] (model types only); a worker thread renders the latest preset —
+//! on the GPU ray marcher where the preset runs on it, else on the CPU reference — at a reduced
+//! size while the user drags, and at full size when idle.
+
+use eframe::egui;
+mod panels;
+
+use crate::preset::Preset;
+use crate::render::Image;
+use crate::volume::Volume;
+use std::sync::mpsc;
+use std::sync::Arc;
+
+/// How the viewport is rendered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RenderMode {
+    /// On a worker thread (the studio).
+    Background,
+    /// Inline at a small size (tests).
+    Synchronous,
+    /// Not at all (UI tests that do not look at the image).
+    Off,
+}
+
+struct Request {
+    generation: u64,
+    volume: Arc<Volume>,
+    preset: Preset,
+    width: usize,
+    height: usize,
+}
+
+struct Rendered {
+    generation: u64,
+    image: Image,
+    seconds: f64,
+    renderer: String,
+}
+
+/// The studio's state.
+pub struct StudioApp {
+    pub volume: Arc<Volume>,
+    pub volume_spec: String,
+    pub preset: Preset,
+    /// Where the preset was loaded from or last saved to.
+    pub preset_path: String,
+    pub volume_path: String,
+    undo: Vec<Preset>,
+    redo: Vec<Preset>,
+    /// The preset as of the last frame, to notice edits.
+    last: Preset,
+    pub status: String,
+    pub error: Option<String>,
+    pub histogram: crate::volume::histogram::Histogram,
+    mode: RenderMode,
+    generation: u64,
+    shown_generation: u64,
+    texture: Option<egui::TextureHandle>,
+    pub last_image: Option<Image>,
+    tx: Option<mpsc::Sender<Request>>,
+    rx: Option<mpsc::Receiver<Rendered>>,
+    pub frame_seconds: f64,
+    pub renderer_name: String,
+    interacting: bool,
+    refine_pending: bool,
+    viewport_size: (usize, usize),
+}
+
+impl StudioApp {
+    /// The studio on a volume and a preset.
+    pub fn new(volume: Volume, volume_spec: &str, preset: Preset, preset_path: &str, mode: RenderMode) -> StudioApp {
+        let volume = volume.reoriented_to_ras();
+        let histogram = crate::volume::histogram::histogram_1d(&volume, 0, 256);
+        let (tx, rx) = if mode == RenderMode::Background {
+            let (tx, rx_req) = mpsc::channel::<Request>();
+            let (tx_out, rx) = mpsc::channel::<Rendered>();
+            std::thread::Builder::new()
+                .name("volstudio-render".into())
+                .spawn(move || worker(rx_req, tx_out))
+                .ok();
+            (Some(tx), Some(rx))
+        } else {
+            (None, None)
+        };
+        StudioApp {
+            volume: Arc::new(volume),
+            volume_spec: volume_spec.to_string(),
+            last: preset.clone(),
+            preset,
+            preset_path: preset_path.to_string(),
+            volume_path: volume_spec.to_string(),
+            undo: Vec::new(),
+            redo: Vec::new(),
+            status: String::new(),
+            error: None,
+            histogram,
+            mode,
+            generation: 1,
+            shown_generation: 0,
+            texture: None,
+            last_image: None,
+            tx,
+            rx,
+            frame_seconds: 0.0,
+            renderer_name: String::new(),
+            interacting: false,
+            refine_pending: false,
+            viewport_size: (256, 256),
+        }
+    }
+
+    /// The studio on the built-in default volume and preset.
+    pub fn with_defaults(mode: RenderMode) -> StudioApp {
+        let v = crate::volume::synth::from_spec("shepp-logan:128").expect("built-in phantom");
+        StudioApp::new(v, "synth:shepp-logan:128", crate::preset::studio_default(), "presets/default.json", mode)
+    }
+
+    pub fn undo(&mut self) {
+        if let Some(p) = self.undo.pop() {
+            self.redo.push(std::mem::replace(&mut self.preset, p));
+            self.last = self.preset.clone();
+            self.generation += 1;
+        }
+    }
+
+    pub fn redo(&mut self) {
+        if let Some(p) = self.redo.pop() {
+            self.undo.push(std::mem::replace(&mut self.preset, p));
+            self.last = self.preset.clone();
+            self.generation += 1;
+        }
+    }
+
+    pub fn can_undo(&self) -> bool {
+        !self.undo.is_empty()
+    }
+
+    /// Loads a preset file; on error the current preset stays and the error is shown.
+    pub fn load_preset(&mut self, path: &str) {
+        match Preset::load(std::path::Path::new(path)) {
+            Ok(l) => {
+                self.undo.push(self.preset.clone());
+                self.preset = l.preset;
+                self.last = self.preset.clone();
+                self.preset_path = path.to_string();
+                self.generation += 1;
+                self.error = None;
+                self.status = if l.warnings.is_empty() { format!("loaded {path}") } else { format!("loaded {path}; unknown fields ignored: {}", l.warnings.join(", ")) };
+            }
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Saves the preset atomically.
+    pub fn save_preset(&mut self, path: &str) {
+        match self.preset.validate().map_err(|(f, m)| format!("field `{f}`: {m}")).and_then(|_| self.preset.save(std::path::Path::new(path)).map_err(|e| e.to_string())) {
+            Ok(()) => {
+                self.preset_path = path.to_string();
+                self.status = format!("saved {path}");
+                self.error = None;
+            }
+            Err(e) => self.error = Some(format!("{path}: {e}")),
+        }
+    }
+
+    /// Opens a volume; on error the current one stays.
+    pub fn open_volume(&mut self, spec: &str) {
+        match crate::volume::load(spec, &Default::default()) {
+            Ok(v) => {
+                let v = v.reoriented_to_ras();
+                self.histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
+                self.volume = Arc::new(v);
+                self.volume_spec = spec.to_string();
+                self.generation += 1;
+                self.error = None;
+                self.status = format!("opened {spec}");
+            }
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Exports the view at `w × h` (full quality, CPU reference) with the preset embedded.
+    pub fn screenshot(&mut self, path: &str, w: usize, h: usize) {
+        let img = crate::render::cpu::render(&self.volume, 0, &self.preset.params, w, h);
+        let json = self.preset.to_json();
+        match img.save_png(std::path::Path::new(path), &[(crate::render::image::PNG_PRESET_KEY, &json), (crate::render::image::PNG_VOLUME_KEY, &self.volume_spec)]) {
+            Ok(()) => self.status = format!("saved {path} ({w}×{h})"),
+            Err(e) => self.error = Some(format!("{path}: {e}")),
+        }
+    }
+
+    /// Notices edits made by the widgets this frame: validates, records undo, asks for a render.
+    fn after_edits(&mut self) {
+        if self.preset != self.last {
+            match self.preset.validate() {
+                Ok(()) => {
+                    self.undo.push(std::mem::replace(&mut self.last, self.preset.clone()));
+                    self.redo.clear();
+                    self.generation += 1;
+                    self.error = None;
+                }
+                Err((f, m)) => {
+                    self.error = Some(format!("field `{f}`: {m} (edit kept back)"));
+                    self.preset = self.last.clone();
+                }
+            }
+        }
+    }
+
+    /// The whole window's contents.
+    pub fn ui_contents(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        if ctx.input(|i| i.modifiers.command && i.modifiers.shift && i.key_pressed(egui::Key::Z)) {
+            self.redo();
+        } else if ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::Z)) {
+            self.undo();
+        }
+        panels::top_bar_ui(self, ui);
+        egui::Panel::left("controls").resizable(true).default_size(340.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
+        });
+        egui::Panel::bottom("transfer").resizable(true).default_size(180.0).show(ui, |ui| panels::transfer_ui(self, ui));
+        egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
+        self.after_edits();
+        self.pump(&ctx);
+    }
+
+    fn viewport_ui(&mut self, ui: &mut egui::Ui) {
+        let avail = ui.available_size();
+        let size = ((avail.x.max(16.0)) as usize, (avail.y.max(16.0) - 20.0).max(16.0) as usize);
+        if size != self.viewport_size {
+            self.viewport_size = size;
+            self.generation += 1;
+        }
+        ui.label(format!("{} · {:.0} ms · {}", self.renderer_name, self.frame_seconds * 1000.0, self.volume_spec));
+        let (rect, response) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
+        if let Some(t) = &self.texture {
+            ui.painter().image(t.id(), rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+        }
+        // Orbit with the primary button, zoom with the wheel.
+        if response.dragged() {
+            let d = response.drag_delta();
+            let c = &mut self.preset.params.camera;
+            c.azimuth_deg -= d.x as f64 * 0.5;
+            c.elevation_deg = (c.elevation_deg + d.y as f64 * 0.5).clamp(-89.0, 89.0);
+            self.interacting = true;
+        } else if self.interacting {
+            self.interacting = false;
+            self.refine_pending = true;
+            self.generation += 1;
+        }
+        if response.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                let c = &mut self.preset.params.camera;
+                c.distance = (c.distance * (1.0 - scroll as f64 * 0.002)).clamp(0.5, 100.0);
+            }
+        }
+    }
+
+    /// Sends render requests and takes finished images.
+    fn pump(&mut self, ctx: &egui::Context) {
+        let (w, h) = self.viewport_size;
+        // A cheaper preview while the camera or a slider moves (a quarter of the pixels).
+        let (rw, rh) = if self.interacting { ((w / 2).max(8), (h / 2).max(8)) } else { (w, h) };
+        if self.generation != self.shown_generation && self.mode != RenderMode::Off {
+            match self.mode {
+                RenderMode::Background => {
+                    if let Some(tx) = &self.tx {
+                        let _ = tx.send(Request { generation: self.generation, volume: self.volume.clone(), preset: self.preset.clone(), width: rw, height: rh });
+                    }
+                    self.shown_generation = self.generation;
+                }
+                RenderMode::Synchronous => {
+                    let (sw, sh) = (rw.min(48), rh.min(48));
+                    let t = std::time::Instant::now();
+                    let image = crate::render::cpu::render(&self.volume, 0, &self.preset.params, sw, sh);
+                    self.show(ctx, Rendered { generation: self.generation, image, seconds: t.elapsed().as_secs_f64(), renderer: "CPU reference".into() });
+                    self.shown_generation = self.generation;
+                }
+                RenderMode::Off => {}
+            }
+        }
+        let mut latest = None;
+        if let Some(rx) = &self.rx {
+            while let Ok(r) = rx.try_recv() {
+                latest = Some(r);
+            }
+        }
+        if let Some(r) = latest {
+            self.show(ctx, r);
+        }
+        if self.mode == RenderMode::Background {
+            ctx.request_repaint_after(std::time::Duration::from_millis(30));
+        }
+    }
+
+    fn show(&mut self, ctx: &egui::Context, r: Rendered) {
+        let rgba = r.image.to_rgba8();
+        let img = egui::ColorImage::from_rgba_unmultiplied([r.image.width, r.image.height], &rgba);
+        match &mut self.texture {
+            Some(t) => t.set(img, egui::TextureOptions::LINEAR),
+            None => self.texture = Some(ctx.load_texture("viewport", img, egui::TextureOptions::LINEAR)),
+        }
+        self.frame_seconds = r.seconds;
+        self.renderer_name = r.renderer;
+        let _ = r.generation;
+        self.last_image = Some(r.image);
+    }
+}
+
+/// Renders the newest request, skipping older ones.
+fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
+    let gpu = crate::gpu::GpuContext::new().ok();
+    let mut rm = crate::gpu::RayMarcher::new();
+    while let Ok(mut req) = rx.recv() {
+        while let Ok(newer) = rx.try_recv() {
+            req = newer;
+        }
+        let t = std::time::Instant::now();
+        let p = &req.preset.params;
+        let (image, renderer) = match (&gpu, crate::gpu::compose::Features::of(p)) {
+            (Some(ctx), Ok(_)) => {
+                let scene = crate::render::cpu::Scene::new(&req.volume, 0, p, req.width, req.height);
+                match rm.render(ctx, &scene, p, req.width, req.height) {
+                    Ok(img) => (img, format!("GPU ray march ({})", ctx.adapter_info.name)),
+                    Err(e) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), format!("CPU reference (GPU: {e})")),
+                }
+            }
+            (_, Err(e)) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), format!("CPU reference ({e})")),
+            (None, Ok(_)) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), "CPU reference (no GPU adapter)".into()),
+        };
+        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer }).is_err() {
+            return;
+        }
+    }
+}
+
+impl eframe::App for StudioApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.ui_contents(ui);
+    }
+}
+
+/// Opens the studio window.
+pub fn run(volume: Volume, spec: &str, preset: Preset, preset_path: &str) -> anyhow::Result<()> {
+    let app = StudioApp::new(volume, spec, preset, preset_path, RenderMode::Background);
+    let options = eframe::NativeOptions { viewport: egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_title("volstudio"), ..Default::default() };
+    eframe::run_native("volstudio", options, Box::new(move |_cc| Ok(Box::new(app)))).map_err(|e| anyhow::anyhow!("the studio window could not open: {e}"))
+}

@@ -1,0 +1,187 @@
+//! The studio's panels: the top bar (volume, preset, screenshot, undo), the controls (optics,
+//! shading, every illustration coefficient, quality) and the 1D transfer-function editor.
+
+use eframe::egui;
+use super::StudioApp;
+use crate::render::params::*;
+
+pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    egui::Panel::top("top").show(ui, |ui| {
+        ui.horizontal(|ui| {
+            let l = ui.label("Volume");
+            ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(220.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
+            if ui.button("Open volume").clicked() {
+                let p = app.volume_path.clone();
+                app.open_volume(&p);
+            }
+            ui.separator();
+            let l = ui.label("Preset");
+            ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(220.0)).labelled_by(l.id);
+            if ui.button("Load preset").clicked() {
+                let p = app.preset_path.clone();
+                app.load_preset(&p);
+            }
+            if ui.button("Save preset").clicked() {
+                let p = app.preset_path.clone();
+                app.save_preset(&p);
+            }
+            ui.separator();
+            if ui.add_enabled(app.can_undo(), egui::Button::new("Undo")).on_hover_text("Ctrl+Z").clicked() {
+                app.undo();
+            }
+            if ui.button("Redo").on_hover_text("Ctrl+Shift+Z").clicked() {
+                app.redo();
+            }
+            if ui.button("Screenshot").on_hover_text("screenshot.png at 1920×1080, full quality, preset embedded").clicked() {
+                app.screenshot("screenshot.png", 1920, 1080);
+            }
+        });
+        if let Some(e) = &app.error {
+            ui.colored_label(egui::Color32::from_rgb(220, 60, 60), e);
+        } else if !app.status.is_empty() {
+            ui.label(&app.status);
+        }
+    });
+}
+
+/// A slider for one coefficient: symbol and meaning in the label, the formula in the tooltip.
+fn coef_ui(ui: &mut egui::Ui, symbol: &str, meaning: &str, formula: &str, v: &mut f64, range: std::ops::RangeInclusive<f64>) {
+    ui.add(egui::Slider::new(v, range).text(format!("{symbol} · {meaning}"))).on_hover_text(formula);
+}
+
+fn enum_ui<T: PartialEq + Copy + std::fmt::Debug>(ui: &mut egui::Ui, label: &str, v: &mut T, options: &[T]) {
+    egui::ComboBox::from_label(label).selected_text(format!("{v:?}")).show_ui(ui, |ui| {
+        for o in options {
+            ui.selectable_value(v, *o, format!("{o:?}"));
+        }
+    });
+}
+
+pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    let p = &mut app.preset.params;
+    egui::CollapsingHeader::new("Optics").default_open(true).show(ui, |ui| {
+        use OpticalModel::*;
+        enum_ui(ui, "optical model", &mut p.optics.model, &[EmissionAbsorption, AbsorptionOnly, EmissionOnly, SingleScattering, SingleScatteringShadows, MultipleScattering, Mip, Minip, Average, Isosurface]);
+        use Classification::*;
+        enum_ui(ui, "classification", &mut p.optics.classification, &[PostClassified, PreSeparate, PreOpacityWeighted, PreIntegrated]);
+        enum_ui(ui, "compositing", &mut p.optics.compositing, &[Compositing::FrontToBack, Compositing::BackToFront]);
+        ui.checkbox(&mut p.optics.opacity_correction, "opacity correction 1 − (1 − α)^(ds/ds0)");
+        ui.add(egui::Slider::new(&mut p.optics.albedo, 0.0..=1.0).text("albedo"));
+        ui.add(egui::Slider::new(&mut p.optics.isovalue, app.histogram.lo..=app.histogram.hi.max(app.histogram.lo + 1e-9)).text("isovalue"));
+    });
+    egui::CollapsingHeader::new("Shading").show(ui, |ui| {
+        enum_ui(ui, "shading", &mut p.shading.model, &[ShadingModel::None, ShadingModel::BlinnPhong, ShadingModel::BlinnGaseous]);
+        ui.add(egui::Slider::new(&mut p.shading.ambient, 0.0..=1.0).text("ambient"));
+        ui.add(egui::Slider::new(&mut p.shading.diffuse, 0.0..=1.0).text("diffuse"));
+        ui.add(egui::Slider::new(&mut p.shading.specular, 0.0..=1.0).text("specular"));
+        ui.add(egui::Slider::new(&mut p.shading.specular_power, 0.0..=200.0).text("specular power"));
+    });
+    egui::CollapsingHeader::new("Illustration").default_open(true).show(ui, |ui| {
+        let il = &mut p.illustration;
+        ui.checkbox(&mut il.boundary, "Boundary enhancement");
+        coef_ui(ui, "k_gc", "retained opacity", "o_g = o_v (k_gc + k_gs |∇f|^k_ge)", &mut il.k_gc, 0.0..=2.0);
+        coef_ui(ui, "k_gs", "gradient scale", "o_g = o_v (k_gc + k_gs |∇f|^k_ge)", &mut il.k_gs, 0.0..=20.0);
+        coef_ui(ui, "k_ge", "gradient exponent", "o_g = o_v (k_gc + k_gs |∇f|^k_ge)", &mut il.k_ge, 0.0..=5.0);
+        ui.separator();
+        ui.checkbox(&mut il.silhouette, "Silhouette enhancement");
+        coef_ui(ui, "k_sc", "retained opacity", "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)", &mut il.k_sc, 0.0..=2.0);
+        coef_ui(ui, "k_ss", "silhouette scale", "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)", &mut il.k_ss, 0.0..=100.0);
+        coef_ui(ui, "k_se", "silhouette exponent", "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)", &mut il.k_se, 0.0..=5.0);
+        ui.checkbox(&mut il.oriented_fading, "Oriented fading");
+        coef_ui(ui, "k_oe", "fading exponent", "o = o_v (1 − |∇f_n·V|)^k_oe", &mut il.k_oe, 0.0..=5.0);
+        ui.separator();
+        ui.checkbox(&mut il.boundary_color, "Boundary saturation / value");
+        coef_ui(ui, "k_bs", "saturation change", "S' = S + k_bs |∇f|^k_be", &mut il.k_bs, -1.0..=1.0);
+        coef_ui(ui, "k_bv", "value change", "V' = V + k_bv |∇f|^k_be", &mut il.k_bv, -1.0..=1.0);
+        coef_ui(ui, "k_be", "boundary exponent", "w = |∇f|^k_be", &mut il.k_be, 0.0..=5.0);
+        ui.separator();
+        ui.checkbox(&mut il.distance_color, "Distance colour blending");
+        coef_ui(ui, "k_ds", "blend amount", "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b", &mut il.k_ds, 0.0..=1.0);
+        coef_ui(ui, "k_de", "blend rate", "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b", &mut il.k_de, 0.0..=4.0);
+        ui.horizontal(|ui| {
+            ui.label("c_b · background colour");
+            let mut c = il.c_b.map(|x| x as f32);
+            if ui.color_edit_button_rgb(&mut c).changed() {
+                il.c_b = c.map(|x| x as f64);
+            }
+        });
+        ui.separator();
+        ui.checkbox(&mut il.halos, "Feature halos");
+        coef_ui(ui, "k_hpe", "direction exponent", "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse", &mut il.k_hpe, 0.0..=5.0);
+        coef_ui(ui, "k_hse", "view exponent", "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse", &mut il.k_hse, 0.0..=5.0);
+        coef_ui(ui, "k_h", "halo strength", "o_h = min(1, h_i k_h)", &mut il.halo_strength, 0.0..=5.0);
+        ui.horizontal(|ui| {
+            ui.label("halo colour");
+            let mut c = il.halo_color.map(|x| x as f32);
+            if ui.color_edit_button_rgb(&mut c).changed() {
+                il.halo_color = c.map(|x| x as f64);
+            }
+        });
+        ui.separator();
+        ui.checkbox(&mut il.tone, "Tone shading");
+        coef_ui(ui, "k_ta", "gaseous amount", "c = k_ta I_G + Σ (I_t + k_td I_o)", &mut il.k_ta, 0.0..=1.0);
+        coef_ui(ui, "k_td", "directed amount", "c = k_ta I_G + Σ (I_t + k_td I_o)", &mut il.k_td, 0.0..=1.0);
+        coef_ui(ui, "k_ty", "warm yellow", "c_w = (k_ty, k_ty, 0)", &mut il.k_ty, 0.0..=1.0);
+        coef_ui(ui, "k_tb", "cool blue", "c_c = (0, 0, k_tb)", &mut il.k_tb, 0.0..=1.0);
+        if ui.button("Reset illustration to identity").clicked() {
+            *il = Illustration::default();
+        }
+    });
+    egui::CollapsingHeader::new("Quality").show(ui, |ui| {
+        ui.add(egui::Slider::new(&mut p.quality.step_voxels, 0.05..=4.0).logarithmic(true).text("step (voxels)"));
+        ui.checkbox(&mut p.quality.jitter, "jitter");
+        ui.add(egui::Slider::new(&mut p.quality.early_termination, 0.0..=0.1).text("early termination (T)"));
+    });
+}
+
+/// The opacity curve over the log histogram: click to add a point, drag to move the nearest,
+/// right-click to delete it.
+pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    let h = &app.histogram;
+    let max = h.counts.iter().copied().max().unwrap_or(1).max(1) as f64;
+    let width = (h.hi - h.lo) / h.counts.len().max(1) as f64;
+    let bars: Vec<egui_plot::Bar> = h.counts.iter().enumerate().map(|(i, &c)| egui_plot::Bar::new(h.bin_centre(i), (1.0 + c as f64).ln() / (1.0 + max).ln()).width(width)).collect();
+    let tf = &mut app.preset.params.transfer.one_d;
+    let pts: Vec<[f64; 2]> = tf.opacity.iter().map(|q| [q.value, q.opacity]).collect();
+    ui.label("Opacity (per opacity unit distance) over the log histogram — click: add, drag: move, right-click: delete");
+    let resp = egui_plot::Plot::new("tf1d")
+        .height(ui.available_height().max(60.0))
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .include_y(0.0)
+        .include_y(1.0)
+        .include_x(h.lo)
+        .include_x(h.hi)
+        .show(ui, |pui| {
+            pui.bar_chart(egui_plot::BarChart::new("histogram", bars).color(egui::Color32::from_gray(110)));
+            pui.line(egui_plot::Line::new("opacity", pts.clone()).color(egui::Color32::from_rgb(240, 170, 60)));
+            pui.points(egui_plot::Points::new("points", pts.clone()).radius(4.0).color(egui::Color32::from_rgb(250, 200, 80)));
+            pui.pointer_coordinate()
+        });
+    let Some(at) = resp.inner else { return };
+    let r = &resp.response;
+    let nearest = tf.opacity.iter().enumerate().min_by(|a, b| ((a.1.value - at.x) / (h.hi - h.lo).max(1e-12)).abs().total_cmp(&((b.1.value - at.x) / (h.hi - h.lo).max(1e-12)).abs())).map(|(i, _)| i);
+    if r.clicked() {
+        add_opacity_point(tf, at.x, at.y.clamp(0.0, 1.0));
+    } else if r.secondary_clicked() {
+        if let Some(i) = nearest {
+            if tf.opacity.len() > 1 {
+                tf.opacity.remove(i);
+            }
+        }
+    } else if r.dragged() {
+        if let Some(i) = nearest {
+            tf.opacity[i].value = at.x;
+            tf.opacity[i].opacity = at.y.clamp(0.0, 1.0);
+            tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
+        }
+    }
+}
+
+/// Adds an opacity point at a data value, keeping the points sorted.
+pub fn add_opacity_point(tf: &mut crate::transfer::TransferFunction1D, value: f64, opacity: f64) {
+    tf.opacity.push(crate::transfer::OpacityPoint { value, opacity });
+    tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
+}

@@ -1,0 +1,101 @@
+//! The studio driven like a user, with egui_kittest: switch an illustration technique on and move
+//! its slider, add a transfer-function point by clicking the editor, undo and redo, save and load a
+//! preset, and see a rendered viewport.
+
+use eframe::egui;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use volstudio::ui::{RenderMode, StudioApp};
+
+fn harness(mode: RenderMode) -> Harness<'static, StudioApp> {
+    let app = StudioApp::with_defaults(mode);
+    Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app)
+}
+
+#[test]
+fn switching_on_boundary_enhancement_and_moving_its_slider_changes_the_preset() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    assert!(!h.state().preset.params.illustration.boundary);
+    h.get_by_label("Boundary enhancement").click();
+    h.run();
+    assert!(h.state().preset.params.illustration.boundary, "the checkbox switches the technique on");
+    let before = h.state().preset.params.illustration.k_gs;
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "k_gs · gradient scale").focus();
+    h.run();
+    h.key_press(egui::Key::ArrowRight);
+    h.run();
+    assert!(h.state().preset.params.illustration.k_gs > before, "the slider moved k_gs ({before} → {})", h.state().preset.params.illustration.k_gs);
+}
+
+#[test]
+fn clicking_the_transfer_function_editor_adds_an_opacity_point() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    let n = h.state().preset.params.transfer.one_d.opacity.len();
+    // The editor fills the bottom panel: press and release inside it.
+    let at = egui::pos2(900.0, 720.0);
+    h.hover_at(at);
+    h.run();
+    h.drag_at(at);
+    h.drop_at(at);
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.one_d.opacity.len(), n + 1, "one new opacity point");
+    let tf = &h.state().preset.params.transfer.one_d;
+    assert!(tf.opacity.windows(2).all(|w| w[0].value <= w[1].value), "points stay sorted");
+}
+
+#[test]
+fn undo_and_redo_every_edit() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    h.get_by_label("Boundary enhancement").click();
+    h.run();
+    assert!(h.state().preset.params.illustration.boundary);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert!(!h.state().preset.params.illustration.boundary, "Ctrl+Z undoes");
+    h.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.run();
+    assert!(h.state().preset.params.illustration.boundary, "Ctrl+Shift+Z redoes");
+    // The Undo button does the same.
+    h.get_by_label("Undo").click();
+    h.run();
+    assert!(!h.state().preset.params.illustration.boundary, "the Undo button undoes");
+}
+
+#[test]
+fn save_and_load_a_preset() {
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("mine.json");
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    h.state_mut().preset_path = path.to_str().unwrap().to_string();
+    h.get_by_label("Silhouette enhancement").click();
+    h.run();
+    h.get_by_label("Save preset").click();
+    h.run();
+    assert!(path.exists(), "{}", h.state().status);
+    // Change it, then load the saved one back.
+    h.get_by_label("Silhouette enhancement").click();
+    h.run();
+    assert!(!h.state().preset.params.illustration.silhouette);
+    h.get_by_label("Load preset").click();
+    h.run();
+    assert!(h.state().preset.params.illustration.silhouette, "the saved preset is back");
+    // A broken preset shows an error and keeps the current work.
+    std::fs::write(&path, "{ not json").unwrap();
+    h.get_by_label("Load preset").click();
+    h.run();
+    assert!(h.state().error.as_deref().unwrap_or("").contains("mine.json"), "{:?}", h.state().error);
+    assert!(h.state().preset.params.illustration.silhouette);
+}
+
+#[test]
+fn the_viewport_shows_a_rendered_image() {
+    let mut h = harness(RenderMode::Synchronous);
+    h.run();
+    let img = h.state().last_image.as_ref().expect("a rendered viewport");
+    assert!(img.is_finite() && img.width > 0);
+    assert!(h.state().renderer_name.contains("CPU"));
+}
