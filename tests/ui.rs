@@ -99,3 +99,38 @@ fn the_viewport_shows_a_rendered_image() {
     assert!(img.is_finite() && img.width > 0);
     assert!(h.state().renderer_name.contains("CPU"));
 }
+
+#[test]
+fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
+    let v = volstudio::volume::synth::from_spec("sphere:24").unwrap();
+    let app = StudioApp::new(v, "synth:sphere:24", volstudio::preset::studio_default(), "p.json", RenderMode::Off);
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    h.run();
+    h.get_by_label("Contour spectrum").click();
+    h.run();
+    // The spectrum runs in the background with a progress bar; wait for it.
+    for _ in 0..400 {
+        h.run();
+        if h.state().spectrum.is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let s = h.state().spectrum.clone().expect("the spectrum finished");
+    assert_eq!(s.isovalues.len(), 256);
+    let before = h.state().preset.params.transfer.one_d.opacity.clone();
+    let at = egui::pos2(820.0, 730.0);
+    h.hover_at(at);
+    h.run();
+    h.drag_at(at);
+    h.drop_at(at);
+    h.run();
+    let after = &h.state().preset.params.transfer.one_d.opacity;
+    assert_ne!(&before, after, "{}", h.state().status);
+    // A tent: a peak with zero on both sides, within the volume's range.
+    let peak = after.iter().find(|q| q.opacity == 0.6).expect("the tent's peak");
+    let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
+    assert!(peak.value > lo && peak.value < hi);
+    assert!(after.iter().any(|q| q.opacity == 0.0 && q.value < peak.value) && after.iter().any(|q| q.opacity == 0.0 && q.value > peak.value));
+    assert!(h.state().status.contains("isovalue"));
+}

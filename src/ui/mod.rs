@@ -65,6 +65,13 @@ pub struct StudioApp {
     interacting: bool,
     refine_pending: bool,
     viewport_size: (usize, usize),
+    /// The bottom panel shows the contour spectrum instead of the opacity editor.
+    pub show_spectrum: bool,
+    pub spectrum_job: Option<crate::spectrum::job::SpectrumJob>,
+    pub spectrum: Option<Arc<crate::spectrum::Spectrum>>,
+    pub spectrum_cache: crate::spectrum::job::SpectrumCache,
+    /// Which curves the spectrum plot shows: area, volume below, gradient integral.
+    pub spectrum_curves: [bool; 3],
 }
 
 impl StudioApp {
@@ -107,6 +114,11 @@ impl StudioApp {
             interacting: false,
             refine_pending: false,
             viewport_size: (256, 256),
+            show_spectrum: false,
+            spectrum_job: None,
+            spectrum: None,
+            spectrum_cache: Default::default(),
+            spectrum_curves: [true, true, true],
         }
     }
 
@@ -134,6 +146,46 @@ impl StudioApp {
 
     pub fn can_undo(&self) -> bool {
         !self.undo.is_empty()
+    }
+
+    /// The spectrum parameters the panel uses.
+    pub fn spectrum_params() -> crate::spectrum::SpectrumParams {
+        crate::spectrum::SpectrumParams { isovalues: 256, range: None, components: false }
+    }
+
+    /// Starts (or finds cached) the spectrum of the current volume; takes a finished result.
+    pub fn poll_spectrum(&mut self) {
+        let params = Self::spectrum_params();
+        if let Some(job) = &mut self.spectrum_job {
+            if let Some(r) = job.try_take() {
+                self.spectrum_job = None;
+                match r {
+                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, 0, params, s)),
+                    Err(e) => self.error = Some(format!("contour spectrum: {e}")),
+                }
+            }
+            return;
+        }
+        match self.spectrum_cache.get(&self.volume, 0, &params) {
+            Some(s) => self.spectrum = Some(s),
+            None => {
+                self.spectrum = None;
+                self.spectrum_job = Some(crate::spectrum::job::SpectrumJob::spawn(self.volume.clone(), 0, params));
+            }
+        }
+    }
+
+    /// Places a narrow opacity tent (±1 % of the value range, peak `peak`) at an isovalue,
+    /// replacing the points it covers.
+    pub fn place_feature(&mut self, w: f64, peak: f64) {
+        let (lo, hi) = (self.histogram.lo, self.histogram.hi);
+        let d = ((hi - lo) * 0.01).max(1e-12);
+        let tf = &mut self.preset.params.transfer.one_d;
+        tf.opacity.retain(|q| (q.value - w).abs() > d);
+        for (v, a) in [(w - d, 0.0), (w, peak.clamp(0.0, 1.0)), (w + d, 0.0)] {
+            tf.opacity.push(crate::transfer::OpacityPoint { value: v, opacity: a });
+        }
+        tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
     }
 
     /// Loads a preset file; on error the current preset stays and the error is shown.
@@ -172,6 +224,10 @@ impl StudioApp {
                 self.histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
                 self.volume = Arc::new(v);
                 self.volume_spec = spec.to_string();
+                if let Some(j) = self.spectrum_job.take() {
+                    j.cancel();
+                }
+                self.spectrum = None;
                 self.generation += 1;
                 self.error = None;
                 self.status = format!("opened {spec}");
@@ -220,7 +276,17 @@ impl StudioApp {
         egui::Panel::left("controls").resizable(true).default_size(340.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
         });
-        egui::Panel::bottom("transfer").resizable(true).default_size(180.0).show(ui, |ui| panels::transfer_ui(self, ui));
+        egui::Panel::bottom("transfer").resizable(true).default_size(180.0).show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut self.show_spectrum, false, "Opacity editor");
+                ui.selectable_value(&mut self.show_spectrum, true, "Contour spectrum");
+            });
+            if self.show_spectrum {
+                panels::spectrum_ui(self, ui);
+            } else {
+                panels::transfer_ui(self, ui);
+            }
+        });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
         self.after_edits();
         self.pump(&ctx);

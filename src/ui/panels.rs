@@ -185,3 +185,68 @@ pub fn add_opacity_point(tf: &mut crate::transfer::TransferFunction1D, value: f6
     tf.opacity.push(crate::transfer::OpacityPoint { value, opacity });
     tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
 }
+
+/// The contour spectrum of the volume (computed in the background with a progress bar): area,
+/// volume below and gradient integral against isovalue, each normalised to its maximum and
+/// switchable; hover shows the values; a click places a narrow opacity tent at that isovalue.
+pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    app.poll_spectrum();
+    if let Some(job) = &app.spectrum_job {
+        ui.add(egui::ProgressBar::new(job.progress()).text("computing the contour spectrum…"));
+        if ui.button("Cancel spectrum").clicked() {
+            job.cancel();
+        }
+        ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        return;
+    }
+    let Some(s) = app.spectrum.clone() else { return };
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut app.spectrum_curves[0], "area A(w)");
+        ui.checkbox(&mut app.spectrum_curves[1], "volume below V(w)");
+        ui.checkbox(&mut app.spectrum_curves[2], "gradient integral G(w)");
+        ui.label("— click to place an opacity feature at that isovalue");
+    });
+    let norm = |v: &[f64]| -> Vec<[f64; 2]> {
+        let m = v.iter().cloned().fold(0.0, f64::max).max(1e-300);
+        s.isovalues.iter().zip(v).map(|(w, y)| [*w, y / m]).collect()
+    };
+    let curves = [(norm(&s.area), "area", egui::Color32::from_rgb(90, 170, 250)), (norm(&s.volume_below), "volume below", egui::Color32::from_rgb(120, 220, 120)), (norm(&s.gradient_integral), "gradient integral", egui::Color32::from_rgb(250, 120, 90))];
+    let shown = app.spectrum_curves;
+    let resp = egui_plot::Plot::new("spectrum")
+        .height(ui.available_height().max(60.0))
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .include_y(0.0)
+        .include_y(1.0)
+        .label_formatter({
+            let s = s.clone();
+            move |pos| match pos {
+                egui_plot::HoverPosition::NearDataPoint { plot_name, index, .. } => {
+                    let i = (*index).min(s.isovalues.len().saturating_sub(1));
+                    let v = match *plot_name {
+                        "area" => s.area[i],
+                        "volume below" => s.volume_below[i],
+                        _ => s.gradient_integral[i],
+                    };
+                    Some(format!("{plot_name}\nw = {:.4}\n{v:.5}", s.isovalues[i]))
+                }
+                egui_plot::HoverPosition::Elsewhere { position } => Some(format!("w = {:.4}", position.x)),
+            }
+        })
+        .show(ui, |pui| {
+            for (i, (pts, name, c)) in curves.into_iter().enumerate() {
+                if shown[i] {
+                    pui.line(egui_plot::Line::new(name, pts).color(c));
+                }
+            }
+            pui.pointer_coordinate()
+        });
+    if resp.response.clicked() {
+        if let Some(p) = resp.inner {
+            app.place_feature(p.x, 0.6);
+            app.status = format!("opacity feature placed at isovalue {:.4}", p.x);
+        }
+    }
+}
