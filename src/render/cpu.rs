@@ -42,6 +42,8 @@ pub struct Scene<'a> {
     ds: f64,
     view: View,
     lights: Vec<(V3, f64, V3)>,
+    /// (direction, intensity) of each light, as the tone-shading terms take them.
+    light_dirs: Vec<(V3, f64)>,
 }
 
 impl<'a> Scene<'a> {
@@ -66,7 +68,7 @@ impl<'a> Scene<'a> {
         let min_voxel = voxel_world.iter().cloned().fold(f64::INFINITY, f64::min);
         let ds = params.quality.step_voxels.clamp(1e-3, 1e3) * min_voxel;
         let view = View::new(&params.camera, width, height);
-        let lights = params
+        let lights: Vec<(V3, f64, V3)> = params
             .shading
             .lights
             .iter()
@@ -107,6 +109,7 @@ impl<'a> Scene<'a> {
             half,
             voxel_world,
             ds,
+            light_dirs: lights.iter().map(|l| (l.0, l.1)).collect(),
             view,
             lights,
         };
@@ -127,6 +130,7 @@ impl<'a> Scene<'a> {
             .iter()
             .map(|l| (if l.headlight { self.view.to_world(l.direction) } else { normalize(l.direction) }, l.intensity, l.color))
             .collect();
+        self.light_dirs = self.lights.iter().map(|l| (l.0, l.1)).collect();
         if self.params.illustration.halos {
             self.halo = Some(self.halo_field());
         }
@@ -461,11 +465,11 @@ impl<'a> Scene<'a> {
             }
         }
         // Colour.
-        let lights: Vec<(V3, f64)> = self.lights.iter().map(|l| (l.0, l.1)).collect();
+        let lights = &self.light_dirs;
         if il.tone {
             if let Some(n) = normal {
                 let n = if dot(n, v) < 0.0 { scale(n, -1.0) } else { n };
-                c = il::tone(c, n, &lights, il.k_ta, il.k_td, il.k_ty, il.k_tb);
+                c = il::tone(c, n, lights, il.k_ta, il.k_td, il.k_ty, il.k_tb);
             }
         } else {
             match p.shading.model {
@@ -626,11 +630,11 @@ impl<'a> Scene<'a> {
         let il = &p.illustration;
         let v = scale(d, -1.0);
         let normal = grad.and_then(|(gv, gm)| (gm > 1e-6).then(|| normalize(gv)));
-        let lights: Vec<(V3, f64)> = self.lights.iter().map(|l| (l.0, l.1)).collect();
+        let lights = &self.light_dirs;
         if let Some(n) = normal {
             if il.tone {
                 let n = if dot(n, v) < 0.0 { scale(n, -1.0) } else { n };
-                c = il::tone(c, n, &lights, il.k_ta, il.k_td, il.k_ty, il.k_tb);
+                c = il::tone(c, n, lights, il.k_ta, il.k_td, il.k_ty, il.k_tb);
             } else if p.shading.model == ShadingModel::BlinnPhong {
                 c = self.blinn_phong(c, n, v);
             }

@@ -60,31 +60,31 @@ impl Default for TransferFunction1D {
     }
 }
 
-/// Piecewise-linear interpolation of sorted points, constant beyond the ends.
-fn piecewise<T: Copy>(xs: &[f64], ys: &[T], x: f64, lerp: impl Fn(T, T, f64) -> T, zero: T) -> T {
-    match xs.len() {
+/// Piecewise-linear interpolation over sorted points (`x_of`, `y_of` read a point), constant
+/// beyond the ends; no allocation (it runs for every sample of every ray).
+#[inline]
+fn piecewise<P, T: Copy>(pts: &[P], x_of: impl Fn(&P) -> f64, y_of: impl Fn(&P) -> T, x: f64, lerp: impl Fn(T, T, f64) -> T, zero: T) -> T {
+    match pts.len() {
         0 => zero,
-        1 => ys[0],
+        1 => y_of(&pts[0]),
         n => {
-            if !(x > xs[0]) {
-                return ys[0];
+            if !(x > x_of(&pts[0])) {
+                return y_of(&pts[0]);
             }
-            if x >= xs[n - 1] {
-                return ys[n - 1];
+            if x >= x_of(&pts[n - 1]) {
+                return y_of(&pts[n - 1]);
             }
-            let i = xs.partition_point(|&p| p <= x).clamp(1, n - 1);
-            let (x0, x1) = (xs[i - 1], xs[i]);
+            let i = pts.partition_point(|p| x_of(p) <= x).clamp(1, n - 1);
+            let (x0, x1) = (x_of(&pts[i - 1]), x_of(&pts[i]));
             let t = if x1 > x0 { (x - x0) / (x1 - x0) } else { 1.0 };
-            lerp(ys[i - 1], ys[i], t)
+            lerp(y_of(&pts[i - 1]), y_of(&pts[i]), t)
         }
     }
 }
 
 /// Evaluates an opacity curve.
 pub fn opacity_at(points: &[OpacityPoint], x: f64) -> f64 {
-    let xs: Vec<f64> = points.iter().map(|p| p.value).collect();
-    let ys: Vec<f64> = points.iter().map(|p| p.opacity).collect();
-    piecewise(&xs, &ys, x, |a, b, t| a + (b - a) * t, 0.0)
+    piecewise(points, |p| p.value, |p| p.opacity, x, |a, b, t| a + (b - a) * t, 0.0)
 }
 
 impl TransferFunction1D {
@@ -94,16 +94,9 @@ impl TransferFunction1D {
     }
 
     pub fn color_at(&self, value: f64) -> [f64; 3] {
-        let xs: Vec<f64> = self.color.iter().map(|p| p.value).collect();
         match self.color_space {
-            ColorSpace::Rgb => {
-                let ys: Vec<[f64; 3]> = self.color.iter().map(|p| p.color).collect();
-                piecewise(&xs, &ys, value, lerp3, [0.0; 3])
-            }
-            ColorSpace::Lab => {
-                let ys: Vec<[f64; 3]> = self.color.iter().map(|p| rgb_to_lab(p.color)).collect();
-                lab_to_rgb(piecewise(&xs, &ys, value, lerp3, [0.0; 3]))
-            }
+            ColorSpace::Rgb => piecewise(&self.color, |p| p.value, |p| p.color, value, lerp3, [0.0; 3]),
+            ColorSpace::Lab => lab_to_rgb(piecewise(&self.color, |p| p.value, |p| rgb_to_lab(p.color), value, lerp3, [0.0; 3])),
         }
     }
 
