@@ -49,6 +49,17 @@ fn coef_ui(ui: &mut egui::Ui, symbol: &str, meaning: &str, formula: &str, v: &mu
     ui.add(egui::Slider::new(v, range).text(format!("{symbol} · {meaning}"))).on_hover_text(formula);
 }
 
+/// A labelled colour button for a linear-RGB preset colour.
+fn color_ui(ui: &mut egui::Ui, label: &str, color: &mut [f64; 3]) {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let mut c = color.map(|x| x as f32);
+        if ui.color_edit_button_rgb(&mut c).changed() {
+            *color = c.map(|x| x as f64);
+        }
+    });
+}
+
 fn enum_ui<T: PartialEq + Copy + std::fmt::Debug>(ui: &mut egui::Ui, label: &str, v: &mut T, options: &[T]) {
     egui::ComboBox::from_label(label).selected_text(format!("{v:?}")).show_ui(ui, |ui| {
         for o in options {
@@ -98,25 +109,13 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         ui.checkbox(&mut il.distance_color, "Distance colour blending");
         coef_ui(ui, "k_ds", "blend amount", "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b", &mut il.k_ds, 0.0..=1.0);
         coef_ui(ui, "k_de", "blend rate", "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b", &mut il.k_de, 0.0..=4.0);
-        ui.horizontal(|ui| {
-            ui.label("c_b · background colour");
-            let mut c = il.c_b.map(|x| x as f32);
-            if ui.color_edit_button_rgb(&mut c).changed() {
-                il.c_b = c.map(|x| x as f64);
-            }
-        });
+        color_ui(ui, "c_b · background colour", &mut il.c_b);
         ui.separator();
         ui.checkbox(&mut il.halos, "Feature halos");
         coef_ui(ui, "k_hpe", "direction exponent", "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse", &mut il.k_hpe, 0.0..=5.0);
         coef_ui(ui, "k_hse", "view exponent", "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse", &mut il.k_hse, 0.0..=5.0);
         coef_ui(ui, "k_h", "halo strength", "o_h = min(1, h_i k_h)", &mut il.halo_strength, 0.0..=5.0);
-        ui.horizontal(|ui| {
-            ui.label("halo colour");
-            let mut c = il.halo_color.map(|x| x as f32);
-            if ui.color_edit_button_rgb(&mut c).changed() {
-                il.halo_color = c.map(|x| x as f64);
-            }
-        });
+        color_ui(ui, "halo colour", &mut il.halo_color);
         ui.separator();
         ui.checkbox(&mut il.tone, "Tone shading");
         coef_ui(ui, "k_ta", "gaseous amount", "c = k_ta I_G + Σ (I_t + k_td I_o)", &mut il.k_ta, 0.0..=1.0);
