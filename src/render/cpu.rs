@@ -435,11 +435,7 @@ impl<'a> Scene<'a> {
         let p = self.params;
         let il = &p.illustration;
         let v = scale(d, -1.0);
-        // A unit normal only where the gradient is meaningful (SPEC §6.3: skip orientation terms).
-        let normal = grad.and_then(|(gv, gm)| {
-            let m = dot(gv, gv).sqrt();
-            (gm > 1e-6 && m > 0.0).then(|| scale(gv, 1.0 / m))
-        });
+        let normal = unit_normal(grad);
         let g = grad.map(|g| g.1).unwrap_or(0.0);
         if il.boundary {
             a *= il::boundary_factor(il.k_gc, il.k_gs, il.k_ge, g);
@@ -464,43 +460,23 @@ impl<'a> Scene<'a> {
                 a = a + oh * (1.0 - a);
             }
         }
-        // Colour.
-        let lights = &self.light_dirs;
-        if il.tone {
+        // Blinn's gaseous layer replaces the sample's colour and opacity; every other shading
+        // goes through the colour terms.
+        if !il.tone && p.shading.model == ShadingModel::BlinnGaseous {
             if let Some(n) = normal {
-                let n = if dot(n, v) < 0.0 { scale(n, -1.0) } else { n };
-                c = il::tone(c, n, lights, il.k_ta, il.k_td, il.k_ty, il.k_tb);
-            }
-        } else {
-            match p.shading.model {
-                ShadingModel::BlinnPhong => {
-                    if let Some(n) = normal {
-                        c = self.blinn_phong(c, n, v);
-                    }
+                let ar = opacity_correct(a, r);
+                let tau = -(1.0 - ar.min(1.0 - 1e-12)).ln();
+                let (mut b, mut tr) = ([0.0; 3], 1.0);
+                for &(l, i, lc) in &self.lights {
+                    let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
+                    let (bb, t) = optics::blinn_layer(p.optics.albedo, phase, dot(n, v), dot(n, l), tau);
+                    (0..3).for_each(|k| b[k] += bb * i * lc[k] * c[k]);
+                    tr = t;
                 }
-                ShadingModel::BlinnGaseous => {
-                    if let Some(n) = normal {
-                        let ar = opacity_correct(a, r);
-                        let tau = -(1.0 - ar.min(1.0 - 1e-12)).ln();
-                        let (mut b, mut tr) = ([0.0; 3], 1.0);
-                        for &(l, i, lc) in &self.lights {
-                            let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
-                            let (bb, t) = optics::blinn_layer(p.optics.albedo, phase, dot(n, v), dot(n, l), tau);
-                            (0..3).for_each(|k| b[k] += bb * i * lc[k] * c[k]);
-                            tr = t;
-                        }
-                        return Rgba { c: b, a: (1.0 - tr).clamp(0.0, 1.0) };
-                    }
-                }
-                ShadingModel::None => {}
+                return Rgba { c: b, a: (1.0 - tr).clamp(0.0, 1.0) };
             }
         }
-        if il.boundary_color {
-            c = il::boundary_hsv(c, g, il.k_bs, il.k_bv, il.k_be);
-        }
-        if il.distance_color {
-            c = il::distance_blend(c, il.c_b, il.k_ds, il.k_de, dv);
-        }
+        c = self.color_terms(c, normal, v, g, dv);
         let ac = if p.optics.opacity_correction { opacity_correct(a, r) } else { a.min(1.0) * f64::from(r > 0.0) };
         Rgba { c: c.map(|q| q.max(0.0) * ac), a: ac }
     }
@@ -620,27 +596,25 @@ impl<'a> Scene<'a> {
             return Rgba::default();
         }
         let c = seg.c.map(|q| q / a);
-        let mut s = self.finish_sample_color_only(x, d, dv, grad, c);
-        s = s.map(|q| q * a);
-        Rgba { c: s, a }
+        let s = self.color_terms(c, unit_normal(grad), scale(d, -1.0), grad.map(|g| g.1).unwrap_or(0.0), dv);
+        Rgba { c: s.map(|q| q * a), a }
     }
 
-    fn finish_sample_color_only(&self, _x: V3, d: V3, dv: f64, grad: Option<(V3, f64)>, mut c: [f64; 3]) -> [f64; 3] {
+    /// The colour terms of a sample (straight colour): tone shading or Blinn–Phong where there is
+    /// a normal, then boundary colour and distance blending.
+    fn color_terms(&self, mut c: [f64; 3], normal: Option<V3>, v: V3, g: f64, dv: f64) -> [f64; 3] {
         let p = self.params;
         let il = &p.illustration;
-        let v = scale(d, -1.0);
-        let normal = grad.and_then(|(gv, gm)| (gm > 1e-6).then(|| normalize(gv)));
-        let lights = &self.light_dirs;
         if let Some(n) = normal {
             if il.tone {
                 let n = if dot(n, v) < 0.0 { scale(n, -1.0) } else { n };
-                c = il::tone(c, n, lights, il.k_ta, il.k_td, il.k_ty, il.k_tb);
+                c = il::tone(c, n, &self.light_dirs, il.k_ta, il.k_td, il.k_ty, il.k_tb);
             } else if p.shading.model == ShadingModel::BlinnPhong {
                 c = self.blinn_phong(c, n, v);
             }
         }
         if il.boundary_color {
-            c = il::boundary_hsv(c, grad.map(|g| g.1).unwrap_or(0.0), il.k_bs, il.k_bv, il.k_be);
+            c = il::boundary_hsv(c, g, il.k_bs, il.k_bv, il.k_be);
         }
         if il.distance_color {
             c = il::distance_blend(c, il.c_b, il.k_ds, il.k_de, dv);
@@ -804,6 +778,15 @@ impl<'a> Scene<'a> {
             tr *= 1.0 - tau / tau_max;
         }
     }
+}
+
+/// A unit normal only where the gradient is meaningful (SPEC §6.3: orientation terms are skipped
+/// where |∇f| vanishes).
+fn unit_normal(grad: Option<(V3, f64)>) -> Option<V3> {
+    grad.and_then(|(gv, gm)| {
+        let m = dot(gv, gv).sqrt();
+        (gm > 1e-6 && m > 0.0).then(|| scale(gv, 1.0 / m))
+    })
 }
 
 /// Interpolates voxel classifications `(weight, straight colour, opacity)` at a sample: Levoy's
