@@ -24,7 +24,6 @@ pub enum RenderMode {
 }
 
 struct Request {
-    generation: u64,
     volume: Arc<Volume>,
     preset: Preset,
     width: usize,
@@ -32,7 +31,6 @@ struct Request {
 }
 
 struct Rendered {
-    generation: u64,
     image: Image,
     seconds: f64,
     renderer: String,
@@ -63,7 +61,6 @@ pub struct StudioApp {
     pub frame_seconds: f64,
     pub renderer_name: String,
     interacting: bool,
-    refine_pending: bool,
     viewport_size: (usize, usize),
     /// The bottom panel shows the contour spectrum instead of the opacity editor.
     pub show_spectrum: bool,
@@ -112,7 +109,6 @@ impl StudioApp {
             frame_seconds: 0.0,
             renderer_name: String::new(),
             interacting: false,
-            refine_pending: false,
             viewport_size: (256, 256),
             show_spectrum: false,
             spectrum_job: None,
@@ -312,8 +308,8 @@ impl StudioApp {
             c.elevation_deg = (c.elevation_deg + d.y as f64 * 0.5).clamp(-89.0, 89.0);
             self.interacting = true;
         } else if self.interacting {
+            // The drag ended: render again at full size.
             self.interacting = false;
-            self.refine_pending = true;
             self.generation += 1;
         }
         if response.hovered() {
@@ -334,7 +330,7 @@ impl StudioApp {
             match self.mode {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
-                        let _ = tx.send(Request { generation: self.generation, volume: self.volume.clone(), preset: self.preset.clone(), width: rw, height: rh });
+                        let _ = tx.send(Request { volume: self.volume.clone(), preset: self.preset.clone(), width: rw, height: rh });
                     }
                     self.shown_generation = self.generation;
                 }
@@ -342,7 +338,7 @@ impl StudioApp {
                     let (sw, sh) = (rw.min(48), rh.min(48));
                     let t = std::time::Instant::now();
                     let image = crate::render::cpu::render(&self.volume, 0, &self.preset.params, sw, sh);
-                    self.show(ctx, Rendered { generation: self.generation, image, seconds: t.elapsed().as_secs_f64(), renderer: "CPU reference".into() });
+                    self.show(ctx, Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer: "CPU reference".into() });
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Off => {}
@@ -371,7 +367,6 @@ impl StudioApp {
         }
         self.frame_seconds = r.seconds;
         self.renderer_name = r.renderer;
-        let _ = r.generation;
         self.last_image = Some(r.image);
     }
 }
@@ -397,7 +392,7 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
             (_, Err(e)) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), format!("CPU reference ({e})")),
             (None, Ok(_)) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), "CPU reference (no GPU adapter)".into()),
         };
-        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer }).is_err() {
+        if tx.send(Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer }).is_err() {
             return;
         }
     }

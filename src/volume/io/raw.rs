@@ -1,7 +1,7 @@
 //! Headerless raw volumes: one file (x, y, z[, t]) or a stack of numbered slice files, described by
 //! [`RawOptions`]; and Voreen `.dat` headers, which describe a raw file beside them.
 
-use super::{check_spacing, checked_count, file_len, open, parse_numbers, read_samples, Encoding};
+use super::{check_spacing, checked_count, file_len, open, read_samples, Encoding};
 use crate::volume::{Endian, RawOptions, Volume, VolumeError, VoxelData, VoxelType};
 use std::io::{Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -153,7 +153,3 @@ pub fn read_voreen_dat(path: &Path) -> Result<Volume, VolumeError> {
     Ok(v)
 }
 
-/// Reads a "key: value" list of numbers (used by tests for small fixtures).
-pub fn numbers(path: &Path, field: &str, v: &str) -> Result<Vec<f64>, VolumeError> {
-    parse_numbers(path, field, v)
-}
