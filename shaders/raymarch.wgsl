@@ -87,57 +87,39 @@ fn voxel_coords(x: vec3<f32>) -> vec3<f32> {
     return (x + u.half_ds.xyz) / u.voxel_runit.xyz;
 }
 
+// Trilinear reconstruction by hand (R32Float and RGBA32Float are not filterable everywhere):
+// eight clamped loads around continuous voxel coordinates `p`.
+fn trilinear(t: texture_3d<f32>, p: vec3<f32>) -> vec4<f32> {
+    let b = floor(p);
+    let f = p - b;
+    let i = vec3<i32>(b);
+    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
+    var v = vec4<f32>(0.0);
+    for (var c = 0; c < 8; c++) {
+        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
+        v += corner_weight(f, o) * textureLoad(t, clamp(i + o, vec3<i32>(0), d), 0);
+    }
+    return v;
+}
+
 fn load_value(i: vec3<i32>) -> f32 {
     let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
     return textureLoad(values, clamp(i, vec3<i32>(0), d), 0).x;
 }
 
-// Trilinear reconstruction by hand (R32Float is not filterable everywhere).
 fn value_at(x: vec3<f32>) -> f32 {
-    let p = voxel_coords(x);
-    let b = floor(p);
-    let f = p - b;
-    let i = vec3<i32>(b);
-    var v = 0.0;
-    for (var c = 0; c < 8; c++) {
-        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        let w = corner_weight(f, o);
-        v += w * load_value(i + o);
-    }
-    return v;
+    return trilinear(values, voxel_coords(x)).x;
 }
 
 // #if GRADIENTS
 fn gradient_at(x: vec3<f32>) -> vec3<f32> {
-    let p = voxel_coords(x);
-    let b = floor(p);
-    let f = p - b;
-    let i = vec3<i32>(b);
-    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
-    var g = vec3<f32>(0.0);
-    for (var c = 0; c < 8; c++) {
-        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        let w = corner_weight(f, o);
-        g += w * textureLoad(grads, clamp(i + o, vec3<i32>(0), d), 0).xyz;
-    }
-    return g;
+    return trilinear(grads, voxel_coords(x)).xyz;
 }
 // #endif
 
 // #if HALOS
 fn halo_at(x: vec3<f32>) -> f32 {
-    let p = voxel_coords(x);
-    let b = floor(p);
-    let f = p - b;
-    let i = vec3<i32>(b);
-    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
-    var h = 0.0;
-    for (var c = 0; c < 8; c++) {
-        let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        let w = corner_weight(f, o);
-        h += w * textureLoad(halos, clamp(i + o, vec3<i32>(0), d), 0).x;
-    }
-    return h;
+    return trilinear(halos, voxel_coords(x)).x;
 }
 // #endif
 
