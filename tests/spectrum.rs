@@ -188,6 +188,68 @@ fn wide_tetrahedra_use_the_polynomial_path_and_agree_with_direct_evaluation() {
 }
 
 #[test]
+fn every_isovalue_equals_a_sum_over_all_tetrahedra() {
+    // An independent sum, tetrahedron by tetrahedron, of |σ|F(w), |∇f||σ|M(w) and |∇f|²|σ|M(w)
+    // (cdf_density; the gradient solved from the tetrahedron's corner positions), against the
+    // one-pass spectrum. A smooth field plus noise makes tetrahedra span 0, 1, 2, …, dozens of
+    // isovalues, so every path (skipped cells, batched spans, long spans, the polynomial
+    // arrays) and many full batches are exercised; anisotropic spacing checks the world units.
+    let mut seed = 12345u64;
+    let mut noise = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (dims, h) = ([17usize, 13, 11], [0.5, 0.8, 1.3]);
+    let mut v = grid(dims, h, |x, y, z| (0.4 * x + 0.3 * y).sin() + 0.2 * z);
+    if let VoxelData::F64(d) = &mut v.data {
+        d.iter_mut().for_each(|x| *x += 0.15 * noise());
+    }
+    v.update_stats();
+    for k in [37, 300] {
+        let s = compute(&v, 0, &params(k, None, false), &Control::default()).unwrap();
+        let (mut a, mut vb, mut g) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
+        let value = |p: [usize; 3]| match &v.data {
+            VoxelData::F64(d) => d[p[0] + dims[0] * (p[1] + dims[1] * p[2])],
+            _ => unreachable!(),
+        };
+        for z in 0..dims[2] - 1 {
+            for y in 0..dims[1] - 1 {
+                for x in 0..dims[0] - 1 {
+                    let corner = |b: usize| [x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1)];
+                    for (ti, t) in CELL_TETS[(x + y + z) & 1].iter().enumerate() {
+                        let p: Vec<[f64; 3]> = t.iter().map(|&b| corner(b)).map(|c| [c[0] as f64 * h[0], c[1] as f64 * h[1], c[2] as f64 * h[2]]).collect();
+                        let f: Vec<f64> = t.iter().map(|&b| value(corner(b))).collect();
+                        let e: Vec<[f64; 3]> = (1..4).map(|i| [p[i][0] - p[0][0], p[i][1] - p[0][1], p[i][2] - p[0][2]]).collect();
+                        let df = [f[1] - f[0], f[2] - f[0], f[3] - f[0]];
+                        // Cramer's rule for E g = df.
+                        let det3 = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+                        let m = [e[0], e[1], e[2]];
+                        let det = det3(m);
+                        let grad: Vec<f64> = (0..3).map(|c| det3(std::array::from_fn(|r| std::array::from_fn(|q| if q == c { df[r] } else { m[r][q] }))) / det).collect();
+                        let gm = grad.iter().map(|x| x * x).sum::<f64>().sqrt();
+                        let vol = det.abs() / 6.0;
+                        assert_close(vol, h[0] * h[1] * h[2] / if ti == 4 { 3.0 } else { 6.0 }, 1e-12, "tetrahedron volume");
+                        let sv = sort4([f[0], f[1], f[2], f[3]]);
+                        for i in 0..k {
+                            let (cf, dm) = cdf_density(sv, s.isovalues[i]);
+                            vb[i] += vol * cf;
+                            a[i] += gm * vol * dm;
+                            g[i] += gm * gm * vol * dm;
+                        }
+                    }
+                }
+            }
+        }
+        for i in 0..k {
+            let tol = |x: f64| 1e-9 * (1.0 + x.abs());
+            assert_close(s.volume_below[i], vb[i], tol(vb[i]), &format!("K={k}: V at {}", s.isovalues[i]));
+            assert_close(s.area[i], a[i], tol(a[i]), &format!("K={k}: A at {}", s.isovalues[i]));
+            assert_close(s.gradient_integral[i], g[i], tol(g[i]), &format!("K={k}: G at {}", s.isovalues[i]));
+        }
+    }
+}
+
+#[test]
 fn sphere_distance_field_converges_at_second_order() {
     // f = |x|: A = 4πw², V = (4/3)πw³, G → A (|∇f| = 1).
     let w = 0.5;

@@ -25,7 +25,7 @@ pub const CENTRAL: [usize; 2] = [4, 4];
 /// |∇f|² of the linear interpolant on tetrahedron `t` of a cell with corner values `c`, for grid
 /// spacing `1/inv_h`. Corner tetrahedra are listed corner first, so their three edges run along
 /// x, y and z; the central one is solved from its three face diagonals.
-#[inline]
+#[inline(always)]
 pub fn gradient_squared(c: &[f64; 8], t: &[usize; 4], central: bool, inv_h: [f64; 3]) -> f64 {
     let d = if !central {
         // t[0] is the corner; t[1..] differ from it in bit 0, 1 and 2 respectively.

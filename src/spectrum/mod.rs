@@ -171,10 +171,11 @@ const DIRECT_SPAN: usize = 8;
 
 /// Per-thread sums.
 struct Acc {
-    /// Directly evaluated A, G, V at each isovalue.
-    area: Vec<f64>,
-    grad: Vec<f64>,
-    vol: Vec<f64>,
+    /// Directly evaluated [V, A, G] at each isovalue, in `banks` interleaved copies
+    /// (`direct[bank·K + i]`): consecutive tetrahedra mostly hit the same isovalue, and
+    /// rotating through copies breaks that chain of dependent read–modify–writes.
+    direct: Vec<[f64; 3]>,
+    banks: usize,
     /// Difference array of whole-tetrahedron volume steps (V += |σ| from index i on).
     step: Vec<f64>,
     /// Difference arrays of cubic coefficients (in x) of F weighted by |σ|, g|σ| and g²|σ|.
@@ -186,20 +187,31 @@ struct Acc {
 impl Acc {
     fn new(k: usize) -> Acc {
         Acc {
-            area: vec![0.0; k],
-            grad: vec![0.0; k],
-            vol: vec![0.0; k],
+            direct: vec![[0.0; 3]; Acc::banks(k) * k],
+            banks: Acc::banks(k),
             step: vec![0.0; k + 1],
             poly: [vec![[0.0; 4]; k + 1], vec![[0.0; 4]; k + 1], vec![[0.0; 4]; k + 1]],
             total: 0.0,
             skipped: 0,
         }
     }
+    /// Four copies while they are small (K ≤ 4096, 384 KiB); one beyond, where consecutive
+    /// tetrahedra rarely share an isovalue anyway.
+    fn banks(k: usize) -> usize {
+        if k <= 4096 {
+            4
+        } else {
+            1
+        }
+    }
+    /// [V, A, G] summed over the banks.
+    fn direct_sums(&self) -> [Vec<f64>; 3] {
+        let k = self.direct.len() / self.banks;
+        std::array::from_fn(|q| (0..k).map(|i| (0..self.banks).map(|b| self.direct[b * k + i][q]).sum()).collect())
+    }
     fn merge(mut self, o: Acc) -> Acc {
         let add = |a: &mut [f64], b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-        add(&mut self.area, &o.area);
-        add(&mut self.grad, &o.grad);
-        add(&mut self.vol, &o.vol);
+        self.direct.iter_mut().zip(&o.direct).for_each(|(a, b)| (0..3).for_each(|c| a[c] += b[c]));
         add(&mut self.step, &o.step);
         for q in 0..3 {
             self.poly[q].iter_mut().zip(&o.poly[q]).for_each(|(a, b)| (0..4).for_each(|c| a[c] += b[c]));
@@ -229,9 +241,7 @@ pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Res
     let acc = crate::with_samples!(&vol.data, v => geometry(&v[t * n..(t + 1) * n], vol, &grid, ctl))?;
     let k = grid.k;
     let isovalues = grid.ws.clone();
-    let mut area = acc.area;
-    let mut gradient_integral = acc.grad;
-    let mut volume_below = acc.vol;
+    let [mut volume_below, mut area, mut gradient_integral] = acc.direct_sums();
     let mut running = [[0.0f64; 4]; 3];
     let mut step = 0.0;
     let dxdw = if k > 1 && hi > lo { (k - 1) as f64 / (hi - lo) / (0.5 * (k - 1) as f64) } else { 0.0 };
@@ -275,60 +285,158 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
     if k > u32::MAX as usize - 1 {
         return Err(SpectrumError::Invalid { volume: vol.name.clone(), field: "isovalues", expected: format!("at most {}", u32::MAX - 1), found: k.to_string() });
     }
-    (0..nz - 1)
+    // Chunks of slabs, so that each vertex plane is converted once per chunk rather than once
+    // per slab (its values and isovalue indices carry over to the next slab).
+    let chunks = (nz - 1).div_ceil(SLABS_PER_CHUNK);
+    (0..chunks)
         .into_par_iter()
         .try_fold(
             || Acc::new(k),
-            |mut acc, z| {
-                if ctl.cancelled() {
-                    return Err(SpectrumError::Cancelled);
-                }
-                // Values and isovalue indices of the slab's two vertex planes, once per vertex (the
-                // first isovalue at or above a corner: a tetrahedron spans the isovalues from its
-                // lowest to its highest corner's index).
-                let plane = nx * ny;
-                let vals: Vec<f64> = src[plane * z..plane * (z + 2)].iter().map(|s| s.to_f64() * scale + offset).collect();
-                let kis: Vec<u32> = vals.iter().map(|&v| if v.is_finite() { grid.first_ge(v) as u32 } else { 0 }).collect();
-                for y in 0..ny - 1 {
-                    for x in 0..nx - 1 {
-                        let base = x + nx * y;
-                        let c: [f64; 8] = std::array::from_fn(|b| vals[base + corner_offsets[b]]);
-                        if c.iter().any(|v| !v.is_finite()) {
-                            acc.skipped += 1;
-                            continue;
-                        }
-                        acc.total += cell_volume;
-                        let ki: [usize; 8] = std::array::from_fn(|b| kis[base + corner_offsets[b]] as usize);
-                        let (mut k_lo, mut k_hi) = (ki[0], ki[0]);
-                        for &q in &ki[1..] {
-                            k_lo = k_lo.min(q);
-                            k_hi = k_hi.max(q);
-                        }
-                        if k_lo == k_hi {
-                            // No isovalue in [cmin, cmax): the cell is a volume step at k_hi.
-                            acc.step[k_hi] += cell_volume;
-                            continue;
-                        }
-                        let parity = (x + y + z) & 1;
-                        let (tets, central) = (&decomposition::CELL_TETS[parity], decomposition::CENTRAL[parity]);
-                        for (ti, t) in tets.iter().enumerate() {
-                            // first_ge is monotone, so the sorted indices are those of the sorted values.
-                            let kk = sort4_usize([ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]]);
-                            let tv = if ti == central { tet_volume * 2.0 } else { tet_volume };
-                            acc.step[kk[3]] += tv;
-                            if kk[0] == kk[3] {
-                                continue;
-                            }
-                            let g2 = decomposition::gradient_squared(&c, t, ti == central, inv_h);
-                            add_tet(&mut acc, grid, tet::sort4([c[t[0]], c[t[1]], c[t[2]], c[t[3]]]), kk, tv, g2);
+            |mut acc, chunk| {
+                let cx = Cells { nx, ny, cell_volume, tet_volume, inv_h, scale, offset, corner_offsets, grid };
+                let mut planes = Planes::default();
+                for z in chunk * SLABS_PER_CHUNK..((chunk + 1) * SLABS_PER_CHUNK).min(nz - 1) {
+                    if ctl.cancelled() {
+                        return Err(SpectrumError::Cancelled);
+                    }
+                    planes.load(&cx, src, z);
+                    #[cfg(target_arch = "x86_64")]
+                    {
+                        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                            // SAFETY: the CPU has the features the function is compiled for.
+                            unsafe { slab_avx2(&cx, &planes, z, &mut acc) };
+                        } else {
+                            slab(&cx, &planes, z, &mut acc);
                         }
                     }
+                    #[cfg(not(target_arch = "x86_64"))]
+                    slab(&cx, &planes, z, &mut acc);
+                    ctl.done.fetch_add(1, Ordering::Relaxed);
                 }
-                ctl.done.fetch_add(1, Ordering::Relaxed);
                 Ok(acc)
             },
         )
         .try_reduce(|| Acc::new(k), |a, b| Ok(a.merge(b)))
+}
+
+/// What every slab of cells shares.
+struct Cells<'a> {
+    nx: usize,
+    ny: usize,
+    cell_volume: f64,
+    tet_volume: f64,
+    inv_h: [f64; 3],
+    scale: f64,
+    offset: f64,
+    corner_offsets: [usize; 8],
+    grid: &'a Grid,
+}
+
+/// Slabs per parallel task.
+const SLABS_PER_CHUNK: usize = 4;
+
+/// The values and first-isovalue indices of vertex planes z and z + 1, contiguous.
+#[derive(Default)]
+struct Planes {
+    vals: Vec<f64>,
+    kis: Vec<u32>,
+    /// The z of the lower plane held, if any.
+    z: Option<usize>,
+}
+
+impl Planes {
+    fn load<T: Sample>(&mut self, cx: &Cells, src: &[T], z: usize) {
+        let plane = cx.nx * cx.ny;
+        let convert = |vals: &mut [f64], kis: &mut [u32], src: &[T]| {
+            for ((v, ki), s) in vals.iter_mut().zip(kis.iter_mut()).zip(src) {
+                *v = s.to_f64() * cx.scale + cx.offset;
+                *ki = if v.is_finite() { cx.grid.first_ge(*v) as u32 } else { 0 };
+            }
+        };
+        if self.z == Some(z) {
+            return;
+        }
+        self.vals.resize(2 * plane, 0.0);
+        self.kis.resize(2 * plane, 0);
+        if self.z.is_some_and(|p| p + 1 == z) {
+            // The old upper plane becomes the lower one.
+            self.vals.copy_within(plane.., 0);
+            self.kis.copy_within(plane.., 0);
+        } else {
+            convert(&mut self.vals[..plane], &mut self.kis[..plane], &src[plane * z..plane * (z + 1)]);
+        }
+        convert(&mut self.vals[plane..], &mut self.kis[plane..], &src[plane * (z + 1)..plane * (z + 2)]);
+        self.z = Some(z);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn slab_avx2(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
+    slab(cx, planes, z, acc)
+}
+
+/// Adds the cells between vertex planes `z` and `z + 1`.
+#[inline(always)]
+fn slab(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
+    let Cells { nx, ny, cell_volume, tet_volume, inv_h, corner_offsets, grid, .. } = *cx;
+    // Values and isovalue indices of the slab's two vertex planes, once per vertex (the
+    // first isovalue at or above a corner: a tetrahedron spans the isovalues from its
+    // lowest to its highest corner's index).
+    let mut batch = Batch::default();
+    let (vals, kis) = (&planes.vals, &planes.kis);
+    for y in 0..ny - 1 {
+        for x in 0..nx - 1 {
+            let base = x + nx * y;
+            let c: [f64; 8] = std::array::from_fn(|b| vals[base + corner_offsets[b]]);
+            if c.iter().any(|v| !v.is_finite()) {
+                acc.skipped += 1;
+                continue;
+            }
+            acc.total += cell_volume;
+            let ki: [usize; 8] = std::array::from_fn(|b| kis[base + corner_offsets[b]] as usize);
+            let (mut k_lo, mut k_hi) = (ki[0], ki[0]);
+            for &q in &ki[1..] {
+                k_lo = k_lo.min(q);
+                k_hi = k_hi.max(q);
+            }
+            if k_lo == k_hi {
+                // No isovalue in [cmin, cmax): the cell is a volume step at k_hi.
+                acc.step[k_hi] += cell_volume;
+                continue;
+            }
+            // The parity as a constant, so that the five tetrahedra unroll with fixed corners.
+            if (x + y + z) & 1 == 0 {
+                cell_tets::<0>(&c, &ki, tet_volume, inv_h, grid, &mut batch, acc);
+            } else {
+                cell_tets::<1>(&c, &ki, tet_volume, inv_h, grid, &mut batch, acc);
+            }
+        }
+    }
+    batch.flush(acc);
+}
+
+/// The five tetrahedra of a cell whose corner 000 has parity `P`: values `c`, isovalue indices `ki`.
+#[inline(always)]
+fn cell_tets<const P: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv_h: [f64; 3], grid: &Grid, batch: &mut Batch, acc: &mut Acc) {
+    for ti in 0..5 {
+        let t = &decomposition::CELL_TETS[P][ti];
+        let central = ti == decomposition::CENTRAL[P];
+        // first_ge is monotone, so the sorted indices are those of the sorted values.
+        let kk = sort4_usize([ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]]);
+        let tv = if central { tet_volume * 2.0 } else { tet_volume };
+        acc.step[kk[3]] += tv;
+        let g2 = decomposition::gradient_squared(c, t, central, inv_h);
+        let v = [c[t[0]], c[t[1]], c[t[2]], c[t[3]]];
+        if kk[3] - kk[0] <= DIRECT_SPAN {
+            // None or a few isovalues in the tetrahedron's range (nearly all of them when
+            // isovalues are about as far apart as a cell's values): batched, without a branch
+            // on how many (which would mispredict about every other time).
+            batch.push_span(v, kk[0], kk[3], tv, g2, acc, grid);
+        } else {
+            add_tet(acc, grid, tet::sort4(v), kk, tv, g2);
+        }
+    }
 }
 
 /// Adds one tetrahedron: sorted values `v` and their isovalue indices `k` (the first isovalue at or
@@ -360,9 +468,139 @@ fn add_tet(acc: &mut Acc, grid: &Grid, v: [f64; 4], k: [usize; 4], vol: f64, g2:
         };
         for i in from..to {
             let (f, m) = piece.eval(v, grid.ws[i]);
-            acc.vol[i] += vol * f;
-            acc.area[i] += g * vol * m;
-            acc.grad[i] += g2 * vol * m;
+            let d = &mut acc.direct[i];
+            d[0] += vol * f;
+            d[1] += g * vol * m;
+            d[2] += g2 * vol * m;
+        }
+    }
+}
+
+/// (Tetrahedron, isovalue) pairs of tetrahedra that span a few isovalues, gathered so that their (F, M) evaluations run
+/// branch-free over whole arrays (vectorised, with AVX2 where the CPU has it) instead of one
+/// mispredicted branch and one dependent division at a time.
+struct Batch {
+    len: usize,
+    v: [[f64; BATCH]; 4],
+    w: [f64; BATCH],
+    tv: [f64; BATCH],
+    g2: [f64; BATCH],
+    i: [u32; BATCH],
+    f: [f64; BATCH],
+    m: [f64; BATCH],
+}
+
+/// Entries per batch (a power of two).
+const BATCH: usize = 256;
+
+impl Default for Batch {
+    fn default() -> Self {
+        Batch { len: 0, v: [[0.0; BATCH]; 4], w: [0.0; BATCH], tv: [0.0; BATCH], g2: [0.0; BATCH], i: [0; BATCH], f: [0.0; BATCH], m: [0.0; BATCH] }
+    }
+}
+
+impl Batch {
+    /// Writes slot `n` (masked into range) for isovalue `i`, without counting it.
+    #[inline(always)]
+    fn write(&mut self, n: usize, v: [f64; 4], i: usize, tv: f64, g2: f64, grid: &Grid) {
+        let n = n & (BATCH - 1);
+        for (col, x) in self.v.iter_mut().zip(v) {
+            col[n] = x;
+        }
+        self.w[n] = grid.ws[i];
+        self.tv[n] = tv;
+        self.g2[n] = g2;
+        self.i[n] = i as u32;
+    }
+
+    /// Queues tetrahedron values `v` (in any order) for the isovalues `from..to`. The first two
+    /// slots are always written and then counted or not, so that spans of 0, 1 and 2 take the
+    /// same path.
+    #[inline(always)]
+    fn push_span(&mut self, v: [f64; 4], from: usize, to: usize, tv: f64, g2: f64, acc: &mut Acc, grid: &Grid) {
+        let last = grid.k - 1;
+        let n = self.len;
+        self.write(n, v, from.min(last), tv, g2, grid);
+        self.write(n + 1, v, (from + 1).min(last), tv, g2, grid);
+        self.len = n + (to - from).min(2);
+        // Keep room for two unconditional slots (the next span's, or the loop's one).
+        if self.len > BATCH - 2 {
+            self.flush(acc);
+        }
+        for i in from + 2..to {
+            self.write(self.len, v, i, tv, g2, grid);
+            self.len += 1;
+            if self.len > BATCH - 2 {
+                self.flush(acc);
+            }
+        }
+    }
+
+    fn flush(&mut self, acc: &mut Acc) {
+        let n = self.len;
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has the features the function is compiled for.
+                unsafe { self.eval_avx2(n) };
+            } else {
+                self.eval(n);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.eval(n);
+        let k = acc.direct.len() / acc.banks;
+        let mask = acc.banks - 1;
+        for j in 0..n {
+            let d = &mut acc.direct[(j & mask) * k + self.i[j] as usize];
+            d[0] += self.f[j];
+            d[1] += self.m[j];
+            d[2] += self.g2[j];
+        }
+        self.len = 0;
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn eval_avx2(&mut self, n: usize) {
+        self.eval(n)
+    }
+
+    /// (F, M) of each entry (its values sorted here, v0 ≤ w < v3): the formulas of [`tet::Piece`] with the piece chosen by
+    /// selects and one division by that piece's (positive) denominator.
+    #[inline(always)]
+    fn eval(&mut self, n: usize) {
+        let [v0, v1, v2, v3] = &self.v;
+        for j in 0..n {
+            let [a0, a1, a2, a3] = tet::sort4([v0[j], v1[j], v2[j], v3[j]]);
+            let w = self.w[j];
+            let (d10, d20, d30, d21, d31, d32) = (a1 - a0, a2 - a0, a3 - a0, a2 - a1, a3 - a1, a3 - a2);
+            let lower = w < a1;
+            let upper = w >= a2;
+            let den = if lower { d10 * d20 * d30 } else if upper { d30 * d31 * d32 } else { d21 * d20 * d31 * d30 };
+            let r = 1.0 / den;
+            // Lower and upper: F = t³/den (or 1 − t³/den), M = 3t²/den.
+            let t = if lower { w - a0 } else { a3 - w };
+            let q = t * t * r;
+            // Middle (see Piece::Middle): a = d10, L = d21, b = d31, u = w − v1, s = u/L.
+            let u = w - a1;
+            let (inv_l, inv_d30d20, inv_d30b) = (d20 * d31 * d30 * r, d21 * d31 * r, d21 * d20 * r);
+            let s = u * inv_l;
+            let fm = (d10 * d10 + 3.0 * (d10 * u * (1.0 - 0.5 * s) + u * u * (0.5 - s * (1.0 / 3.0)))) * inv_d30d20
+                + 3.0 * u * s * (0.5 * d31 - u * (1.0 / 3.0)) * inv_d30b;
+            let mm = 3.0 * ((w - a0) * (1.0 - s) * inv_d30d20 + (a3 - w) * s * inv_d30b);
+            let (f, m) = if lower {
+                (q * t, 3.0 * q)
+            } else if upper {
+                (1.0 - q * t, 3.0 * q)
+            } else {
+                (fm.min(1.0), mm)
+            };
+            // The contributions |σ|F, |∇f||σ|M and |∇f|²|σ|M, in place.
+            let (tv, g2) = (self.tv[j], self.g2[j]);
+            self.f[j] = tv * f;
+            self.m[j] = g2.sqrt() * tv * m;
+            self.g2[j] = g2 * tv * m;
         }
     }
 }

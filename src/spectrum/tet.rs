@@ -85,11 +85,15 @@ impl Piece {
 /// spectrum are never NaN), since data-dependent branches mispredict half the time here.
 #[inline(always)]
 pub fn sort4(v: [f64; 4]) -> [f64; 4] {
-    let (a, b) = (v[0].min(v[1]), v[0].max(v[1]));
-    let (c, d) = (v[2].min(v[3]), v[2].max(v[3]));
-    let (lo, m1) = (a.min(c), a.max(c));
-    let (m2, hi) = (b.min(d), b.max(d));
-    [lo, m1.min(m2), m1.max(m2), hi]
+    // Plain comparisons rather than f64::min/max, whose NaN rules cost three extra instructions
+    // per comparator (minsd/maxsd, vminpd/vmaxpd when vectorised).
+    let mn = |a: f64, b: f64| if a < b { a } else { b };
+    let mx = |a: f64, b: f64| if a < b { b } else { a };
+    let (a, b) = (mn(v[0], v[1]), mx(v[0], v[1]));
+    let (c, d) = (mn(v[2], v[3]), mx(v[2], v[3]));
+    let (lo, m1) = (mn(a, c), mx(a, c));
+    let (m2, hi) = (mn(b, d), mx(b, d));
+    [lo, mn(m1, m2), mx(m1, m2), hi]
 }
 
 /// The level-set length `L(w)`, the enclosed area below w and the gradient integral `G(w)` of a
