@@ -1,7 +1,8 @@
 // The GPU ray marcher: one compute invocation per pixel, the same math as the CPU reference
 // (src/render/cpu.rs) in f32. Composed per feature set by src/gpu/compose.rs: lines between
 // `// #if NAME` and `// #endif` (with `// #else`) are kept only when NAME is enabled, so a variant
-// with a feature off contains none of its code.
+// with a feature off contains none of its code. Everything but the compute entry point (under
+// RAYMARCH) is shared with the texture-slicing renderer, which appends shaders/slices.wgsl.
 
 // Keep in sync with `Uniforms` in src/gpu/uniforms.rs (every member is a vec4<f32>).
 struct Uniforms {
@@ -44,7 +45,9 @@ struct Uniforms {
 @group(0) @binding(0) var<uniform> u: Uniforms;
 @group(0) @binding(1) var values: texture_3d<f32>;
 @group(0) @binding(2) var<storage, read> lut: array<vec4<f32>>;
+// #if RAYMARCH
 @group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
+// #endif
 // #if GRADIENTS
 @group(0) @binding(4) var grads: texture_3d<f32>;
 // #endif
@@ -345,6 +348,7 @@ fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(t0, t1);
 }
 
+// #if RAYMARCH
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let tw = u32(u.image.x);
@@ -505,3 +509,4 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 // #endif
 // #endif
 }
+// #endif

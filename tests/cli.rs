@@ -95,8 +95,10 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--set", "optics.colour=1"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("optics.colour"));
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "slices"]);
+    let mip = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
+    let o = volstudio(&["render", "synth:sphere:8", "--preset", mip, "--out", out.to_str().unwrap(), "--renderer", "slices"]);
     assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("slicing renderer"), "{}", String::from_utf8_lossy(&o.stderr));
     let ms = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json");
     let o = volstudio(&["render", "synth:sphere:8", "--preset", ms, "--out", out.to_str().unwrap(), "--renderer", "gpu"]);
     assert_eq!(o.status.code(), Some(2));

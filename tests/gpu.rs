@@ -224,3 +224,89 @@ fn large_images_render_in_tiles() {
     let e = compare(&img, &cpu);
     assert!(e.mean_abs < MEAN && e.p99 < P99, "tiled render differs: {e:?}");
 }
+
+#[test]
+fn every_slicing_variant_parses_and_validates() {
+    let mut count = 0;
+    for p in variants() {
+        match compose::slices_features(&p) {
+            Ok(f) => {
+                let src = compose::slices_source(&f);
+                assert!(!src.contains("@compute"), "the slicer's shader carries the ray marcher's entry point");
+                validate(&src);
+                count += 1;
+            }
+            Err(e) => assert!(e.to_string().contains("slicing renderer"), "refused without naming the renderer: {e}"),
+        }
+    }
+    assert!(count > 15, "only {count} slicing variants");
+}
+
+/// The slicer samples on view-aligned planes, the ray marcher and the reference along each ray,
+/// so at one step their images differ by sampling error, not by a bug. The oracle: against a
+/// converged CPU reference (step 1/8 voxel), the slicer at the ray marcher's step is about as
+/// accurate as the ray marcher (within 2× its mean error plus the 16-bit target's rounding,
+/// 2⁻¹¹ relative), for every model, classification, term and both compositing orders.
+#[test]
+fn slicing_is_as_accurate_as_ray_marching() {
+    let Some(ctx) = device() else { return };
+    let (mut rm, mut sl) = (RayMarcher::new(), volstudio::gpu::slicer::Slicer::new());
+    let v = open("synth:tissue-bone:24");
+    let (w, h) = (40, 40);
+    let mut count = 0;
+    for (i, mut p) in variants().into_iter().enumerate() {
+        if compose::slices_features(&p).is_err() {
+            continue;
+        }
+        p.camera.distance = 5.0;
+        p.background = [0.5, 0.5, 0.5];
+        p.quality.step_voxels = 1.0;
+        let mut fine = p.clone();
+        fine.quality.step_voxels = 0.125;
+        fine.quality.jitter = false;
+        let reference = cpu_render(&v, 0, &fine, w, h);
+        let scene = Scene::new(&v, 0, &p, w, h);
+        let marched = rm.render(&ctx, &scene, &p, w, h).unwrap();
+        let sliced = sl.render(&ctx, &scene, &p, w, h).unwrap();
+        assert!(sliced.is_finite(), "variant {i}: NaN from the slicer");
+        let (em, es) = (compare(&marched, &reference), compare(&sliced, &reference));
+        eprintln!("slicing variant {i} {:?} {:?}: ray march mean {:.2e} p99 {:.2e}; slices mean {:.2e} p99 {:.2e}", p.optics.model, p.optics.compositing, em.mean_abs, em.p99, es.mean_abs, es.p99);
+        assert!(es.mean_abs <= 2.0 * em.mean_abs + 5e-4, "variant {i}: slices mean error {:.2e} vs ray march {:.2e}", es.mean_abs, em.mean_abs);
+        assert!(es.p99 <= 2.0 * em.p99 + 5e-3, "variant {i}: slices p99 {:.2e} vs ray march {:.2e}", es.p99, em.p99);
+        count += 1;
+    }
+    assert!(count > 15);
+}
+
+#[test]
+fn slicing_orders_agree_and_tiles_join() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:tissue-bone:24");
+    let mut p = RenderParams::default();
+    p.camera.distance = 5.0;
+    let p = p;
+    let mut sl = volstudio::gpu::slicer::Slicer::new();
+    let (w, h) = (volstudio::gpu::MAX_TILE + 21, 30);
+    let scene = Scene::new(&v, 0, &p, w, h);
+    let ftb = sl.render(&ctx, &scene, &p, w, h).unwrap();
+    let mut pb = p.clone();
+    pb.optics.compositing = Compositing::BackToFront;
+    let btf = sl.render(&ctx, &Scene::new(&v, 0, &pb, w, h), &pb, w, h).unwrap();
+    // The same slices blended in the two orders: equal up to the 16-bit target's rounding, 2⁻¹¹
+    // relative per blend, accumulated differently over the ~80 slices of a ray (measured: max
+    // 5e-3, mean 1e-5).
+    let e = compare(&ftb, &btf);
+    assert!(e.max_abs < 1.5e-2 && e.mean_abs < 1e-4, "front-to-back vs back-to-front slicing: {e:?}");
+    // Tiles join: the tiled image equals the ray marcher's within the sampling difference.
+    let marched = RayMarcher::new().render(&ctx, &scene, &p, w, h).unwrap();
+    let e = compare(&btf, &marched);
+    assert!(e.mean_abs < 2e-2, "tiled slices vs ray march: {e:?}");
+    // No slice proxy is lost at the tile seam: columns either side of it match the ray marcher.
+    let seam = volstudio::gpu::MAX_TILE;
+    for y in 0..h {
+        for x in [seam - 1, seam] {
+            let (a, b) = (btf.pixels[x + w * y], marched.pixels[x + w * y]);
+            assert!((0..3).all(|k| (a[k] - b[k]).abs() < 0.1), "seam pixel ({x},{y}): {a:?} vs {b:?}");
+        }
+    }
+}

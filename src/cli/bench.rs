@@ -119,7 +119,24 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
                 times.push(t.elapsed().as_secs_f64());
             }
         }
-        Renderer::Slices => anyhow::bail!("--renderer slices is not available in this build yet"),
+        Renderer::Slices => {
+            crate::gpu::compose::slices_features(&p)?;
+            let t0 = std::time::Instant::now();
+            let ctx = crate::gpu::GpuContext::new()?;
+            device = format!("{} ({:?}), texture slicing", ctx.adapter_info.name, ctx.adapter_info.device_type);
+            let mut sl = crate::gpu::slicer::Slicer::new();
+            let params = p.clone();
+            let mut scene = Scene::new(&vol, 0, &params, w, h);
+            sl.render(&ctx, &scene, &params, w, h)?;
+            t_first = t0.elapsed().as_secs_f64();
+            for _ in 0..a.frames {
+                p.camera.azimuth_deg += a.turn;
+                let t = std::time::Instant::now();
+                scene.set_camera(&p.camera, w, h);
+                sl.render(&ctx, &scene, &params, w, h)?;
+                times.push(t.elapsed().as_secs_f64());
+            }
+        }
     }
     let med = median(&mut times);
     // Samples per frame: rays × (diagonal / step), an upper bound for rays through the box.

@@ -71,11 +71,11 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
 
 pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
-    if a.renderer == Renderer::Slices {
-        anyhow::bail!("--renderer slices is not available in this build yet; use --renderer gpu or cpu");
-    }
-    if a.renderer == Renderer::Gpu {
-        crate::gpu::compose::Features::of(&preset.params)?;
+    // Refuse what a GPU renderer cannot do before loading the volume.
+    match a.renderer {
+        Renderer::Gpu => drop(crate::gpu::compose::Features::of(&preset.params)?),
+        Renderer::Slices => drop(crate::gpu::compose::slices_features(&preset.params)?),
+        Renderer::Cpu => {}
     }
     let vol = a.volume.load()?.reoriented_to_ras();
     if a.timestep >= vol.timesteps {
@@ -85,7 +85,8 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let img = match a.renderer {
         Renderer::Gpu => crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?,
-        _ => crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
+        Renderer::Slices => crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?,
+        Renderer::Cpu => crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
     };
     let secs = t0.elapsed().as_secs_f64();
     img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.volume)])

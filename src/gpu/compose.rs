@@ -7,6 +7,8 @@ use std::collections::BTreeSet;
 
 /// The ray marcher's WGSL source, as shipped.
 pub const RAYMARCH_WGSL: &str = include_str!("../../shaders/raymarch.wgsl");
+/// The texture-slicing renderer's entry points, appended to the ray marcher's shared functions.
+pub const SLICES_WGSL: &str = include_str!("../../shaders/slices.wgsl");
 
 /// The features a frame needs: the names tested by `// #if` in the shader.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -14,14 +16,14 @@ pub struct Features(pub BTreeSet<&'static str>);
 
 /// Why a frame cannot run on the GPU ray marcher (yet); never silently substituted.
 #[derive(Debug, thiserror::Error, PartialEq)]
-#[error("the GPU ray marcher does not support {0} yet; use --renderer cpu")]
+#[error("{0}")]
 pub struct Unsupported(pub String);
 
 impl Features {
     /// The feature set of a frame.
     pub fn of(p: &RenderParams) -> Result<Features, Unsupported> {
         let mut f = BTreeSet::new();
-        let no = |what: &str| Err(Unsupported(what.to_string()));
+        let no = |what: &str| Err(Unsupported(format!("the GPU ray marcher does not support {what} yet; use --renderer cpu")));
         match p.optics.model {
             OpticalModel::EmissionAbsorption => {
                 f.insert("MODEL_INTEGRAL");
@@ -141,12 +143,31 @@ pub fn preprocess(src: &str, enabled: &dyn Fn(&str) -> bool) -> Result<String, S
 
 /// The WGSL of the ray marcher for a feature set.
 pub fn raymarch_source(f: &Features) -> String {
-    preprocess(RAYMARCH_WGSL, &|name| f.has(name)).expect("shaders/raymarch.wgsl has balanced #if blocks")
+    preprocess(RAYMARCH_WGSL, &|name| name == "RAYMARCH" || f.has(name)).expect("shaders/raymarch.wgsl has balanced #if blocks")
+}
+
+/// The WGSL of the texture-slicing renderer for a feature set: the ray marcher's classification
+/// and shading (without its compute entry point) followed by shaders/slices.wgsl.
+pub fn slices_source(f: &Features) -> String {
+    let enabled = |name: &str| name != "RAYMARCH" && f.has(name);
+    let mut s = preprocess(RAYMARCH_WGSL, &enabled).expect("shaders/raymarch.wgsl has balanced #if blocks");
+    s.push_str(&preprocess(SLICES_WGSL, &enabled).expect("shaders/slices.wgsl has balanced #if blocks"));
+    s
+}
+
+/// The feature set of a frame for the slicing renderer: the ray marcher's, less what slices
+/// cannot do (refused by name, never substituted).
+pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
+    let f = Features::of(p)?;
+    if !f.has("MODEL_INTEGRAL") {
+        return Err(Unsupported(format!("the slicing renderer composites emission and absorption; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
+    }
+    Ok(f)
 }
 
 /// Every feature name the shader tests.
 pub fn feature_names() -> Vec<String> {
-    let mut v: Vec<String> = RAYMARCH_WGSL.lines().filter_map(|l| l.trim().strip_prefix("// #if ").map(|s| s.trim().to_string())).collect();
+    let mut v: Vec<String> = RAYMARCH_WGSL.lines().chain(SLICES_WGSL.lines()).filter(|l| l.trim() != "// #if RAYMARCH").filter_map(|l| l.trim().strip_prefix("// #if ").map(|s| s.trim().to_string())).collect();
     v.sort();
     v.dedup();
     v

@@ -3,6 +3,7 @@
 //! will share the renderer through egui-wgpu.
 
 pub mod compose;
+pub mod slicer;
 pub mod uniforms;
 
 use crate::render::cpu::Scene;
@@ -69,8 +70,48 @@ impl GpuContext {
 /// (uploaded again only when the samples change; the halo field follows the view).
 pub struct RayMarcher {
     pipelines: HashMap<Features, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>,
+    volumes: Volumes,
+}
+
+/// The scene's textures on the device: values and (when a term needs them) gradients, uploaded
+/// again only when the samples change; the halo field, which follows the view, every frame.
+#[derive(Default)]
+pub struct Volumes {
     /// (scene id, gradients present) → values and gradient views.
     uploaded: Option<((u64, bool), wgpu::TextureView, Option<wgpu::TextureView>)>,
+}
+
+impl Volumes {
+    /// The values, gradient and halo textures of `scene` for the features `f`.
+    pub fn ensure(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> (wgpu::TextureView, Option<wgpu::TextureView>, Option<wgpu::TextureView>) {
+        let dims = scene.dims();
+        let dev = &ctx.device;
+        let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
+        let make = |label: &str, format: wgpu::TextureFormat, data: &[u8]| -> wgpu::TextureView {
+            dev.create_texture_with_data(
+                &ctx.queue,
+                &wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                data,
+            )
+            .create_view(&wgpu::TextureViewDescriptor::default())
+        };
+        let key = (scene.id(), f.has("GRADIENTS"));
+        if self.uploaded.as_ref().map(|u| u.0) != Some(key) {
+            let values = make("values", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()));
+            let grads = f.has("GRADIENTS").then(|| {
+                let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
+                make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
+            });
+            self.uploaded = Some((key, values, grads));
+        }
+        let u = self.uploaded.as_ref().expect("uploaded above");
+        let halos = f.has("HALOS").then(|| {
+            let h = scene.halo().map(|h| h.to_vec()).unwrap_or_else(|| vec![0.0; scene.values().len()]);
+            make("halos", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&h))
+        });
+        (u.1.clone(), u.2.clone(), halos)
+    }
 }
 
 impl Default for RayMarcher {
@@ -84,7 +125,7 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), uploaded: None }
+        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default() }
     }
 
     fn pipeline(&mut self, ctx: &GpuContext, f: &Features) -> &(wgpu::ComputePipeline, wgpu::BindGroupLayout) {
@@ -137,37 +178,10 @@ impl RayMarcher {
     /// Renders a prepared scene (tiled for large images) and reads the image back.
     pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
         let f = Features::of(p)?;
-        let dims = scene.dims();
         let (lo, hi) = scene.value_range();
         let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
         let dev = &ctx.device;
-        let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
-        let make = |label: &str, format: wgpu::TextureFormat, data: &[u8]| -> wgpu::TextureView {
-            dev.create_texture_with_data(
-                &ctx.queue,
-                &wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
-                wgpu::util::TextureDataOrder::LayerMajor,
-                data,
-            )
-            .create_view(&wgpu::TextureViewDescriptor::default())
-        };
-        let key = (scene.id(), f.has("GRADIENTS"));
-        if self.uploaded.as_ref().map(|u| u.0) != Some(key) {
-            let values = make("values", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()));
-            let grads = f.has("GRADIENTS").then(|| {
-                let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
-                make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
-            });
-            self.uploaded = Some((key, values, grads));
-        }
-        let (values, grads) = {
-            let u = self.uploaded.as_ref().expect("uploaded above");
-            (u.1.clone(), u.2.clone())
-        };
-        let halos = f.has("HALOS").then(|| {
-            let h = scene.halo().map(|h| h.to_vec()).unwrap_or_else(|| vec![0.0; scene.values().len()]);
-            make("halos", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&h))
-        });
+        let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&lut), usage: wgpu::BufferUsages::STORAGE });
         let (pipeline, bgl) = {
             let (pl, bgl) = self.pipeline(ctx, &f);

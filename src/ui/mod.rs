@@ -28,6 +28,19 @@ struct Request {
     preset: Preset,
     width: usize,
     height: usize,
+    renderer: ViewRenderer,
+}
+
+/// Which renderer draws the viewport (a studio setting, not part of the preset).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ViewRenderer {
+    /// The GPU ray marcher (the CPU reference where it lacks a feature, said in the status).
+    #[default]
+    RayMarch,
+    /// The lecture's texture-slicing renderer.
+    Slices,
+    /// The CPU reference.
+    Cpu,
 }
 
 struct Rendered {
@@ -60,6 +73,8 @@ pub struct StudioApp {
     rx: Option<mpsc::Receiver<Rendered>>,
     pub frame_seconds: f64,
     pub renderer_name: String,
+    /// The renderer asked for.
+    pub renderer: ViewRenderer,
     interacting: bool,
     viewport_size: (usize, usize),
     /// The bottom panel shows the contour spectrum instead of the opacity editor.
@@ -108,6 +123,7 @@ impl StudioApp {
             rx,
             frame_seconds: 0.0,
             renderer_name: String::new(),
+            renderer: ViewRenderer::default(),
             interacting: false,
             viewport_size: (256, 256),
             show_spectrum: false,
@@ -321,6 +337,11 @@ impl StudioApp {
         }
     }
 
+    /// Renders the view again (a setting outside the preset changed).
+    pub fn request_render(&mut self) {
+        self.generation += 1;
+    }
+
     /// Sends render requests and takes finished images.
     fn pump(&mut self, ctx: &egui::Context) {
         let (w, h) = self.viewport_size;
@@ -330,7 +351,7 @@ impl StudioApp {
             match self.mode {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
-                        let _ = tx.send(Request { volume: self.volume.clone(), preset: self.preset.clone(), width: rw, height: rh });
+                        let _ = tx.send(Request { volume: self.volume.clone(), preset: self.preset.clone(), width: rw, height: rh, renderer: self.renderer });
                     }
                     self.shown_generation = self.generation;
                 }
@@ -373,24 +394,30 @@ impl StudioApp {
 
 /// Renders the newest request, skipping older ones.
 fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
-    let gpu = crate::gpu::GpuContext::new().ok();
+    let gpu = crate::gpu::GpuContext::new().map_err(|e| e.to_string());
     let mut rm = crate::gpu::RayMarcher::new();
+    let mut sl = crate::gpu::slicer::Slicer::new();
     while let Ok(mut req) = rx.recv() {
         while let Ok(newer) = rx.try_recv() {
             req = newer;
         }
         let t = std::time::Instant::now();
         let p = &req.preset.params;
-        let (image, renderer) = match (&gpu, crate::gpu::compose::Features::of(p)) {
-            (Some(ctx), Ok(_)) => {
-                let scene = crate::render::cpu::Scene::new(&req.volume, 0, p, req.width, req.height);
-                match rm.render(ctx, &scene, p, req.width, req.height) {
-                    Ok(img) => (img, format!("GPU ray march ({})", ctx.adapter_info.name)),
-                    Err(e) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), format!("CPU reference (GPU: {e})")),
-                }
-            }
-            (_, Err(e)) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), format!("CPU reference ({e})")),
-            (None, Ok(_)) => (crate::render::cpu::render(&req.volume, 0, p, req.width, req.height), "CPU reference (no GPU adapter)".into()),
+        let (w, h) = (req.width, req.height);
+        let cpu = |why: String| (crate::render::cpu::render(&req.volume, 0, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
+        let on_gpu = |ctx: &crate::gpu::GpuContext, slices: bool, rm: &mut crate::gpu::RayMarcher, sl: &mut crate::gpu::slicer::Slicer| {
+            let scene = crate::render::cpu::Scene::new(&req.volume, 0, p, w, h);
+            let (r, name) = if slices { (sl.render(ctx, &scene, p, w, h), "GPU slices") } else { (rm.render(ctx, &scene, p, w, h), "GPU ray march") };
+            r.map(|img| (img, format!("{name} ({})", ctx.adapter_info.name))).map_err(|e| e.to_string())
+        };
+        let (image, renderer) = match (&gpu, req.renderer) {
+            (_, ViewRenderer::Cpu) => cpu(String::new()),
+            (Err(e), _) => cpu(format!("no GPU: {e}")),
+            (Ok(ctx), r) => match on_gpu(ctx, r == ViewRenderer::Slices, &mut rm, &mut sl) {
+                Ok(x) => x,
+                // A feature the GPU lacks, or a lost device: the reference draws, the status says why.
+                Err(e) => cpu(e),
+            },
         };
         if tx.send(Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer }).is_err() {
             return;

@@ -69,6 +69,14 @@ fn enum_ui<T: PartialEq + Copy + std::fmt::Debug>(ui: &mut egui::Ui, label: &str
 }
 
 pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    let before = app.renderer;
+    {
+        use super::ViewRenderer::*;
+        enum_ui(ui, "renderer", &mut app.renderer, &[RayMarch, Slices, Cpu]);
+    }
+    if app.renderer != before {
+        app.request_render();
+    }
     let p = &mut app.preset.params;
     egui::CollapsingHeader::new("Optics").default_open(true).show(ui, |ui| {
         use OpticalModel::*;

@@ -1,0 +1,86 @@
+// The lecture's texture-based renderer: view-aligned slices through the 3D texture, each fragment
+// classified and shaded exactly as a ray-marcher sample (shade_sample of shaders/raymarch.wgsl,
+// which precedes this file), blended by the fixed-function blender into a 16-bit float target:
+// back to front with premultiplied "over" (One, OneMinusSrcAlpha), front to back with
+// (OneMinusDstAlpha, One) as the lecture's glBlendFunc. The background is put under on readback.
+
+struct SliceUniforms {
+    // forward (view direction, world), w: slice spacing (world units)
+    forward_ds: vec4<f32>,
+    // tile of the full image in pixels: x0, y0, tile width, tile height
+    tile: vec4<f32>,
+};
+
+@group(0) @binding(6) var<uniform> su: SliceUniforms;
+
+struct SliceOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+};
+
+// World point → clip space of this tile, the exact inverse of the ray marcher's pixel rays.
+@vertex
+fn vs_main(@location(0) x: vec3<f32>) -> SliceOut {
+    let e = x - u.eye.xyz;
+    let xe = dot(e, u.right.xyz);
+    let ye = dot(e, u.up.xyz);
+    let ze = dot(e, u.forward.xyz);
+    let hh = u.image.z;
+    let aspect = u.image.w;
+    var w = ze;
+    if (u.lut_range.w > 0.5) {
+        w = 1.0;
+    }
+    // Full-image NDC (times w), then this tile's.
+    let nx = xe / (hh * aspect);
+    let ny = ye / hh;
+    let fw = u.tile.z;
+    let fh = u.tile.w;
+    let px = (nx / w + 1.0) * 0.5 * fw;
+    let py = (1.0 - ny / w) * 0.5 * fh;
+    let tx = 2.0 * (px - su.tile.x) / su.tile.z - 1.0;
+    let ty = 1.0 - 2.0 * (py - su.tile.y) / su.tile.w;
+    var o: SliceOut;
+    o.clip = vec4<f32>(tx * w, ty * w, 0.5 * w, w);
+    o.world = x;
+    return o;
+}
+
+@fragment
+fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
+    let x = i.world;
+    var o = u.eye.xyz;
+    var d = u.forward.xyz;
+    if (u.lut_range.w > 0.5) {
+        // Orthographic: the ray through this point runs along forward from the image plane.
+        o = x - d * dot(x - u.eye.xyz, d);
+    } else {
+        d = normalize(x - u.eye.xyz);
+    }
+    // Planes ds apart along forward are ds / cos θ apart along an oblique ray (`along`); the
+    // last slice before the exit covers only the rest of the ray, as the ray marcher's last sample.
+    let along = su.forward_ds.w / max(dot(d, u.forward.xyz), 1e-6);
+    var t = dot(x - o, d);
+// #if JITTER
+    // The ray marcher's per-pixel offset, as a fraction of this ray's slice spacing.
+    let px = u32(i.clip.x + su.tile.x);
+    let py = u32(i.clip.y + su.tile.y);
+    let h = pcg_hash(px + pcg_hash(py + pcg_hash(0u)));
+    t += f32(h >> 8u) / 16777216.0 * along;
+// #endif
+    let xs = o + d * t;
+    let tt = intersect_box(o, d);
+    let len = max(tt.y - tt.x, 1e-30);
+    let dv = clamp((t - tt.x) / len, 0.0, 1.0);
+    let seg = clamp(tt.y - t, 0.0, along);
+    let s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
+// #if MODEL_ABSORPTION
+    return vec4<f32>(0.0, 0.0, 0.0, s.a);
+// #else
+// #if MODEL_EMISSION
+    return vec4<f32>(s.rgb, 0.0);
+// #else
+    return s;
+// #endif
+// #endif
+}

@@ -1,0 +1,328 @@
+//! The lecture's texture-based volume renderer: view-aligned proxy slices through the volume's
+//! box, each fragment classified and shaded as a ray-marcher sample, composited by the blender
+//! into an Rgba16Float target (back to front: One, OneMinusSrcAlpha; front to back:
+//! OneMinusDstAlpha, One), with opacity corrected for the slice spacing along each ray.
+
+use super::compose::{self, Features};
+use super::{GpuContext, GpuError, Volumes, MAX_TILE};
+use crate::render::camera::{dot, View, V3};
+use crate::render::cpu::Scene;
+use crate::render::params::{Compositing, Projection, RenderParams};
+use crate::render::Image;
+use std::collections::HashMap;
+use wgpu::util::DeviceExt;
+
+/// The slices' own uniforms (`SliceUniforms` in shaders/slices.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SliceUniforms {
+    pub forward_ds: [f32; 4],
+    pub tile: [f32; 4],
+}
+
+/// How slices are blended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+enum Blend {
+    /// Premultiplied over, slices drawn far to near.
+    BackToFront,
+    /// Under (OneMinusDstAlpha, One), near to far.
+    FrontToBack,
+    /// Emission only: additive.
+    Add,
+    /// Absorption only: α accumulates as 1 − Π(1 − α).
+    Absorb,
+}
+
+impl Blend {
+    fn of(f: &Features, p: &RenderParams) -> Blend {
+        if f.has("MODEL_EMISSION") {
+            Blend::Add
+        } else if f.has("MODEL_ABSORPTION") {
+            Blend::Absorb
+        } else if p.optics.compositing == Compositing::BackToFront {
+            Blend::BackToFront
+        } else {
+            Blend::FrontToBack
+        }
+    }
+    fn state(self) -> wgpu::BlendState {
+        use wgpu::{BlendComponent, BlendFactor as F, BlendOperation};
+        let c = |src, dst| BlendComponent { src_factor: src, dst_factor: dst, operation: BlendOperation::Add };
+        let b = match self {
+            Blend::BackToFront | Blend::Absorb => c(F::One, F::OneMinusSrcAlpha),
+            Blend::FrontToBack => c(F::OneMinusDstAlpha, F::One),
+            Blend::Add => c(F::One, F::One),
+        };
+        wgpu::BlendState { color: b, alpha: b }
+    }
+}
+
+/// The render target: 16-bit float, blendable everywhere (32-bit float blending is optional).
+pub const TARGET: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+
+/// The slicing renderer: pipelines cached per feature set and blend, textures per scene.
+#[derive(Default)]
+pub struct Slicer {
+    pipelines: HashMap<(Features, Blend), (wgpu::RenderPipeline, wgpu::BindGroupLayout)>,
+    volumes: Volumes,
+}
+
+/// Triangles (world positions) of the view-aligned slices through the box [-half, half], ds
+/// apart along the view direction, ordered far to near (`back_to_front`) or near to far.
+pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> Vec<[f32; 3]> {
+    let f = view.forward;
+    let corners: Vec<V3> = (0..8).map(|b| [0, 1, 2].map(|k| if b >> k & 1 == 1 { half[k] } else { -half[k] })).collect();
+    let depth = |x: V3| dot(f, x) - dot(f, view.eye);
+    let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| (a.min(depth(c)), b.max(depth(c))));
+    // Only planes in front of the eye (perspective); the first half a step in.
+    let near = if view.projection == Projection::Perspective { lo.max(1e-4) } else { lo };
+    if !(ds > 0.0) || !(hi > near) {
+        return Vec::new();
+    }
+    let count = (((hi - near) / ds).floor() as usize + 1).min(1 << 16);
+    let edges: Vec<(usize, usize)> = (0..8).flat_map(|a| (0..3).map(move |k| (a, a | 1 << k))).filter(|&(a, b)| a != b).collect();
+    let mut tris = Vec::with_capacity(count * 12);
+    for j in 0..count {
+        let i = if back_to_front { count - 1 - j } else { j };
+        let s = near + (i as f64 + 0.5) * ds;
+        if s >= hi {
+            continue;
+        }
+        let mut poly: Vec<V3> = Vec::with_capacity(6);
+        for &(a, b) in &edges {
+            let (da, db) = (depth(corners[a]) - s, depth(corners[b]) - s);
+            if (da <= 0.0) != (db <= 0.0) {
+                let t = da / (da - db);
+                poly.push([0, 1, 2].map(|k| corners[a][k] + (corners[b][k] - corners[a][k]) * t));
+            }
+        }
+        if poly.len() < 3 {
+            continue;
+        }
+        let c = poly.iter().fold([0.0; 3], |acc, p| [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]]).map(|x| x / poly.len() as f64);
+        let angle = |p: &V3| {
+            let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+            dot(d, view.up).atan2(dot(d, view.right))
+        };
+        poly.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+        for k in 1..poly.len() - 1 {
+            for p in [poly[0], poly[k], poly[k + 1]] {
+                tris.push(p.map(|x| x as f32));
+            }
+        }
+    }
+    tris
+}
+
+/// IEEE half to single (the target's texels).
+fn f16_to_f32(h: u16) -> f32 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let e = ((h >> 10) & 0x1f) as i32;
+    let m = (h & 0x3ff) as f32;
+    sign * match e {
+        0 => m * (2f32).powi(-24),
+        31 => {
+            if m == 0.0 {
+                f32::INFINITY
+            } else {
+                f32::NAN
+            }
+        }
+        _ => (1.0 + m / 1024.0) * (2f32).powi(e - 15),
+    }
+}
+
+impl Slicer {
+    pub fn new() -> Slicer {
+        Slicer::default()
+    }
+
+    fn pipeline(&mut self, ctx: &GpuContext, f: &Features, blend: Blend) -> &(wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+        self.pipelines.entry((f.clone(), blend)).or_insert_with(|| {
+            let src = compose::slices_source(f);
+            let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("slices"), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            let both = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
+            let tex = |binding| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false },
+                count: None,
+            };
+            let uniform = |binding| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: both,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            };
+            let mut entries = vec![
+                uniform(0),
+                tex(1),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
+                    count: None,
+                },
+                uniform(6),
+            ];
+            if f.has("GRADIENTS") {
+                entries.push(tex(4));
+            }
+            if f.has("HALOS") {
+                entries.push(tex(5));
+            }
+            let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("slices"), entries: &entries });
+            let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("slices"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
+            let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("slices"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &wgpu::vertex_attr_array![0 => Float32x3] })],
+                },
+                primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, cull_mode: None, ..Default::default() },
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState { format: TARGET, blend: Some(blend.state()), write_mask: wgpu::ColorWrites::ALL })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            (pipeline, bgl)
+        })
+    }
+
+    /// Renders a prepared scene by slicing (tiled for large images) and reads the image back.
+    pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+        let f = compose::slices_features(p)?;
+        let blend = Blend::of(&f, p);
+        let (lo, hi) = scene.value_range();
+        let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
+        let dev = &ctx.device;
+        let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
+        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&lut), usage: wgpu::BufferUsages::STORAGE });
+        let view = scene.view();
+        let tris = slice_triangles(view, scene.half_extents(), scene.step(), blend == Blend::BackToFront);
+        let mut pixels = vec![[0f64; 4]; width * height];
+        let bg = p.background;
+        let transparent = p.transparent_background;
+        let (pipeline, bgl) = {
+            let (pl, bgl) = self.pipeline(ctx, &f, blend);
+            (pl.clone(), bgl.clone())
+        };
+        let vbuf = (!tris.is_empty()).then(|| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slices"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::VERTEX }));
+        for y0 in (0..height).step_by(MAX_TILE) {
+            for x0 in (0..width).step_by(MAX_TILE) {
+                let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
+                let u = super::uniforms::Uniforms::new(scene, p, lut.len(), width, height, x0, y0, tw, th);
+                let su = SliceUniforms { forward_ds: [view.forward[0] as f32, view.forward[1] as f32, view.forward[2] as f32, scene.step() as f32], tile: [x0 as f32, y0 as f32, tw as f32, th as f32] };
+                let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
+                let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slice uniforms"), contents: bytemuck::bytes_of(&su), usage: wgpu::BufferUsages::UNIFORM });
+                let mut entries = vec![
+                    wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&values) },
+                    wgpu::BindGroupEntry { binding: 2, resource: lut_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 6, resource: sbuf.as_entire_binding() },
+                ];
+                if let Some(g) = &grads {
+                    entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(g) });
+                }
+                if let Some(h) = &halos {
+                    entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
+                }
+                let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slices"), layout: &bgl, entries: &entries });
+                let target = dev.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("slices target"),
+                    size: wgpu::Extent3d { width: tw as u32, height: th as u32, depth_or_array_layers: 1 },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: TARGET,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                    view_formats: &[],
+                });
+                let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
+                let row = (tw * 8).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize);
+                let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: (row * th) as u64, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("slices") });
+                {
+                    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                        label: Some("slices"),
+                        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                            view: &target_view,
+                            depth_slice: None,
+                            resolve_target: None,
+                            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                        })],
+                        depth_stencil_attachment: None,
+                        timestamp_writes: None,
+                        occlusion_query_set: None,
+                        multiview_mask: None,
+                    });
+                    if let Some(vb) = &vbuf {
+                        pass.set_pipeline(&pipeline);
+                        pass.set_bind_group(0, &bind, &[]);
+                        pass.set_vertex_buffer(0, vb.slice(..));
+                        pass.draw(0..tris.len() as u32, 0..1);
+                    }
+                }
+                enc.copy_texture_to_buffer(
+                    target.as_image_copy(),
+                    wgpu::TexelCopyBufferInfo { buffer: &staging, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row as u32), rows_per_image: Some(th as u32) } },
+                    wgpu::Extent3d { width: tw as u32, height: th as u32, depth_or_array_layers: 1 },
+                );
+                ctx.queue.submit([enc.finish()]);
+                let slice = staging.slice(..);
+                let (tx, rx) = std::sync::mpsc::channel();
+                slice.map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = tx.send(r);
+                });
+                dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
+                rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
+                {
+                    let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+                    for y in 0..th {
+                        let texels: &[u16] = bytemuck::cast_slice(&data[row * y..row * y + tw * 8]);
+                        for x in 0..tw {
+                            let q: [f64; 4] = std::array::from_fn(|k| {
+                                let v = f16_to_f32(texels[4 * x + k]) as f64;
+                                if v.is_finite() { v } else { 0.0 }
+                            });
+                            pixels[(x0 + x) + width * (y0 + y)] = finish(blend, q, bg, transparent);
+                        }
+                    }
+                }
+                staging.unmap();
+            }
+        }
+        Ok(Image { width, height, pixels })
+    }
+}
+
+/// The accumulated target texel over the background, as the ray marcher's `finish`.
+fn finish(blend: Blend, q: [f64; 4], bg: [f64; 3], transparent: bool) -> [f64; 4] {
+    let a = q[3].clamp(0.0, 1.0);
+    let c = [q[0].max(0.0), q[1].max(0.0), q[2].max(0.0)];
+    match blend {
+        Blend::Absorb if transparent => [0.0, 0.0, 0.0, a],
+        Blend::Absorb => [bg[0] * (1.0 - a), bg[1] * (1.0 - a), bg[2] * (1.0 - a), 1.0],
+        Blend::Add if transparent => [c[0], c[1], c[2], 0.0],
+        Blend::Add => [c[0] + bg[0], c[1] + bg[1], c[2] + bg[2], 1.0],
+        _ if transparent => [c[0], c[1], c[2], a],
+        _ => [c[0] + (1.0 - a) * bg[0], c[1] + (1.0 - a) * bg[1], c[2] + (1.0 - a) * bg[2], 1.0],
+    }
+}
+
+/// Renders with a fresh device by slicing.
+pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+    compose::slices_features(p)?;
+    let ctx = GpuContext::new()?;
+    let scene = Scene::new(vol, t, p, width, height);
+    Slicer::new().render(&ctx, &scene, p, width, height)
+}
