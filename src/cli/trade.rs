@@ -28,7 +28,7 @@ pub struct TradeArgs {
     /// Plot error against time (log–log) as a PNG.
     #[arg(long, value_name = "FILE.png")]
     pub plot: Option<std::path::PathBuf>,
-    /// Also time the GPU ray marcher where the preset runs on it.
+    /// Also time the GPU ray marcher and the slicing renderer where the preset runs on them.
     #[arg(long)]
     pub gpu: bool,
 }
@@ -122,16 +122,25 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
     if gpu && crate::gpu::compose::Features::of(base).is_ok() {
         let ctx = crate::gpu::GpuContext::new()?;
         let mut rm = crate::gpu::RayMarcher::new();
+        let mut sl = crate::gpu::slicer::Slicer::new();
+        let slices = crate::gpu::compose::slices_features(base).is_ok();
         for s in STEPS {
             let mut p = base.clone();
             p.quality.step_voxels = s;
             let scene = crate::render::cpu::Scene::new(vol, 0, &p, w, h);
-            rm.render(&ctx, &scene, &p, w, h)?; // warm: upload and pipeline
-            let t = std::time::Instant::now();
-            let img = rm.render(&ctx, &scene, &p, w, h)?;
-            let seconds = t.elapsed().as_secs_f64();
-            let e = compare(&img, &reference);
-            rows.push(Row { label: format!("GPU ray march, step {s}"), renderer: format!("gpu ({})", ctx.adapter_info.name), step_voxels: s, seconds, rmse: e.rmse, max_abs: e.max_abs, psnr: e.psnr, delta_e: delta_e(&img, &reference), pareto: false });
+            let mut time = |label: &str, f: &mut dyn FnMut() -> Result<Image, crate::gpu::GpuError>| -> anyhow::Result<()> {
+                f()?; // warm: upload and pipeline
+                let t = std::time::Instant::now();
+                let img = f()?;
+                let seconds = t.elapsed().as_secs_f64();
+                let e = compare(&img, &reference);
+                rows.push(Row { label: format!("{label}, step {s}"), renderer: format!("gpu ({})", ctx.adapter_info.name), step_voxels: s, seconds, rmse: e.rmse, max_abs: e.max_abs, psnr: e.psnr, delta_e: delta_e(&img, &reference), pareto: false });
+                Ok(())
+            };
+            time("GPU ray march", &mut || rm.render(&ctx, &scene, &p, w, h))?;
+            if slices {
+                time("GPU slices", &mut || sl.render(&ctx, &scene, &p, w, h))?;
+            }
         }
     }
     mark_pareto(&mut rows);
