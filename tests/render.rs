@@ -454,3 +454,59 @@ fn trade_marks_the_pareto_front_and_measures_convergence_orders() {
     let post = orders.iter().find(|(k, _)| k.starts_with("post")).unwrap().1;
     assert_close(post, 1.0, 0.15, "post-classified step order");
 }
+
+#[test]
+fn preintegrated_segments_take_the_opacity_modulating_terms_too() {
+    // Boundary enhancement, silhouettes and halos act on reference-distance opacity; a
+    // pre-integrated segment converts its opacity to that, modulates and converts back, so that
+    // as ds → 0 both classifications reach the same image (before, pre-integration skipped the
+    // terms and the converged reference of an illustration preset lacked them: 20–33 dB apart).
+    let v = open("synth:ct-head:32");
+    for name in ["illustration-boundary", "illustration-halos", "illustration-silhouette-boundary"] {
+        let mut p = Preset::load(std::path::Path::new(&format!("{}/presets/{name}.json", env!("CARGO_MANIFEST_DIR")))).unwrap().preset.params;
+        p.quality.step_voxels = 1.0 / 32.0;
+        p.quality.jitter = false;
+        p.optics.classification = Classification::PostClassified;
+        let post = render(&v, 0, &p, 24, 24);
+        p.optics.classification = Classification::PreIntegrated;
+        let pre = render(&v, 0, &p, 24, 24);
+        let e = volstudio::render::image::compare(&post, &pre);
+        eprintln!("{name}: post vs pre-integrated at ds = 1/32 voxel: {:.1} dB", e.psnr);
+        assert!(e.psnr > 38.0, "{name}: post-classified and pre-integrated limits differ: {e:?}");
+    }
+}
+
+#[test]
+fn quality_levels_meet_their_targets_and_round_trip_in_presets() {
+    // On the benchmark scene each level reaches its PSNR against the converged reference (the
+    // levels were chosen from `volstudio trade` on the shipped presets; README).
+    let v = open("synth:marschner-lobb-u8:64");
+    let base = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/bench-ml.json"))).unwrap().preset.params;
+    let reference = render(&v, 0, &base.converged(), 32, 32);
+    let mut last = 0.0;
+    for level in QualityLevel::ALL {
+        let mut p = base.clone();
+        level.apply(&mut p);
+        assert!(level.matches(&p) && p.quality.level == Some(level));
+        let Some(target) = level.target_psnr() else {
+            assert_eq!(p.quality.step_voxels, base.converged().quality.step_voxels);
+            continue;
+        };
+        let e = volstudio::render::image::compare(&render(&v, 0, &p, 32, 32), &reference);
+        assert!(e.psnr >= target, "{level:?}: {:.1} dB < {target} dB", e.psnr);
+        assert!(e.psnr > last, "levels must get more accurate: {level:?} {:.1} dB after {last:.1}", e.psnr);
+        last = e.psnr;
+        // Changing a knob leaves the level.
+        let mut q = p.clone();
+        q.quality.step_voxels *= 2.0;
+        assert!(!level.matches(&q));
+    }
+    // In presets: written by name, read back; absent in older presets.
+    let mut preset = volstudio::preset::studio_default();
+    QualityLevel::High.apply(&mut preset.params);
+    let json = preset.to_json();
+    assert!(json.contains("\"level\": \"high\""), "{json}");
+    let back = Preset::from_json(&json, "levels.json").unwrap();
+    assert!(back.warnings.is_empty() && back.preset.params.quality.level == Some(QualityLevel::High));
+    assert_eq!(volstudio::preset::studio_default().params.quality.level, None);
+}

@@ -437,6 +437,34 @@ impl<'a> Scene<'a> {
         let v = scale(d, -1.0);
         let normal = unit_normal(grad);
         let g = grad.map(|g| g.1).unwrap_or(0.0);
+        (c, a) = self.modulate(x, v, grad, c, a);
+        // Blinn's gaseous layer replaces the sample's colour and opacity; every other shading
+        // goes through the colour terms.
+        if !il.tone && p.shading.model == ShadingModel::BlinnGaseous {
+            if let Some(n) = normal {
+                let ar = opacity_correct(a, r);
+                let tau = -(1.0 - ar.min(1.0 - 1e-12)).ln();
+                let (mut b, mut tr) = ([0.0; 3], 1.0);
+                for &(l, i, lc) in &self.lights {
+                    let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
+                    let (bb, t) = optics::blinn_layer(p.optics.albedo, phase, dot(n, v), dot(n, l), tau);
+                    (0..3).for_each(|k| b[k] += bb * i * lc[k] * c[k]);
+                    tr = t;
+                }
+                return Rgba { c: b, a: (1.0 - tr).clamp(0.0, 1.0) };
+            }
+        }
+        c = self.color_terms(c, normal, v, g, dv);
+        let ac = if p.optics.opacity_correction { opacity_correct(a, r) } else { a.min(1.0) * f64::from(r > 0.0) };
+        Rgba { c: c.map(|q| q.max(0.0) * ac), a: ac }
+    }
+
+    /// The opacity-modulating illustration terms (boundary enhancement, silhouettes, oriented
+    /// fading) and the halo, on a reference-distance opacity `a` and straight colour `c`.
+    fn modulate(&self, x: V3, v: V3, grad: Option<(V3, f64)>, mut c: [f64; 3], mut a: f64) -> ([f64; 3], f64) {
+        let il = &self.params.illustration;
+        let normal = unit_normal(grad);
+        let g = grad.map(|g| g.1).unwrap_or(0.0);
         if il.boundary {
             a *= il::boundary_factor(il.k_gc, il.k_gs, il.k_ge, g);
         }
@@ -460,25 +488,13 @@ impl<'a> Scene<'a> {
                 a = a + oh * (1.0 - a);
             }
         }
-        // Blinn's gaseous layer replaces the sample's colour and opacity; every other shading
-        // goes through the colour terms.
-        if !il.tone && p.shading.model == ShadingModel::BlinnGaseous {
-            if let Some(n) = normal {
-                let ar = opacity_correct(a, r);
-                let tau = -(1.0 - ar.min(1.0 - 1e-12)).ln();
-                let (mut b, mut tr) = ([0.0; 3], 1.0);
-                for &(l, i, lc) in &self.lights {
-                    let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
-                    let (bb, t) = optics::blinn_layer(p.optics.albedo, phase, dot(n, v), dot(n, l), tau);
-                    (0..3).for_each(|k| b[k] += bb * i * lc[k] * c[k]);
-                    tr = t;
-                }
-                return Rgba { c: b, a: (1.0 - tr).clamp(0.0, 1.0) };
-            }
-        }
-        c = self.color_terms(c, normal, v, g, dv);
-        let ac = if p.optics.opacity_correction { opacity_correct(a, r) } else { a.min(1.0) * f64::from(r > 0.0) };
-        Rgba { c: c.map(|q| q.max(0.0) * ac), a: ac }
+        (c, a)
+    }
+
+    /// Whether any term changes a sample's opacity after classification.
+    fn modulates(&self) -> bool {
+        let il = &self.params.illustration;
+        il.boundary || il.silhouette || il.oriented_fading || self.halo.is_some()
     }
 
     fn blinn_phong(&self, c: [f64; 3], n: V3, v: V3) -> [f64; 3] {
@@ -589,13 +605,27 @@ impl<'a> Scene<'a> {
             }
         }
         let seg = acc.result();
-        // Shading and colour terms act on the segment's straight colour; opacity-modulating
-        // illustration terms do not apply to pre-integrated segments.
-        let a = seg.a;
-        if a <= 0.0 {
+        let mut a = seg.a;
+        let modulates = self.modulates() && r > 0.0;
+        if a <= 0.0 && !modulates {
             return Rgba::default();
         }
-        let c = seg.c.map(|q| q / a);
+        // Straight colour; where the segment is transparent (a halo may still darken it), the
+        // transfer function's colour at its middle.
+        let mut c = if a > 0.0 { seg.c.map(|q| q / a) } else { self.classify_value(0.5 * (vf + vb), g).0 };
+        if modulates {
+            // The opacity-modulating terms act on reference-distance opacity, as for a sample:
+            // the segment's equivalent reference opacity 1 − (1 − α)^(1/r), modulated, then
+            // corrected back to the segment's length. As ds → 0 this is the per-sample path.
+            let a_ref = if a >= 1.0 - 1e-12 { 1.0 } else { 1.0 - (1.0 - a).powf(1.0 / r) };
+            let (cm, am) = self.modulate(x, scale(d, -1.0), grad, c, a_ref);
+            c = cm;
+            a = opacity_correct(am, r);
+            if a <= 0.0 {
+                return Rgba::default();
+            }
+        }
+        // Shading and colour terms act on the segment's straight colour.
         let s = self.color_terms(c, unit_normal(grad), scale(d, -1.0), grad.map(|g| g.1).unwrap_or(0.0), dv);
         Rgba { c: s.map(|q| q * a), a }
     }
