@@ -78,6 +78,11 @@ pub fn order(points: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
+/// A level's name as presets spell it.
+pub fn level_name(l: QualityLevel) -> String {
+    serde_json::to_value(l).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+}
+
 pub const STEPS: [f64; 5] = [2.0, 1.0, 0.5, 0.25, 0.125];
 
 /// Measures the trade for a volume and preset.
@@ -118,6 +123,14 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
         let mut p = base.clone();
         f(&mut p);
         run(format!("{label}, step {}", p.quality.step_voxels), &p, &mut rows)?;
+    }
+    // The named quality levels on this scene, against their targets.
+    for level in QualityLevel::ALL {
+        if let Some(target) = level.target_psnr() {
+            let mut p = base.clone();
+            level.apply(&mut p);
+            run(format!("level {} (target ≥ {target:.0} dB), step {}", level_name(level), p.quality.step_voxels), &p, &mut rows)?;
+        }
     }
     if gpu && crate::gpu::compose::Features::of(base).is_ok() {
         let ctx = crate::gpu::GpuContext::new()?;
@@ -163,6 +176,10 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
         }
         for (k, o) in &orders {
             println!("measured order of the {k}: {o:.2}");
+        }
+        for level in QualityLevel::ALL {
+            let (Some(target), Some(r)) = (level.target_psnr(), rows.iter().find(|r| r.label.starts_with(&format!("level {} ", level_name(level))))) else { continue };
+            println!("quality level {}: {:.1} dB against a target of {target:.0} dB ({})", level_name(level), r.psnr, if r.psnr >= target { "met" } else { "missed" });
         }
     }
     if let Some(path) = &a.plot {

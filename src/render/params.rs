@@ -344,6 +344,73 @@ pub struct Quality {
     pub preintegration_size: usize,
     /// 1D lookup-table resolution used by the GPU (the CPU reference evaluates exactly).
     pub lut_size: usize,
+    /// The named level these knobs were last set to, if any (informational: the knobs above are
+    /// what renders; the studio shows "custom" once they differ from the level's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub level: Option<QualityLevel>,
+}
+
+/// Named quality levels, each a point of the speed/accuracy front measured by `volstudio trade`
+/// on the shipped presets (README, "Quality levels"): the cheapest setting that reached the
+/// level's PSNR against the converged reference on every measured scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum QualityLevel {
+    /// ≥ 30 dB: post-classified, step 1 voxel.
+    Preview,
+    /// ≥ 40 dB: post-classified, step 1/4 voxel.
+    Balanced,
+    /// ≥ 48 dB: post-classified, step 1/8 voxel.
+    High,
+    /// The converged reference: pre-integrated, step 1/16 voxel, no jitter or early termination.
+    Reference,
+}
+
+impl QualityLevel {
+    pub const ALL: [QualityLevel; 4] = [QualityLevel::Preview, QualityLevel::Balanced, QualityLevel::High, QualityLevel::Reference];
+
+    /// The PSNR (dB) against the converged reference the level was chosen to reach.
+    pub fn target_psnr(self) -> Option<f64> {
+        match self {
+            QualityLevel::Preview => Some(30.0),
+            QualityLevel::Balanced => Some(40.0),
+            QualityLevel::High => Some(48.0),
+            QualityLevel::Reference => None,
+        }
+    }
+
+    /// Sets the level's knobs: step, classification, jitter, early termination and
+    /// reconstruction. Pre-classified scenes keep their classification (it is part of the
+    /// look, not of the quality); only the step changes for them.
+    pub fn apply(self, p: &mut RenderParams) {
+        let pre = matches!(p.optics.classification, Classification::PreSeparate | Classification::PreOpacityWeighted);
+        if self == QualityLevel::Reference {
+            let level = Some(self);
+            *p = p.converged();
+            p.quality.level = level;
+            return;
+        }
+        p.quality.step_voxels = match self {
+            QualityLevel::Preview => 1.0,
+            QualityLevel::Balanced => 0.25,
+            _ => 0.125,
+        };
+        if !pre {
+            p.optics.classification = Classification::PostClassified;
+        }
+        p.quality.jitter = false;
+        p.quality.early_termination = 0.0;
+        p.quality.reconstruction = Reconstruction::Trilinear;
+        p.quality.level = Some(self);
+    }
+
+    /// Whether `p`'s knobs are this level's.
+    pub fn matches(self, p: &RenderParams) -> bool {
+        let mut q = p.clone();
+        self.apply(&mut q);
+        q.quality.level = p.quality.level;
+        q.quality == p.quality && q.optics.classification == p.optics.classification
+    }
 }
 
 impl Default for Quality {
@@ -356,6 +423,7 @@ impl Default for Quality {
             reconstruction: Reconstruction::Trilinear,
             preintegration_size: 256,
             lut_size: 1024,
+            level: None,
         }
     }
 }
