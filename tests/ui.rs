@@ -134,3 +134,53 @@ fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     assert!(after.iter().any(|q| q.opacity == 0.0 && q.value < peak.value) && after.iter().any(|q| q.opacity == 0.0 && q.value > peak.value));
     assert!(h.state().status.contains("isovalue"));
 }
+
+#[test]
+fn a_camera_drag_is_one_undo_step() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    let before = h.state().preset.params.camera.clone();
+    let start = egui::pos2(800.0, 300.0);
+    h.hover_at(start);
+    h.run();
+    h.drag_at(start);
+    h.run();
+    for i in 1..=6 {
+        h.hover_at(start + egui::vec2(12.0 * i as f32, 4.0 * i as f32));
+        h.run();
+    }
+    h.drop_at(start + egui::vec2(72.0, 24.0));
+    h.run();
+    let after = h.state().preset.params.camera.clone();
+    assert!(after.azimuth_deg != before.azimuth_deg, "the drag orbits the camera");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().preset.params.camera, before, "one Ctrl+Z undoes the whole drag");
+    h.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().preset.params.camera, after, "and one redo brings it back");
+}
+
+#[test]
+fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() {
+    use volstudio::render::params::QualityLevel;
+    let mut h = harness(RenderMode::Synchronous);
+    h.run();
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "quality level").click();
+    h.run();
+    h.get_by_label("high (≥ 48 dB)").click();
+    h.run();
+    let p = &h.state().preset.params;
+    assert_eq!(p.quality.level, Some(QualityLevel::High));
+    assert!(QualityLevel::High.matches(p) && p.quality.step_voxels == 0.125);
+    h.run();
+    let text = h.state().accuracy_text();
+    assert!(text.contains("dB vs converged"), "{text}");
+    // Moving a knob leaves the level ("custom") in the same undo step.
+    h.state_mut().preset.params.quality.step_voxels = 0.3;
+    h.run();
+    assert_eq!(h.state().preset.params.quality.level, None);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().preset.params.quality.level, Some(QualityLevel::High), "undo restores knobs and level together");
+}

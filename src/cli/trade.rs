@@ -78,11 +78,6 @@ pub fn order(points: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
-/// A level's name as presets spell it.
-pub fn level_name(l: QualityLevel) -> String {
-    serde_json::to_value(l).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
-}
-
 pub const STEPS: [f64; 5] = [2.0, 1.0, 0.5, 0.25, 0.125];
 
 /// Measures the trade for a volume and preset.
@@ -129,7 +124,7 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
         if let Some(target) = level.target_psnr() {
             let mut p = base.clone();
             level.apply(&mut p);
-            run(format!("level {} (target ≥ {target:.0} dB), step {}", level_name(level), p.quality.step_voxels), &p, &mut rows)?;
+            run(format!("level {} (target ≥ {target:.0} dB), step {}", level.name(), p.quality.step_voxels), &p, &mut rows)?;
         }
     }
     if gpu && crate::gpu::compose::Features::of(base).is_ok() {
@@ -178,8 +173,8 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
             println!("measured order of the {k}: {o:.2}");
         }
         for level in QualityLevel::ALL {
-            let (Some(target), Some(r)) = (level.target_psnr(), rows.iter().find(|r| r.label.starts_with(&format!("level {} ", level_name(level))))) else { continue };
-            println!("quality level {}: {:.1} dB against a target of {target:.0} dB ({})", level_name(level), r.psnr, if r.psnr >= target { "met" } else { "missed" });
+            let (Some(target), Some(r)) = (level.target_psnr(), rows.iter().find(|r| r.label.starts_with(&format!("level {} ", level.name())))) else { continue };
+            println!("quality level {}: {:.1} dB against a target of {target:.0} dB ({})", level.name(), r.psnr, if r.psnr >= target { "met" } else { "missed" });
         }
     }
     if let Some(path) = &a.plot {

@@ -369,6 +369,16 @@ pub enum QualityLevel {
 impl QualityLevel {
     pub const ALL: [QualityLevel; 4] = [QualityLevel::Preview, QualityLevel::Balanced, QualityLevel::High, QualityLevel::Reference];
 
+    /// The level's name as presets spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            QualityLevel::Preview => "preview",
+            QualityLevel::Balanced => "balanced",
+            QualityLevel::High => "high",
+            QualityLevel::Reference => "reference",
+        }
+    }
+
     /// The PSNR (dB) against the converged reference the level was chosen to reach.
     pub fn target_psnr(self) -> Option<f64> {
         match self {

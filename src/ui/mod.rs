@@ -75,6 +75,12 @@ pub struct StudioApp {
     pub renderer_name: String,
     /// The renderer asked for.
     pub renderer: ViewRenderer,
+    /// The accuracy readout: (generation it is for, PSNR in dB of the view's settings against
+    /// their converged reference, at reduced resolution on the CPU).
+    pub accuracy: Option<(u64, f64)>,
+    accuracy_job: Option<(u64, mpsc::Receiver<f64>, Arc<std::sync::atomic::AtomicBool>)>,
+    /// Edits while the pointer is held (a drag of the camera, a slider, a point) are one undo step.
+    coalescing: bool,
     interacting: bool,
     viewport_size: (usize, usize),
     /// The bottom panel shows the contour spectrum instead of the opacity editor.
@@ -124,6 +130,9 @@ impl StudioApp {
             frame_seconds: 0.0,
             renderer_name: String::new(),
             renderer: ViewRenderer::default(),
+            accuracy: None,
+            accuracy_job: None,
+            coalescing: false,
             interacting: false,
             viewport_size: (256, 256),
             show_spectrum: false,
@@ -259,12 +268,26 @@ impl StudioApp {
     }
 
     /// Notices edits made by the widgets this frame: validates, records undo, asks for a render.
-    fn after_edits(&mut self) {
+    /// Edits made while the pointer is held down (`pointer_down`) join one undo step.
+    fn after_edits(&mut self, pointer_down: bool) {
+        if !pointer_down {
+            self.coalescing = false;
+        }
+        // A knob moved away from the named level: the level no longer describes the preset.
+        if let Some(l) = self.preset.params.quality.level {
+            if !l.matches(&self.preset.params) {
+                self.preset.params.quality.level = None;
+            }
+        }
         if self.preset != self.last {
             match self.preset.validate() {
                 Ok(()) => {
-                    self.undo.push(std::mem::replace(&mut self.last, self.preset.clone()));
-                    self.redo.clear();
+                    let before = std::mem::replace(&mut self.last, self.preset.clone());
+                    if !self.coalescing {
+                        self.undo.push(before);
+                        self.redo.clear();
+                        self.coalescing = pointer_down;
+                    }
                     self.generation += 1;
                     self.error = None;
                 }
@@ -300,8 +323,10 @@ impl StudioApp {
             }
         });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
-        self.after_edits();
+        let pointer_down = ctx.input(|i| i.pointer.any_down());
+        self.after_edits(pointer_down);
         self.pump(&ctx);
+        self.pump_accuracy();
     }
 
     fn viewport_ui(&mut self, ui: &mut egui::Ui) {
@@ -311,7 +336,7 @@ impl StudioApp {
             self.viewport_size = size;
             self.generation += 1;
         }
-        ui.label(format!("{} · {:.0} ms · {}", self.renderer_name, self.frame_seconds * 1000.0, self.volume_spec));
+        ui.label(format!("{} · {:.0} ms · {} · {}", self.renderer_name, self.frame_seconds * 1000.0, self.accuracy_text(), self.volume_spec));
         let (rect, response) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
         if let Some(t) = &self.texture {
             ui.painter().image(t.id(), rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
@@ -376,6 +401,74 @@ impl StudioApp {
         }
         if self.mode == RenderMode::Background {
             ctx.request_repaint_after(std::time::Duration::from_millis(30));
+        }
+    }
+
+    /// Keeps the accuracy readout current: one background estimate at a time, at 64 pixels
+    /// across; a result for an older view is dropped (and its reference render skipped if it
+    /// has not started) and the estimate restarts for the current one.
+    fn pump_accuracy(&mut self) {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        if self.mode == RenderMode::Off || self.interacting {
+            return;
+        }
+        if let Some((g, rx, cancel)) = &self.accuracy_job {
+            if *g != self.generation {
+                cancel.store(true, Ordering::Relaxed);
+            }
+            match rx.try_recv() {
+                Ok(psnr) => {
+                    if *g == self.generation {
+                        self.accuracy = Some((*g, psnr));
+                    }
+                    self.accuracy_job = None;
+                }
+                Err(mpsc::TryRecvError::Disconnected) => self.accuracy_job = None,
+                Err(mpsc::TryRecvError::Empty) => return,
+            }
+        }
+        if self.accuracy.is_some_and(|(g, _)| g == self.generation) {
+            return;
+        }
+        let (vw, vh) = self.viewport_size;
+        let w = if self.mode == RenderMode::Synchronous { 12 } else { 64 };
+        let h = (w * vh / vw.max(1)).clamp(4, 2 * w);
+        let (vol, p, g) = (self.volume.clone(), self.preset.params.clone(), self.generation);
+        let estimate = move |cancel: &AtomicBool| -> Option<f64> {
+            let current = crate::render::cpu::render(&vol, 0, &p, w, h);
+            if cancel.load(Ordering::Relaxed) {
+                return None;
+            }
+            let reference = crate::render::cpu::render(&vol, 0, &p.converged(), w, h);
+            Some(crate::render::image::compare(&current, &reference).psnr)
+        };
+        if self.mode == RenderMode::Synchronous {
+            self.accuracy = estimate(&AtomicBool::new(false)).map(|psnr| (g, psnr));
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let c = cancel.clone();
+        if std::thread::Builder::new().name("accuracy".into()).spawn(move || {
+            if let Some(psnr) = estimate(&c) {
+                let _ = tx.send(psnr);
+            }
+        }).is_ok() {
+            self.accuracy_job = Some((g, rx, cancel));
+        }
+    }
+
+    /// The readout's text: "≈ 43 dB vs converged", or that it is being estimated.
+    pub fn accuracy_text(&self) -> String {
+        match self.accuracy {
+            Some((g, psnr)) if g == self.generation => {
+                if psnr.is_finite() {
+                    format!("≈ {psnr:.0} dB vs converged")
+                } else {
+                    "= converged".into()
+                }
+            }
+            _ => "accuracy: estimating…".into(),
         }
     }
 

@@ -78,6 +78,20 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         app.request_render();
     }
     let p = &mut app.preset.params;
+    // The measured levels (README, "Quality levels"); "custom" once a knob differs.
+    let current = QualityLevel::ALL.into_iter().find(|l| l.matches(p));
+    let name = |l: Option<QualityLevel>| match l {
+        Some(l) => l.name().to_string(),
+        None => "custom".into(),
+    };
+    egui::ComboBox::from_label("quality level").selected_text(name(current)).show_ui(ui, |ui| {
+        for l in QualityLevel::ALL {
+            let target = l.target_psnr().map(|t| format!(" (≥ {t:.0} dB)")).unwrap_or_default();
+            if ui.selectable_label(current == Some(l), format!("{}{target}", name(Some(l)))).clicked() {
+                l.apply(p);
+            }
+        }
+    });
     egui::CollapsingHeader::new("Optics").default_open(true).show(ui, |ui| {
         use OpticalModel::*;
         enum_ui(ui, "optical model", &mut p.optics.model, &[EmissionAbsorption, AbsorptionOnly, EmissionOnly, SingleScattering, SingleScatteringShadows, MultipleScattering, Mip, Minip, Average, Isosurface]);
@@ -134,8 +148,13 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             *il = Illustration::default();
         }
     });
-    egui::CollapsingHeader::new("Quality").show(ui, |ui| {
+    egui::CollapsingHeader::new("Quality").default_open(true).show(ui, |ui| {
         ui.add(egui::Slider::new(&mut p.quality.step_voxels, 0.05..=4.0).logarithmic(true).text("step (voxels)"));
+        enum_ui(ui, "reconstruction", &mut p.quality.reconstruction, &[Reconstruction::Trilinear, Reconstruction::TricubicBSpline, Reconstruction::CatmullRom]);
+        {
+            use crate::volume::gradient::GradientMethod::*;
+            enum_ui(ui, "gradient estimator", &mut p.quality.gradient, &[CentralDifference, Sobel, BSpline]);
+        }
         ui.checkbox(&mut p.quality.jitter, "jitter");
         ui.add(egui::Slider::new(&mut p.quality.early_termination, 0.0..=0.1).text("early termination (T)"));
     });
