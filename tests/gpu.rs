@@ -310,3 +310,32 @@ fn slicing_orders_agree_and_tiles_join() {
         }
     }
 }
+
+#[test]
+fn extreme_cases_render_finite_images_on_the_gpu() {
+    let Some(ctx) = device() else { return };
+    let mut rm = RayMarcher::new();
+    let report = volstudio::render::stress::run(1000, 200, 4, Some((&ctx, &mut rm)));
+    eprintln!("GPU stress: {report:?}");
+    assert!(report.failures.is_empty(), "{:#?}", report.failures);
+    assert!(report.gpu_rendered > 20, "too few cases reached the GPU: {report:?}");
+}
+
+#[test]
+fn a_feature_off_composes_the_shader_of_a_build_without_it() {
+    // The feature-cost benchmark's premise, checked for every switchable feature: the variant
+    // with the feature off is byte for byte the shader composed from a source with the feature's
+    // code deleted (and that source no longer mentions it).
+    for (name, label, set) in compose::switchable() {
+        let mut p = RenderParams::default();
+        set(&mut p, false);
+        let f = Features::of(&p).unwrap();
+        let stripped = compose::strip_feature(compose::RAYMARCH_WGSL, name);
+        assert!(!stripped.contains(&format!("#if {name}")), "{label}: still in the stripped source");
+        assert_eq!(compose::raymarch_source(&f), compose::raymarch_source_without(&f, name), "{label}: off ≠ built without");
+        set(&mut p, true);
+        let on = Features::of(&p).unwrap();
+        assert_ne!(compose::raymarch_source(&on), compose::raymarch_source_without(&on, name), "{label}: on must differ from without");
+        validate(&compose::raymarch_source_without(&on, name));
+    }
+}

@@ -510,3 +510,16 @@ fn quality_levels_meet_their_targets_and_round_trip_in_presets() {
     assert!(back.warnings.is_empty() && back.preset.params.quality.level == Some(QualityLevel::High));
     assert_eq!(volstudio::preset::studio_default().params.quality.level, None);
 }
+
+#[test]
+fn extreme_cases_render_finite_images_or_are_refused_by_name() {
+    // 400 generated cases (render::stress; `volstudio trade --stress N` runs more): coefficients
+    // at 0, tiny, huge and the ends of their ranges, |g| → 1, exponents → 0, steps 0.01–100
+    // voxels, NaN voxels, constant, one-voxel-thick and 16-bit extreme volumes, every model.
+    let report = volstudio::render::stress::run(0, 400, 5, None);
+    eprintln!("stress: {report:?}");
+    assert_eq!(report.cases, 400);
+    assert!(report.failures.is_empty(), "{:#?}", report.failures);
+    assert!(report.rendered > 300, "most cases must render, not be refused: {report:?}");
+    assert!(report.refused > 10, "some cases carry an invalid value: {report:?}");
+}

@@ -31,6 +31,54 @@ pub struct BenchArgs {
     /// List what this preset computes (derived data, shader features) and why, then exit.
     #[arg(long)]
     pub explain: bool,
+    /// For each switchable shader feature: the frame time with it off against a renderer built
+    /// from a shader source without its code at all (goal ≤ 2 %), and with it on; side by side,
+    /// interleaved, medians over --frames.
+    #[arg(long)]
+    pub feature_cost: bool,
+}
+
+fn feature_cost(a: &BenchArgs, vol: &crate::volume::Volume, base: &RenderParams) -> anyhow::Result<()> {
+    let (w, h) = a.size;
+    let ctx = crate::gpu::GpuContext::new()?;
+    println!("feature cost on {} ({:?}), {} at {w}×{h}, medians of {} frames each, in rotating order", ctx.adapter_info.name, ctx.adapter_info.device_type, vol.name, 3 * a.frames.max(1));
+    println!("| feature | off | built without it | off / without | on | on / off | identical shader |");
+    println!("|---|---|---|---|---|---|---|");
+    for (name, label, set) in crate::gpu::compose::switchable() {
+        let (mut off, mut on) = (base.clone(), base.clone());
+        set(&mut off, false);
+        set(&mut on, true);
+        let (Ok(f_off), Ok(_)) = (crate::gpu::compose::Features::of(&off), crate::gpu::compose::Features::of(&on)) else {
+            println!("| {label} | (the preset does not run on the GPU) | | | | | |");
+            continue;
+        };
+        let identical = crate::gpu::compose::raymarch_source(&f_off) == crate::gpu::compose::raymarch_source_without(&f_off, name);
+        // One renderer per configuration, so that each keeps its own uploaded volume.
+        let (mut rm, mut rm_on, mut without) = (crate::gpu::RayMarcher::new(), crate::gpu::RayMarcher::new(), crate::gpu::RayMarcher::without_feature(name));
+        let (s_off, s_on) = (Scene::new(vol, 0, &off, w, h), Scene::new(vol, 0, &on, w, h));
+        // Warm: uploads and pipelines.
+        rm.render(&ctx, &s_off, &off, w, h)?;
+        without.render(&ctx, &s_off, &off, w, h)?;
+        rm_on.render(&ctx, &s_on, &on, w, h)?;
+        // The three renders in a rotating order, so that none always follows the same one.
+        let mut times: [Vec<f64>; 3] = Default::default();
+        for i in 0..3 * a.frames.max(1) {
+            for j in 0..3 {
+                let which = (i + j) % 3;
+                let t = std::time::Instant::now();
+                match which {
+                    0 => rm.render(&ctx, &s_off, &off, w, h)?,
+                    1 => without.render(&ctx, &s_off, &off, w, h)?,
+                    _ => rm_on.render(&ctx, &s_on, &on, w, h)?,
+                };
+                times[which].push(t.elapsed().as_secs_f64());
+            }
+        }
+        let [mut t_off, mut t_without, mut t_on] = times;
+        let (m_off, m_without, m_on) = (median(&mut t_off), median(&mut t_without), median(&mut t_on));
+        println!("| {label} | {m_off:.4} s | {m_without:.4} s | {:.3} | {m_on:.4} s | {:.2} | {} |", m_off / m_without, m_on / m_off, if identical { "yes" } else { "NO" });
+    }
+    Ok(())
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -81,6 +129,10 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             println!("{l}");
         }
         return Ok(());
+    }
+    if a.feature_cost {
+        let vol = a.volume.load()?.reoriented_to_ras();
+        return feature_cost(a, &vol, &preset.params);
     }
     let vol = a.volume.load()?.reoriented_to_ras();
     let (w, h) = a.size;

@@ -28,9 +28,17 @@ pub struct TradeArgs {
     /// Plot error against time (log–log) as a PNG.
     #[arg(long, value_name = "FILE.png")]
     pub plot: Option<std::path::PathBuf>,
-    /// Also time the GPU ray marcher and the slicing renderer where the preset runs on them.
+    /// Also time the GPU ray marcher and the slicing renderer where the preset runs on them
+    /// (with --stress: also render each case on the GPU).
     #[arg(long)]
     pub gpu: bool,
+    /// Instead of the trade, run N generated extreme cases (render::stress) and report how many
+    /// ran and failed; exits 1 on any failure.
+    #[arg(long, value_name = "N")]
+    pub stress: Option<usize>,
+    /// The first seed of --stress.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 /// One measured configuration.
@@ -156,6 +164,9 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
 }
 
 pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
+    if let Some(n) = a.stress {
+        return stress(a, n);
+    }
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     let vol = a.volume.load()?.reoriented_to_ras();
     let (w, h) = a.size;
@@ -179,6 +190,35 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
     }
     if let Some(path) = &a.plot {
         plot(&rows, path)?;
+    }
+    Ok(())
+}
+
+fn stress(a: &TradeArgs, n: usize) -> anyhow::Result<()> {
+    let t = std::time::Instant::now();
+    let ctx = if a.gpu { Some(crate::gpu::GpuContext::new()?) } else { None };
+    let mut rm = crate::gpu::RayMarcher::new();
+    let report = crate::render::stress::run(a.seed, n, 6, ctx.as_ref().map(|c| (c, &mut rm)));
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        for f in &report.failures {
+            println!("FAILED {f}");
+        }
+        println!(
+            "{} cases (seeds {}..{}) in {:.1} s: {} rendered on the CPU{}, {} refused by validation naming the field, {} failed",
+            report.cases,
+            a.seed,
+            a.seed + n as u64,
+            t.elapsed().as_secs_f64(),
+            report.rendered,
+            if a.gpu { format!(" ({} also on the GPU)", report.gpu_rendered) } else { String::new() },
+            report.refused,
+            report.failures.len()
+        );
+    }
+    if !report.failures.is_empty() {
+        std::process::exit(1);
     }
     Ok(())
 }

@@ -146,6 +146,47 @@ pub fn raymarch_source(f: &Features) -> String {
     preprocess(RAYMARCH_WGSL, &|name| name == "RAYMARCH" || f.has(name)).expect("shaders/raymarch.wgsl has balanced #if blocks")
 }
 
+/// `src` with feature `name`'s code deleted: its `// #if name` blocks removed (their `#else`
+/// branches kept) and every other directive left in place — the source of a build that never
+/// had the feature.
+pub fn strip_feature(src: &str, name: &str) -> String {
+    let mut out = String::with_capacity(src.len());
+    // Open #if blocks: (this block is the feature's, the current branch is kept).
+    let mut stack: Vec<(bool, bool)> = Vec::new();
+    for line in src.lines() {
+        let t = line.trim();
+        let kept = stack.iter().all(|&(ours, on)| !ours || on);
+        if let Some(n) = t.strip_prefix("// #if ") {
+            let ours = n.trim() == name;
+            stack.push((ours, !ours));
+            if ours {
+                continue;
+            }
+        } else if t == "// #else" {
+            if let Some(top) = stack.last_mut() {
+                top.1 = !top.1;
+                if top.0 {
+                    continue;
+                }
+            }
+        } else if t == "// #endif" {
+            if stack.pop().is_some_and(|(ours, _)| ours) {
+                continue;
+            }
+        }
+        if kept {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// The ray marcher's WGSL for `f` from a source without feature `name` ([`strip_feature`]).
+pub fn raymarch_source_without(f: &Features, name: &str) -> String {
+    preprocess(&strip_feature(RAYMARCH_WGSL, name), &|n| n == "RAYMARCH" || f.has(n)).expect("shaders/raymarch.wgsl has balanced #if blocks")
+}
+
 /// The WGSL of the texture-slicing renderer for a feature set: the ray marcher's classification
 /// and shading (without its compute entry point) followed by shaders/slices.wgsl.
 pub fn slices_source(f: &Features) -> String {
@@ -171,4 +212,21 @@ pub fn feature_names() -> Vec<String> {
     v.sort();
     v.dedup();
     v
+}
+
+/// The switchable shader features: (shader name, label, switch on).
+pub fn switchable() -> Vec<(&'static str, &'static str, fn(&mut RenderParams, bool))> {
+    use crate::render::params::ShadingModel;
+    vec![
+        ("BOUNDARY", "boundary enhancement", |p, on| p.illustration.boundary = on),
+        ("SILHOUETTE", "silhouettes", |p, on| p.illustration.silhouette = on),
+        ("FADING", "oriented fading", |p, on| p.illustration.oriented_fading = on),
+        ("BCOLOR", "boundary colour", |p, on| p.illustration.boundary_color = on),
+        ("DISTANCE", "distance colour", |p, on| p.illustration.distance_color = on),
+        ("HALOS", "halos", |p, on| p.illustration.halos = on),
+        ("TONE", "tone shading", |p, on| p.illustration.tone = on),
+        ("PHONG", "Blinn–Phong", |p, on| p.shading.model = if on { ShadingModel::BlinnPhong } else { ShadingModel::None }),
+        ("JITTER", "jitter", |p, on| p.quality.jitter = on),
+        ("EARLY_TERMINATION", "early termination", |p, on| p.quality.early_termination = if on { 0.02 } else { 0.0 }),
+    ]
 }

@@ -71,6 +71,9 @@ impl GpuContext {
 pub struct RayMarcher {
     pipelines: HashMap<Features, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>,
     volumes: Volumes,
+    /// A feature whose code is deleted from the WGSL before composition, as in a build that
+    /// never had it (the feature-cost benchmark's baseline).
+    without: Option<String>,
 }
 
 /// The scene's textures on the device: values and (when a term needs them) gradients, uploaded
@@ -125,12 +128,22 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default() }
+        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None }
+    }
+
+    /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
+    /// blocks removed before composition): the renderer as if the feature had never been written.
+    pub fn without_feature(feature: &str) -> RayMarcher {
+        RayMarcher { without: Some(feature.to_string()), ..RayMarcher::new() }
     }
 
     fn pipeline(&mut self, ctx: &GpuContext, f: &Features) -> &(wgpu::ComputePipeline, wgpu::BindGroupLayout) {
+        let without = self.without.clone();
         self.pipelines.entry(f.clone()).or_insert_with(|| {
-            let src = compose::raymarch_source(f);
+            let src = match &without {
+                Some(name) => compose::raymarch_source_without(f, name),
+                None => compose::raymarch_source(f),
+            };
             let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("raymarch"), source: wgpu::ShaderSource::Wgsl(src.into()) });
             let tex = |binding| wgpu::BindGroupLayoutEntry {
                 binding,
@@ -231,7 +244,8 @@ impl RayMarcher {
                     for y in 0..th {
                         for x in 0..tw {
                             let q = px[x + tw * y];
-                            pixels[(x0 + x) + width * (y0 + y)] = q.map(|c| if c.is_finite() { c as f64 } else { 0.0 });
+                            // Not sanitised: a NaN here is a bug the tests must see.
+                            pixels[(x0 + x) + width * (y0 + y)] = q.map(|c| c as f64);
                         }
                     }
                 }

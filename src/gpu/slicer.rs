@@ -290,10 +290,8 @@ impl Slicer {
                     for y in 0..th {
                         let texels: &[u16] = bytemuck::cast_slice(&data[row * y..row * y + tw * 8]);
                         for x in 0..tw {
-                            let q: [f64; 4] = std::array::from_fn(|k| {
-                                let v = f16_to_f32(texels[4 * x + k]) as f64;
-                                if v.is_finite() { v } else { 0.0 }
-                            });
+                            // Not sanitised: a NaN here is a bug the tests must see.
+                            let q: [f64; 4] = std::array::from_fn(|k| f16_to_f32(texels[4 * x + k]) as f64);
                             pixels[(x0 + x) + width * (y0 + y)] = finish(blend, q, bg, transparent);
                         }
                     }

@@ -204,30 +204,11 @@ impl Preset {
             }
         }
         let il = &p.illustration;
-        for (f, x, lo, hi) in [
-            ("illustration.k_gc", il.k_gc, 0.0, 1e3),
-            ("illustration.k_gs", il.k_gs, 0.0, 1e3),
-            ("illustration.k_ge", il.k_ge, 0.0, 100.0),
-            ("illustration.k_sc", il.k_sc, 0.0, 1e3),
-            ("illustration.k_ss", il.k_ss, 0.0, 1e3),
-            ("illustration.k_se", il.k_se, 0.0, 100.0),
-            ("illustration.k_oe", il.k_oe, 0.0, 100.0),
-            ("illustration.k_bs", il.k_bs, -1.0, 1.0),
-            ("illustration.k_bv", il.k_bv, -1.0, 1.0),
-            ("illustration.k_be", il.k_be, 0.0, 100.0),
-            ("illustration.k_ds", il.k_ds, 0.0, 1.0),
-            ("illustration.k_de", il.k_de, 0.0, 100.0),
-            ("illustration.k_hpe", il.k_hpe, 0.0, 100.0),
-            ("illustration.k_hse", il.k_hse, 0.0, 100.0),
-            ("illustration.halo_strength", il.halo_strength, 0.0, 1e3),
-            ("illustration.halo_radius_voxels", il.halo_radius_voxels as f64, 1.0, 8.0),
-            ("illustration.k_ta", il.k_ta, 0.0, 1.0),
-            ("illustration.k_td", il.k_td, 0.0, 1.0),
-            ("illustration.k_ty", il.k_ty, 0.0, 1.0),
-            ("illustration.k_tb", il.k_tb, 0.0, 1.0),
-        ] {
-            range(f, x, lo, hi)?;
+        let mut coefficients = il.clone();
+        for (f, x, lo, hi) in illustration_ranges(&mut coefficients) {
+            range(f, *x, lo, hi)?;
         }
+        range("illustration.halo_radius_voxels", il.halo_radius_voxels as f64, 1.0, 8.0)?;
         color("illustration.c_b", il.c_b)?;
         color("illustration.halo_color", il.halo_color)?;
         if let Some(g) = il.gradient_normaliser {
@@ -302,6 +283,32 @@ fn parse(v: &serde_json::Value) -> Result<Preset, (String, String)> {
         (if path == "." { "(top level)".into() } else { path }, e.into_inner().to_string())
     })?;
     Ok(Preset { version, name, description, volume, params })
+}
+
+/// Every illustration coefficient with its preset path and valid range (the validation's table;
+/// the studio's sliders and the stress cases use it too).
+pub fn illustration_ranges(il: &mut crate::render::params::Illustration) -> [(&'static str, &mut f64, f64, f64); 19] {
+    [
+        ("illustration.k_gc", &mut il.k_gc, 0.0, 1e3),
+        ("illustration.k_gs", &mut il.k_gs, 0.0, 1e3),
+        ("illustration.k_ge", &mut il.k_ge, 0.0, 100.0),
+        ("illustration.k_sc", &mut il.k_sc, 0.0, 1e3),
+        ("illustration.k_ss", &mut il.k_ss, 0.0, 1e3),
+        ("illustration.k_se", &mut il.k_se, 0.0, 100.0),
+        ("illustration.k_oe", &mut il.k_oe, 0.0, 100.0),
+        ("illustration.k_bs", &mut il.k_bs, -1.0, 1.0),
+        ("illustration.k_bv", &mut il.k_bv, -1.0, 1.0),
+        ("illustration.k_be", &mut il.k_be, 0.0, 100.0),
+        ("illustration.k_ds", &mut il.k_ds, 0.0, 1.0),
+        ("illustration.k_de", &mut il.k_de, 0.0, 100.0),
+        ("illustration.k_hpe", &mut il.k_hpe, 0.0, 100.0),
+        ("illustration.k_hse", &mut il.k_hse, 0.0, 100.0),
+        ("illustration.halo_strength", &mut il.halo_strength, 0.0, 1e3),
+        ("illustration.k_ta", &mut il.k_ta, 0.0, 1.0),
+        ("illustration.k_td", &mut il.k_td, 0.0, 1.0),
+        ("illustration.k_ty", &mut il.k_ty, 0.0, 1.0),
+        ("illustration.k_tb", &mut il.k_tb, 0.0, 1.0),
+    ]
 }
 
 /// Collects the dotted paths present in `input` but not in `known` (the preset re-serialised).

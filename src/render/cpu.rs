@@ -714,7 +714,12 @@ impl<'a> Scene<'a> {
         let p = self.params;
         let spp = p.optics.samples_per_pixel.clamp(1, 1 << 16);
         let ds0 = self.opacity_unit_distance();
-        let alpha_max = p.transfer.one_d.opacity.iter().map(|q| q.opacity).fold(0.0f64, f64::max).clamp(0.0, 1.0 - 1e-9);
+        // The majorant: the transfer function's largest opacity over the values the volume
+        // holds (its knots inside the data range and the range's ends; it is piecewise linear),
+        // not over all values: a dense feature the data never reaches would make every flight
+        // take millions of null collisions.
+        let (lo, hi) = self.value_range();
+        let alpha_max = p.transfer.one_d.opacity.iter().map(|q| q.value).filter(|v| *v > lo && *v < hi).chain([lo, hi]).map(|v| self.classify_value(v, 0.0).1).fold(0.0f64, f64::max).clamp(0.0, 1.0 - 1e-9);
         let tau_max = -(1.0 - alpha_max).ln() / ds0;
         let bg = p.background;
         let mut sum = [0.0; 3];
@@ -731,7 +736,7 @@ impl<'a> Scene<'a> {
                 let mut t = 0.0;
                 let mut hit = None;
                 if tau_max > 0.0 {
-                    loop {
+                    for _ in 0..MAX_NULL_COLLISIONS {
                         t -= (1.0 - rng.next()).ln() / tau_max;
                         if t >= tmax {
                             break;
@@ -798,7 +803,7 @@ impl<'a> Scene<'a> {
             return 1.0;
         }
         let (mut t, mut tr) = (0.0, 1.0);
-        loop {
+        for _ in 0..MAX_NULL_COLLISIONS {
             t -= (1.0 - rng.next()).ln() / tau_max;
             if t >= t1 || tr < 1e-6 {
                 return tr;
@@ -807,8 +812,16 @@ impl<'a> Scene<'a> {
             let tau = -(1.0 - a.min(1.0 - 1e-9)).ln() / ds0;
             tr *= 1.0 - tau / tau_max;
         }
+        // Still inside after the cap: the light is, for this estimate, blocked.
+        0.0
     }
 }
+
+/// Tracking steps allowed per flight or shadow ray. Only reached where the majorant times the
+/// path length exceeds about 10⁶ (a nearly opaque medium at a tiny opacity unit distance), where
+/// a flight this long has essentially no chance of getting through; the bounded cost is the
+/// point (no hang), at the price of a bias there.
+const MAX_NULL_COLLISIONS: usize = 1 << 20;
 
 /// A unit normal only where the gradient is meaningful (SPEC §6.3: orientation terms are skipped
 /// where |∇f| vanishes).

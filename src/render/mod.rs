@@ -5,6 +5,7 @@ pub mod camera;
 pub mod cpu;
 pub mod image;
 pub mod params;
+pub mod stress;
 
 pub use image::Image;
 pub use params::RenderParams;
