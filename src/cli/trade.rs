@@ -256,6 +256,31 @@ pub fn plot(rows: &[Row], path: &std::path::Path) -> anyhow::Result<()> {
     for t in 0..(h - 2 * m as usize) {
         put(m, m + t as f64, [0.0; 3]);
     }
+    // Decade labels and axis titles in a 3×5 pixel font, drawn at twice its size.
+    let mut text = |x: f64, y: f64, s: &str| {
+        for (i, ch) in s.chars().enumerate() {
+            let rows = glyph(ch);
+            for (r, bits) in rows.iter().enumerate() {
+                for c in 0..3 {
+                    if bits >> (2 - c) & 1 == 1 {
+                        for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+                            put(x + (i * 8 + c * 2) as f64 + dx, y + (r * 2) as f64 + dy, [0.1; 3]);
+                        }
+                    }
+                }
+            }
+        }
+    };
+    for d in (x0 as i64)..=(x1 as i64) {
+        let label = format!("1e{d}");
+        text(sx(d as f64) - 4.0 * label.len() as f64, h as f64 - m + 6.0, &label);
+    }
+    for d in (y0 as i64)..=(y1 as i64) {
+        let label = format!("1e{d}");
+        text(2.0, sy(d as f64) - 5.0, &label);
+    }
+    text(w as f64 / 2.0 - 100.0, h as f64 - 14.0, "time per frame (s)");
+    text(m + 6.0, 6.0, "rmse (linear rgb)");
     let mut front: Vec<&(f64, f64, bool)> = pts.iter().filter(|p| p.2).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
     for win in front.windows(2) {
@@ -276,4 +301,38 @@ pub fn plot(rows: &[Row], path: &std::path::Path) -> anyhow::Result<()> {
     }
     img.save_png(path, &[("volstudio-plot", "log10 RMSE (up) against log10 seconds per frame (right); red: Pareto front; grid: decades")])?;
     Ok(())
+}
+
+/// A 3×5 glyph (rows top to bottom, bit 2 = left column) for the plot's few characters.
+fn glyph(c: char) -> [u8; 5] {
+    match c {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        '-' => [0, 0, 7, 0, 0],
+        '.' => [0, 0, 0, 0, 2],
+        '(' => [1, 2, 2, 2, 1],
+        ')' => [4, 2, 2, 2, 4],
+        'a' => [0, 7, 1, 7, 7],
+        'b' => [4, 4, 7, 5, 7],
+        'e' => [7, 5, 7, 4, 7],
+        'f' => [3, 4, 7, 4, 4],
+        'g' => [7, 5, 7, 1, 7],
+        'i' => [2, 0, 2, 2, 2],
+        'l' => [6, 2, 2, 2, 7],
+        'm' => [0, 7, 7, 5, 5],
+        'n' => [0, 6, 5, 5, 5],
+        'p' => [7, 5, 7, 4, 4],
+        'r' => [0, 7, 4, 4, 4],
+        's' => [7, 4, 7, 1, 7],
+        't' => [2, 7, 2, 2, 3],
+        _ => [0; 5],
+    }
 }
