@@ -169,6 +169,10 @@ impl StudioApp {
         !self.undo.is_empty()
     }
 
+    pub fn can_redo(&self) -> bool {
+        !self.redo.is_empty()
+    }
+
     /// The spectrum parameters the panel uses.
     pub fn spectrum_params() -> crate::spectrum::SpectrumParams {
         crate::spectrum::SpectrumParams { isovalues: 256, range: None, components: false }
@@ -370,13 +374,22 @@ impl StudioApp {
     /// Sends render requests and takes finished images.
     fn pump(&mut self, ctx: &egui::Context) {
         let (w, h) = self.viewport_size;
-        // A cheaper preview while the camera or a slider moves (a quarter of the pixels).
-        let (rw, rh) = if self.interacting { ((w / 2).max(8), (h / 2).max(8)) } else { (w, h) };
+        // A cheaper preview while the camera moves: a quarter of the width and height and at
+        // least the Preview level's step (1 voxel), no jitter; the full frame when it stops.
+        let (rw, rh) = if self.interacting { ((w / 4).max(8), (h / 4).max(8)) } else { (w, h) };
+        let preset = if self.interacting {
+            let mut p = self.preset.clone();
+            p.params.quality.step_voxels = p.params.quality.step_voxels.max(1.0);
+            p.params.quality.jitter = false;
+            p
+        } else {
+            self.preset.clone()
+        };
         if self.generation != self.shown_generation && self.mode != RenderMode::Off {
             match self.mode {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
-                        let _ = tx.send(Request { volume: self.volume.clone(), preset: self.preset.clone(), width: rw, height: rh, renderer: self.renderer });
+                        let _ = tx.send(Request { volume: self.volume.clone(), preset, width: rw, height: rh, renderer: self.renderer });
                     }
                     self.shown_generation = self.generation;
                 }

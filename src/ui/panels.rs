@@ -29,7 +29,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             if ui.add_enabled(app.can_undo(), egui::Button::new("Undo")).on_hover_text("Ctrl+Z").clicked() {
                 app.undo();
             }
-            if ui.button("Redo").on_hover_text("Ctrl+Shift+Z").clicked() {
+            if ui.add_enabled(app.can_redo(), egui::Button::new("Redo")).on_hover_text("Ctrl+Shift+Z").clicked() {
                 app.redo();
             }
             if ui.button("Screenshot").on_hover_text("screenshot.png at 1920×1080, full quality, preset embedded").clicked() {
