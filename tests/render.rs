@@ -453,6 +453,11 @@ fn trade_marks_the_pareto_front_and_measures_convergence_orders() {
     assert!(rows.iter().any(|r| r.pareto) && rows.iter().all(|r| r.rmse.is_finite()));
     let post = orders.iter().find(|(k, _)| k.starts_with("post")).unwrap().1;
     assert_close(post, 1.0, 0.15, "post-classified step order");
+    // Pre-integrated segments (exact between knots for linear data along the segment) converge
+    // at second order once the step is fine (measured 2.09 over 1/2, 1/4, 1/8 voxel; 1.81 over
+    // all five steps, the coarsest being pre-asymptotic).
+    let pre = orders.iter().find(|(k, _)| k == "pre-integrated step sweep, finest three steps").unwrap().1;
+    assert_close(pre, 2.0, 0.15, "pre-integrated asymptotic step order");
 }
 
 #[test]

@@ -112,6 +112,8 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
             pts.push((s, rows.last().map(|r| r.rmse).unwrap_or(f64::NAN)));
         }
         orders.push((format!("{name} step sweep"), order(&pts)));
+        // The asymptotic order, from the three finest steps (the coarsest are pre-asymptotic).
+        orders.push((format!("{name} step sweep, finest three steps"), order(&pts[pts.len() - 3..])));
     }
     let knobs: Vec<(String, Box<dyn Fn(&mut RenderParams)>)> = vec![
         ("opacity correction off".into(), Box::new(|p: &mut RenderParams| p.optics.opacity_correction = false)),
