@@ -184,3 +184,58 @@ fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() 
     h.run();
     assert_eq!(h.state().preset.params.quality.level, Some(QualityLevel::High), "undo restores knobs and level together");
 }
+
+/// A file dropped onto the window, as egui-winit hands it over.
+#[derive(Debug)]
+struct Dropped(std::path::PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+fn drop_file(h: &mut Harness<'static, StudioApp>, path: &std::path::Path) {
+    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(path.to_path_buf())));
+    h.run();
+}
+
+#[test]
+fn dropping_a_preset_or_a_screenshot_restores_it() {
+    let d = tempfile::tempdir().unwrap();
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    // A preset file.
+    let mut p = volstudio::preset::studio_default();
+    p.params.illustration.tone = true;
+    let json = d.path().join("toned.json");
+    p.save(&json).unwrap();
+    drop_file(&mut h, &json);
+    assert!(h.state().preset.params.illustration.tone, "the dropped preset is loaded: {:?}", h.state().error);
+    // A screenshot carries its preset: change the look, save a screenshot, change it back, drop.
+    h.state_mut().preset.params.illustration.halos = true;
+    h.run();
+    let png = d.path().join("shot.png");
+    h.state_mut().screenshot(png.to_str().unwrap(), 8, 6);
+    h.state_mut().preset.params.illustration.halos = false;
+    h.run();
+    drop_file(&mut h, &png);
+    assert!(h.state().preset.params.illustration.halos, "the screenshot's preset is back: {:?}", h.state().error);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert!(!h.state().preset.params.illustration.halos, "and a drop is one undo step");
+    // A PNG without a preset, and a broken file, are errors that name the file; the work stays.
+    let plain = d.path().join("plain.png");
+    image::RgbaImage::new(2, 2).save(&plain).unwrap();
+    drop_file(&mut h, &plain);
+    assert!(h.state().error.as_deref().unwrap_or("").contains("plain.png"), "{:?}", h.state().error);
+    assert!(h.state().preset.params.illustration.tone);
+    let bad = d.path().join("broken.nrrd");
+    std::fs::write(&bad, "NRRD0004\ntype: float\n").unwrap();
+    drop_file(&mut h, &bad);
+    assert!(h.state().error.as_deref().unwrap_or("").contains("broken.nrrd"), "{:?}", h.state().error);
+    assert_eq!(h.state().volume_spec, "synth:shepp-logan:128", "the current volume stays");
+}

@@ -229,6 +229,48 @@ impl StudioApp {
         }
     }
 
+    /// A file or folder dropped onto the window: a preset (`.json`) loads; a PNG made by the
+    /// studio or `volstudio render` restores the preset embedded in it (and its volume, where that
+    /// opens); anything else opens as a volume. Errors name the file and keep the current work.
+    pub fn drop_path(&mut self, path: &std::path::Path) {
+        let shown = path.display().to_string();
+        let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+        match ext.as_str() {
+            "json" => self.load_preset(&shown),
+            "png" => {
+                let text = match crate::render::image::png_text(path) {
+                    Ok(t) => t,
+                    Err(e) => {
+                        self.error = Some(format!("{shown}: {e}"));
+                        return;
+                    }
+                };
+                let get = |k: &str| text.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone());
+                let Some(json) = get(crate::render::image::PNG_PRESET_KEY) else {
+                    self.error = Some(format!("{shown}: no volstudio preset in this PNG (it carries one when the studio or `volstudio render` wrote it)"));
+                    return;
+                };
+                match Preset::from_json(&json, &shown) {
+                    Ok(l) => {
+                        if let Some(spec) = get(crate::render::image::PNG_VOLUME_KEY).filter(|s| *s != self.volume_spec) {
+                            self.open_volume(&spec);
+                        }
+                        self.undo.push(self.preset.clone());
+                        self.redo.clear();
+                        self.preset = l.preset;
+                        self.last = self.preset.clone();
+                        self.generation += 1;
+                        if self.error.is_none() {
+                            self.status = format!("restored the preset of {shown}");
+                        }
+                    }
+                    Err(e) => self.error = Some(e.to_string()),
+                }
+            }
+            _ => self.open_volume(&shown),
+        }
+    }
+
     /// Saves the preset atomically.
     pub fn save_preset(&mut self, path: &str) {
         match self.preset.validate().map_err(|(f, m)| format!("field `{f}`: {m}")).and_then(|_| self.preset.save(std::path::Path::new(path)).map_err(|e| e.to_string())) {
@@ -311,6 +353,10 @@ impl StudioApp {
         } else if ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::Z)) {
             self.undo();
         }
+        let dropped: Vec<std::path::PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
+        for path in dropped {
+            self.drop_path(&path);
+        }
         panels::top_bar_ui(self, ui);
         egui::Panel::left("controls").resizable(true).default_size(340.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
@@ -344,6 +390,10 @@ impl StudioApp {
         let (rect, response) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
         if let Some(t) = &self.texture {
             ui.painter().image(t.id(), rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+        }
+        if ui.ctx().input(|i| !i.raw.hovered_files.is_empty()) {
+            ui.painter().rect_filled(rect, 0.0, egui::Color32::from_black_alpha(160));
+            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Drop a volume, a preset (.json) or a volstudio screenshot (.png)", egui::FontId::proportional(18.0), egui::Color32::WHITE);
         }
         // Orbit with the primary button, zoom with the wheel.
         if response.dragged() {
