@@ -20,8 +20,8 @@ use rayon::prelude::*;
 pub const MAX_SAMPLES_PER_RAY: usize = 200_000;
 
 /// What a render needs from the volume, prepared once.
-pub struct Scene<'a> {
-    pub params: &'a RenderParams,
+pub struct Scene {
+    pub params: RenderParams,
     /// Unique per prepared scene (never reused), so GPU uploads can be cached by it.
     id: u64,
     dims: [usize; 3],
@@ -46,10 +46,10 @@ pub struct Scene<'a> {
     light_dirs: Vec<(V3, f64)>,
 }
 
-impl<'a> Scene<'a> {
+impl Scene {
     /// Prepares timestep `t` of `vol` for an image of `width × height`. Gradients and halo
     /// fields are computed only when an enabled term needs them.
-    pub fn new(vol: &Volume, t: usize, params: &'a RenderParams, width: usize, height: usize) -> Scene<'a> {
+    pub fn new(vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) -> Scene {
         let n = vol.voxel_count();
         let t = t.min(vol.timesteps.saturating_sub(1));
         let lo = if vol.stats.min.is_finite() { vol.stats.min } else { 0.0 };
@@ -97,7 +97,7 @@ impl<'a> Scene<'a> {
             .unwrap_or(1.0);
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let mut s = Scene {
-            params,
+            params: params.clone(),
             id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             dims: vol.dims,
             values,
@@ -196,7 +196,7 @@ impl<'a> Scene<'a> {
     }
 
     fn pixel(&self, px: usize, py: usize, w: usize, h: usize) -> [f64; 4] {
-        let p = self.params;
+        let p = &self.params;
         let (o, d) = self.view.ray(px as f64, py as f64, w, h);
         let bg = p.background;
         let out = |c: [f64; 3], a: f64| -> [f64; 4] {
@@ -432,7 +432,7 @@ impl<'a> Scene<'a> {
     /// Applies the illustration terms, shading and opacity correction.
     #[allow(clippy::too_many_arguments)]
     fn finish_sample(&self, x: V3, d: V3, dv: f64, grad: Option<(V3, f64)>, mut c: [f64; 3], mut a: f64, r: f64) -> Rgba {
-        let p = self.params;
+        let p = &self.params;
         let il = &p.illustration;
         let v = scale(d, -1.0);
         let normal = unit_normal(grad);
@@ -513,7 +513,7 @@ impl<'a> Scene<'a> {
     /// Single scattering of the lights toward the eye (SPEC §3): albedo · phase · transmittance to
     /// the light, plus ambient; the sample's associated colour is the scattering colour.
     fn scatter(&self, x: V3, d: V3, s: Rgba) -> Rgba {
-        let p = self.params;
+        let p = &self.params;
         let v = scale(d, -1.0);
         let mut c = s.c.map(|q| q * p.shading.ambient);
         for &(l, i, lc) in &self.lights {
@@ -633,7 +633,7 @@ impl<'a> Scene<'a> {
     /// The colour terms of a sample (straight colour): tone shading or Blinn–Phong where there is
     /// a normal, then boundary colour and distance blending.
     fn color_terms(&self, mut c: [f64; 3], normal: Option<V3>, v: V3, g: f64, dv: f64) -> [f64; 3] {
-        let p = self.params;
+        let p = &self.params;
         let il = &p.illustration;
         if let Some(n) = normal {
             if il.tone {
@@ -711,7 +711,7 @@ impl<'a> Scene<'a> {
     /// estimation toward each light, the background as environment light.
     #[allow(clippy::too_many_arguments)]
     fn path_traced(&self, px: usize, py: usize, w: usize, o: V3, d: V3, t0: f64, t1: f64) -> [f64; 4] {
-        let p = self.params;
+        let p = &self.params;
         let spp = p.optics.samples_per_pixel.clamp(1, 1 << 16);
         let ds0 = self.opacity_unit_distance();
         // The majorant: the transfer function's largest opacity over the values the volume

@@ -553,6 +553,7 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
     let gpu = crate::gpu::GpuContext::new().map_err(|e| e.to_string());
     let mut rm = crate::gpu::RayMarcher::new();
     let mut sl = crate::gpu::slicer::Slicer::new();
+    let mut scene: Option<(Arc<Volume>, crate::render::cpu::Scene)> = None;
     while let Ok(mut req) = rx.recv() {
         while let Ok(newer) = rx.try_recv() {
             req = newer;
@@ -561,9 +562,24 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         let p = &req.preset.params;
         let (w, h) = (req.width, req.height);
         let cpu = |why: String| (crate::render::cpu::render(&req.volume, 0, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
-        let on_gpu = |ctx: &crate::gpu::GpuContext, slices: bool, rm: &mut crate::gpu::RayMarcher, sl: &mut crate::gpu::slicer::Slicer| {
-            let scene = crate::render::cpu::Scene::new(&req.volume, 0, p, w, h);
-            let (r, name) = if slices { (sl.render(ctx, &scene, p, w, h), "GPU slices") } else { (rm.render(ctx, &scene, p, w, h), "GPU ray march") };
+        let mut on_gpu = |ctx: &crate::gpu::GpuContext, slices: bool, rm: &mut crate::gpu::RayMarcher, sl: &mut crate::gpu::slicer::Slicer| {
+            // The prepared scene (samples, gradients, uploads) is kept while only the camera or
+            // the image size changes: an orbit re-renders without preparing the volume again.
+            let same = scene.as_ref().is_some_and(|(v, s): &(Arc<Volume>, crate::render::cpu::Scene)| {
+                Arc::ptr_eq(v, &req.volume) && {
+                    let mut a = s.params.clone();
+                    a.camera = p.camera.clone();
+                    a == *p
+                }
+            });
+            if same {
+                let s = &mut scene.as_mut().expect("checked above").1;
+                s.set_camera(&p.camera, w, h);
+            } else {
+                scene = Some((req.volume.clone(), crate::render::cpu::Scene::new(&req.volume, 0, p, w, h)));
+            }
+            let s = &scene.as_ref().expect("prepared above").1;
+            let (r, name) = if slices { (sl.render(ctx, s, p, w, h), "GPU slices") } else { (rm.render(ctx, s, p, w, h), "GPU ray march") };
             r.map(|img| (img, format!("{name} ({})", ctx.adapter_info.name))).map_err(|e| e.to_string())
         };
         let (image, renderer) = match (&gpu, req.renderer) {
