@@ -239,3 +239,20 @@ fn dropping_a_preset_or_a_screenshot_restores_it() {
     assert!(h.state().error.as_deref().unwrap_or("").contains("broken.nrrd"), "{:?}", h.state().error);
     assert_eq!(h.state().volume_spec, "synth:shepp-logan:128", "the current volume stays");
 }
+
+#[test]
+fn choosing_a_colormap_sets_the_colour_points_over_the_data_range() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "colormap").click();
+    h.run();
+    h.get_by_label("viridis").click();
+    h.run();
+    let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
+    let tf = &h.state().preset.params.transfer.one_d;
+    assert_eq!(tf.color.len(), 9, "viridis has nine stops");
+    assert!((tf.color[0].value - lo).abs() < 1e-9 && (tf.color[8].value - hi).abs() < 1e-9);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_ne!(h.state().preset.params.transfer.one_d.color.len(), 9, "undone");
+}

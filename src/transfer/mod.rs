@@ -258,3 +258,79 @@ impl TransferFunction2D {
         out
     }
 }
+
+/// Colormaps for the colour points, from their published sRGB stops (8-bit), stored as linear
+/// RGB: matplotlib's viridis and inferno (van der Walt & Smith 2015), Moreland's cool–warm
+/// diverging map (2009, interpolated in CIELAB as he recommends), grey, bone and hot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Colormap {
+    Grey,
+    Viridis,
+    Inferno,
+    CoolWarm,
+    Bone,
+    Hot,
+}
+
+impl Colormap {
+    pub const ALL: [Colormap; 6] = [Colormap::Grey, Colormap::Viridis, Colormap::Inferno, Colormap::CoolWarm, Colormap::Bone, Colormap::Hot];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Colormap::Grey => "grey",
+            Colormap::Viridis => "viridis",
+            Colormap::Inferno => "inferno",
+            Colormap::CoolWarm => "cool–warm",
+            Colormap::Bone => "bone",
+            Colormap::Hot => "hot",
+        }
+    }
+
+    /// The published stops: (position in [0, 1], sRGB 8-bit).
+    pub fn stops(self) -> &'static [(f64, [u8; 3])] {
+        match self {
+            Colormap::Grey => &[(0.0, [0, 0, 0]), (1.0, [255, 255, 255])],
+            Colormap::Viridis => &[
+                (0.0, [68, 1, 84]),
+                (0.125, [71, 45, 123]),
+                (0.25, [59, 82, 139]),
+                (0.375, [44, 114, 142]),
+                (0.5, [33, 145, 140]),
+                (0.625, [40, 174, 128]),
+                (0.75, [94, 201, 98]),
+                (0.875, [173, 220, 48]),
+                (1.0, [253, 231, 37]),
+            ],
+            Colormap::Inferno => &[
+                (0.0, [0, 0, 4]),
+                (0.125, [31, 12, 72]),
+                (0.25, [85, 15, 109]),
+                (0.375, [136, 34, 106]),
+                (0.5, [186, 54, 85]),
+                (0.625, [227, 89, 51]),
+                (0.75, [249, 140, 10]),
+                (0.875, [249, 201, 50]),
+                (1.0, [252, 255, 164]),
+            ],
+            Colormap::CoolWarm => &[(0.0, [59, 76, 192]), (0.5, [221, 221, 221]), (1.0, [180, 4, 38])],
+            Colormap::Bone => &[(0.0, [0, 0, 0]), (0.375, [84, 84, 116]), (0.75, [166, 199, 199]), (1.0, [255, 255, 255])],
+            Colormap::Hot => &[(0.0, [11, 0, 0]), (0.375, [255, 0, 0]), (0.75, [255, 255, 0]), (1.0, [255, 255, 255])],
+        }
+    }
+
+    /// Sets `tf`'s colour points to this map over data values [lo, hi] (and its colour space).
+    pub fn apply(self, tf: &mut TransferFunction1D, lo: f64, hi: f64) {
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        tf.color = self.stops().iter().map(|&(t, c)| ColorPoint { value: lo + span * t, color: c.map(|x| srgb_to_linear(x as f64 / 255.0)) }).collect();
+        tf.color_space = if self == Colormap::CoolWarm { ColorSpace::Lab } else { ColorSpace::Rgb };
+    }
+}
+
+/// The sRGB transfer function, decoded (IEC 61966-2-1).
+pub fn srgb_to_linear(c: f64) -> f64 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}

@@ -169,7 +169,16 @@ pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let bars: Vec<egui_plot::Bar> = h.counts.iter().enumerate().map(|(i, &c)| egui_plot::Bar::new(h.bin_centre(i), (1.0 + c as f64).ln() / (1.0 + max).ln()).width(width)).collect();
     let tf = &mut app.preset.params.transfer.one_d;
     let pts: Vec<[f64; 2]> = tf.opacity.iter().map(|q| [q.value, q.opacity]).collect();
-    ui.label("Opacity (per opacity unit distance) over the log histogram — click: add, drag: move, right-click: delete");
+    ui.horizontal(|ui| {
+        ui.label("Opacity (per opacity unit distance) over the log histogram — click: add, drag: move, right-click: delete");
+        egui::ComboBox::from_label("colormap").selected_text("set…").show_ui(ui, |ui| {
+            for m in crate::transfer::Colormap::ALL {
+                if ui.selectable_label(false, m.name()).clicked() {
+                    m.apply(tf, h.lo, h.hi);
+                }
+            }
+        });
+    });
     let resp = egui_plot::Plot::new("tf1d")
         .height(ui.available_height().max(60.0))
         .allow_drag(false)
