@@ -256,3 +256,46 @@ fn choosing_a_colormap_sets_the_colour_points_over_the_data_range() {
     h.run();
     assert_ne!(h.state().preset.params.transfer.one_d.color.len(), 9, "undone");
 }
+
+#[test]
+fn recent_files_and_the_last_session_are_remembered() {
+    use volstudio::ui::memory::Memory;
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("config/volstudio/state.json");
+    let app = StudioApp::with_defaults(RenderMode::Off).with_memory(path.clone(), Memory::default());
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    h.run();
+    h.state_mut().open_volume("synth:sphere:8");
+    h.state_mut().open_volume("synth:torus:8");
+    h.run();
+    let (m, note) = Memory::load(&path);
+    assert!(note.is_none());
+    assert_eq!(m.recent_volumes, vec!["synth:torus:8".to_string(), "synth:sphere:8".to_string()], "most recent first");
+    // The Recent volumes menu reopens one.
+    h.get_by_label("Recent volumes").click();
+    h.run();
+    h.get_by_label("synth:sphere:8").click();
+    h.run();
+    assert_eq!(h.state().volume_spec, "synth:sphere:8");
+    // The last preset is written on exit (persist), and reads back as a preset.
+    h.state_mut().preset.params.illustration.k_gs = 7.25;
+    h.run();
+    h.state_mut().persist();
+    let (m, _) = Memory::load(&path);
+    let back = volstudio::preset::Preset::from_value(m.preset.unwrap(), "memory").unwrap().preset;
+    assert_eq!(back.params.illustration.k_gs, 7.25);
+    assert_eq!(m.volume.as_deref(), Some("synth:sphere:8"));
+    assert!(std::fs::read_dir(path.parent().unwrap()).unwrap().count() == 1, "no temporary file left");
+    // A broken memory file is a fresh start with a note, never an error.
+    std::fs::write(&path, "{ broken").unwrap();
+    let (m, note) = Memory::load(&path);
+    assert_eq!(m, Memory::default());
+    assert!(note.unwrap().contains("state.json"));
+    // The list keeps ten, without duplicates.
+    let mut list = Vec::new();
+    for i in 0..12 {
+        Memory::remember(&mut list, &format!("v{}", i % 11));
+    }
+    assert_eq!(list.len(), 10);
+    assert_eq!(list[0], "v0");
+}

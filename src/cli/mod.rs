@@ -118,13 +118,29 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(a)) => bench::run(&a),
         Some(Command::Trade(a)) => trade::run(&a),
         None => {
-            let spec = cli.volume.clone().unwrap_or_else(|| "synth:shepp-logan:128".into());
-            let volume = crate::volume::load(&spec, &Default::default())?;
-            let (preset, path) = match &cli.preset {
-                Some(p) => (crate::preset::Preset::load(p)?.preset, p.display().to_string()),
-                None => (crate::preset::studio_default(), "presets/default.json".into()),
+            use crate::ui::memory::Memory;
+            const DEFAULT: &str = "synth:shepp-logan:128";
+            let memory_path = Memory::default_path();
+            let (memory, mut note) = memory_path.as_deref().map(Memory::load).unwrap_or_default();
+            // No VOLUME and no --preset: the last session's, where there is one.
+            let restore = cli.volume.is_none() && cli.preset.is_none();
+            let mut spec = cli.volume.clone().or_else(|| if restore { memory.volume.clone() } else { None }).unwrap_or_else(|| DEFAULT.into());
+            let volume = match crate::volume::load(&spec, &Default::default()) {
+                Ok(v) => v,
+                Err(e) if restore && spec != DEFAULT => {
+                    note = Some(format!("the last session's volume did not open ({e}); showing the default phantom"));
+                    spec = DEFAULT.into();
+                    crate::volume::load(&spec, &Default::default())?
+                }
+                Err(e) => return Err(e.into()),
             };
-            crate::ui::run(volume, &spec, preset, &path)
+            let last = if restore { memory.preset.clone().and_then(|v| crate::preset::Preset::from_value(v, "the last session").ok()).map(|l| l.preset) } else { None };
+            let (preset, path) = match (&cli.preset, last) {
+                (Some(p), _) => (crate::preset::Preset::load(p)?.preset, p.display().to_string()),
+                (None, Some(p)) => (p, "last-session.json".into()),
+                (None, None) => (crate::preset::studio_default(), "presets/default.json".into()),
+            };
+            crate::ui::run(volume, &spec, preset, &path, memory_path.map(|p| (p, memory, note)))
         }
     }
 }

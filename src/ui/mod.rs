@@ -4,6 +4,7 @@
 //! size while the user drags, and at full size when idle.
 
 use eframe::egui;
+pub mod memory;
 mod panels;
 
 use crate::preset::Preset;
@@ -81,6 +82,9 @@ pub struct StudioApp {
     accuracy_job: Option<(u64, mpsc::Receiver<f64>, Arc<std::sync::atomic::AtomicBool>)>,
     /// Edits while the pointer is held (a drag of the camera, a slider, a point) are one undo step.
     coalescing: bool,
+    /// What is remembered between runs, and where (nowhere unless [`StudioApp::with_memory`]).
+    pub memory: memory::Memory,
+    memory_path: Option<std::path::PathBuf>,
     interacting: bool,
     viewport_size: (usize, usize),
     /// The bottom panel shows the contour spectrum instead of the opacity editor.
@@ -133,6 +137,8 @@ impl StudioApp {
             accuracy: None,
             accuracy_job: None,
             coalescing: false,
+            memory: memory::Memory::default(),
+            memory_path: None,
             interacting: false,
             viewport_size: (256, 256),
             show_spectrum: false,
@@ -224,6 +230,7 @@ impl StudioApp {
                 self.generation += 1;
                 self.error = None;
                 self.status = if l.warnings.is_empty() { format!("loaded {path}") } else { format!("loaded {path}; unknown fields ignored: {}", l.warnings.join(", ")) };
+                self.remember_preset(path);
             }
             Err(e) => self.error = Some(e.to_string()),
         }
@@ -278,6 +285,7 @@ impl StudioApp {
                 self.preset_path = path.to_string();
                 self.status = format!("saved {path}");
                 self.error = None;
+                self.remember_preset(path);
             }
             Err(e) => self.error = Some(format!("{path}: {e}")),
         }
@@ -298,6 +306,7 @@ impl StudioApp {
                 self.generation += 1;
                 self.error = None;
                 self.status = format!("opened {spec}");
+                self.remember_volume(spec);
             }
             Err(e) => self.error = Some(e.to_string()),
         }
@@ -414,6 +423,33 @@ impl StudioApp {
                 c.distance = (c.distance * (1.0 - scroll as f64 * 0.002)).clamp(0.5, 100.0);
             }
         }
+    }
+
+    /// Remembers the session in `path` (recent files now, the last volume and preset on exit).
+    pub fn with_memory(mut self, path: std::path::PathBuf, m: memory::Memory) -> StudioApp {
+        self.memory = m;
+        self.memory_path = Some(path);
+        self
+    }
+
+    /// Writes what is remembered: the current volume and preset, the window, the recent files.
+    pub fn persist(&mut self) {
+        let Some(path) = self.memory_path.clone() else { return };
+        self.memory.volume = Some(self.volume_spec.clone());
+        self.memory.preset = serde_json::from_str(&self.preset.to_json()).ok();
+        if let Err(e) = self.memory.save(&path) {
+            self.status = format!("{}: not saved ({e})", path.display());
+        }
+    }
+
+    fn remember_volume(&mut self, spec: &str) {
+        memory::Memory::remember(&mut self.memory.recent_volumes, spec);
+        self.persist();
+    }
+
+    fn remember_preset(&mut self, path: &str) {
+        memory::Memory::remember(&mut self.memory.recent_presets, path);
+        self.persist();
     }
 
     /// Renders the view again (a setting outside the preset changed).
@@ -599,13 +635,27 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
 
 impl eframe::App for StudioApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        if let Some(r) = ui.ctx().input(|i| i.viewport().inner_rect) {
+            self.memory.window = Some([r.width(), r.height()]);
+        }
         self.ui_contents(ui);
+    }
+
+    fn on_exit(&mut self) {
+        self.persist();
     }
 }
 
 /// Opens the studio window.
-pub fn run(volume: Volume, spec: &str, preset: Preset, preset_path: &str) -> anyhow::Result<()> {
-    let app = StudioApp::new(volume, spec, preset, preset_path, RenderMode::Background);
-    let options = eframe::NativeOptions { viewport: egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_title("volstudio"), ..Default::default() };
+pub fn run(volume: Volume, spec: &str, preset: Preset, preset_path: &str, memory: Option<(std::path::PathBuf, memory::Memory, Option<String>)>) -> anyhow::Result<()> {
+    let mut app = StudioApp::new(volume, spec, preset, preset_path, RenderMode::Background);
+    let size = memory.as_ref().and_then(|m| m.1.window).filter(|s| s[0] >= 400.0 && s[1] >= 300.0 && s[0] <= 10000.0 && s[1] <= 10000.0).unwrap_or([1280.0, 800.0]);
+    if let Some((path, m, note)) = memory {
+        app = app.with_memory(path, m);
+        if let Some(n) = note {
+            app.status = n;
+        }
+    }
+    let options = eframe::NativeOptions { viewport: egui::ViewportBuilder::default().with_inner_size(size).with_title("volstudio"), ..Default::default() };
     eframe::run_native("volstudio", options, Box::new(move |_cc| Ok(Box::new(app)))).map_err(|e| anyhow::anyhow!("the studio window could not open: {e}"))
 }

@@ -14,6 +14,18 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.volume_path.clone();
                 app.open_volume(&p);
             }
+            let recent = app.memory.recent_volumes.clone();
+            ui.add_enabled_ui(!recent.is_empty(), |ui| {
+                ui.menu_button("Recent volumes", |ui| {
+                    for v in recent {
+                        if ui.button(&v).clicked() {
+                            app.volume_path = v.clone();
+                            app.open_volume(&v);
+                            ui.close();
+                        }
+                    }
+                });
+            });
             ui.separator();
             let l = ui.label("Preset");
             ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(220.0)).labelled_by(l.id);
@@ -25,6 +37,18 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.preset_path.clone();
                 app.save_preset(&p);
             }
+            let recent = app.memory.recent_presets.clone();
+            ui.add_enabled_ui(!recent.is_empty(), |ui| {
+                ui.menu_button("Recent presets", |ui| {
+                    for p in recent {
+                        if ui.button(&p).clicked() {
+                            app.preset_path = p.clone();
+                            app.load_preset(&p);
+                            ui.close();
+                        }
+                    }
+                });
+            });
             ui.separator();
             if ui.add_enabled(app.can_undo(), egui::Button::new("Undo")).on_hover_text("Ctrl+Z").clicked() {
                 app.undo();
