@@ -6,6 +6,8 @@ cd "$(dirname "$0")/.."
 out="${1:-studio.png}"
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/volstudio-xdg}"
 mkdir -p "$XDG_RUNTIME_DIR" && chmod 700 "$XDG_RUNTIME_DIR"
+# A fresh session every time (the studio otherwise reopens the last one).
+export VOLSTUDIO_STATE="$(mktemp -d)/state.json"
 cargo build --release
 Xvfb :99 -screen 0 1280x800x24 & xvfb=$!
 trap 'kill $app $xvfb 2>/dev/null || true' EXIT
