@@ -299,3 +299,30 @@ fn recent_files_and_the_last_session_are_remembered() {
     assert_eq!(list.len(), 10);
     assert_eq!(list[0], "v0");
 }
+
+#[test]
+fn the_phase_function_and_the_lights_are_editable() {
+    use volstudio::optics::phase::Phase;
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "phase function").click();
+    h.run();
+    h.get_by_label("Henyey–Greenstein").click();
+    h.run();
+    assert!(matches!(h.state().preset.params.optics.phase, Phase::HenyeyGreenstein { .. }), "{:?}", h.state().preset.params.optics.phase);
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "g · anisotropy").focus();
+    h.run();
+    h.key_press(egui::Key::ArrowRight);
+    h.run();
+    let Phase::HenyeyGreenstein { g } = h.state().preset.params.optics.phase else { panic!() };
+    assert!(g > 0.5, "the slider moves g ({g})");
+    let n = h.state().preset.params.shading.lights.len();
+    h.get_by_label("Shading").click();
+    h.run();
+    h.get_by_label("add a light").click();
+    h.run();
+    assert_eq!(h.state().preset.params.shading.lights.len(), n + 1);
+    h.get_by_label(&format!("remove light {}", n + 1)).click();
+    h.run();
+    assert_eq!(h.state().preset.params.shading.lights.len(), n);
+}

@@ -84,6 +84,36 @@ fn color_ui(ui: &mut egui::Ui, label: &str, color: &mut [f64; 3]) {
     });
 }
 
+/// The phase function and its parameter (tabulated and mixture phases are edited in the preset).
+fn phase_ui(ui: &mut egui::Ui, ph: &mut crate::optics::phase::Phase) {
+    use crate::optics::phase::{Phase, MAX_HG_G};
+    let name = match ph {
+        Phase::Isotropic => "isotropic",
+        Phase::Linear { .. } => "linear 1 + x·cos θ",
+        Phase::LambertSphere => "Lambert sphere",
+        Phase::Rayleigh => "Rayleigh",
+        Phase::HenyeyGreenstein { .. } => "Henyey–Greenstein",
+        Phase::Tabulated { .. } => "tabulated",
+        Phase::Mixture { .. } => "mixture",
+    };
+    egui::ComboBox::from_label("phase function").selected_text(name).show_ui(ui, |ui| {
+        for (label, v) in [("isotropic", Phase::Isotropic), ("linear 1 + x·cos θ", Phase::Linear { x1: 0.5 }), ("Lambert sphere", Phase::LambertSphere), ("Rayleigh", Phase::Rayleigh), ("Henyey–Greenstein", Phase::HenyeyGreenstein { g: 0.5 })] {
+            if ui.selectable_label(name == label, label).clicked() && name != label {
+                *ph = v;
+            }
+        }
+    });
+    match ph {
+        Phase::HenyeyGreenstein { g } => {
+            ui.add(egui::Slider::new(g, -MAX_HG_G..=MAX_HG_G).text("g · anisotropy")).on_hover_text("p(θ) = (1 − g²) / (4π (1 + g² − 2g cos θ)^{3/2}); g > 0 scatters forward");
+        }
+        Phase::Linear { x1 } => {
+            ui.add(egui::Slider::new(x1, -1.0..=1.0).text("x · linear coefficient")).on_hover_text("p(θ) = (1 + x cos θ) / 4π");
+        }
+        _ => {}
+    }
+}
+
 fn enum_ui<T: PartialEq + Copy + std::fmt::Debug>(ui: &mut egui::Ui, label: &str, v: &mut T, options: &[T]) {
     egui::ComboBox::from_label(label).selected_text(format!("{v:?}")).show_ui(ui, |ui| {
         for o in options {
@@ -124,6 +154,7 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         enum_ui(ui, "compositing", &mut p.optics.compositing, &[Compositing::FrontToBack, Compositing::BackToFront]);
         ui.checkbox(&mut p.optics.opacity_correction, "opacity correction 1 − (1 − α)^(ds/ds0)");
         ui.add(egui::Slider::new(&mut p.optics.albedo, 0.0..=1.0).text("albedo"));
+        phase_ui(ui, &mut p.optics.phase);
         ui.add(egui::Slider::new(&mut p.optics.isovalue, app.histogram.lo..=app.histogram.hi.max(app.histogram.lo + 1e-9)).text("isovalue"));
     });
     egui::CollapsingHeader::new("Shading").show(ui, |ui| {
@@ -132,6 +163,30 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         ui.add(egui::Slider::new(&mut p.shading.diffuse, 0.0..=1.0).text("diffuse"));
         ui.add(egui::Slider::new(&mut p.shading.specular, 0.0..=1.0).text("specular"));
         ui.add(egui::Slider::new(&mut p.shading.specular_power, 0.0..=200.0).text("specular power"));
+        // Lights: each a headlight (view space) or fixed in the world, with direction,
+        // intensity and colour; up to four reach the GPU.
+        let mut remove = None;
+        for (i, l) in p.shading.lights.iter_mut().enumerate() {
+            ui.separator();
+            ui.horizontal(|ui| {
+                ui.label(format!("light {}", i + 1));
+                ui.checkbox(&mut l.headlight, "headlight");
+                if ui.button(format!("remove light {}", i + 1)).clicked() {
+                    remove = Some(i);
+                }
+            });
+            for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+                ui.add(egui::Slider::new(&mut l.direction[k], -1.0..=1.0).text(format!("light {} direction {axis}", i + 1)));
+            }
+            ui.add(egui::Slider::new(&mut l.intensity, 0.0..=4.0).text(format!("light {} intensity", i + 1)));
+            color_ui(ui, &format!("light {} colour", i + 1), &mut l.color);
+        }
+        if let Some(i) = remove {
+            p.shading.lights.remove(i);
+        }
+        if p.shading.lights.len() < 4 && ui.button("add a light").clicked() {
+            p.shading.lights.push(Light::default());
+        }
     });
     egui::CollapsingHeader::new("Illustration").default_open(true).show(ui, |ui| {
         let il = &mut p.illustration;
