@@ -9,7 +9,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     egui::Panel::top("top").show(ui, |ui| {
         ui.horizontal(|ui| {
             let l = ui.label("Volume");
-            ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(220.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(170.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
             if ui.button("Open volume").clicked() {
                 let p = app.volume_path.clone();
                 app.open_volume(&p);
@@ -28,7 +28,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             });
             ui.separator();
             let l = ui.label("Preset");
-            ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(220.0)).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(170.0)).labelled_by(l.id);
             if ui.button("Load preset").clicked() {
                 let p = app.preset_path.clone();
                 app.load_preset(&p);
