@@ -145,35 +145,9 @@ impl RayMarcher {
                 None => compose::raymarch_source(f),
             };
             let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("raymarch"), source: wgpu::ShaderSource::Wgsl(src.into()) });
-            let tex = |binding| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false },
-                count: None,
-            };
-            let buf = |binding, read_only| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
-                count: None,
-            };
-            let mut entries = vec![
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
-                    count: None,
-                },
-                tex(1),
-                buf(2, true),
-                buf(3, false),
-            ];
-            if f.has("GRADIENTS") {
-                entries.push(tex(4));
-            }
-            if f.has("HALOS") {
-                entries.push(tex(5));
-            }
+            let compute = wgpu::ShaderStages::COMPUTE;
+            let mut entries = shared_layout(f, compute, compute);
+            entries.push(layout_entry(3, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: false }, has_dynamic_offset: false, min_binding_size: None }));
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("raymarch"), entries: &entries });
             let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("raymarch"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
             let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -209,18 +183,8 @@ impl RayMarcher {
                 let bytes = (tw * th * 16) as u64;
                 let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-                let mut entries = vec![
-                    wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&values) },
-                    wgpu::BindGroupEntry { binding: 2, resource: lut_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
-                ];
-                if let Some(g) = &grads {
-                    entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(g) });
-                }
-                if let Some(h) = &halos {
-                    entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
-                }
+                let mut entries = shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref());
+                entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
                 {
@@ -231,13 +195,7 @@ impl RayMarcher {
                 }
                 enc.copy_buffer_to_buffer(&out, 0, &staging, 0, bytes);
                 ctx.queue.submit([enc.finish()]);
-                let slice = staging.slice(..);
-                let (tx, rx) = std::sync::mpsc::channel();
-                slice.map_async(wgpu::MapMode::Read, move |r| {
-                    let _ = tx.send(r);
-                });
-                dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
-                rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
+                let slice = map_read(ctx, &staging)?;
                 {
                     let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
                     let px: &[[f32; 4]] = bytemuck::cast_slice(&data);
@@ -254,6 +212,58 @@ impl RayMarcher {
         }
         Ok(Image { width, height, pixels })
     }
+}
+
+/// A bind-group-layout entry.
+pub(crate) fn layout_entry(binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry { binding, visibility, ty, count: None }
+}
+
+/// The bindings both renderers declare in shaders/raymarch.wgsl: 0 the uniforms (seen by
+/// `uniform_stages`), 1 the values, 2 the LUT, and 4 the gradients and 5 the halo field when
+/// the features use them (seen by `stages`).
+pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, stages: wgpu::ShaderStages) -> Vec<wgpu::BindGroupLayoutEntry> {
+    let tex = |binding| layout_entry(binding, stages, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false });
+    let mut entries = vec![
+        layout_entry(0, uniform_stages, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
+        tex(1),
+        layout_entry(2, stages, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None }),
+    ];
+    if f.has("GRADIENTS") {
+        entries.push(tex(4));
+    }
+    if f.has("HALOS") {
+        entries.push(tex(5));
+    }
+    entries
+}
+
+/// The resources of [`shared_layout`]'s bindings.
+pub(crate) fn shared_bindings<'a>(uniforms: &'a wgpu::Buffer, values: &'a wgpu::TextureView, lut: &'a wgpu::Buffer, grads: Option<&'a wgpu::TextureView>, halos: Option<&'a wgpu::TextureView>) -> Vec<wgpu::BindGroupEntry<'a>> {
+    let mut entries = vec![
+        wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() },
+        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(values) },
+        wgpu::BindGroupEntry { binding: 2, resource: lut.as_entire_binding() },
+    ];
+    if let Some(g) = grads {
+        entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(g) });
+    }
+    if let Some(h) = halos {
+        entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
+    }
+    entries
+}
+
+/// Maps a readback buffer (its copy already submitted) and waits for it.
+pub(crate) fn map_read<'a>(ctx: &GpuContext, staging: &'a wgpu::Buffer) -> Result<wgpu::BufferSlice<'a>, GpuError> {
+    let slice = staging.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
+    rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
+    Ok(slice)
 }
 
 /// Renders with a fresh device: prepares the scene on the CPU (values, gradients and halo field

@@ -142,35 +142,8 @@ impl Slicer {
             let src = compose::slices_source(f);
             let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("slices"), source: wgpu::ShaderSource::Wgsl(src.into()) });
             let both = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
-            let tex = |binding| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false },
-                count: None,
-            };
-            let uniform = |binding| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: both,
-                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
-                count: None,
-            };
-            let mut entries = vec![
-                uniform(0),
-                tex(1),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
-                    count: None,
-                },
-                uniform(6),
-            ];
-            if f.has("GRADIENTS") {
-                entries.push(tex(4));
-            }
-            if f.has("HALOS") {
-                entries.push(tex(5));
-            }
+            let mut entries = super::shared_layout(f, both, wgpu::ShaderStages::FRAGMENT);
+            entries.push(super::layout_entry(6, both, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }));
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("slices"), entries: &entries });
             let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("slices"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
             let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -224,18 +197,8 @@ impl Slicer {
                 let su = SliceUniforms { forward_ds: [view.forward[0] as f32, view.forward[1] as f32, view.forward[2] as f32, scene.step() as f32], tile: [x0 as f32, y0 as f32, tw as f32, th as f32] };
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
                 let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slice uniforms"), contents: bytemuck::bytes_of(&su), usage: wgpu::BufferUsages::UNIFORM });
-                let mut entries = vec![
-                    wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&values) },
-                    wgpu::BindGroupEntry { binding: 2, resource: lut_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 6, resource: sbuf.as_entire_binding() },
-                ];
-                if let Some(g) = &grads {
-                    entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(g) });
-                }
-                if let Some(h) = &halos {
-                    entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
-                }
+                let mut entries = super::shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref());
+                entries.push(wgpu::BindGroupEntry { binding: 6, resource: sbuf.as_entire_binding() });
                 let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slices"), layout: &bgl, entries: &entries });
                 let target = dev.create_texture(&wgpu::TextureDescriptor {
                     label: Some("slices target"),
@@ -278,13 +241,7 @@ impl Slicer {
                     wgpu::Extent3d { width: tw as u32, height: th as u32, depth_or_array_layers: 1 },
                 );
                 ctx.queue.submit([enc.finish()]);
-                let slice = staging.slice(..);
-                let (tx, rx) = std::sync::mpsc::channel();
-                slice.map_async(wgpu::MapMode::Read, move |r| {
-                    let _ = tx.send(r);
-                });
-                dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
-                rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
+                let slice = super::map_read(ctx, &staging)?;
                 {
                     let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
                     for y in 0..th {
