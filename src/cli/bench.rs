@@ -141,21 +141,27 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let t_first;
     let device;
     match a.renderer {
-        Renderer::Gpu => {
-            crate::gpu::compose::Features::of(&p)?;
+        Renderer::Gpu | Renderer::Slices => {
+            let slices = a.renderer == Renderer::Slices;
+            if slices {
+                crate::gpu::compose::slices_features(&p)?;
+            } else {
+                crate::gpu::compose::Features::of(&p)?;
+            }
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new()?;
-            device = format!("{} ({:?})", ctx.adapter_info.name, ctx.adapter_info.device_type);
-            let mut rm = crate::gpu::RayMarcher::new();
+            device = format!("{} ({:?}){}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
+            let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
             let params = p.clone();
+            let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h) } else { rm.render(&ctx, scene, &params, w, h) };
             let mut scene = Scene::new(&vol, 0, &params, w, h);
-            rm.render(&ctx, &scene, &params, w, h)?;
+            draw(&scene)?;
             t_first = t0.elapsed().as_secs_f64();
             for _ in 0..a.frames {
                 p.camera.azimuth_deg += a.turn;
                 let t = std::time::Instant::now();
                 scene.set_camera(&p.camera, w, h);
-                rm.render(&ctx, &scene, &params, w, h)?;
+                draw(&scene)?;
                 times.push(t.elapsed().as_secs_f64());
             }
         }
@@ -168,24 +174,6 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
                 p.camera.azimuth_deg += a.turn;
                 let t = std::time::Instant::now();
                 crate::render::cpu::render(&vol, 0, &p, w, h);
-                times.push(t.elapsed().as_secs_f64());
-            }
-        }
-        Renderer::Slices => {
-            crate::gpu::compose::slices_features(&p)?;
-            let t0 = std::time::Instant::now();
-            let ctx = crate::gpu::GpuContext::new()?;
-            device = format!("{} ({:?}), texture slicing", ctx.adapter_info.name, ctx.adapter_info.device_type);
-            let mut sl = crate::gpu::slicer::Slicer::new();
-            let params = p.clone();
-            let mut scene = Scene::new(&vol, 0, &params, w, h);
-            sl.render(&ctx, &scene, &params, w, h)?;
-            t_first = t0.elapsed().as_secs_f64();
-            for _ in 0..a.frames {
-                p.camera.azimuth_deg += a.turn;
-                let t = std::time::Instant::now();
-                scene.set_camera(&p.camera, w, h);
-                sl.render(&ctx, &scene, &params, w, h)?;
                 times.push(t.elapsed().as_secs_f64());
             }
         }
