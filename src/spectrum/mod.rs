@@ -302,7 +302,7 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
                     planes.load(&cx, src, z);
                     #[cfg(target_arch = "x86_64")]
                     {
-                        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                        if has_avx2_fma() {
                             // SAFETY: the CPU has the features the function is compiled for.
                             unsafe { slab_avx2(&cx, &planes, z, &mut acc) };
                         } else {
@@ -330,6 +330,12 @@ struct Cells<'a> {
     offset: f64,
     corner_offsets: [usize; 8],
     grid: &'a Grid,
+}
+
+/// Whether the CPU runs the AVX2+FMA builds of the hot loops.
+#[cfg(target_arch = "x86_64")]
+fn has_avx2_fma() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
 }
 
 /// Slabs per parallel task.
@@ -540,7 +546,7 @@ impl Batch {
         let n = self.len;
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            if has_avx2_fma() {
                 // SAFETY: the CPU has the features the function is compiled for.
                 unsafe { self.eval_avx2(n) };
             } else {

@@ -219,15 +219,20 @@ impl StudioApp {
         tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
     }
 
+    /// Puts a whole new preset in place as one undoable edit (a load or a drop).
+    fn replace_preset(&mut self, p: Preset) {
+        self.undo.push(std::mem::replace(&mut self.preset, p));
+        self.redo.clear();
+        self.last = self.preset.clone();
+        self.generation += 1;
+    }
+
     /// Loads a preset file; on error the current preset stays and the error is shown.
     pub fn load_preset(&mut self, path: &str) {
         match Preset::load(std::path::Path::new(path)) {
             Ok(l) => {
-                self.undo.push(self.preset.clone());
-                self.preset = l.preset;
-                self.last = self.preset.clone();
+                self.replace_preset(l.preset);
                 self.preset_path = path.to_string();
-                self.generation += 1;
                 self.error = None;
                 self.status = if l.warnings.is_empty() { format!("loaded {path}") } else { format!("loaded {path}; unknown fields ignored: {}", l.warnings.join(", ")) };
                 self.remember_preset(path);
@@ -262,11 +267,7 @@ impl StudioApp {
                         if let Some(spec) = get(crate::render::image::PNG_VOLUME_KEY).filter(|s| *s != self.volume_spec) {
                             self.open_volume(&spec);
                         }
-                        self.undo.push(self.preset.clone());
-                        self.redo.clear();
-                        self.preset = l.preset;
-                        self.last = self.preset.clone();
-                        self.generation += 1;
+                        self.replace_preset(l.preset);
                         if self.error.is_none() {
                             self.status = format!("restored the preset of {shown}");
                         }
