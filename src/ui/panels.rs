@@ -5,6 +5,22 @@ use eframe::egui;
 use super::StudioApp;
 use crate::render::params::*;
 
+/// A menu of recent entries (disabled while empty); the one clicked, if any.
+fn recent_menu(ui: &mut egui::Ui, label: &str, entries: &[String]) -> Option<String> {
+    let mut chosen = None;
+    ui.add_enabled_ui(!entries.is_empty(), |ui| {
+        ui.menu_button(label, |ui| {
+            for e in entries {
+                if ui.button(e).clicked() {
+                    chosen = Some(e.clone());
+                    ui.close();
+                }
+            }
+        });
+    });
+    chosen
+}
+
 pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     egui::Panel::top("top").show(ui, |ui| {
         ui.horizontal(|ui| {
@@ -14,18 +30,10 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.volume_path.clone();
                 app.open_volume(&p);
             }
-            let recent = app.memory.recent_volumes.clone();
-            ui.add_enabled_ui(!recent.is_empty(), |ui| {
-                ui.menu_button("Recent volumes", |ui| {
-                    for v in recent {
-                        if ui.button(&v).clicked() {
-                            app.volume_path = v.clone();
-                            app.open_volume(&v);
-                            ui.close();
-                        }
-                    }
-                });
-            });
+            if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
+                app.volume_path = v.clone();
+                app.open_volume(&v);
+            }
             ui.separator();
             let l = ui.label("Preset");
             ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(170.0)).labelled_by(l.id);
@@ -37,18 +45,10 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.preset_path.clone();
                 app.save_preset(&p);
             }
-            let recent = app.memory.recent_presets.clone();
-            ui.add_enabled_ui(!recent.is_empty(), |ui| {
-                ui.menu_button("Recent presets", |ui| {
-                    for p in recent {
-                        if ui.button(&p).clicked() {
-                            app.preset_path = p.clone();
-                            app.load_preset(&p);
-                            ui.close();
-                        }
-                    }
-                });
-            });
+            if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
+                app.preset_path = p.clone();
+                app.load_preset(&p);
+            }
             ui.separator();
             if ui.add_enabled(app.can_undo(), egui::Button::new("Undo")).on_hover_text("Ctrl+Z").clicked() {
                 app.undo();
