@@ -210,11 +210,13 @@ fn hsv_to_rgb(hsv: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(v, p, q);
 }
 
+// The normal turned toward the viewer (two-sided lighting).
+fn facing(n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    return select(n, -n, dot(n, v) < 0.0);
+}
+
 fn blinn_phong(c: vec3<f32>, n_in: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
-    var n = n_in;
-    if (dot(n, v) < 0.0) {
-        n = -n;
-    }
+    let n = facing(n_in, v);
     var o = c * u.shading.x;
     for (var i = 0u; i < u32(u.light_count.x); i++) {
         let l = u.lights[2u * i].xyz;
@@ -278,10 +280,7 @@ fn shade_sample(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32) -> vec4<f32> {
 // #endif
 // #if TONE
     if (has_normal) {
-        var nn = n;
-        if (dot(nn, v) < 0.0) {
-            nn = -nn;
-        }
+        let nn = facing(n, v);
         var t = c * u.tone.x;
         for (var i = 0u; i < u32(u.light_count.x); i++) {
             let l = u.lights[2u * i].xyz;

@@ -30,6 +30,12 @@ pub fn normalize(a: V3) -> V3 {
     if n > 0.0 && n.is_finite() { scale(a, 1.0 / n) } else { [0.0, 0.0, 1.0] }
 }
 
+/// `n` turned toward the viewer direction `v` (two-sided lighting).
+#[inline]
+pub fn facing(n: V3, v: V3) -> V3 {
+    if dot(n, v) < 0.0 { scale(n, -1.0) } else { n }
+}
+
 /// The camera's frame and projection, ready to make rays.
 #[derive(Clone, Copy, Debug)]
 pub struct View {

@@ -7,7 +7,7 @@
 //! clamp to 1; add halos; shade the straight colour (Blinn–Phong or tone), modify boundary colour,
 //! blend by distance; correct the opacity for the step; composite associated colour.
 
-use super::camera::{add, dot, intersect_box, normalize, scale, View, V3};
+use super::camera::{add, dot, facing, intersect_box, normalize, scale, View, V3};
 use super::image::Image;
 use super::params::*;
 use crate::optics::{self, illustration as il, opacity_correct, FrontToBack, Rgba};
@@ -499,7 +499,7 @@ impl Scene {
 
     fn blinn_phong(&self, c: [f64; 3], n: V3, v: V3) -> [f64; 3] {
         let s = &self.params.shading;
-        let n = if dot(n, v) < 0.0 { scale(n, -1.0) } else { n };
+        let n = facing(n, v);
         let mut out = c.map(|q| q * s.ambient);
         for &(l, i, lc) in &self.lights {
             let nl = dot(n, l).max(0.0);
@@ -637,7 +637,7 @@ impl Scene {
         let il = &p.illustration;
         if let Some(n) = normal {
             if il.tone {
-                let n = if dot(n, v) < 0.0 { scale(n, -1.0) } else { n };
+                let n = facing(n, v);
                 c = il::tone(c, n, &self.light_dirs, il.k_ta, il.k_td, il.k_ty, il.k_tb);
             } else if p.shading.model == ShadingModel::BlinnPhong {
                 c = self.blinn_phong(c, n, v);
