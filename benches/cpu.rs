@@ -133,7 +133,8 @@ fn main() {
         ("spectrum-256-16", "spectrum A+V+G, 256³ f32 sphere, 16 isovalues", "VTK 0.62 s"),
         ("spectrum-256-256", "spectrum A+V+G, 256³ f32 sphere, 256 isovalues", "≤ 0.6 s; VTK 9.7 s"),
         ("spectrum-512-256", "spectrum A+V+G, 512³ u16, 256 isovalues", "≤ 5 s, ≤ 1.5× memory"),
-        ("spectrum-256-256-components", "spectrum + components (contour tree), 256³ f32, 256 isovalues", ""),
+        ("spectrum-256-256-components", "spectrum + components (join/split sweeps), 256³ f32, 256 isovalues", ""),
+        ("spectrum-512-256-components", "spectrum + components (join/split sweeps), 512³ u16, 256 isovalues", ""),
     ] {
         let in_group = group.is_empty() || case.starts_with(group.as_str()) || (group == "volume" && !case.starts_with("spectrum"));
         if !in_group {

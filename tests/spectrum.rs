@@ -6,6 +6,7 @@ use std::sync::Arc;
 use volstudio::spectrum::job::{SpectrumCache, SpectrumJob};
 use volstudio::spectrum::tet::{cdf_density, sort4, triangle};
 use volstudio::spectrum::decomposition::CELL_TETS;
+use volstudio::spectrum::topology::contour_tree;
 use volstudio::spectrum::{compute, Control, SpectrumError, SpectrumParams};
 use volstudio::volume::{Volume, VoxelData};
 
@@ -400,6 +401,58 @@ fn components_count_separate_and_merged_surfaces() {
     let v = open("synth:sphere:33");
     let s = compute(&v, 0, &SpectrumParams { isovalues: 3, range: Some((0.5, 1.55)), components: true }, &Control::default()).unwrap();
     assert_eq!(s.components.unwrap(), vec![1, 1, 8]);
+}
+
+/// Components from the arcs of the explicit contour tree: an arc (a, b) with f(a) < w ≤ f(b) is
+/// one component of {f = w} (an oracle independent of the β₀ count that `compute` uses).
+fn components_from_tree(values: &[f64], dims: [usize; 3], isovalues: &[f64]) -> Vec<u64> {
+    let arcs = contour_tree(values, dims, &Control::default()).unwrap();
+    isovalues
+        .iter()
+        .map(|&w| arcs.iter().filter(|&&(a, b)| {
+            let (fa, fb) = (values[a as usize], values[b as usize]);
+            fa.min(fb) < w && w <= fa.max(fb)
+        }).count() as u64)
+        .collect()
+}
+
+#[test]
+fn components_agree_with_the_explicit_contour_tree_on_noise() {
+    // Noise has hundreds of maxima, minima and saddles, so any slip in the sweeps shows. Integer
+    // data with few levels makes ties everywhere (simulation of simplicity), a negative rescale
+    // reverses the order, and NaN voxels leave holes that do not cut the domain.
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let dims = [13, 11, 9];
+    let n = dims[0] * dims[1] * dims[2];
+    let raw: Vec<u8> = (0..n).map(|_| (rnd() % 7) as u8).collect();
+    let mut cases = Vec::new();
+    let mut v = Volume::new("u8 noise", dims, 1, VoxelData::U8(raw.clone()));
+    v.update_stats();
+    cases.push(v);
+    let mut v = Volume::new("u8 noise, negative rescale", dims, 1, VoxelData::U8(raw));
+    (v.value_scale, v.value_offset) = (-2.5, 100.0);
+    v.update_stats();
+    cases.push(v);
+    let mut f: Vec<f32> = (0..n).map(|_| (rnd() % 1000) as f32 / 999.0 - 0.5).collect();
+    for i in [0, 77, 500, n - 1] {
+        f[i] = f32::NAN;
+    }
+    let mut v = Volume::new("f32 noise with NaN", dims, 1, VoxelData::F32(f));
+    v.update_stats();
+    cases.push(v);
+    for v in &cases {
+        let s = compute(v, 0, &params(97, None, true), &Control::default()).unwrap();
+        let values: Vec<f64> = (0..n).map(|i| v.data.get_f64(i) * v.value_scale + v.value_offset).collect();
+        let want = components_from_tree(&values, dims, &s.isovalues);
+        assert_eq!(s.components.as_ref().unwrap(), &want, "{}", v.name);
+        assert!(want.iter().max().unwrap() > &10, "{}: noise has many components", v.name);
+    }
 }
 
 #[test]

@@ -1,8 +1,10 @@
-//! The number of connected components of every isosurface, from the contour tree of the
-//! piecewise-linear field (Carr, Snoeyink & Axen 2003): a join tree (sweep down, union–find), a
-//! split tree (sweep up), merged leaf by leaf. Each contour-tree arc (a, b) with f(a) < w ≤ f(b) is
-//! one component of {f = w}. Ties between equal values are broken by vertex index (simulation of
-//! simplicity), so flat regions and integer data need no special case.
+//! The number of connected components of every isosurface of the piecewise-linear field, after
+//! the contour tree (Carr, Snoeyink & Axen 2003): the join tree's sweep down and the split tree's
+//! sweep up with union–find. [`components`] only counts the components of the super- and
+//! sublevel sets during those sweeps (see there why that gives the isosurface's components);
+//! [`contour_tree`] builds the whole augmented tree, merged leaf by leaf, where each arc (a, b)
+//! with f(a) < w ≤ f(b) is one component of {f = w}. Ties between equal values are broken by
+//! vertex index (simulation of simplicity), so flat regions and integer data need no special case.
 //!
 //! The mesh is the five-tetrahedron decomposition used for the geometry: every vertex joins its 6
 //! axis neighbours, and a vertex of even parity also the 12 face-diagonal ones. NaN and infinite
@@ -16,6 +18,15 @@ use std::sync::atomic::Ordering;
 const NONE: u32 = u32::MAX;
 
 /// Components of the isosurface at each of `isovalues` (sorted ascending) for timestep `t`.
+///
+/// Cutting the contour tree at level w leaves one piece per component of {f ≥ w} and one per
+/// component of {f < w}, and a tree with k edges cut falls into k + 1 pieces. So the number of
+/// arcs crossing w, the components of {f = w}, is β₀(f ≥ w) + β₀(f < w) − 1 (− C for a domain
+/// of C parts, where NaN voxels cut it). Two union–find sweeps — the ones that build the join
+/// and split trees — count those β₀ at every isovalue, in parallel, with no tree or merge:
+/// O(n α(n)) after an O(n) radix sort, 12 bytes per voxel. [`contour_tree`] builds the whole
+/// tree (the tests check the two agree). Exact when each part of the finite voxels is simply
+/// connected (a box is; NaN voxels that tunnel through it make a loop, counted once too few).
 pub fn components(vol: &Volume, t: usize, isovalues: &[f64], ctl: &Control) -> Result<Vec<u64>, SpectrumError> {
     let n = vol.voxel_count();
     if n > NONE as usize - 1 {
@@ -26,28 +37,130 @@ pub fn components(vol: &Volume, t: usize, isovalues: &[f64], ctl: &Control) -> R
             found: n.to_string(),
         });
     }
-    let values: Vec<f64> = {
-        let (s, o) = (vol.value_scale, vol.value_offset);
-        crate::with_samples!(&vol.data, v => v[t * n..(t + 1) * n].par_iter().map(|x| x.to_f64() * s + o).collect())
-    };
-    let arcs = contour_tree(&values, vol.dims, ctl)?;
-    let k = isovalues.len();
-    let mut diff = vec![0i64; k + 1];
-    for (a, b) in arcs {
-        let (lo, hi) = if values[a as usize] <= values[b as usize] { (a, b) } else { (b, a) };
-        // Isovalues w with f(lo) < w ≤ f(hi).
-        let from = isovalues.partition_point(|&w| w <= values[lo as usize]);
-        let to = isovalues.partition_point(|&w| w <= values[hi as usize]);
-        if from < to {
-            diff[from] += 1;
-            diff[to] -= 1;
-        }
+    crate::with_samples!(&vol.data, v => count_components(&v[t * n..(t + 1) * n], vol, isovalues, ctl))
+}
+
+fn count_components<T: Sample>(src: &[T], vol: &Volume, isovalues: &[f64], ctl: &Control) -> Result<Vec<u64>, SpectrumError> {
+    let (scale, offset) = (vol.value_scale, vol.value_offset);
+    let value = |i: u32| src[i as usize].to_f64() * scale + offset;
+    ctl.total.fetch_add(3, Ordering::Relaxed);
+    let order = finite_in_key_order(src, scale, offset, ctl)?;
+    ctl.done.fetch_add(1, Ordering::Relaxed);
+    let m = order.len();
+    // A negative scale reverses the order of values; ties stay broken consistently.
+    let reversed = scale < 0.0;
+    let ascending = |j: usize| if reversed { order[m - 1 - j] } else { order[j] };
+    // below[k]: how many vertices lie below w_k (a prefix of the ascending order).
+    let below: Vec<usize> = isovalues
+        .iter()
+        .map(|&w| {
+            let (mut lo, mut hi) = (0, m);
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if value(ascending(mid)) < w {
+                    lo = mid + 1;
+                } else {
+                    hi = mid;
+                }
+            }
+            lo
+        })
+        .collect();
+    let nb = Neighbours::new(vol.dims);
+    let n = src.len();
+    // The sublevel sweep visits the ascending order from the bottom, the superlevel sweep from the top.
+    let up_marks: Vec<usize> = below.iter().rev().map(|d| m - d).collect();
+    let (sub, sup) = rayon::join(
+        || sweep_count(&order, reversed, &below, n, &nb, ctl),
+        || sweep_count(&order, !reversed, &up_marks, n, &nb, ctl),
+    );
+    let ((sub, parts), (mut sup, _)) = (sub?, sup?);
+    ctl.done.fetch_add(2, Ordering::Relaxed);
+    sup.reverse();
+    Ok(sub.iter().zip(&sup).map(|(&a, &b)| (a + b).saturating_sub(parts)).collect())
+}
+
+/// The finite vertices in ascending `order_key` (of the value times a positive scale), ties by
+/// index: a stable LSD radix sort in 11-bit digits over only the bits the keys do not share.
+fn finite_in_key_order<T: Sample>(src: &[T], scale: f64, offset: f64, ctl: &Control) -> Result<Vec<u32>, SpectrumError> {
+    let finite = |x: T| (x.to_f64() * scale + offset).is_finite();
+    let (lo, hi) = src
+        .par_iter()
+        .filter(|&&x| finite(x))
+        .fold(|| (u64::MAX, 0), |(lo, hi), &x| (lo.min(x.order_key()), hi.max(x.order_key())))
+        .reduce(|| (u64::MAX, 0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
+    let mut order: Vec<u32> = (0..src.len() as u32).into_par_iter().filter(|&i| finite(src[i as usize])).collect();
+    if order.is_empty() {
+        return Ok(order);
     }
-    let mut run = 0i64;
-    Ok(diff[..k].iter().map(|d| {
-        run += d;
-        run.max(0) as u64
-    }).collect())
+    const BITS: u32 = 11;
+    let width = 64 - (hi - lo).leading_zeros();
+    let mut tmp = vec![0u32; order.len()];
+    for pass in 0..width.div_ceil(BITS) {
+        if ctl.cancelled() {
+            return Err(SpectrumError::Cancelled);
+        }
+        let digit = |i: u32| (((src[i as usize].order_key() - lo) >> (pass * BITS)) & ((1 << BITS) - 1)) as usize;
+        let mut start = vec![0usize; 1 << BITS];
+        for &i in &order {
+            start[digit(i)] += 1;
+        }
+        let mut sum = 0;
+        for s in start.iter_mut() {
+            (*s, sum) = (sum, sum + *s);
+        }
+        for &i in &order {
+            let d = digit(i);
+            tmp[start[d]] = i;
+            start[d] += 1;
+        }
+        std::mem::swap(&mut order, &mut tmp);
+    }
+    Ok(order)
+}
+
+/// Sweeps `order` (backwards if `reverse`) adding each vertex and its edges to the already swept
+/// ones in a union–find, and returns the number of components after each of `marks` vertices
+/// (ascending), with the number at the end (the parts of the whole domain).
+fn sweep_count(order: &[u32], reverse: bool, marks: &[usize], n: usize, nb: &Neighbours, ctl: &Control) -> Result<(Vec<u64>, u64), SpectrumError> {
+    // NONE: not swept yet (or never: a NaN vertex).
+    let mut uf = vec![NONE; n];
+    let mut counts = Vec::with_capacity(marks.len());
+    let mut next = 0;
+    let mut count = 0u64;
+    let m = order.len();
+    for p in 0..m {
+        while next < marks.len() && marks[next] == p {
+            counts.push(count);
+            next += 1;
+        }
+        if p % (1 << 16) == 0 && ctl.cancelled() {
+            return Err(SpectrumError::Cancelled);
+        }
+        let v = order[if reverse { m - 1 - p } else { p }];
+        // The sweep jumps around the grid in value order, so fetch the union–find entries of a
+        // vertex a few steps ahead while this one is joined (its 6 or 18 neighbours lie on 9
+        // cache lines).
+        const AHEAD: usize = 16;
+        if p + AHEAD < m {
+            nb.prefetch(&uf, order[if reverse { m - 1 - p - AHEAD } else { p + AHEAD }]);
+        }
+        uf[v as usize] = v;
+        count += 1;
+        let mut root = v;
+        nb.for_each(v, |u| {
+            if uf[u as usize] != NONE {
+                let r = find(&mut uf, u);
+                if r != root {
+                    uf[root as usize] = r;
+                    root = r;
+                    count -= 1;
+                }
+            }
+        });
+    }
+    counts.resize(marks.len(), count);
+    Ok((counts, count))
 }
 
 /// The arcs of the augmented contour tree (one per vertex but the last), as vertex pairs.
@@ -87,6 +200,20 @@ const DIAGONAL: [[i64; 3]; 12] = [
 impl Neighbours {
     fn new(dims: [usize; 3]) -> Self {
         Neighbours { dims }
+    }
+    /// Hints the cache lines of `v`'s neighbours in `uf`.
+    #[inline]
+    fn prefetch(&self, uf: &[u32], v: u32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let (row, plane) = (self.dims[0] as isize, (self.dims[0] * self.dims[1]) as isize);
+            for o in [0, -row, row, -plane, plane, -row - plane, row - plane, -row + plane, row + plane] {
+                // wrapping_offset: a hint may point outside the slice; it is never read.
+                let p = uf.as_ptr().wrapping_offset(v as isize + o);
+                // SAFETY: a prefetch has no effect on memory or faults, whatever the address.
+                unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast()) };
+            }
+        }
     }
     #[inline]
     fn for_each(&self, v: u32, mut f: impl FnMut(u32)) {

@@ -113,6 +113,9 @@ pub trait Sample: bytemuck::Pod + Send + Sync + PartialOrd + std::fmt::Debug {
     fn to_f32(self) -> f32;
     /// Reverses the byte order in place (no-op for single bytes).
     fn swap_bytes(&mut self);
+    /// An order-preserving map to u64: `a < b` ⇒ `a.order_key() < b.order_key()` for every
+    /// non-NaN pair (−0.0 sorts just below +0.0), for radix sorting samples in their native type.
+    fn order_key(self) -> u64;
 }
 
 macro_rules! impl_sample {
@@ -131,6 +134,11 @@ macro_rules! impl_sample {
             fn swap_bytes(&mut self) {
                 *self = <$t>::swap_bytes(*self);
             }
+            #[inline]
+            fn order_key(self) -> u64 {
+                // Two's complement with the sign bit flipped orders like the integers.
+                (self as i64 as u64) ^ (1 << 63)
+            }
         }
     };
     ($t:ty, $v:ident, $bits:ty) => {
@@ -147,6 +155,13 @@ macro_rules! impl_sample {
             #[inline]
             fn swap_bytes(&mut self) {
                 *self = <$t>::from_bits(<$bits>::swap_bytes(self.to_bits()));
+            }
+            #[inline]
+            fn order_key(self) -> u64 {
+                // IEEE bits: flip every bit of a negative number, only the sign bit of a positive one.
+                let bits = self.to_bits();
+                let sign = bits >> (<$bits>::BITS - 1);
+                (bits ^ (sign.wrapping_neg() | (1 << (<$bits>::BITS - 1)))) as u64
             }
         }
     };
