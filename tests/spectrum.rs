@@ -456,6 +456,33 @@ fn components_agree_with_the_explicit_contour_tree_on_noise() {
 }
 
 #[test]
+fn small_integer_samples_give_the_same_spectrum_as_their_float_values() {
+    // 8- and 16-bit samples take their isovalue indices from a table; the same values as f64
+    // take the search. Same values and indices, same sums, bit for bit.
+    let dims = [9, 8, 7];
+    let n = dims[0] * dims[1] * dims[2];
+    let i16s: Vec<i16> = (0..n).map(|i| ((i * 7919) % 65536) as i16).collect();
+    let u8s: Vec<u8> = (0..n).map(|i| ((i * 31) % 256) as u8).collect();
+    let cases = [
+        (VoxelData::I16(i16s.clone()), i16s.iter().map(|&x| x as f64).collect::<Vec<_>>(), -2.5, 100.0),
+        (VoxelData::U8(u8s.clone()), u8s.iter().map(|&x| x as f64).collect(), 0.75, -3.0),
+    ];
+    for (data, f, scale, offset) in cases {
+        let mut a = Volume::new("ints", dims, 1, data);
+        let mut b = Volume::new("floats", dims, 1, VoxelData::F64(f));
+        for v in [&mut a, &mut b] {
+            (v.value_scale, v.value_offset) = (scale, offset);
+            v.update_stats();
+        }
+        let (sa, sb) = [&a, &b].map(|v| compute(v, 0, &params(300, None, false), &Control::default()).unwrap()).into();
+        assert_eq!(sa.area, sb.area);
+        assert_eq!(sa.volume_below, sb.volume_below);
+        assert_eq!(sa.gradient_integral, sb.gradient_integral);
+        assert!(sa.area.iter().sum::<f64>() > 0.0);
+    }
+}
+
+#[test]
 fn nan_cells_constant_and_thin_volumes() {
     let mut v = grid([4, 4, 4], [1.0; 3], |x, _, _| x);
     if let VoxelData::F64(d) = &mut v.data {

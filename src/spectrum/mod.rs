@@ -176,7 +176,9 @@ struct Acc {
     /// rotating through copies breaks that chain of dependent read–modify–writes.
     direct: Vec<[f64; 3]>,
     banks: usize,
-    /// Difference array of whole-tetrahedron volume steps (V += |σ| from index i on).
+    /// Difference array of whole-tetrahedron volume steps (V += |σ| from index i on), one copy
+    /// per tetrahedron of a cell (`step[ti·(K + 1) + i]`): the five tetrahedra of a cell mostly
+    /// step at the same index, and separate copies keep their additions from waiting on each other.
     step: Vec<f64>,
     /// Difference arrays of cubic coefficients (in x) of F weighted by |σ|, g|σ| and g²|σ|.
     poly: [Vec<[f64; 4]>; 3],
@@ -189,7 +191,7 @@ impl Acc {
         Acc {
             direct: vec![[0.0; 3]; Acc::banks(k) * k],
             banks: Acc::banks(k),
-            step: vec![0.0; k + 1],
+            step: vec![0.0; 5 * (k + 1)],
             poly: [vec![[0.0; 4]; k + 1], vec![[0.0; 4]; k + 1], vec![[0.0; 4]; k + 1]],
             total: 0.0,
             skipped: 0,
@@ -246,7 +248,7 @@ pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Res
     let mut step = 0.0;
     let dxdw = if k > 1 && hi > lo { (k - 1) as f64 / (hi - lo) / (0.5 * (k - 1) as f64) } else { 0.0 };
     for i in 0..k {
-        step += acc.step[i];
+        step += (0..5).map(|ti| acc.step[ti * (k + 1) + i]).sum::<f64>();
         for q in 0..3 {
             (0..4).for_each(|c| running[q][c] += acc.poly[q][i][c]);
         }
@@ -285,6 +287,7 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
     if k > u32::MAX as usize - 1 {
         return Err(SpectrumError::Invalid { volume: vol.name.clone(), field: "isovalues", expected: format!("at most {}", u32::MAX - 1), found: k.to_string() });
     }
+    let ki_of_sample = small_sample_table::<T>(grid, scale, offset);
     // Chunks of slabs, so that each vertex plane is converted once per chunk rather than once
     // per slab (its values and isovalue indices carry over to the next slab).
     let chunks = (nz - 1).div_ceil(SLABS_PER_CHUNK);
@@ -293,7 +296,7 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
         .try_fold(
             || Acc::new(k),
             |mut acc, chunk| {
-                let cx = Cells { nx, ny, cell_volume, tet_volume, inv_h, scale, offset, corner_offsets, grid };
+                let cx = Cells { nx, ny, cell_volume, tet_volume, inv_h, scale, offset, corner_offsets, grid, ki_of_sample: &ki_of_sample };
                 let mut planes = Planes::default();
                 for z in chunk * SLABS_PER_CHUNK..((chunk + 1) * SLABS_PER_CHUNK).min(nz - 1) {
                     if ctl.cancelled() {
@@ -330,7 +333,28 @@ struct Cells<'a> {
     offset: f64,
     corner_offsets: [usize; 8],
     grid: &'a Grid,
+    /// For 8- and 16-bit samples, the first isovalue index of each possible sample (see
+    /// [`small_sample_table`]); empty for wider types.
+    ki_of_sample: &'a [u32],
 }
+
+/// Samples of at most 16 bits take at most 2¹⁶ values, so their isovalue indices come from a
+/// table instead of a search per vertex, indexed by `order_key` less [`SMALL_KEY_BASE`] (which
+/// places i16::MIN at 0 and u16::MAX at 98303).
+fn small_sample_table<T: Sample>(grid: &Grid, scale: f64, offset: f64) -> Vec<u32> {
+    if std::mem::size_of::<T>() > 2 {
+        return Vec::new();
+    }
+    (0..SMALL_KEYS)
+        .map(|i| {
+            let v = (i as f64 - 32768.0) * scale + offset;
+            if v.is_finite() { grid.first_ge(v) as u32 } else { 0 }
+        })
+        .collect()
+}
+
+const SMALL_KEY_BASE: u64 = (1 << 63) - 32768;
+const SMALL_KEYS: usize = 32768 + 65536;
 
 /// Whether the CPU runs the AVX2+FMA builds of the hot loops.
 #[cfg(target_arch = "x86_64")]
@@ -354,9 +378,16 @@ impl Planes {
     fn load<T: Sample>(&mut self, cx: &Cells, src: &[T], z: usize) {
         let plane = cx.nx * cx.ny;
         let convert = |vals: &mut [f64], kis: &mut [u32], src: &[T]| {
-            for ((v, ki), s) in vals.iter_mut().zip(kis.iter_mut()).zip(src) {
-                *v = s.to_f64() * cx.scale + cx.offset;
-                *ki = if v.is_finite() { cx.grid.first_ge(*v) as u32 } else { 0 };
+            if cx.ki_of_sample.is_empty() {
+                for ((v, ki), s) in vals.iter_mut().zip(kis.iter_mut()).zip(src) {
+                    *v = s.to_f64() * cx.scale + cx.offset;
+                    *ki = if v.is_finite() { cx.grid.first_ge(*v) as u32 } else { 0 };
+                }
+            } else {
+                for ((v, ki), s) in vals.iter_mut().zip(kis.iter_mut()).zip(src) {
+                    *v = s.to_f64() * cx.scale + cx.offset;
+                    *ki = cx.ki_of_sample[(s.order_key() - SMALL_KEY_BASE) as usize];
+                }
             }
         };
         if self.z == Some(z) {
@@ -425,22 +456,25 @@ fn slab(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
 /// The five tetrahedra of a cell whose corner 000 has parity `P`: values `c`, isovalue indices `ki`.
 #[inline(always)]
 fn cell_tets<const P: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv_h: [f64; 3], grid: &Grid, batch: &mut Batch, acc: &mut Acc) {
+    let steps = grid.k + 1;
     for ti in 0..5 {
         let t = &decomposition::CELL_TETS[P][ti];
         let central = ti == decomposition::CENTRAL[P];
-        // first_ge is monotone, so the sorted indices are those of the sorted values.
-        let kk = sort4_usize([ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]]);
+        let kt = [ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]];
+        // The tetrahedron spans isovalues k_min..k_max (the full sort only for wide spans).
+        let (k_min, k_max) = (kt[0].min(kt[1]).min(kt[2].min(kt[3])), kt[0].max(kt[1]).max(kt[2].max(kt[3])));
         let tv = if central { tet_volume * 2.0 } else { tet_volume };
-        acc.step[kk[3]] += tv;
+        acc.step[ti * steps + k_max] += tv;
         let g2 = decomposition::gradient_squared(c, t, central, inv_h);
         let v = [c[t[0]], c[t[1]], c[t[2]], c[t[3]]];
-        if kk[3] - kk[0] <= DIRECT_SPAN {
+        if k_max - k_min <= DIRECT_SPAN {
             // None or a few isovalues in the tetrahedron's range (nearly all of them when
             // isovalues are about as far apart as a cell's values): batched, without a branch
             // on how many (which would mispredict about every other time).
-            batch.push_span(v, kk[0], kk[3], tv, g2, acc, grid);
+            batch.push_span(v, k_min, k_max, tv, g2, acc, grid);
         } else {
-            add_tet(acc, grid, tet::sort4(v), kk, tv, g2);
+            // first_ge is monotone, so the sorted indices are those of the sorted values.
+            add_tet(acc, grid, tet::sort4(v), sort4_usize(kt), tv, g2);
         }
     }
 }
