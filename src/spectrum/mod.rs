@@ -456,26 +456,35 @@ fn slab(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
 /// The five tetrahedra of a cell whose corner 000 has parity `P`: values `c`, isovalue indices `ki`.
 #[inline(always)]
 fn cell_tets<const P: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv_h: [f64; 3], grid: &Grid, batch: &mut Batch, acc: &mut Acc) {
-    let steps = grid.k + 1;
-    for ti in 0..5 {
-        let t = &decomposition::CELL_TETS[P][ti];
-        let central = ti == decomposition::CENTRAL[P];
-        let kt = [ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]];
-        // The tetrahedron spans isovalues k_min..k_max (the full sort only for wide spans).
-        let (k_min, k_max) = (kt[0].min(kt[1]).min(kt[2].min(kt[3])), kt[0].max(kt[1]).max(kt[2].max(kt[3])));
-        let tv = if central { tet_volume * 2.0 } else { tet_volume };
-        acc.step[ti * steps + k_max] += tv;
-        let g2 = decomposition::gradient_squared(c, t, central, inv_h);
-        let v = [c[t[0]], c[t[1]], c[t[2]], c[t[3]]];
-        if k_max - k_min <= DIRECT_SPAN {
-            // None or a few isovalues in the tetrahedron's range (nearly all of them when
-            // isovalues are about as far apart as a cell's values): batched, without a branch
-            // on how many (which would mispredict about every other time).
-            batch.push_span(v, k_min, k_max, tv, g2, acc, grid);
-        } else {
-            // first_ge is monotone, so the sorted indices are those of the sorted values.
-            add_tet(acc, grid, tet::sort4(v), sort4_usize(kt), tv, g2);
-        }
+    // Written out with constant indices rather than a loop, so that every corner is a fixed
+    // register or stack slot (the loop was not unrolled, and reloaded the corners each time).
+    one_tet::<P, 0>(c, ki, tet_volume, inv_h, grid, batch, acc);
+    one_tet::<P, 1>(c, ki, tet_volume, inv_h, grid, batch, acc);
+    one_tet::<P, 2>(c, ki, tet_volume, inv_h, grid, batch, acc);
+    one_tet::<P, 3>(c, ki, tet_volume, inv_h, grid, batch, acc);
+    one_tet::<P, 4>(c, ki, tet_volume, inv_h, grid, batch, acc);
+}
+
+/// Tetrahedron `TI` of a cell of parity `P`.
+#[inline(always)]
+fn one_tet<const P: usize, const TI: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv_h: [f64; 3], grid: &Grid, batch: &mut Batch, acc: &mut Acc) {
+    let t = &decomposition::CELL_TETS[P][TI];
+    let central = TI == decomposition::CENTRAL[P];
+    let kt = [ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]];
+    // The tetrahedron spans isovalues k_min..k_max (the full sort only for wide spans).
+    let (k_min, k_max) = (kt[0].min(kt[1]).min(kt[2].min(kt[3])), kt[0].max(kt[1]).max(kt[2].max(kt[3])));
+    let tv = if central { tet_volume * 2.0 } else { tet_volume };
+    acc.step[TI * (grid.k + 1) + k_max] += tv;
+    let g2 = decomposition::gradient_squared(c, t, central, inv_h);
+    let v = [c[t[0]], c[t[1]], c[t[2]], c[t[3]]];
+    if k_max - k_min <= DIRECT_SPAN {
+        // None or a few isovalues in the tetrahedron's range (nearly all of them when
+        // isovalues are about as far apart as a cell's values): batched, without a branch
+        // on how many (which would mispredict about every other time).
+        batch.push_span(v, k_min, k_max, tv, g2, acc, grid);
+    } else {
+        // first_ge is monotone, so the sorted indices are those of the sorted values.
+        add_tet(acc, grid, tet::sort4(v), sort4_usize(kt), tv, g2);
     }
 }
 
