@@ -121,7 +121,7 @@ fn main() {
     let _ = std::fs::read(&raw);
     let exe = std::env::current_exe().unwrap();
     let group = std::env::args().skip(1).find(|a| !a.starts_with('-')).unwrap_or_default();
-    println!("| case | time (median of 3) | throughput | peak memory / voxel bytes |");
+    println!("| case | time: median of 5 (fastest) | throughput | peak memory / voxel bytes |");
     println!("|---|---|---|---|");
     for (case, label, goal) in [
         ("raw", "read 512³ u16 raw", "≥ 500 MB/s"),
@@ -140,7 +140,7 @@ fn main() {
         if !in_group {
             continue;
         }
-        let mut runs: Vec<(f64, f64, f64)> = (0..3)
+        let mut runs: Vec<(f64, f64, f64)> = (0..5)
             .map(|_| {
                 let out = std::process::Command::new(&exe).env("VOLSTUDIO_BENCH_CASE", case).output().expect("run case");
                 let s = String::from_utf8_lossy(&out.stdout);
@@ -150,9 +150,10 @@ fn main() {
             })
             .collect();
         runs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let (t, bytes, peak) = runs[1];
+        let (t, bytes, peak) = runs[2];
+        let fastest = runs[0].0;
         let mbs = bytes / t / 1e6;
         let goal = if goal.is_empty() { String::new() } else if goal.starts_with("VTK") { format!(" ({goal})") } else { format!(" (goal {goal})") };
-        println!("| {label}{goal} | {t:.3} s | {mbs:.0} MB/s | {:.2}× |", peak / bytes);
+        println!("| {label}{goal} | {t:.3} s ({fastest:.3} s) | {mbs:.0} MB/s | {:.2}× |", peak / bytes);
     }
 }

@@ -118,6 +118,20 @@ fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     }
     let s = h.state().spectrum.clone().expect("the spectrum finished");
     assert_eq!(s.isovalues.len(), 256);
+    // The geometry shows first; the component counts follow in a second background stage.
+    for _ in 0..400 {
+        h.run();
+        if h.state().spectrum.as_ref().is_some_and(|s| s.components.is_some()) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    h.run();
+    let comps = h.state().spectrum.as_ref().and_then(|s| s.components.clone()).expect("components counted");
+    // |x| on the box: one sphere inside, then eight corner pieces once w passes the faces.
+    assert_eq!(comps[128], 1);
+    assert_eq!(*comps.iter().max().unwrap(), 8);
+    h.get_by_label("components β₀(w)");
     let before = h.state().preset.params.transfer.one_d.opacity.clone();
     let at = egui::pos2(820.0, 730.0);
     h.hover_at(at);

@@ -24,6 +24,22 @@ impl SpectrumJob {
         SpectrumJob { ctl, handle }
     }
 
+    /// Adds the component counts to a finished geometric spectrum of timestep `t` (the second,
+    /// slower stage, so that A, V and G can be shown while the components are counted).
+    pub fn spawn_components(volume: Arc<Volume>, t: usize, geometry: Arc<Spectrum>) -> SpectrumJob {
+        let ctl = Arc::new(Control::default());
+        let c = ctl.clone();
+        let handle = std::thread::Builder::new()
+            .name("volstudio-components".into())
+            .spawn(move || {
+                let mut s = (*geometry).clone();
+                s.components = Some(super::topology::components(&volume, t, &s.isovalues, &c)?);
+                Ok(s)
+            })
+            .ok();
+        SpectrumJob { ctl, handle }
+    }
+
     /// Fraction done, in [0, 1].
     pub fn progress(&self) -> f32 {
         self.ctl.progress()

@@ -89,11 +89,16 @@ pub struct StudioApp {
     viewport_size: (usize, usize),
     /// The bottom panel shows the contour spectrum instead of the opacity editor.
     pub show_spectrum: bool,
+    /// The geometric spectrum (A, V, G) being computed.
     pub spectrum_job: Option<crate::spectrum::job::SpectrumJob>,
+    /// Then the component counts of the spectrum shown.
+    pub components_job: Option<crate::spectrum::job::SpectrumJob>,
+    /// The user cancelled counting components of this volume (not restarted until the volume changes).
+    pub components_cancelled: bool,
     pub spectrum: Option<Arc<crate::spectrum::Spectrum>>,
     pub spectrum_cache: crate::spectrum::job::SpectrumCache,
-    /// Which curves the spectrum plot shows: area, volume below, gradient integral.
-    pub spectrum_curves: [bool; 3],
+    /// Which curves the spectrum plot shows: area, volume below, gradient integral, components.
+    pub spectrum_curves: [bool; 4],
 }
 
 impl StudioApp {
@@ -143,9 +148,11 @@ impl StudioApp {
             viewport_size: (256, 256),
             show_spectrum: false,
             spectrum_job: None,
+            components_job: None,
+            components_cancelled: false,
             spectrum: None,
             spectrum_cache: Default::default(),
-            spectrum_curves: [true, true, true],
+            spectrum_curves: [true, true, true, true],
         }
     }
 
@@ -179,30 +186,51 @@ impl StudioApp {
         !self.redo.is_empty()
     }
 
-    /// The spectrum parameters the panel uses.
+    /// The spectrum parameters the panel uses (the geometry; components come second).
     pub fn spectrum_params() -> crate::spectrum::SpectrumParams {
         crate::spectrum::SpectrumParams { isovalues: 256, range: None, components: false }
     }
 
-    /// Starts (or finds cached) the spectrum of the current volume; takes a finished result.
+    /// Drives the spectrum panel's two background stages: the geometric spectrum first (shown as
+    /// soon as it is there), then its component counts; both cached per volume.
     pub fn poll_spectrum(&mut self) {
-        let params = Self::spectrum_params();
+        use crate::spectrum::job::SpectrumJob;
+        let geometry = Self::spectrum_params();
+        let full = crate::spectrum::SpectrumParams { components: true, ..geometry.clone() };
         if let Some(job) = &mut self.spectrum_job {
             if let Some(r) = job.try_take() {
                 self.spectrum_job = None;
                 match r {
-                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, 0, params, s)),
+                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, 0, geometry, s)),
                     Err(e) => self.error = Some(format!("contour spectrum: {e}")),
                 }
             }
             return;
         }
-        match self.spectrum_cache.get(&self.volume, 0, &params) {
-            Some(s) => self.spectrum = Some(s),
-            None => {
-                self.spectrum = None;
-                self.spectrum_job = Some(crate::spectrum::job::SpectrumJob::spawn(self.volume.clone(), 0, params));
+        if let Some(job) = &mut self.components_job {
+            if let Some(r) = job.try_take() {
+                self.components_job = None;
+                match r {
+                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, 0, full, s)),
+                    Err(crate::spectrum::SpectrumError::Cancelled) => self.components_cancelled = true,
+                    Err(e) => {
+                        self.components_cancelled = true;
+                        self.error = Some(format!("isosurface components: {e}"));
+                    }
+                }
             }
+            return;
+        }
+        if let Some(s) = self.spectrum_cache.get(&self.volume, 0, &full) {
+            self.spectrum = Some(s);
+        } else if let Some(s) = self.spectrum_cache.get(&self.volume, 0, &geometry) {
+            if !self.components_cancelled {
+                self.components_job = Some(SpectrumJob::spawn_components(self.volume.clone(), 0, s.clone()));
+            }
+            self.spectrum = Some(s);
+        } else {
+            self.spectrum = None;
+            self.spectrum_job = Some(SpectrumJob::spawn(self.volume.clone(), 0, geometry));
         }
     }
 
@@ -300,9 +328,10 @@ impl StudioApp {
                 self.histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
                 self.volume = Arc::new(v);
                 self.volume_spec = spec.to_string();
-                if let Some(j) = self.spectrum_job.take() {
-                    j.cancel();
-                }
+                // Dropping a job cancels it.
+                self.spectrum_job = None;
+                self.components_job = None;
+                self.components_cancelled = false;
                 self.spectrum = None;
                 self.generation += 1;
                 self.error = None;

@@ -301,8 +301,9 @@ pub fn add_opacity_point(tf: &mut crate::transfer::TransferFunction1D, value: f6
 }
 
 /// The contour spectrum of the volume (computed in the background with a progress bar): area,
-/// volume below and gradient integral against isovalue, each normalised to its maximum and
-/// switchable; hover shows the values; a click places a narrow opacity tent at that isovalue.
+/// volume below, gradient integral and — counted after them, cancellable — the isosurface's
+/// connected components against isovalue, each normalised to its maximum and switchable; hover
+/// shows the values; a click places a narrow opacity tent at that isovalue.
 pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     app.poll_spectrum();
     if let Some(job) = &app.spectrum_job {
@@ -318,14 +319,33 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         ui.checkbox(&mut app.spectrum_curves[0], "area A(w)");
         ui.checkbox(&mut app.spectrum_curves[1], "volume below V(w)");
         ui.checkbox(&mut app.spectrum_curves[2], "gradient integral G(w)");
+        if let Some(job) = &app.components_job {
+            ui.add(egui::ProgressBar::new(job.progress()).desired_width(140.0).text("counting components…"));
+            if ui.button("Cancel components").clicked() {
+                job.cancel();
+            }
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        } else if s.components.is_some() {
+            ui.checkbox(&mut app.spectrum_curves[3], "components β₀(w)")
+                .on_hover_text("connected components of the isosurface {f = w}, from the contour tree's join and split sweeps");
+        } else if app.components_cancelled && ui.button("Count components").clicked() {
+            app.components_cancelled = false;
+        }
         ui.label("— click to place an opacity feature at that isovalue");
     });
     let norm = |v: &[f64]| -> Vec<[f64; 2]> {
         let m = v.iter().cloned().fold(0.0, f64::max).max(1e-300);
         s.isovalues.iter().zip(v).map(|(w, y)| [*w, y / m]).collect()
     };
-    let curves = [(norm(&s.area), "area", egui::Color32::from_rgb(90, 170, 250)), (norm(&s.volume_below), "volume below", egui::Color32::from_rgb(120, 220, 120)), (norm(&s.gradient_integral), "gradient integral", egui::Color32::from_rgb(250, 120, 90))];
-    let shown = app.spectrum_curves;
+    let counts: Option<Vec<f64>> = s.components.as_ref().map(|c| c.iter().map(|&x| x as f64).collect());
+    let mut curves = vec![
+        (norm(&s.area), "area", egui::Color32::from_rgb(90, 170, 250), app.spectrum_curves[0]),
+        (norm(&s.volume_below), "volume below", egui::Color32::from_rgb(120, 220, 120), app.spectrum_curves[1]),
+        (norm(&s.gradient_integral), "gradient integral", egui::Color32::from_rgb(250, 120, 90), app.spectrum_curves[2]),
+    ];
+    if let Some(c) = &counts {
+        curves.push((norm(c), "components", egui::Color32::from_rgb(200, 140, 240), app.spectrum_curves[3]));
+    }
     let resp = egui_plot::Plot::new("spectrum")
         .height(ui.available_height().max(60.0))
         .allow_drag(false)
@@ -339,19 +359,20 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             move |pos| match pos {
                 egui_plot::HoverPosition::NearDataPoint { plot_name, index, .. } => {
                     let i = (*index).min(s.isovalues.len().saturating_sub(1));
-                    let v = match *plot_name {
-                        "area" => s.area[i],
-                        "volume below" => s.volume_below[i],
-                        _ => s.gradient_integral[i],
-                    };
-                    Some(format!("{plot_name}\nw = {:.4}\n{v:.5}", s.isovalues[i]))
+                    let w = s.isovalues[i];
+                    Some(match *plot_name {
+                        "components" => format!("components\nw = {w:.4}\n{}", s.components.as_ref().map_or(0, |c| c[i])),
+                        "area" => format!("area\nw = {w:.4}\n{:.5}", s.area[i]),
+                        "volume below" => format!("volume below\nw = {w:.4}\n{:.5}", s.volume_below[i]),
+                        _ => format!("gradient integral\nw = {w:.4}\n{:.5}", s.gradient_integral[i]),
+                    })
                 }
                 egui_plot::HoverPosition::Elsewhere { position } => Some(format!("w = {:.4}", position.x)),
             }
         })
         .show(ui, |pui| {
-            for (i, (pts, name, c)) in curves.into_iter().enumerate() {
-                if shown[i] {
+            for (pts, name, c, shown) in curves {
+                if shown {
                     pui.line(egui_plot::Line::new(name, pts).color(c));
                 }
             }
