@@ -520,7 +520,21 @@ fn background_job_reports_progress_cancels_and_caches() {
     assert!(cache.get(&other, 0, &p).is_none(), "another volume object never hits");
     // A cancelled job stops with Cancelled.
     let big = Arc::new(open("synth:sphere:160"));
-    let job = SpectrumJob::spawn(big, 0, params(256, None, true));
+    let job = SpectrumJob::spawn(big.clone(), 0, params(256, None, true));
+    job.cancel();
+    assert_eq!(job.wait().unwrap_err(), SpectrumError::Cancelled);
+    // The components as a second stage on a finished geometry: the same counts as computing
+    // both at once, progress that ends at 1, and a cancel that stops it.
+    let geometry = Arc::new(compute(&v, 0, &params(64, None, false), &Control::default()).unwrap());
+    assert!(geometry.components.is_none());
+    let mut job = SpectrumJob::spawn_components(v.clone(), 0, geometry.clone());
+    while !job.is_finished() {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    assert_eq!(job.progress(), 1.0);
+    assert_eq!(job.try_take().unwrap().unwrap(), s);
+    let g = Arc::new(compute(&big, 0, &params(256, None, false), &Control::default()).unwrap());
+    let job = SpectrumJob::spawn_components(big, 0, g);
     job.cancel();
     assert_eq!(job.wait().unwrap_err(), SpectrumError::Cancelled);
 }

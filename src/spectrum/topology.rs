@@ -17,6 +17,9 @@ use std::sync::atomic::Ordering;
 
 const NONE: u32 = u32::MAX;
 
+/// Vertices swept between progress updates and cancellation checks.
+const PROGRESS_STEP: usize = 1 << 16;
+
 /// Components of the isosurface at each of `isovalues` (sorted ascending) for timestep `t`.
 ///
 /// Cutting the contour tree at level w leaves one piece per component of {f ≥ w} and one per
@@ -43,9 +46,10 @@ pub fn components(vol: &Volume, t: usize, isovalues: &[f64], ctl: &Control) -> R
 fn count_components<T: Sample>(src: &[T], vol: &Volume, isovalues: &[f64], ctl: &Control) -> Result<Vec<u64>, SpectrumError> {
     let (scale, offset) = (vol.value_scale, vol.value_offset);
     let value = |i: u32| src[i as usize].to_f64() * scale + offset;
-    ctl.total.fetch_add(3, Ordering::Relaxed);
+    // Progress: the sort as one unit, then one per PROGRESS_STEP vertices of each sweep.
+    ctl.total.fetch_add(1 + 2 * src.len().div_ceil(PROGRESS_STEP), Ordering::Relaxed);
     let order = finite_in_key_order(src, scale, offset, ctl)?;
-    ctl.done.fetch_add(1, Ordering::Relaxed);
+    ctl.done.fetch_add(1 + 2 * (src.len().div_ceil(PROGRESS_STEP) - order.len().div_ceil(PROGRESS_STEP)), Ordering::Relaxed);
     let m = order.len();
     // A negative scale reverses the order of values; ties stay broken consistently.
     let reversed = scale < 0.0;
@@ -75,7 +79,6 @@ fn count_components<T: Sample>(src: &[T], vol: &Volume, isovalues: &[f64], ctl: 
         || sweep_count(&order, !reversed, &up_marks, n, &nb, ctl),
     );
     let ((sub, parts), (mut sup, _)) = (sub?, sup?);
-    ctl.done.fetch_add(2, Ordering::Relaxed);
     sup.reverse();
     Ok(sub.iter().zip(&sup).map(|(&a, &b)| (a + b).saturating_sub(parts)).collect())
 }
@@ -134,8 +137,13 @@ fn sweep_count(order: &[u32], reverse: bool, marks: &[usize], n: usize, nb: &Nei
             counts.push(count);
             next += 1;
         }
-        if p % (1 << 16) == 0 && ctl.cancelled() {
-            return Err(SpectrumError::Cancelled);
+        if p % PROGRESS_STEP == 0 {
+            if ctl.cancelled() {
+                return Err(SpectrumError::Cancelled);
+            }
+            if p > 0 {
+                ctl.done.fetch_add(1, Ordering::Relaxed);
+            }
         }
         let v = order[if reverse { m - 1 - p } else { p }];
         // The sweep jumps around the grid in value order, so fetch the union–find entries of a
@@ -160,6 +168,9 @@ fn sweep_count(order: &[u32], reverse: bool, marks: &[usize], n: usize, nb: &Nei
         });
     }
     counts.resize(marks.len(), count);
+    if m > 0 {
+        ctl.done.fetch_add(1, Ordering::Relaxed);
+    }
     Ok((counts, count))
 }
 
