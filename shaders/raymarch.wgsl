@@ -54,6 +54,10 @@ struct Uniforms {
 // #if HALOS
 @group(0) @binding(5) var halos: texture_3d<f32>;
 // #endif
+// #if HW_FILTER
+// The texture units' trilinear filter, used only where the device proved it exact (src/gpu/mod.rs).
+@group(0) @binding(7) var linear_clamp: sampler;
+// #endif
 
 // 0^0 := 1 and negative bases clamp to 0 (SPEC §0): WGSL's pow(0, 0) is undefined.
 fn safe_pow(x: f32, e: f32) -> f32 {
@@ -110,19 +114,29 @@ fn load_value(i: vec3<i32>) -> f32 {
     return textureLoad(values, clamp(i, vec3<i32>(0), d), 0).x;
 }
 
+// Trilinear reconstruction of texture `t` at world position `x`.
+fn reconstruct(t: texture_3d<f32>, x: vec3<f32>) -> vec4<f32> {
+// #if HW_FILTER
+    // Texel i's centre is at (i + 0.5)/dims in texture coordinates; clamp-to-edge as above.
+    return textureSampleLevel(t, linear_clamp, (voxel_coords(x) + 0.5) / u.dims_lut.xyz, 0.0);
+// #else
+    return trilinear(t, voxel_coords(x));
+// #endif
+}
+
 fn value_at(x: vec3<f32>) -> f32 {
-    return trilinear(values, voxel_coords(x)).x;
+    return reconstruct(values, x).x;
 }
 
 // #if GRADIENTS
 fn gradient_at(x: vec3<f32>) -> vec3<f32> {
-    return trilinear(grads, voxel_coords(x)).xyz;
+    return reconstruct(grads, x).xyz;
 }
 // #endif
 
 // #if HALOS
 fn halo_at(x: vec3<f32>) -> f32 {
-    return trilinear(halos, voxel_coords(x)).x;
+    return reconstruct(halos, x).x;
 }
 // #endif
 

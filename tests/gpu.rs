@@ -64,9 +64,12 @@ fn every_composed_shader_variant_parses_and_validates() {
     assert!(vs.len() > 30, "the variant list must not be empty");
     let mut seen = std::collections::BTreeSet::new();
     for p in &vs {
-        let f = Features::of(p).unwrap();
-        if seen.insert(f.clone()) {
-            validate(&compose::raymarch_source(&f));
+        // Each with the shader's own trilinear filter and with the texture units'.
+        for hw in [false, true] {
+            let f = Features::of(p).unwrap().with("HW_FILTER", hw);
+            if seen.insert(f.clone()) {
+                validate(&compose::raymarch_source(&f));
+            }
         }
     }
     // Every feature name in the shader is exercised by some variant.
@@ -126,6 +129,46 @@ fn device() -> Option<GpuContext> {
             eprintln!("SKIPPED (no GPU adapter): {e}");
             None
         }
+    }
+}
+
+#[test]
+fn the_texture_filter_is_used_only_where_exact_and_matches_the_shaders_own() {
+    let Some(mut ctx) = device() else { return };
+    let filterable = ctx.device.features().contains(wgpu::Features::FLOAT32_FILTERABLE);
+    let forced = std::env::var("VOLSTUDIO_FILTER").is_ok_and(|v| v.eq_ignore_ascii_case("manual"));
+    if filterable {
+        let e = volstudio::gpu::filter_error(&ctx).unwrap();
+        eprintln!("texture filter error on {}: {e:.2e} (exact below {:.0e})", ctx.adapter_info.name, volstudio::gpu::FILTER_EXACT);
+        assert_eq!(ctx.exact_filtering, !forced && e < volstudio::gpu::FILTER_EXACT);
+    } else {
+        assert!(!ctx.exact_filtering, "no float32 filtering, yet the texture filter is in use");
+    }
+    if !ctx.exact_filtering {
+        eprintln!("SKIPPED the comparison: this device reconstructs in the shader only");
+        return;
+    }
+    // Where the texture filter is exact, both paths give the same image (f32 rounding apart),
+    // for values, gradients and halos, in the ray marcher and the slicer.
+    let v = open("synth:tissue-bone:24");
+    let mut p = RenderParams::default();
+    p.shading.model = ShadingModel::BlinnPhong;
+    p.illustration.halos = true;
+    p.illustration.boundary = true;
+    p.camera.distance = 5.0;
+    let scene = Scene::new(&v, 0, &p, 48, 40);
+    let mut images = Vec::new();
+    for exact in [true, false] {
+        ctx.exact_filtering = exact;
+        let mut rm = RayMarcher::new();
+        let mut sl = volstudio::gpu::slicer::Slicer::new();
+        images.push((rm.render(&ctx, &scene, &p, 48, 40).unwrap(), sl.render(&ctx, &scene, &p, 48, 40).unwrap()));
+    }
+    for (a, b, what) in [(&images[0].0, &images[1].0, "ray march"), (&images[0].1, &images[1].1, "slices")] {
+        let e = compare(a, b);
+        // f32 rounding of the texture coordinates and of the weights, over ~100 samples.
+        assert!(e.mean_abs < 1e-5 && e.max_abs < 1e-3, "{what}: texture filter vs shader filter {e:?}");
+        assert!(a.pixels.iter().any(|q| q[0] > 0.05), "{what}: the image is not blank");
     }
 }
 
@@ -231,9 +274,11 @@ fn every_slicing_variant_parses_and_validates() {
     for p in variants() {
         match compose::slices_features(&p) {
             Ok(f) => {
-                let src = compose::slices_source(&f);
-                assert!(!src.contains("@compute"), "the slicer's shader carries the ray marcher's entry point");
-                validate(&src);
+                for hw in [false, true] {
+                    let src = compose::slices_source(&f.clone().with("HW_FILTER", hw));
+                    assert!(!src.contains("@compute"), "the slicer's shader carries the ray marcher's entry point");
+                    validate(&src);
+                }
                 count += 1;
             }
             Err(e) => assert!(e.to_string().contains("slicing renderer"), "refused without naming the renderer: {e}"),

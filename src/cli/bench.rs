@@ -150,7 +150,8 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             }
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new()?;
-            device = format!("{} ({:?}){}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
+            let filter = if ctx.exact_filtering { "texture units' trilinear filter (exact on this device)" } else { "trilinear in the shader (8 loads)" };
+            device = format!("{} ({:?}){}; reconstruction: {filter}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
             let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
             let params = p.clone();
             let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h) } else { rm.render(&ctx, scene, &params, w, h) };

@@ -113,6 +113,17 @@ impl Features {
     pub fn has(&self, name: &str) -> bool {
         self.0.contains(name)
     }
+
+    /// This set with feature `name` switched on or off (for what the device decides, such as
+    /// `HW_FILTER`, rather than the frame).
+    pub fn with(mut self, name: &'static str, on: bool) -> Features {
+        if on {
+            self.0.insert(name);
+        } else {
+            self.0.remove(name);
+        }
+        self
+    }
 }
 
 /// Keeps the lines of `src` whose `// #if` conditions hold for `enabled`.

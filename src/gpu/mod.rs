@@ -33,6 +33,14 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter_info: wgpu::AdapterInfo,
+    /// Whether the renderers reconstruct with the texture units' trilinear filter
+    /// (`textureSampleLevel`) instead of eight loads weighted in the shader: only where the
+    /// device filters 32-bit floats and a probe at start-up found its weights exact (lavapipe's
+    /// are f32; most hardware keeps 8 fractional bits, 100× the error the GPU-vs-CPU tests
+    /// allow). `VOLSTUDIO_FILTER=manual` forces the shader's own filter.
+    pub exact_filtering: bool,
+    /// The linear, clamp-to-edge sampler of that filter.
+    pub linear: wgpu::Sampler,
 }
 
 impl GpuContext {
@@ -59,11 +67,80 @@ impl GpuContext {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("volstudio"),
             required_limits: limits,
+            required_features: adapter.features() & wgpu::Features::FLOAT32_FILTERABLE,
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
-        Ok(GpuContext { device, queue, adapter_info })
+        let linear = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("linear clamp"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let mut ctx = GpuContext { device, queue, adapter_info, exact_filtering: false, linear };
+        let forced_manual = std::env::var("VOLSTUDIO_FILTER").is_ok_and(|v| v.eq_ignore_ascii_case("manual"));
+        if !forced_manual && ctx.device.features().contains(wgpu::Features::FLOAT32_FILTERABLE) {
+            ctx.exact_filtering = filter_error(&ctx).is_ok_and(|e| e < FILTER_EXACT);
+        }
+        Ok(ctx)
     }
+}
+
+/// The largest error (in units of the difference between two texels) a trilinear filter may
+/// make to count as exact: f32 coordinate rounding, far below 8-bit weights' 1/512.
+pub const FILTER_EXACT: f32 = 1e-5;
+
+/// The device's trilinear filter against exact interpolation: the worst error over 256
+/// fractions between two texels of an R32Float 3D texture holding 0 and 1.
+pub fn filter_error(ctx: &GpuContext) -> Result<f32, GpuError> {
+    const SRC: &str = r#"
+@group(0) @binding(0) var t: texture_3d<f32>;
+@group(0) @binding(1) var s: sampler;
+@group(0) @binding(2) var<storage, read_write> o: array<f32>;
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) g: vec3<u32>) {
+    let f = (f32(g.x) + 0.37) / 256.0;
+    // Texel centres of a 2-texel axis sit at 0.25 and 0.75; y and z at a centre.
+    o[g.x] = textureSampleLevel(t, s, vec3<f32>(0.25 + 0.5 * f, 0.25, 0.25), 0.0).x - f;
+}
+"#;
+    let dev = &ctx.device;
+    let texel = [0f32, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
+    let tex = dev.create_texture_with_data(
+        &ctx.queue,
+        &wgpu::TextureDescriptor { label: Some("filter probe"), size: wgpu::Extent3d { width: 2, height: 2, depth_or_array_layers: 2 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format: wgpu::TextureFormat::R32Float, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        bytemuck::cast_slice(&texel),
+    );
+    let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("filter probe"), source: wgpu::ShaderSource::Wgsl(SRC.into()) });
+    let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: Some("filter probe"), layout: None, module: &module, entry_point: Some("main"), compilation_options: Default::default(), cache: None });
+    let bytes = 256 * 4;
+    let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("filter probe"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+    let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("filter probe readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
+    let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("filter probe"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&ctx.linear) },
+            wgpu::BindGroupEntry { binding: 2, resource: out.as_entire_binding() },
+        ],
+    });
+    let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("filter probe") });
+    {
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("filter probe"), timestamp_writes: None });
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bg, &[]);
+        pass.dispatch_workgroups(4, 1, 1);
+    }
+    enc.copy_buffer_to_buffer(&out, 0, &staging, 0, bytes);
+    ctx.queue.submit([enc.finish()]);
+    let slice = map_read(ctx, &staging)?;
+    let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+    let errors: &[f32] = bytemuck::cast_slice(&data);
+    // NaN counts as inexact.
+    Ok(errors.iter().map(|e| if e.is_nan() { f32::INFINITY } else { e.abs() }).fold(0.0, f32::max))
 }
 
 /// The compute ray marcher: pipelines cached per feature set, volume textures cached per scene
@@ -164,7 +241,7 @@ impl RayMarcher {
 
     /// Renders a prepared scene (tiled for large images) and reads the image back.
     pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
-        let f = Features::of(p)?;
+        let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
         let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
         let dev = &ctx.device;
@@ -183,7 +260,7 @@ impl RayMarcher {
                 let bytes = (tw * th * 16) as u64;
                 let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-                let mut entries = shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref());
+                let mut entries = shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
@@ -223,7 +300,8 @@ pub(crate) fn layout_entry(binding: u32, visibility: wgpu::ShaderStages, ty: wgp
 /// `uniform_stages`), 1 the values, 2 the LUT, and 4 the gradients and 5 the halo field when
 /// the features use them (seen by `stages`).
 pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, stages: wgpu::ShaderStages) -> Vec<wgpu::BindGroupLayoutEntry> {
-    let tex = |binding| layout_entry(binding, stages, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false });
+    let filterable = f.has("HW_FILTER");
+    let tex = |binding| layout_entry(binding, stages, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false });
     let mut entries = vec![
         layout_entry(0, uniform_stages, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
         tex(1),
@@ -235,11 +313,14 @@ pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, st
     if f.has("HALOS") {
         entries.push(tex(5));
     }
+    if filterable {
+        entries.push(layout_entry(7, stages, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)));
+    }
     entries
 }
 
 /// The resources of [`shared_layout`]'s bindings.
-pub(crate) fn shared_bindings<'a>(uniforms: &'a wgpu::Buffer, values: &'a wgpu::TextureView, lut: &'a wgpu::Buffer, grads: Option<&'a wgpu::TextureView>, halos: Option<&'a wgpu::TextureView>) -> Vec<wgpu::BindGroupEntry<'a>> {
+pub(crate) fn shared_bindings<'a>(uniforms: &'a wgpu::Buffer, values: &'a wgpu::TextureView, lut: &'a wgpu::Buffer, grads: Option<&'a wgpu::TextureView>, halos: Option<&'a wgpu::TextureView>, linear: Option<&'a wgpu::Sampler>) -> Vec<wgpu::BindGroupEntry<'a>> {
     let mut entries = vec![
         wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() },
         wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(values) },
@@ -250,6 +331,9 @@ pub(crate) fn shared_bindings<'a>(uniforms: &'a wgpu::Buffer, values: &'a wgpu::
     }
     if let Some(h) = halos {
         entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
+    }
+    if let Some(s) = linear {
+        entries.push(wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::Sampler(s) });
     }
     entries
 }

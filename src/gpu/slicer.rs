@@ -173,7 +173,7 @@ impl Slicer {
 
     /// Renders a prepared scene by slicing (tiled for large images) and reads the image back.
     pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
-        let f = compose::slices_features(p)?;
+        let f = compose::slices_features(p)?.with("HW_FILTER", ctx.exact_filtering);
         let blend = Blend::of(&f, p);
         let (lo, hi) = scene.value_range();
         let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
@@ -197,7 +197,7 @@ impl Slicer {
                 let su = SliceUniforms { forward_ds: [view.forward[0] as f32, view.forward[1] as f32, view.forward[2] as f32, scene.step() as f32], tile: [x0 as f32, y0 as f32, tw as f32, th as f32] };
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
                 let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slice uniforms"), contents: bytemuck::bytes_of(&su), usage: wgpu::BufferUsages::UNIFORM });
-                let mut entries = super::shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref());
+                let mut entries = super::shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 6, resource: sbuf.as_entire_binding() });
                 let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slices"), layout: &bgl, entries: &entries });
                 let target = dev.create_texture(&wgpu::TextureDescriptor {
