@@ -361,6 +361,41 @@ fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(t0, t1);
 }
 
+// #if SKIP
+// Empty-space skipping: one texel per BRICK³ voxels, 0 where the transfer function gives no
+// opacity anywhere in the brick's value range, halo included (src/gpu/mod.rs builds it per frame).
+@group(0) @binding(8) var occupancy: texture_3d<u32>;
+// Keep in sync with `gpu::BRICK`.
+const BRICK: f32 = 8.0;
+
+// How many samples from sample i on (towards lower indices when `backward`) lie in the empty
+// brick that holds x, which contains i; 0 when that brick is occupied.
+fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitter: f32, ds: f32, n: u32, backward: bool) -> u32 {
+    let nb = vec3<i32>(textureDimensions(occupancy));
+    let b = clamp(vec3<i32>(floor(voxel_coords(x) / BRICK)), vec3<i32>(0), nb - vec3<i32>(1));
+    if (textureLoad(occupancy, b, 0).x != 0u) {
+        return 0u;
+    }
+    // The brick's box in world units, and the ray parameters where it enters and leaves it (an
+    // axis the ray runs parallel to never limits: its 1/d is ±1e30).
+    let lo = vec3<f32>(b) * BRICK * u.voxel_runit.xyz - u.half_ds.xyz;
+    let hi = lo + BRICK * u.voxel_runit.xyz;
+    let inv = 1.0 / select(d, vec3<f32>(1e-30), abs(d) < vec3<f32>(1e-30));
+    let ta = (lo - o) * inv;
+    let tb = (hi - o) * inv;
+    if (backward) {
+        // Samples first..=i are inside, first being the first at or past the entry.
+        let t_entry = max(max(min(ta.x, tb.x), min(ta.y, tb.y)), min(ta.z, tb.z));
+        let first = clamp(ceil((t_entry - t0) / ds - jitter), 0.0, f32(i));
+        return i + 1u - u32(first);
+    }
+    // Samples i..next are inside, next being the first at or past the exit.
+    let t_exit = min(min(max(ta.x, tb.x), max(ta.y, tb.y)), max(ta.z, tb.z));
+    let next = clamp(ceil((t_exit - t0) / ds - jitter), f32(i + 1u), f32(n));
+    return u32(next) - i;
+}
+// #endif
+
 // #if RAYMARCH
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -474,15 +509,27 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let r_unit = u.voxel_runit.w;
     var c = vec3<f32>(0.0);
     var trans = 1.0;
-// #if BTF
-    // Back to front over the same sample positions.
     for (var j = 0u; j < n; j++) {
+// #if BTF
+        // Back to front over the same sample positions.
         let i = n - 1u - j;
 // #else
-    for (var i = 0u; i < n; i++) {
+        let i = j;
 // #endif
         let t = t0 + (f32(i) + jitter) * ds;
         let x = o + d * t;
+// #if SKIP
+// #if BTF
+        let skip = empty_samples(o, d, x, i, t0, jitter, ds, n, true);
+// #else
+        let skip = empty_samples(o, d, x, i, t0, jitter, ds, n, false);
+// #endif
+        if (skip > 0u) {
+            // Those samples would each add exactly nothing.
+            j += skip - 1u;
+            continue;
+        }
+// #endif
         let dv = clamp((t - t0) / max(len, 1e-30), 0.0, 1.0);
         let seg = clamp(t1 - t, 0.0, ds);
         let s = shade_sample(x, d, dv, seg * r_unit);

@@ -65,10 +65,16 @@ fn every_composed_shader_variant_parses_and_validates() {
     let mut seen = std::collections::BTreeSet::new();
     for p in &vs {
         // Each with the shader's own trilinear filter and with the texture units'.
+        // Each with the shader's own trilinear filter and with the texture units', and with
+        // empty-space skipping where it applies.
+        let f = Features::of(p).unwrap();
+        let skips = if f.has("MODEL_INTEGRAL") && !f.has("HALOS") { vec![false, true] } else { vec![false] };
         for hw in [false, true] {
-            let f = Features::of(p).unwrap().with("HW_FILTER", hw);
-            if seen.insert(f.clone()) {
-                validate(&compose::raymarch_source(&f));
+            for &skip in &skips {
+                let f = f.clone().with("HW_FILTER", hw).with("SKIP", skip);
+                if seen.insert(f.clone()) {
+                    validate(&compose::raymarch_source(&f));
+                }
             }
         }
     }
@@ -170,6 +176,62 @@ fn the_texture_filter_is_used_only_where_exact_and_matches_the_shaders_own() {
         assert!(e.mean_abs < 1e-5 && e.max_abs < 1e-3, "{what}: texture filter vs shader filter {e:?}");
         assert!(a.pixels.iter().any(|q| q[0] > 0.05), "{what}: the image is not blank");
     }
+}
+
+#[test]
+fn skipping_empty_bricks_changes_no_pixel() {
+    let Some(ctx) = device() else { return };
+    // Two scenes where most bricks are empty: tissue and bone with the tissue transparent, and a
+    // slab of ones in zeros whose faces sit one voxel past a brick boundary, so that the first
+    // sample after an empty brick already counts (a skip that goes one sample too far shows).
+    // Every compositing order, classification, both projections and jitter: skipping must leave
+    // each pixel as it was (the same samples are taken, less those that add exactly nothing).
+    let tissue = open("synth:tissue-bone:40");
+    let n = 32;
+    let slab: Vec<f32> = (0..n * n * n).map(|i| if (9..=22).contains(&(i % n)) && (5..=26).contains(&(i / n % n)) { 1.0 } else { 0.0 }).collect();
+    let mut slab = Volume::new("slab", [n; 3], 1, volstudio::volume::VoxelData::F32(slab));
+    slab.update_stats();
+    let ramp = |lo: f64, peak: f64| vec![
+        volstudio::transfer::OpacityPoint { value: 0.0, opacity: 0.0 },
+        volstudio::transfer::OpacityPoint { value: lo, opacity: 0.0 },
+        volstudio::transfer::OpacityPoint { value: 1.0, opacity: peak },
+    ];
+    // One with skipping, one without, each keeping its pipelines across the variants.
+    let mut marchers = [RayMarcher::new(), RayMarcher::new()];
+    marchers[1].skip_empty = false;
+    let mut count = 0;
+    // The slab is faint, so that what lies behind it (in either direction) shows.
+    for (v, opacity) in [(&tissue, ramp(0.8, 0.6)), (&slab, ramp(0.05, 0.05))] {
+        let orders = variants().into_iter().flat_map(|p| {
+            let mut q = p.clone();
+            q.optics.compositing = Compositing::BackToFront;
+            [p, q]
+        });
+        for (i, mut p) in orders.enumerate() {
+            if !Features::of(&p).unwrap().has("MODEL_INTEGRAL") || p.illustration.halos {
+                continue;
+            }
+            p.transfer.one_d.opacity = opacity.clone();
+            p.camera.distance = 4.0;
+            // All round, so that rays cross the slab's faces both ways along each axis.
+            p.camera.azimuth_deg = 45.0 * (i / 2 % 8) as f64;
+            // Grey, so that absorption-only images are not black on black.
+            p.background = [0.5, 0.5, 0.5];
+            p.quality.jitter = i % 2 == 0;
+            if i % 3 == 0 {
+                p.camera.projection = Projection::Orthographic;
+            }
+            let scene = Scene::new(v, 0, &p, 40, 36);
+            let images: Vec<_> = marchers.iter_mut().map(|rm| rm.render(&ctx, &scene, &p, 40, 36).unwrap()).collect();
+            let e = compare(&images[0], &images[1]);
+            // The same samples in the same order: equal up to the f32 rounding of a skipped
+            // brick's exit parameter, which cannot move a sample that counts.
+            assert!(e.max_abs < 1e-6, "{} variant {i}: skipping changed the image: {e:?}", v.name);
+            assert!(images[0].pixels.iter().any(|q| (q[0] - 0.5).abs() > 0.02), "{} variant {i}: nothing but background", v.name);
+            count += 1;
+        }
+    }
+    assert!(count >= 40, "only {count} variants skip");
 }
 
 fn open(spec: &str) -> Volume {

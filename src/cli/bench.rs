@@ -36,6 +36,9 @@ pub struct BenchArgs {
     /// interleaved, medians over --frames.
     #[arg(long)]
     pub feature_cost: bool,
+    /// Ray-march without empty-space skipping (to see what it saves).
+    #[arg(long)]
+    pub no_skip: bool,
 }
 
 fn feature_cost(a: &BenchArgs, vol: &crate::volume::Volume, base: &RenderParams) -> anyhow::Result<()> {
@@ -153,6 +156,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let filter = if ctx.exact_filtering { "texture units' trilinear filter (exact on this device)" } else { "trilinear in the shader (8 loads)" };
             device = format!("{} ({:?}){}; reconstruction: {filter}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
             let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
+            rm.skip_empty = !a.no_skip;
             let params = p.clone();
             let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h) } else { rm.render(&ctx, scene, &params, w, h) };
             let mut scene = Scene::new(&vol, 0, &params, w, h);
@@ -192,6 +196,16 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         println!("first frame    {t_first:.3} s (device, upload, pipeline, halo/gradient preparation)");
         println!("frame (median) {med:.4} s over {} frames turning {}° each ({:.1} fps)", a.frames, a.turn, 1.0 / med);
         println!("samples/s      ≤ {:.3e}", samples / med);
+        if a.renderer == Renderer::Gpu {
+            let (lo, hi) = scene.value_range();
+            let lut = preset.params.transfer.one_d.bake(lo, hi, preset.params.quality.lut_size.max(2));
+            let grid = crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), crate::gpu::BRICK, 1);
+            let occ = crate::gpu::occupancy(&grid, &lut, lo, hi);
+            let empty = occ.iter().filter(|&&o| o == 0).count() as f64 / occ.len().max(1) as f64;
+            let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| f.has("MODEL_INTEGRAL") && !f.has("HALOS"));
+            let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else { "skipped" };
+            println!("empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}", 100.0 * empty, crate::gpu::BRICK);
+        }
         println!("note           wall time per frame after a finish, readback included (no timestamp queries yet)");
     }
     Ok(())

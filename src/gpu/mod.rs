@@ -151,6 +151,8 @@ pub struct RayMarcher {
     /// A feature whose code is deleted from the WGSL before composition, as in a build that
     /// never had it (the feature-cost benchmark's baseline).
     without: Option<String>,
+    /// Skip empty bricks where the frame allows it (on by default; off to measure or check it).
+    pub skip_empty: bool,
 }
 
 /// The scene's textures on the device: values and (when a term needs them) gradients, uploaded
@@ -159,6 +161,55 @@ pub struct RayMarcher {
 pub struct Volumes {
     /// (scene id, gradients present) → values and gradient views.
     uploaded: Option<((u64, bool), wgpu::TextureView, Option<wgpu::TextureView>)>,
+    /// The scene's min/max bricks for empty-space skipping, by scene id.
+    bricks: Option<(u64, crate::volume::bricks::BrickGrid)>,
+}
+
+/// Voxels per brick edge of the empty-space-skipping grid (keep in sync with `BRICK` in
+/// shaders/raymarch.wgsl).
+pub const BRICK: usize = 8;
+
+/// Skipping pays for its one extra texel load a sample only where this fraction of the bricks
+/// at least is empty.
+pub const SKIP_WORTHWHILE: f64 = 0.05;
+
+/// How far (in LUT entries) the shader's f32 LUT coordinate may stray from the exact one: the
+/// rounding of the trilinear value and of (v − lo)/(hi − lo)·(n − 1), some 1e-4 entries for a
+/// 1024-entry table even with CT values far from zero; 1/16 leaves a wide margin.
+const ENTRY_MARGIN: f64 = 1.0 / 16.0;
+
+/// Per brick, whether the transfer function baked into `lut` (entries over [`lo`, `hi`], read
+/// with linear interpolation as `classify` does) gives opacity anywhere in its value range: a
+/// prefix count of the entries with α > 0, so each brick is O(1). [`ENTRY_MARGIN`] covers f32
+/// rounding of the LUT coordinate; a brick with a NaN sample is always occupied.
+pub fn occupancy(grid: &crate::volume::bricks::BrickGrid, lut: &[[f32; 4]], lo: f64, hi: f64) -> Vec<u8> {
+    let n = lut.len().max(2);
+    let mut nonzero = vec![0usize; lut.len() + 1];
+    for (k, e) in lut.iter().enumerate() {
+        nonzero[k + 1] = nonzero[k] + usize::from(e[3] > 0.0);
+    }
+    let entry = |v: f32| -> f64 {
+        if hi > lo {
+            ((v as f64 - lo) / (hi - lo)).clamp(0.0, 1.0) * (n - 1) as f64
+        } else {
+            0.0
+        }
+    };
+    grid.ranges
+        .iter()
+        .map(|r| {
+            if r[0] > r[1] {
+                return 0; // no finite sample at all
+            }
+            if !(r[0].is_finite() && r[1].is_finite()) {
+                return 1;
+            }
+            // A value reads entries i and i + 1, i = ⌊t⌋ (at most n − 2).
+            let a = ((entry(r[0]) - ENTRY_MARGIN).max(0.0).floor() as usize).min(n - 2);
+            let b = (((entry(r[1]) + ENTRY_MARGIN).floor() as usize).min(n - 2) + 1).min(lut.len() - 1);
+            u8::from(nonzero[b + 1] > nonzero[a])
+        })
+        .collect()
 }
 
 impl Volumes {
@@ -194,6 +245,42 @@ impl Volumes {
     }
 }
 
+impl Volumes {
+    /// The empty-space-skipping texture for this frame's transfer function, or `None` where too
+    /// few bricks are empty for skipping to pay.
+    pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]]) -> Option<wgpu::TextureView> {
+        if self.bricks.as_ref().map(|b| b.0) != Some(scene.id()) {
+            // A halo of one voxel: trilinear and pre-classified samples in a brick read the voxels
+            // up to one past its far faces (and, with the texture filter, at its near faces).
+            self.bricks = Some((scene.id(), crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), BRICK, 1)));
+        }
+        let grid = &self.bricks.as_ref().expect("built above").1;
+        let (lo, hi) = scene.value_range();
+        let occ = occupancy(grid, lut, lo, hi);
+        let empty = occ.iter().filter(|&&o| o == 0).count() as f64 / occ.len().max(1) as f64;
+        if empty < SKIP_WORTHWHILE {
+            return None;
+        }
+        let [bx, by, bz] = grid.bricks;
+        let tex = ctx.device.create_texture_with_data(
+            &ctx.queue,
+            &wgpu::TextureDescriptor {
+                label: Some("occupancy"),
+                size: wgpu::Extent3d { width: bx as u32, height: by as u32, depth_or_array_layers: bz as u32 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D3,
+                format: wgpu::TextureFormat::R8Uint,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            &occ,
+        );
+        Some(tex.create_view(&wgpu::TextureViewDescriptor::default()))
+    }
+}
+
 impl Default for RayMarcher {
     fn default() -> Self {
         Self::new()
@@ -205,7 +292,7 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None }
+        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true }
     }
 
     /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
@@ -225,6 +312,9 @@ impl RayMarcher {
             let compute = wgpu::ShaderStages::COMPUTE;
             let mut entries = shared_layout(f, compute, compute);
             entries.push(layout_entry(3, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: false }, has_dynamic_offset: false, min_binding_size: None }));
+            if f.has("SKIP") {
+                entries.push(layout_entry(8, compute, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Uint, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false }));
+            }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("raymarch"), entries: &entries });
             let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("raymarch"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
             let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -244,6 +334,10 @@ impl RayMarcher {
         let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
         let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
+        // Skipping empty bricks changes no sample that counts: it applies where a transparent
+        // sample adds exactly nothing (emission–absorption family, no halos, which add opacity).
+        let occupancy = (self.skip_empty && f.has("MODEL_INTEGRAL") && !f.has("HALOS")).then(|| self.volumes.occupancy(ctx, scene, &lut)).flatten();
+        let f = f.with("SKIP", occupancy.is_some());
         let dev = &ctx.device;
         let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&lut), usage: wgpu::BufferUsages::STORAGE });
@@ -262,6 +356,9 @@ impl RayMarcher {
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
                 let mut entries = shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
+                if let Some(o) = &occupancy {
+                    entries.push(wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(o) });
+                }
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
                 {

@@ -24,7 +24,19 @@ impl BrickGrid {
         let brick = brick.max(1);
         let bricks = vol.dims.map(|d| d.div_ceil(brick));
         let n = vol.voxel_count();
-        let ranges = crate::with_samples!(&vol.data, v => ranges_of(&v[t * n..(t + 1) * n], vol, brick, halo, bricks));
+        let (scale, offset) = (vol.value_scale, vol.value_offset);
+        let ranges = crate::with_samples!(&vol.data, v => ranges_of(&v[t * n..(t + 1) * n], vol.dims, brick, halo, |x| Some(x.to_f64() * scale + offset).filter(|y| y.is_finite())));
+        BrickGrid { brick, halo, bricks, ranges }
+    }
+
+    /// Bricks over samples already in data units (a renderer's f32 copy, x fastest). Unlike
+    /// [`BrickGrid::build`], a NaN or infinite sample makes its brick's range [−∞, +∞], so that a
+    /// renderer never skips what it would have drawn (or propagated as NaN).
+    pub fn from_values(values: &[f32], dims: [usize; 3], brick: usize, halo: usize) -> BrickGrid {
+        let brick = brick.max(1);
+        let bricks = dims.map(|d| d.div_ceil(brick));
+        let ranges = ranges_of(values, dims, brick, halo, |x| Some(if x.is_finite() { x as f64 } else { f64::NAN }));
+        let ranges = ranges.into_iter().map(|r| if r[0].is_nan() || r[1].is_nan() { [f32::NEG_INFINITY, f32::INFINITY] } else { r }).collect();
         BrickGrid { brick, halo, bricks, ranges }
     }
 
@@ -35,34 +47,40 @@ impl BrickGrid {
     }
 }
 
-fn ranges_of<T: Sample>(v: &[T], vol: &Volume, brick: usize, halo: usize, bricks: [usize; 3]) -> Vec<[f32; 2]> {
-    let [nx, ny, nz] = vol.dims;
-    let (scale, offset) = (vol.value_scale, vol.value_offset);
+/// Per brick, [min, max] of `value(sample)` over the brick and its halo (`None`: left out; NaN:
+/// poisons the range, which then reads NaN).
+fn ranges_of<T: Copy + Sync>(v: &[T], dims: [usize; 3], brick: usize, halo: usize, value: impl Fn(T) -> Option<f64> + Sync) -> Vec<[f32; 2]> {
+    let [nx, ny, _] = dims;
+    let bricks = dims.map(|d| d.div_ceil(brick));
     (0..bricks[0] * bricks[1] * bricks[2])
         .into_par_iter()
         .map(|b| {
             let bc = [b % bricks[0], (b / bricks[0]) % bricks[1], b / (bricks[0] * bricks[1])];
             let lo = [0, 1, 2].map(|a| (bc[a] * brick).saturating_sub(halo));
-            let hi = [0, 1, 2].map(|a| ((bc[a] + 1) * brick + halo).min(vol.dims[a]));
+            let hi = [0, 1, 2].map(|a| ((bc[a] + 1) * brick + halo).min(dims[a]));
             let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+            let mut poisoned = false;
             for z in lo[2]..hi[2] {
                 for y in lo[1]..hi[1] {
                     let row = nx * (y + ny * z);
                     for s in &v[row + lo[0]..row + hi[0]] {
-                        let x = s.to_f64();
-                        if x.is_finite() {
-                            mn = mn.min(x);
-                            mx = mx.max(x);
+                        match value(*s) {
+                            Some(x) if x.is_nan() => poisoned = true,
+                            Some(x) => {
+                                mn = mn.min(x);
+                                mx = mx.max(x);
+                            }
+                            None => {}
                         }
                     }
                 }
             }
-            let _ = nz;
-            if mn > mx {
+            if poisoned {
+                [f32::NAN, f32::NAN]
+            } else if mn > mx {
                 [f32::INFINITY, f32::NEG_INFINITY]
             } else {
-                let (a, b) = ((mn * scale + offset) as f32, (mx * scale + offset) as f32);
-                [a.min(b), a.max(b)]
+                [mn as f32, mx as f32]
             }
         })
         .collect()
