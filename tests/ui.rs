@@ -233,7 +233,7 @@ fn dropping_a_preset_or_a_screenshot_restores_it() {
     h.state_mut().preset.params.illustration.halos = true;
     h.run();
     let png = d.path().join("shot.png");
-    h.state_mut().screenshot(png.to_str().unwrap(), 8, 6);
+    h.state_mut().screenshot(png.to_str().unwrap(), 8, 6, false);
     h.state_mut().preset.params.illustration.halos = false;
     h.run();
     drop_file(&mut h, &png);
@@ -339,4 +339,62 @@ fn the_phase_function_and_the_lights_are_editable() {
     h.get_by_label(&format!("remove light {}", n + 1)).click();
     h.run();
     assert_eq!(h.state().preset.params.shading.lights.len(), n);
+}
+
+#[test]
+fn copy_the_preset_as_json_and_paste_it_back() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    h.state_mut().preset.params.illustration.silhouette = true;
+    h.run();
+    h.get_by_label("Clipboard").click();
+    h.run();
+    h.get_by_label("Copy preset as JSON").click();
+    h.step();
+    let copied = h.output().platform_output.commands.iter().find_map(|c| match c {
+        egui::OutputCommand::CopyText(t) => Some(t.clone()),
+        _ => None,
+    });
+    let copied = copied.expect("the preset went to the clipboard");
+    h.run();
+    assert!(h.state().status.contains("clipboard"), "{}", h.state().status);
+    let shared = volstudio::preset::Preset::from_json(&copied, "clipboard").unwrap().preset;
+    assert_eq!(shared, h.state().preset, "the clipboard holds this preset");
+    // Change the look, then paste (Ctrl+V outside a text field): the copied preset is back, as
+    // one undo step.
+    h.state_mut().preset.params.illustration.silhouette = false;
+    h.run();
+    h.event(egui::Event::Paste(copied.clone()));
+    h.run();
+    assert!(h.state().preset.params.illustration.silhouette, "pasted: {:?}", h.state().error);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert!(!h.state().preset.params.illustration.silhouette, "a paste is one undo step");
+    // Something else on the clipboard is refused, naming the clipboard and the field; the work stays.
+    let bad = copied.replace("\"silhouette\": true", "\"silhouette\": 7");
+    h.event(egui::Event::Paste(bad));
+    h.run();
+    let e = h.state().error.clone().unwrap_or_default();
+    assert!(e.contains("clipboard") && e.contains("silhouette"), "{e}");
+    assert!(!h.state().preset.params.illustration.silhouette);
+}
+
+#[test]
+fn screenshots_at_any_size_with_a_transparent_background() {
+    let d = tempfile::tempdir().unwrap();
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    let png = d.path().join("clear.png");
+    h.state_mut().screenshot(png.to_str().unwrap(), 24, 16, true);
+    let img = image::open(&png).unwrap().to_rgba8();
+    assert_eq!(img.dimensions(), (24, 16));
+    // The corner is background: fully transparent; the phantom in the middle is not.
+    assert_eq!(img.get_pixel(0, 0)[3], 0, "transparent background");
+    assert!(img.get_pixel(12, 8)[3] > 0);
+    assert!(!h.state().preset.params.transparent_background, "the export leaves the preset as it was");
+    // Absurd sizes are refused by name; nothing is written.
+    let big = d.path().join("big.png");
+    h.state_mut().screenshot(big.to_str().unwrap(), 100_000, 10, false);
+    assert!(h.state().error.as_deref().unwrap_or("").contains("100000×10"), "{:?}", h.state().error);
+    assert!(!big.exists());
 }

@@ -99,7 +99,33 @@ pub struct StudioApp {
     pub spectrum_cache: crate::spectrum::job::SpectrumCache,
     /// Which curves the spectrum plot shows: area, volume below, gradient integral, components.
     pub spectrum_curves: [bool; 4],
+    /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
+    awaiting_paste: bool,
+    /// The screenshot export's settings.
+    pub shot: Shot,
+    /// A screenshot being rendered and written in the background: (path, its result).
+    shot_job: Option<(String, mpsc::Receiver<Result<String, String>>)>,
 }
+
+/// Screenshot export settings (the Screenshot menu).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Shot {
+    pub path: String,
+    /// The viewport's size instead of `width × height`.
+    pub viewport_size: bool,
+    pub width: usize,
+    pub height: usize,
+    pub transparent: bool,
+}
+
+impl Default for Shot {
+    fn default() -> Self {
+        Shot { path: "screenshot.png".into(), viewport_size: false, width: 1920, height: 1080, transparent: false }
+    }
+}
+
+/// The largest screenshot edge (16384: 1 GiB of f64 pixels at most, and every GPU's tiling works).
+pub const MAX_SHOT_EDGE: usize = 16384;
 
 impl StudioApp {
     /// The studio on a volume and a preset.
@@ -153,6 +179,9 @@ impl StudioApp {
             spectrum: None,
             spectrum_cache: Default::default(),
             spectrum_curves: [true, true, true, true],
+            awaiting_paste: false,
+            shot: Shot::default(),
+            shot_job: None,
         }
     }
 
@@ -342,13 +371,100 @@ impl StudioApp {
         }
     }
 
-    /// Exports the view at `w × h` (full quality, CPU reference) with the preset embedded.
-    pub fn screenshot(&mut self, path: &str, w: usize, h: usize) {
-        let img = crate::render::cpu::render(&self.volume, 0, &self.preset.params, w, h);
-        let json = self.preset.to_json();
-        match img.save_png(std::path::Path::new(path), &[(crate::render::image::PNG_PRESET_KEY, &json), (crate::render::image::PNG_VOLUME_KEY, &self.volume_spec)]) {
-            Ok(()) => self.status = format!("saved {path} ({w}×{h})"),
-            Err(e) => self.error = Some(format!("{path}: {e}")),
+    /// Exports the view at `w × h` with the preset and volume embedded, rendered off-screen at
+    /// the preset's full quality (on the GPU where it runs the preset, else the CPU reference),
+    /// optionally on a transparent background; in the background while the studio runs, written
+    /// atomically.
+    pub fn screenshot(&mut self, path: &str, w: usize, h: usize, transparent: bool) {
+        if w == 0 || h == 0 || w > MAX_SHOT_EDGE || h > MAX_SHOT_EDGE {
+            self.error = Some(format!("{path}: screenshot size {w}×{h}: expected 1 to {MAX_SHOT_EDGE} pixels a side"));
+            return;
+        }
+        let mut preset = self.preset.clone();
+        preset.params.transparent_background = transparent || preset.params.transparent_background;
+        let (volume, spec, file) = (self.volume.clone(), self.volume_spec.clone(), path.to_string());
+        let export = move || -> Result<String, String> {
+            let p = &preset.params;
+            let (img, how) = match crate::gpu::render(&volume, 0, p, w, h) {
+                Ok(img) => (img, "GPU"),
+                Err(_) => (crate::render::cpu::render(&volume, 0, p, w, h), "CPU reference"),
+            };
+            img.save_png(std::path::Path::new(&file), &[(crate::render::image::PNG_PRESET_KEY, &preset.to_json()), (crate::render::image::PNG_VOLUME_KEY, &spec)])
+                .map(|()| format!("saved {file} ({w}×{h}, {how}{})", if p.transparent_background { ", transparent" } else { "" }))
+                .map_err(|e| format!("{file}: {e}"))
+        };
+        if self.mode != RenderMode::Background {
+            match export() {
+                Ok(m) => self.status = m,
+                Err(e) => self.error = Some(e),
+            }
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        match std::thread::Builder::new().name("screenshot".into()).spawn(move || {
+            let _ = tx.send(export());
+        }) {
+            Ok(_) => {
+                self.status = format!("rendering {path} ({w}×{h})…");
+                self.shot_job = Some((path.to_string(), rx));
+            }
+            Err(e) => self.error = Some(format!("{path}: could not start the export: {e}")),
+        }
+    }
+
+    /// Takes a finished background screenshot's result.
+    fn poll_screenshot(&mut self) {
+        if let Some((path, rx)) = &self.shot_job {
+            match rx.try_recv() {
+                Ok(Ok(m)) => {
+                    self.status = m;
+                    self.shot_job = None;
+                }
+                Ok(Err(e)) => {
+                    self.error = Some(e);
+                    self.shot_job = None;
+                }
+                Err(mpsc::TryRecvError::Disconnected) => {
+                    self.error = Some(format!("{path}: the export stopped without a result"));
+                    self.shot_job = None;
+                }
+                Err(mpsc::TryRecvError::Empty) => {}
+            }
+        }
+    }
+
+    /// Asks the window for the clipboard's text; it arrives as a paste and is taken as a preset.
+    pub fn request_paste(&mut self, ctx: &egui::Context) {
+        self.awaiting_paste = true;
+        ctx.send_viewport_cmd(egui::ViewportCommand::RequestPaste);
+    }
+
+    /// The viewport's size in pixels.
+    pub fn viewport_pixels(&self) -> (usize, usize) {
+        self.viewport_size
+    }
+
+    /// Whether a screenshot is being exported.
+    pub fn exporting(&self) -> bool {
+        self.shot_job.is_some()
+    }
+
+    /// The preset as JSON, for the clipboard.
+    pub fn preset_json(&self) -> String {
+        self.preset.to_json()
+    }
+
+    /// Puts a preset pasted as JSON in place (one undoable edit); a bad one is refused with the
+    /// field named and the current preset kept.
+    pub fn paste_preset(&mut self, text: &str) {
+        match Preset::from_json(text, "clipboard") {
+            Ok(l) => {
+                let name = l.preset.name.clone();
+                self.replace_preset(l.preset);
+                self.error = None;
+                self.status = format!("pasted preset “{name}”");
+            }
+            Err(e) => self.error = Some(e.to_string()),
         }
     }
 
@@ -392,6 +508,16 @@ impl StudioApp {
         } else if ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::Z)) {
             self.undo();
         }
+        // A paste outside a text field (or after "Paste preset") is a preset.
+        let pasted: Vec<String> = ctx.input(|i| i.events.iter().filter_map(|e| if let egui::Event::Paste(t) = e { Some(t.clone()) } else { None }).collect());
+        let typing = ctx.memory(|m| m.focused().is_some());
+        for text in pasted {
+            if self.awaiting_paste || !typing {
+                self.awaiting_paste = false;
+                self.paste_preset(&text);
+            }
+        }
+        self.poll_screenshot();
         let dropped: Vec<std::path::PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
         for path in dropped {
             self.drop_path(&path);

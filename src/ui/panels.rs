@@ -56,9 +56,20 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             if ui.add_enabled(app.can_redo(), egui::Button::new("Redo")).on_hover_text("Ctrl+Shift+Z").clicked() {
                 app.redo();
             }
-            if ui.button("Screenshot").on_hover_text("screenshot.png at 1920×1080, full quality, preset embedded").clicked() {
-                app.screenshot("screenshot.png", 1920, 1080);
-            }
+            ui.menu_button("Clipboard", |ui| {
+                if ui.button("Copy preset as JSON").clicked() {
+                    ui.ctx().copy_text(app.preset_json());
+                    app.status = "preset copied to the clipboard as JSON".into();
+                    ui.close();
+                }
+                if ui.button("Paste preset").on_hover_text("or Ctrl+V outside a text field").clicked() {
+                    app.request_paste(ui.ctx());
+                    ui.close();
+                }
+            });
+            ui.add_enabled_ui(!app.exporting(), |ui| {
+                ui.menu_button("Screenshot", |ui| screenshot_menu_ui(app, ui));
+            });
         });
         if let Some(e) = &app.error {
             ui.colored_label(egui::Color32::from_rgb(220, 60, 60), e);
@@ -66,6 +77,38 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             ui.label(&app.status);
         }
     });
+}
+
+/// The screenshot export: file, size (the viewport's, a preset one or any), transparency.
+fn screenshot_menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    let (vw, vh) = app.viewport_pixels();
+    ui.horizontal(|ui| {
+        let l = ui.label("file");
+        ui.add(egui::TextEdit::singleline(&mut app.shot.path).desired_width(180.0)).labelled_by(l.id);
+    });
+    ui.radio_value(&mut app.shot.viewport_size, true, format!("viewport size ({vw}×{vh})"));
+    ui.radio_value(&mut app.shot.viewport_size, false, "this size:");
+    ui.add_enabled_ui(!app.shot.viewport_size, |ui| {
+        ui.horizontal(|ui| {
+            for (w, h, name) in [(1920, 1080, "1080p"), (3840, 2160, "4K"), (7680, 4320, "8K")] {
+                if ui.selectable_label(app.shot.width == w && app.shot.height == h, name).clicked() {
+                    (app.shot.width, app.shot.height) = (w, h);
+                }
+            }
+        });
+        ui.horizontal(|ui| {
+            ui.add(egui::DragValue::new(&mut app.shot.width).range(1..=super::MAX_SHOT_EDGE).suffix(" px"));
+            ui.label("×");
+            ui.add(egui::DragValue::new(&mut app.shot.height).range(1..=super::MAX_SHOT_EDGE).suffix(" px"));
+        });
+    });
+    ui.checkbox(&mut app.shot.transparent, "transparent background");
+    if ui.button("Save screenshot").on_hover_text("rendered off-screen at full quality; the preset and volume are embedded in the PNG").clicked() {
+        let (w, h) = if app.shot.viewport_size { (vw, vh) } else { (app.shot.width, app.shot.height) };
+        let s = app.shot.clone();
+        app.screenshot(&s.path, w, h, s.transparent);
+        ui.close();
+    }
 }
 
 /// A slider for one coefficient: symbol and meaning in the label, the formula in the tooltip.
