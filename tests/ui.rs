@@ -398,3 +398,84 @@ fn screenshots_at_any_size_with_a_transparent_background() {
     assert!(h.state().error.as_deref().unwrap_or("").contains("100000×10"), "{:?}", h.state().error);
     assert!(!big.exists());
 }
+
+/// The screen position of data value `v` at opacity `a` in the opacity editor as drawn last frame.
+fn tf_pos(h: &Harness<'static, StudioApp>, v: f64, a: f64) -> egui::Pos2 {
+    h.state().tf_editor.plot.as_ref().expect("the editor was drawn").position_from_point(&egui_plot::PlotPoint::new(v, a))
+}
+
+#[test]
+fn drag_opacity_points_draw_the_curve_and_edit_colour_stops() {
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    let tf0 = h.state().preset.params.transfer.one_d.clone();
+    let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
+    // Drag the third opacity point: it moves (no point is added) and is selected.
+    let q = tf0.opacity[2].clone();
+    let (from, to) = (tf_pos(&h, q.value, q.opacity), tf_pos(&h, q.value, 0.9));
+    h.drag_at(from);
+    h.run();
+    h.hover_at(to);
+    h.run();
+    h.drop_at(to);
+    h.run();
+    let tf = h.state().preset.params.transfer.one_d.clone();
+    assert_eq!(tf.opacity.len(), tf0.opacity.len(), "a drag moves, it does not add");
+    assert!((tf.opacity[2].opacity - 0.9).abs() < 0.05, "moved to 0.9: {:?}", tf.opacity[2]);
+    assert_eq!(h.state().tf_editor.opacity, Some(2));
+    // Delete removes the selected point.
+    h.key_press(egui::Key::Delete);
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.one_d.opacity.len(), tf0.opacity.len() - 1);
+    // Shift+drag draws: the points the stroke passes over give way to the drawn ones.
+    let (a, b) = (lo + 0.2 * (hi - lo), lo + 0.45 * (hi - lo));
+    let inside_before = h.state().preset.params.transfer.one_d.opacity.iter().filter(|q| q.value > a && q.value < b).count();
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::SHIFT));
+    h.drag_at(tf_pos(&h, a, 0.3));
+    h.run();
+    for k in 1..=5 {
+        let v = a + (b - a) * k as f64 / 5.0;
+        h.hover_at(tf_pos(&h, v, 0.3));
+        h.run();
+    }
+    h.drop_at(tf_pos(&h, b, 0.3));
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.run();
+    let tf = h.state().preset.params.transfer.one_d.clone();
+    let drawn: Vec<_> = tf.opacity.iter().filter(|q| q.value > a - 0.02 * (hi - lo) && q.value <= b + 0.02 * (hi - lo)).collect();
+    assert!(drawn.len() >= 3 && drawn.iter().all(|q| (q.opacity - 0.3).abs() < 0.05), "drawn at 0.3 (there were {inside_before} points): {drawn:?}");
+    assert!(tf.opacity.windows(2).all(|w| w[0].value <= w[1].value), "points stay sorted");
+    // The colour strip: a click adds a stop with the colour the function had there, selected.
+    let strip = h.state().tf_editor.strip.expect("the strip was drawn");
+    let n = tf.color.len();
+    let v = lo + 0.3 * (hi - lo);
+    assert!(tf.color.iter().all(|c| (c.value - v).abs() > 0.05 * (hi - lo)), "no stop there yet");
+    let want = tf.eval(v).0;
+    let at = egui::pos2(tf_pos(&h, v, 0.0).x, strip.center().y);
+    h.hover_at(at);
+    h.run();
+    h.drag_at(at);
+    h.drop_at(at);
+    h.run();
+    let tf = h.state().preset.params.transfer.one_d.clone();
+    assert_eq!(tf.color.len(), n + 1, "a colour stop was added");
+    let i = h.state().tf_editor.color.expect("and selected");
+    assert!((tf.color[i].value - v).abs() < 0.01 * (hi - lo));
+    assert!(tf.color[i].color.iter().zip(want).all(|(c, w)| (c - w).abs() < 0.05), "{:?} vs {want:?}", tf.color[i].color);
+    // Drag it along the strip, then right-click it away.
+    let to = egui::pos2(tf_pos(&h, lo + 0.35 * (hi - lo), 0.0).x, strip.center().y);
+    h.drag_at(at);
+    h.run();
+    h.hover_at(to);
+    h.run();
+    h.drop_at(to);
+    h.run();
+    let moved = h.state().preset.params.transfer.one_d.color[i].value;
+    assert!(moved > v, "the stop moved right: {moved} vs {v}");
+    h.hover_at(to);
+    h.run();
+    h.event(egui::Event::PointerButton { pos: to, button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
+    h.event(egui::Event::PointerButton { pos: to, button: egui::PointerButton::Secondary, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.one_d.color.len(), n, "right-click removed the stop");
+}

@@ -6,6 +6,7 @@
 use eframe::egui;
 pub mod memory;
 mod panels;
+pub mod tf_editor;
 
 use crate::preset::Preset;
 use crate::render::Image;
@@ -99,6 +100,8 @@ pub struct StudioApp {
     pub spectrum_cache: crate::spectrum::job::SpectrumCache,
     /// Which curves the spectrum plot shows: area, volume below, gradient integral, components.
     pub spectrum_curves: [bool; 4],
+    /// The transfer-function editor's selection and drag.
+    pub tf_editor: tf_editor::TfEditor,
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
     awaiting_paste: bool,
     /// The screenshot export's settings.
@@ -179,6 +182,7 @@ impl StudioApp {
             spectrum: None,
             spectrum_cache: Default::default(),
             spectrum_curves: [true, true, true, true],
+            tf_editor: Default::default(),
             awaiting_paste: false,
             shot: Shot::default(),
             shot_job: None,
@@ -526,7 +530,7 @@ impl StudioApp {
         egui::Panel::left("controls").resizable(true).default_size(340.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
         });
-        egui::Panel::bottom("transfer").resizable(true).default_size(180.0).show(ui, |ui| {
+        egui::Panel::bottom("transfer").resizable(true).default_size(230.0).show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut self.show_spectrum, false, "Opacity editor");
                 ui.selectable_value(&mut self.show_spectrum, true, "Contour spectrum");
@@ -534,7 +538,7 @@ impl StudioApp {
             if self.show_spectrum {
                 panels::spectrum_ui(self, ui);
             } else {
-                panels::transfer_ui(self, ui);
+                tf_editor::transfer_ui(self, ui);
             }
         });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));

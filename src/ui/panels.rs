@@ -1,5 +1,5 @@
 //! The studio's panels: the top bar (volume, preset, screenshot, undo), the controls (optics,
-//! shading, every illustration coefficient, quality) and the 1D transfer-function editor.
+//! shading, every illustration coefficient, quality) and the contour spectrum.
 
 use eframe::egui;
 use super::StudioApp;
@@ -284,65 +284,6 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
 
 /// The opacity curve over the log histogram: click to add a point, drag to move the nearest,
 /// right-click to delete it.
-pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
-    let h = &app.histogram;
-    let max = h.counts.iter().copied().max().unwrap_or(1).max(1) as f64;
-    let width = (h.hi - h.lo) / h.counts.len().max(1) as f64;
-    let bars: Vec<egui_plot::Bar> = h.counts.iter().enumerate().map(|(i, &c)| egui_plot::Bar::new(h.bin_centre(i), (1.0 + c as f64).ln() / (1.0 + max).ln()).width(width)).collect();
-    let tf = &mut app.preset.params.transfer.one_d;
-    let pts: Vec<[f64; 2]> = tf.opacity.iter().map(|q| [q.value, q.opacity]).collect();
-    ui.horizontal(|ui| {
-        ui.label("Opacity (per opacity unit distance) over the log histogram — click: add, drag: move, right-click: delete");
-        egui::ComboBox::from_label("colormap").selected_text("set…").show_ui(ui, |ui| {
-            for m in crate::transfer::Colormap::ALL {
-                if ui.selectable_label(false, m.name()).clicked() {
-                    m.apply(tf, h.lo, h.hi);
-                }
-            }
-        });
-    });
-    let resp = egui_plot::Plot::new("tf1d")
-        .height(ui.available_height().max(60.0))
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .include_y(0.0)
-        .include_y(1.0)
-        .include_x(h.lo)
-        .include_x(h.hi)
-        .show(ui, |pui| {
-            pui.bar_chart(egui_plot::BarChart::new("histogram", bars).color(egui::Color32::from_gray(110)));
-            pui.line(egui_plot::Line::new("opacity", pts.clone()).color(egui::Color32::from_rgb(240, 170, 60)));
-            pui.points(egui_plot::Points::new("points", pts.clone()).radius(4.0).color(egui::Color32::from_rgb(250, 200, 80)));
-            pui.pointer_coordinate()
-        });
-    let Some(at) = resp.inner else { return };
-    let r = &resp.response;
-    let nearest = tf.opacity.iter().enumerate().min_by(|a, b| ((a.1.value - at.x) / (h.hi - h.lo).max(1e-12)).abs().total_cmp(&((b.1.value - at.x) / (h.hi - h.lo).max(1e-12)).abs())).map(|(i, _)| i);
-    if r.clicked() {
-        add_opacity_point(tf, at.x, at.y.clamp(0.0, 1.0));
-    } else if r.secondary_clicked() {
-        if let Some(i) = nearest {
-            if tf.opacity.len() > 1 {
-                tf.opacity.remove(i);
-            }
-        }
-    } else if r.dragged() {
-        if let Some(i) = nearest {
-            tf.opacity[i].value = at.x;
-            tf.opacity[i].opacity = at.y.clamp(0.0, 1.0);
-            tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
-        }
-    }
-}
-
-/// Adds an opacity point at a data value, keeping the points sorted.
-pub fn add_opacity_point(tf: &mut crate::transfer::TransferFunction1D, value: f64, opacity: f64) {
-    tf.opacity.push(crate::transfer::OpacityPoint { value, opacity });
-    tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
-}
-
 /// The contour spectrum of the volume (computed in the background with a progress bar): area,
 /// volume below, gradient integral and — counted after them, cancellable — the isosurface's
 /// connected components against isovalue, each normalised to its maximum and switchable; hover
