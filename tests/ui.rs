@@ -479,3 +479,26 @@ fn drag_opacity_points_draw_the_curve_and_edit_colour_stops() {
     h.run();
     assert_eq!(h.state().preset.params.transfer.one_d.color.len(), n, "right-click removed the stop");
 }
+
+#[test]
+fn a_file_dialogs_choice_opens_loads_or_saves() {
+    // The native dialog itself belongs to the desktop; what the studio does with its answer is ours.
+    let d = tempfile::tempdir().unwrap();
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    use volstudio::ui::Dialog;
+    h.state_mut().preset.params.illustration.tone = true;
+    let stem = d.path().join("toned");
+    h.state_mut().finish_dialog(Dialog::SavePresetAs, Some(stem.clone()));
+    let saved = d.path().join("toned.json");
+    assert!(saved.exists(), "saved with .json added: {:?}", h.state().error);
+    h.state_mut().preset.params.illustration.tone = false;
+    h.state_mut().finish_dialog(Dialog::LoadPreset, Some(saved));
+    h.run();
+    assert!(h.state().preset.params.illustration.tone, "loaded: {:?}", h.state().error);
+    h.state_mut().finish_dialog(Dialog::OpenVolume, Some("synth:sphere:16".into()));
+    assert_eq!(h.state().volume.dims, [16; 3]);
+    h.state_mut().finish_dialog(Dialog::OpenVolume, None);
+    assert!(h.state().status.contains("no file chosen"));
+    assert_eq!(h.state().volume.dims, [16; 3], "a cancelled dialog changes nothing");
+}

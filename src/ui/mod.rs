@@ -108,6 +108,18 @@ pub struct StudioApp {
     pub shot: Shot,
     /// A screenshot being rendered and written in the background: (path, its result).
     shot_job: Option<(String, mpsc::Receiver<Result<String, String>>)>,
+    /// A native file dialog open on its own thread (so the window keeps drawing): what it is
+    /// for, and the path chosen (`None`: cancelled, or no dialog on this desktop).
+    dialog: Option<(Dialog, mpsc::Receiver<Option<std::path::PathBuf>>)>,
+}
+
+/// What a native file dialog was opened for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dialog {
+    OpenVolume,
+    OpenFolder,
+    LoadPreset,
+    SavePresetAs,
 }
 
 /// Screenshot export settings (the Screenshot menu).
@@ -186,6 +198,7 @@ impl StudioApp {
             awaiting_paste: false,
             shot: Shot::default(),
             shot_job: None,
+            dialog: None,
         }
     }
 
@@ -448,6 +461,73 @@ impl StudioApp {
         self.viewport_size
     }
 
+    /// Opens a native file dialog (rfd: the desktop portal, else zenity) on its own thread.
+    pub fn open_dialog(&mut self, kind: Dialog) {
+        if self.dialog.is_some() {
+            return;
+        }
+        let dir = std::env::current_dir().unwrap_or_default();
+        let (tx, rx) = mpsc::channel();
+        let preset_name = std::path::Path::new(&self.preset_path).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "preset.json".into());
+        let spawned = std::thread::Builder::new().name("file dialog".into()).spawn(move || {
+            let d = rfd::FileDialog::new().set_directory(&dir);
+            let chosen = match kind {
+                Dialog::OpenVolume => d
+                    .set_title("Open a volume")
+                    .add_filter("volumes", &["nrrd", "nhdr", "mha", "mhd", "nii", "gz", "hdr", "img", "dcm", "vtk", "vti", "dat", "raw", "slc", "png", "tif", "tiff"])
+                    .add_filter("all files", &["*"])
+                    .pick_file(),
+                Dialog::OpenFolder => d.set_title("Open a DICOM series or slice stack").pick_folder(),
+                Dialog::LoadPreset => d.set_title("Load a preset").add_filter("presets and screenshots", &["json", "png"]).pick_file(),
+                Dialog::SavePresetAs => d.set_title("Save the preset as").add_filter("presets", &["json"]).set_file_name(preset_name).save_file(),
+            };
+            let _ = tx.send(chosen);
+        });
+        match spawned {
+            Ok(_) => self.dialog = Some((kind, rx)),
+            Err(e) => self.error = Some(format!("the file dialog could not open: {e}")),
+        }
+    }
+
+    /// Whether a native file dialog is open.
+    pub fn dialog_open(&self) -> bool {
+        self.dialog.is_some()
+    }
+
+    /// Acts on a file dialog's choice (nothing when it was cancelled).
+    pub fn finish_dialog(&mut self, kind: Dialog, chosen: Option<std::path::PathBuf>) {
+        let Some(path) = chosen else {
+            self.status = "no file chosen (where the desktop has no file dialog, type the path in the field)".into();
+            return;
+        };
+        let p = path.to_string_lossy().into_owned();
+        match kind {
+            Dialog::OpenVolume | Dialog::OpenFolder => {
+                self.volume_path = p.clone();
+                self.open_volume(&p);
+            }
+            Dialog::LoadPreset => self.drop_path(&path),
+            Dialog::SavePresetAs => {
+                let p = if path.extension().is_none() { format!("{p}.json") } else { p };
+                self.save_preset(&p);
+            }
+        }
+    }
+
+    fn poll_dialog(&mut self) {
+        if let Some((kind, rx)) = &self.dialog {
+            let kind = *kind;
+            match rx.try_recv() {
+                Ok(chosen) => {
+                    self.dialog = None;
+                    self.finish_dialog(kind, chosen);
+                }
+                Err(mpsc::TryRecvError::Disconnected) => self.dialog = None,
+                Err(mpsc::TryRecvError::Empty) => {}
+            }
+        }
+    }
+
     /// Whether a screenshot is being exported.
     pub fn exporting(&self) -> bool {
         self.shot_job.is_some()
@@ -522,6 +602,10 @@ impl StudioApp {
             }
         }
         self.poll_screenshot();
+        self.poll_dialog();
+        if self.dialog.is_some() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+        }
         let dropped: Vec<std::path::PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
         for path in dropped {
             self.drop_path(&path);

@@ -23,13 +23,26 @@ fn recent_menu(ui: &mut egui::Ui, label: &str, entries: &[String]) -> Option<Str
 
 pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     egui::Panel::top("top").show(ui, |ui| {
-        ui.horizontal(|ui| {
+        // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
+        ui.horizontal_wrapped(|ui| {
             let l = ui.label("Volume");
             ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(170.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
-            if ui.button("Open volume").clicked() {
+            if ui.button("Open volume").on_hover_text("the path in the field").clicked() {
                 let p = app.volume_path.clone();
                 app.open_volume(&p);
             }
+            ui.add_enabled_ui(!app.dialog_open(), |ui| {
+                ui.menu_button("Browse…", |ui| {
+                    if ui.button("a volume file…").clicked() {
+                        app.open_dialog(super::Dialog::OpenVolume);
+                        ui.close();
+                    }
+                    if ui.button("a folder (DICOM series, slice stack)…").clicked() {
+                        app.open_dialog(super::Dialog::OpenFolder);
+                        ui.close();
+                    }
+                });
+            });
             if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
                 app.volume_path = v.clone();
                 app.open_volume(&v);
@@ -45,6 +58,18 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.preset_path.clone();
                 app.save_preset(&p);
             }
+            ui.add_enabled_ui(!app.dialog_open(), |ui| {
+                ui.menu_button("Preset files…", |ui| {
+                    if ui.button("load a preset or screenshot…").clicked() {
+                        app.open_dialog(super::Dialog::LoadPreset);
+                        ui.close();
+                    }
+                    if ui.button("save the preset as…").clicked() {
+                        app.open_dialog(super::Dialog::SavePresetAs);
+                        ui.close();
+                    }
+                });
+            });
             if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
                 app.preset_path = p.clone();
                 app.load_preset(&p);
