@@ -76,6 +76,28 @@ fn spectrum_json_and_csv() {
 }
 
 #[test]
+fn render_uses_the_gpu_by_default_and_says_when_it_falls_back() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("r.png");
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--size", "8x8"]);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    // With a GPU adapter (always under CI): the ray marcher. Without one: the reference, with a note.
+    if std::env::var_os("CI").is_some() || !err.contains("note:") {
+        assert!(err.contains("with Gpu"), "{err}");
+    } else {
+        assert!(err.contains("with Cpu") && err.contains("no GPU adapter"), "{err}");
+    }
+    // A preset the GPU cannot render: the reference draws it, and the note names the feature.
+    let ms = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json");
+    let o = volstudio(&["render", "synth:sphere:8", "--preset", ms, "--out", out.to_str().unwrap(), "--size", "8x8", "--set", "optics.samples_per_pixel=1"]);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("note: rendering with the CPU reference") && err.contains("with Cpu"), "{err}");
+    assert!(image::open(&out).is_ok());
+}
+
+#[test]
 fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("r.png");

@@ -1,4 +1,4 @@
-//! `volstudio render VOLUME --preset P --out F.png [--size WxH] [--renderer cpu|gpu|slices]
+//! `volstudio render VOLUME --preset P --out F.png [--size WxH] [--renderer gpu|slices|cpu]
 //! [--set PATH=JSON]...` and `volstudio preset --default | --schema | --check P`.
 
 use super::VolumeArgs;
@@ -30,9 +30,10 @@ pub struct RenderArgs {
     /// Image size.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
     pub size: (usize, usize),
-    /// Renderer.
-    #[arg(long, value_enum, default_value_t = Renderer::Cpu)]
-    pub renderer: Renderer,
+    /// Renderer. Without it: the GPU ray marcher, or the CPU reference (with a note saying why)
+    /// where there is no GPU adapter or the GPU lacks a feature of the preset.
+    #[arg(long, value_enum)]
+    pub renderer: Option<Renderer>,
     /// Override a preset field by dotted path, e.g. `--set optics.model='"absorption-only"'`.
     #[arg(long = "set", value_name = "PATH=JSON")]
     pub set: Vec<String>,
@@ -71,11 +72,11 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
 
 pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
-    // Refuse what a GPU renderer cannot do before loading the volume.
+    // Refuse what a GPU renderer asked for by name cannot do, before loading the volume.
     match a.renderer {
-        Renderer::Gpu => drop(crate::gpu::compose::Features::of(&preset.params)?),
-        Renderer::Slices => drop(crate::gpu::compose::slices_features(&preset.params)?),
-        Renderer::Cpu => {}
+        Some(Renderer::Gpu) => drop(crate::gpu::compose::Features::of(&preset.params)?),
+        Some(Renderer::Slices) => drop(crate::gpu::compose::slices_features(&preset.params)?),
+        Some(Renderer::Cpu) | None => {}
     }
     let vol = a.volume.load()?.reoriented_to_ras();
     if a.timestep >= vol.timesteps {
@@ -83,15 +84,22 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     }
     let (w, h) = a.size;
     let t0 = std::time::Instant::now();
-    let img = match a.renderer {
-        Renderer::Gpu => crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?,
-        Renderer::Slices => crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?,
-        Renderer::Cpu => crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
+    let (img, used) = match a.renderer {
+        Some(Renderer::Gpu) => (crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?, Renderer::Gpu),
+        Some(Renderer::Slices) => (crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?, Renderer::Slices),
+        Some(Renderer::Cpu) => (crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h), Renderer::Cpu),
+        None => match crate::gpu::render(&vol, a.timestep, &preset.params, w, h) {
+            Ok(img) => (img, Renderer::Gpu),
+            Err(e) => {
+                eprintln!("note: rendering with the CPU reference: {e}");
+                (crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h), Renderer::Cpu)
+            }
+        },
     };
     let secs = t0.elapsed().as_secs_f64();
     img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.volume)])
         .with_context(|| format!("writing {}", a.out.display()))?;
-    eprintln!("rendered {} with {:?} ({}) at {w}x{h} in {secs:.2} s → {}", vol.name, a.renderer, preset.name, a.out.display());
+    eprintln!("rendered {} with {:?} ({}) at {w}x{h} in {secs:.2} s → {}", vol.name, used, preset.name, a.out.display());
     Ok(())
 }
 

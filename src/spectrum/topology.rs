@@ -225,6 +225,8 @@ impl Neighbours {
                 unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast()) };
             }
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (uf, v);
     }
     #[inline]
     fn for_each(&self, v: u32, mut f: impl FnMut(u32)) {
