@@ -21,6 +21,20 @@ fn recent_menu(ui: &mut egui::Ui, label: &str, entries: &[String]) -> Option<Str
     chosen
 }
 
+/// A menu of native file dialogs (disabled while one is open): (entry, dialog) pairs.
+fn dialog_menu(app: &mut StudioApp, ui: &mut egui::Ui, label: &str, entries: &[(&str, super::Dialog)]) {
+    ui.add_enabled_ui(!app.dialog_open(), |ui| {
+        ui.menu_button(label, |ui| {
+            for &(text, kind) in entries {
+                if ui.button(text).clicked() {
+                    app.open_dialog(kind);
+                    ui.close();
+                }
+            }
+        });
+    });
+}
+
 pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     egui::Panel::top("top").show(ui, |ui| {
         // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
@@ -31,18 +45,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.volume_path.clone();
                 app.open_volume(&p);
             }
-            ui.add_enabled_ui(!app.dialog_open(), |ui| {
-                ui.menu_button("Browse…", |ui| {
-                    if ui.button("a volume file…").clicked() {
-                        app.open_dialog(super::Dialog::OpenVolume);
-                        ui.close();
-                    }
-                    if ui.button("a folder (DICOM series, slice stack)…").clicked() {
-                        app.open_dialog(super::Dialog::OpenFolder);
-                        ui.close();
-                    }
-                });
-            });
+            dialog_menu(app, ui, "Browse…", &[("a volume file…", super::Dialog::OpenVolume), ("a folder (DICOM series, slice stack)…", super::Dialog::OpenFolder)]);
             if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
                 app.volume_path = v.clone();
                 app.open_volume(&v);
@@ -58,18 +61,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 let p = app.preset_path.clone();
                 app.save_preset(&p);
             }
-            ui.add_enabled_ui(!app.dialog_open(), |ui| {
-                ui.menu_button("Preset files…", |ui| {
-                    if ui.button("load a preset or screenshot…").clicked() {
-                        app.open_dialog(super::Dialog::LoadPreset);
-                        ui.close();
-                    }
-                    if ui.button("save the preset as…").clicked() {
-                        app.open_dialog(super::Dialog::SavePresetAs);
-                        ui.close();
-                    }
-                });
-            });
+            dialog_menu(app, ui, "Preset files…", &[("load a preset or screenshot…", super::Dialog::LoadPreset), ("save the preset as…", super::Dialog::SavePresetAs)]);
             if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
                 app.preset_path = p.clone();
                 app.load_preset(&p);
