@@ -100,6 +100,17 @@ fn the_viewport_shows_a_rendered_image() {
     assert!(h.state().renderer_name.contains("CPU"));
 }
 
+/// Runs frames until `done` holds for the app (a background job finished), for at most 4 s.
+fn run_until(h: &mut Harness<'static, StudioApp>, done: impl Fn(&StudioApp) -> bool) {
+    for _ in 0..400 {
+        h.run();
+        if done(h.state()) {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     let v = volstudio::volume::synth::from_spec("sphere:24").unwrap();
@@ -109,23 +120,11 @@ fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     h.get_by_label("Contour spectrum").click();
     h.run();
     // The spectrum runs in the background with a progress bar; wait for it.
-    for _ in 0..400 {
-        h.run();
-        if h.state().spectrum.is_some() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
+    run_until(&mut h, |app| app.spectrum.is_some());
     let s = h.state().spectrum.clone().expect("the spectrum finished");
     assert_eq!(s.isovalues.len(), 256);
     // The geometry shows first; the component counts follow in a second background stage.
-    for _ in 0..400 {
-        h.run();
-        if h.state().spectrum.as_ref().is_some_and(|s| s.components.is_some()) {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
+    run_until(&mut h, |app| app.spectrum.as_ref().is_some_and(|s| s.components.is_some()));
     h.run();
     let comps = h.state().spectrum.as_ref().and_then(|s| s.components.clone()).expect("components counted");
     // |x| on the box: one sphere inside, then eight corner pieces once w passes the faces.
