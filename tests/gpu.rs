@@ -68,7 +68,7 @@ fn every_composed_shader_variant_parses_and_validates() {
         // Each with the shader's own trilinear filter and with the texture units', and with
         // empty-space skipping where it applies.
         let f = Features::of(p).unwrap();
-        let skips = if f.has("MODEL_INTEGRAL") && !f.has("HALOS") { vec![false, true] } else { vec![false] };
+        let skips = if volstudio::gpu::skip_applies(&f) { vec![false, true] } else { vec![false] };
         for hw in [false, true] {
             for &skip in &skips {
                 let f = f.clone().with("HW_FILTER", hw).with("SKIP", skip);
@@ -208,7 +208,7 @@ fn skipping_empty_bricks_changes_no_pixel() {
             [p, q]
         });
         for (i, mut p) in orders.enumerate() {
-            if !Features::of(&p).unwrap().has("MODEL_INTEGRAL") || p.illustration.halos {
+            if !volstudio::gpu::skip_applies(&Features::of(&p).unwrap()) {
                 continue;
             }
             p.transfer.one_d.opacity = opacity.clone();

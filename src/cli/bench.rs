@@ -199,10 +199,8 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         if a.renderer == Renderer::Gpu {
             let (lo, hi) = scene.value_range();
             let lut = preset.params.transfer.one_d.bake(lo, hi, preset.params.quality.lut_size.max(2));
-            let grid = crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), crate::gpu::BRICK, 1);
-            let occ = crate::gpu::occupancy(&grid, &lut, lo, hi);
-            let empty = occ.iter().filter(|&&o| o == 0).count() as f64 / occ.len().max(1) as f64;
-            let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| f.has("MODEL_INTEGRAL") && !f.has("HALOS"));
+            let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(&crate::gpu::skip_bricks(&scene), &lut, lo, hi));
+            let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| crate::gpu::skip_applies(&f));
             let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else { "skipped" };
             println!("empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}", 100.0 * empty, crate::gpu::BRICK);
         }

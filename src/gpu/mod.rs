@@ -178,6 +178,25 @@ pub const SKIP_WORTHWHILE: f64 = 0.05;
 /// 1024-entry table even with CT values far from zero; 1/16 leaves a wide margin.
 const ENTRY_MARGIN: f64 = 1.0 / 16.0;
 
+/// Whether a frame of feature set `f` may skip empty bricks: the emission–absorption family,
+/// where a transparent sample adds exactly nothing, without halos (which add opacity where the
+/// transfer function has none).
+pub fn skip_applies(f: &Features) -> bool {
+    f.has("MODEL_INTEGRAL") && !f.has("HALOS")
+}
+
+/// The min/max bricks of a scene for skipping, with a halo of one voxel: trilinear and
+/// pre-classified samples in a brick read the voxels up to one past its far faces (and, with the
+/// texture filter, at its near faces).
+pub fn skip_bricks(scene: &Scene) -> crate::volume::bricks::BrickGrid {
+    crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), BRICK, 1)
+}
+
+/// The fraction of [`occupancy`]'s bricks that are empty.
+pub fn empty_fraction(occupancy: &[u8]) -> f64 {
+    occupancy.iter().filter(|&&o| o == 0).count() as f64 / occupancy.len().max(1) as f64
+}
+
 /// Per brick, whether the transfer function baked into `lut` (entries over [`lo`, `hi`], read
 /// with linear interpolation as `classify` does) gives opacity anywhere in its value range: a
 /// prefix count of the entries with α > 0, so each brick is O(1). [`ENTRY_MARGIN`] covers f32
@@ -250,15 +269,12 @@ impl Volumes {
     /// few bricks are empty for skipping to pay.
     pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]]) -> Option<wgpu::TextureView> {
         if self.bricks.as_ref().map(|b| b.0) != Some(scene.id()) {
-            // A halo of one voxel: trilinear and pre-classified samples in a brick read the voxels
-            // up to one past its far faces (and, with the texture filter, at its near faces).
-            self.bricks = Some((scene.id(), crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), BRICK, 1)));
+            self.bricks = Some((scene.id(), skip_bricks(scene)));
         }
         let grid = &self.bricks.as_ref().expect("built above").1;
         let (lo, hi) = scene.value_range();
         let occ = occupancy(grid, lut, lo, hi);
-        let empty = occ.iter().filter(|&&o| o == 0).count() as f64 / occ.len().max(1) as f64;
-        if empty < SKIP_WORTHWHILE {
+        if empty_fraction(&occ) < SKIP_WORTHWHILE {
             return None;
         }
         let [bx, by, bz] = grid.bricks;
@@ -334,9 +350,8 @@ impl RayMarcher {
         let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
         let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
-        // Skipping empty bricks changes no sample that counts: it applies where a transparent
-        // sample adds exactly nothing (emission–absorption family, no halos, which add opacity).
-        let occupancy = (self.skip_empty && f.has("MODEL_INTEGRAL") && !f.has("HALOS")).then(|| self.volumes.occupancy(ctx, scene, &lut)).flatten();
+        // Skipping empty bricks changes no sample that counts (see `skip_applies`).
+        let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &lut)).flatten();
         let f = f.with("SKIP", occupancy.is_some());
         let dev = &ctx.device;
         let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
