@@ -40,6 +40,12 @@ struct Uniforms {
     tone: vec4<f32>,        // k_ta, k_td, k_ty, k_tb
     halo: vec4<f32>,        // strength
     halo_color: vec4<f32>,
+    // x: gradient-magnitude entries of the classification table (1 for a 1D table)
+    tf2d: vec4<f32>,
+    // albedo; entries of the phase table
+    scatter: vec4<f32>,
+    // entries per side of the pre-integration table; reference distances of its full step
+    preint: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
@@ -140,8 +146,9 @@ fn halo_at(x: vec3<f32>) -> f32 {
 }
 // #endif
 
-// The transfer function: straight rgb and reference α, linear between LUT entries.
-fn classify(v: f32) -> vec4<f32> {
+// The transfer function: straight rgb and reference α at value v, linear between LUT entries;
+// with TF2D the table has u.tf2d.x rows over normalised |∇f| = g ∈ [0, 1], read bilinearly.
+fn classify(v: f32, g: f32) -> vec4<f32> {
     let n = u32(u.dims_lut.w);
     let lo = u.lut_range.x;
     let hi = u.lut_range.y;
@@ -151,11 +158,21 @@ fn classify(v: f32) -> vec4<f32> {
     }
     let i = min(u32(floor(t)), n - 2u);
     let f = t - f32(i);
+// #if TF2D
+    let m = u32(u.tf2d.x);
+    let tg = clamp(g, 0.0, 1.0) * f32(m - 1u);
+    let j = min(u32(floor(tg)), m - 2u);
+    let fg = tg - f32(j);
+    let r0 = i + n * j;
+    let r1 = r0 + n;
+    return mix(mix(lut[r0], lut[r0 + 1u], f), mix(lut[r1], lut[r1 + 1u], f), fg);
+// #else
     return mix(lut[i], lut[i + 1u], f);
+// #endif
 }
 
 // #if CLASS_PRE
-fn classify_pre(x: vec3<f32>) -> vec4<f32> {
+fn classify_pre(x: vec3<f32>, g: f32) -> vec4<f32> {
     let p = voxel_coords(x);
     let b = floor(p);
     let f = p - b;
@@ -165,7 +182,7 @@ fn classify_pre(x: vec3<f32>) -> vec4<f32> {
     for (var k = 0; k < 8; k++) {
         let o = vec3<i32>(k & 1, (k >> 1u) & 1, (k >> 2u) & 1);
         let w = corner_weight(f, o);
-        let s = classify(load_value(i + o));
+        let s = classify(load_value(i + o), g);
         a += w * s.a;
 // #if CLASS_OW
         c += w * s.a * s.rgb;
@@ -263,12 +280,71 @@ fn shade_sample(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32) -> vec4<f32> {
     }
 // #endif
 // #if CLASS_PRE
-    let s = classify_pre(x);
+    let s = classify_pre(x, g);
 // #else
-    let s = classify(value_at(x));
+    let s = classify(value_at(x), g);
 // #endif
-    var c = s.rgb;
-    var a = s.a;
+    return shade_classified(x, v, dv, r, g, has_normal, n, s.rgb, s.a);
+}
+
+// #if PREINT
+// Pre-integrated classification (Engel, Kraus & Ertl 2001): the table of associated colour and
+// opacity of a full step (u.preint.y reference distances) from front value sf to back value sb,
+// indexed [sf + n·sb] over the LUT's value range and read bilinearly.
+@group(0) @binding(10) var<storage, read> preint_table: array<vec4<f32>>;
+
+fn preintegrated(vf: f32, vb: f32) -> vec4<f32> {
+    let n = u32(u.preint.x);
+    let lo = u.lut_range.x;
+    let hi = u.lut_range.y;
+    var tf = 0.0;
+    var tb = 0.0;
+    if (hi > lo) {
+        tf = clamp((vf - lo) / (hi - lo), 0.0, 1.0) * f32(n - 1u);
+        tb = clamp((vb - lo) / (hi - lo), 0.0, 1.0) * f32(n - 1u);
+    }
+    let i = min(u32(floor(tf)), n - 2u);
+    let j = min(u32(floor(tb)), n - 2u);
+    let fi = tf - f32(i);
+    let fj = tb - f32(j);
+    let r0 = i + n * j;
+    let r1 = r0 + n;
+    return mix(mix(preint_table[r0], preint_table[r0 + 1u], fi), mix(preint_table[r1], preint_table[r1 + 1u], fi), fj);
+}
+
+// A pre-integrated segment from value vf to vb, r reference distances long (r ≤ u.preint.y: the
+// last segment of a ray is shorter). As the CPU reference, the terms that act on a sample's
+// reference-distance opacity act on the segment's equivalent 1 − (1 − α)^(1/r_full), which the
+// opacity correction (always on with pre-integration) takes back to length r, and shading acts
+// on the segment's straight colour.
+fn shade_segment(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32, vf: f32, vb: f32) -> vec4<f32> {
+    let v = -d;
+    var g = 0.0;
+    var has_normal = false;
+    var n = vec3<f32>(0.0, 0.0, 1.0);
+// #if GRADIENTS
+    let gv = gradient_at(x);
+    let gm = length(gv);
+    g = clamp(gm / u.lut_range.z, 0.0, 1.0);
+    if (g > 1e-6 && gm > 0.0) {
+        has_normal = true;
+        n = gv / gm;
+    }
+// #endif
+    let e = preintegrated(vf, vb);
+    var c = classify(0.5 * (vf + vb), g).rgb;
+    if (e.a > 0.0) {
+        c = e.rgb / e.a;
+    }
+    return shade_classified(x, v, dv, r, g, has_normal, n, c, opacity_correct(e.a, 1.0 / u.preint.y));
+}
+// #endif
+
+// A classified sample (straight colour c, reference opacity a): the illustration terms, shading
+// and opacity correction, as the CPU reference's `finish_sample`.
+fn shade_classified(x: vec3<f32>, v: vec3<f32>, dv: f32, r: f32, g: f32, has_normal: bool, n: vec3<f32>, c_in: vec3<f32>, a_in: f32) -> vec4<f32> {
+    var c = c_in;
+    var a = a_in;
 // #if BOUNDARY
     a *= u.boundary.x + u.boundary.y * safe_pow(g, u.boundary.z);
 // #endif
@@ -361,6 +437,62 @@ fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(t0, t1);
 }
 
+// #if SCATTER
+// Single scattering (SPEC §5): Φ(cos θ) = 4π p(cos θ) tabulated at u.scatter.y cosines evenly
+// over [−1, 1] (any phase function, mixtures and tables included), read linearly.
+@group(0) @binding(9) var<storage, read> phase_table: array<f32>;
+
+fn phase(cos_theta: f32) -> f32 {
+    let n = u32(u.scatter.y);
+    let t = clamp((cos_theta + 1.0) * 0.5, 0.0, 1.0) * f32(n - 1u);
+    let i = min(u32(floor(t)), n - 2u);
+    return mix(phase_table[i], phase_table[i + 1u], t - f32(i));
+}
+
+// #if SHADOWS
+// Transmittance from x toward the light direction l out of the box: a shadow ray of steps
+// 2·ds, classified as the primary samples (the CPU reference's `transmittance_to_light`).
+fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
+    let tt = intersect_box(x, l);
+    if (!(tt.y > tt.x)) {
+        return 1.0;
+    }
+    let step = 2.0 * u.half_ds.w;
+    let r = step * u.voxel_runit.w;
+    var tr = 1.0;
+    var s = step;
+    while (s < tt.y && tr > 1e-6) {
+        let y = x + l * s;
+        var g = 0.0;
+// #if TF2D
+        g = clamp(length(gradient_at(y)) / u.lut_range.z, 0.0, 1.0);
+// #endif
+        tr *= 1.0 - opacity_correct(classify(value_at(y), g).a, r);
+        s += step;
+    }
+    return tr;
+}
+// #endif
+
+// The light a sample (associated colour s.rgb) scatters toward the eye: ambient plus, per light,
+// albedo · Φ(−l·v) · transmittance · intensity · colour.
+fn scatter(x: vec3<f32>, d: vec3<f32>, s: vec4<f32>) -> vec4<f32> {
+    var c = s.rgb * u.shading.x;
+    for (var i = 0u; i < u32(u.light_count.x); i++) {
+        let l = u.lights[2u * i].xyz;
+        let inten = u.lights[2u * i].w;
+        let lc = u.lights[2u * i + 1u].xyz;
+        var t = 1.0;
+// #if SHADOWS
+        t = transmittance_to_light(x, l);
+// #endif
+        // v = −d, so −l·v = l·d.
+        c += u.scatter.x * phase(dot(l, d)) * t * inten * lc * s.rgb;
+    }
+    return vec4<f32>(c, s.a);
+}
+// #endif
+
 // #if SKIP
 // Empty-space skipping: one texel per BRICK³ voxels, 0 where the transfer function gives no
 // opacity anywhere in the brick's value range, halo included (src/gpu/mod.rs builds it per frame).
@@ -445,7 +577,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var count = 0u;
     for (var i = 0u; i < n; i++) {
         let v = value_at(o + d * (t0 + (f32(i) + jitter) * ds));
-        if (classify(v).a <= 0.0) {
+        if (classify(v, 0.0).a <= 0.0) {
             continue;
         }
         count += 1u;
@@ -466,7 +598,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 // #if MODEL_AVERAGE
     acc /= f32(count);
 // #endif
-    out_pixels[idx] = finish(classify(acc).rgb, 1.0);
+    out_pixels[idx] = finish(classify(acc, 0.0).rgb, 1.0);
 // #endif
 // #if MODEL_ISO
     let iso = u.misc.y;
@@ -490,7 +622,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 }
             }
             let x = o + d * (0.5 * (a + b));
-            var c = classify(iso).rgb;
+            var c = classify(iso, 0.0).rgb;
 // #if GRADIENTS
             let gv = gradient_at(x);
             if (dot(gv, gv) > 0.0) {
@@ -532,7 +664,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 // #endif
         let dv = clamp((t - t0) / max(len, 1e-30), 0.0, 1.0);
         let seg = clamp(t1 - t, 0.0, ds);
-        let s = shade_sample(x, d, dv, seg * r_unit);
+// #if PREINT
+        // The segment from this sample to the next (or to the exit).
+        var s = shade_segment(x, d, dv, seg * r_unit, value_at(x), value_at(x + d * seg));
+// #else
+        var s = shade_sample(x, d, dv, seg * r_unit);
+// #endif
+// #if SCATTER
+        s = scatter(x, d, s);
+// #endif
 // #if MODEL_EMISSION
         c += s.rgb;
 // #endif

@@ -113,6 +113,14 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     assert_eq!(p.params.background, [0.5, 0.0, 0.0]);
     assert_eq!(p.name, "optics-mip");
     assert!(text.iter().any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == "synth:shepp-logan:24"));
+    // Without VOLUME, the volume the preset names.
+    let o = volstudio(&["render", "--preset", preset, "--out", out.to_str().unwrap(), "--size", "8x8"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let named = volstudio::preset::Preset::load(std::path::Path::new(preset)).unwrap().preset.volume.unwrap();
+    let said = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(said.contains(&format!("rendered {named} ")), "{said}");
+    let text = volstudio::render::image::png_text(&out).unwrap();
+    assert!(text.iter().any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == &named), "{text:?}");
     // An unknown path is refused with status 2; so is an unavailable renderer.
     let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--set", "optics.colour=1"]);
     assert_eq!(o.status.code(), Some(2));

@@ -46,6 +46,58 @@ fn variants() -> Vec<RenderParams> {
         |p| p.quality.jitter = true,
         |p| p.optics.opacity_correction = false,
     ];
+    // Single scattering with and without shadow rays, each classification, and Henyey–Greenstein
+    // and a mixture for the phase table.
+    for model in [OpticalModel::SingleScattering, OpticalModel::SingleScatteringShadows] {
+        for class in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted] {
+            let mut p = RenderParams::default();
+            p.optics.model = model;
+            p.optics.classification = class;
+            p.optics.albedo = 0.8;
+            out.push(p);
+        }
+    }
+    let mut p = RenderParams::default();
+    p.optics.model = OpticalModel::SingleScatteringShadows;
+    p.optics.phase = volstudio::optics::phase::Phase::HenyeyGreenstein { g: 0.6 };
+    out.push(p.clone());
+    p.optics.phase = volstudio::optics::phase::Phase::Mixture {
+        terms: vec![
+            volstudio::optics::phase::WeightedPhase { weight: 1.0, phase: volstudio::optics::phase::Phase::Rayleigh },
+            volstudio::optics::phase::WeightedPhase { weight: 2.0, phase: volstudio::optics::phase::Phase::HenyeyGreenstein { g: -0.4 } },
+        ],
+    };
+    p.optics.compositing = Compositing::BackToFront;
+    out.push(p);
+    // Pre-integration for each integral model, with shading and an opacity-modulating term.
+    for model in [OpticalModel::EmissionAbsorption, OpticalModel::AbsorptionOnly, OpticalModel::EmissionOnly, OpticalModel::SingleScattering] {
+        let mut p = RenderParams::default();
+        p.optics.model = model;
+        p.optics.classification = Classification::PreIntegrated;
+        out.push(p);
+    }
+    let mut p = RenderParams::default();
+    p.optics.classification = Classification::PreIntegrated;
+    p.shading.model = ShadingModel::BlinnPhong;
+    p.illustration.boundary = true;
+    p.optics.compositing = Compositing::BackToFront;
+    out.push(p);
+    // 2D transfer functions (widgets set by the image test) in each classification order, and
+    // gradient-opacity modulation of a 1D one.
+    for class in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted] {
+        let mut p = RenderParams::default();
+        p.transfer.kind = TransferKind::TwoD;
+        p.optics.classification = class;
+        out.push(p);
+    }
+    let mut p = RenderParams::default();
+    p.transfer.kind = TransferKind::TwoD;
+    p.optics.model = OpticalModel::SingleScatteringShadows;
+    p.shading.model = ShadingModel::BlinnPhong;
+    out.push(p);
+    let mut p = RenderParams::default();
+    p.transfer.one_d.gradient_opacity = Some(vec![]);
+    out.push(p);
     let mut all = RenderParams::default();
     for t in terms {
         let mut p = RenderParams::default();
@@ -94,7 +146,7 @@ fn uniform_mirror_matches_nagas_layout() {
     let ty = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Uniforms")).map(|(_, t)| t).expect("struct Uniforms");
     let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("Uniforms is not a struct") };
     assert_eq!(*span as usize, std::mem::size_of::<Uniforms>(), "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl");
-    assert_eq!(members.len(), 23);
+    assert_eq!(members.len(), 26);
     assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("lights")).map(|m| m.offset), Some(14 * 16));
 }
 
@@ -212,6 +264,16 @@ fn skipping_empty_bricks_changes_no_pixel() {
                 continue;
             }
             p.transfer.one_d.opacity = opacity.clone();
+            if p.transfer.one_d.gradient_opacity.is_some() {
+                p.transfer.one_d.gradient_opacity = Some(vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: 0.5 }, volstudio::transfer::OpacityPoint { value: 0.5, opacity: 1.0 }]);
+            }
+            // A 2D function with the same empty range: a box and a triangle over the top values.
+            use volstudio::transfer::{Widget, WidgetShape};
+            let lo = opacity[1].value;
+            p.transfer.two_d.widgets = vec![
+                Widget { shape: WidgetShape::Box { value_min: lo, value_max: 1.0, gradient_min: 0.0, gradient_max: 1.0 }, color: [0.9, 0.4, 0.2], opacity: opacity[2].opacity * 0.5 },
+                Widget { shape: WidgetShape::Triangle { value: 1.0, half_width: 1.0 - lo, gradient_min: 0.0, gradient_max: 0.5 }, color: [0.2, 0.5, 1.0], opacity: opacity[2].opacity },
+            ];
             p.camera.distance = 4.0;
             // All round, so that rays cross the slab's faces both ways along each axis.
             p.camera.azimuth_deg = 45.0 * (i / 2 % 8) as f64;
@@ -283,10 +345,32 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
     };
     for (i, mut p) in variants().into_iter().enumerate() {
         smooth(&mut p);
+        if p.transfer.one_d.gradient_opacity.is_some() {
+            // Opacity rising with |∇f| (knots off the table's entries).
+            p.transfer.one_d.gradient_opacity = Some(vec![volstudio::transfer::OpacityPoint { value: 0.03, opacity: 0.2 }, volstudio::transfer::OpacityPoint { value: 0.61, opacity: 1.3 }]);
+        }
+        if p.transfer.kind == TransferKind::TwoD {
+            // Smooth widgets: Gaussians, and a triangle (piecewise linear) over a wide range.
+            use volstudio::transfer::{Widget, WidgetShape};
+            p.transfer.two_d.widgets = vec![
+                Widget { shape: WidgetShape::Gaussian { value: 0.35, gradient: 0.3, sigma_value: 0.15, sigma_gradient: 0.25 }, color: [0.9, 0.4, 0.2], opacity: 0.25 },
+                Widget { shape: WidgetShape::Gaussian { value: 0.8, gradient: 0.1, sigma_value: 0.2, sigma_gradient: 0.4 }, color: [0.2, 0.5, 1.0], opacity: 0.2 },
+                Widget { shape: WidgetShape::Triangle { value: 0.6, half_width: 0.5, gradient_min: 0.0, gradient_max: 1.0 }, color: [0.3, 0.9, 0.3], opacity: 0.15 },
+            ];
+        }
         p.camera.distance = 5.0;
         p.optics.isovalue = 0.6;
         // Grey, so that absorption-only images are not black on black.
         p.background = [0.5, 0.5, 0.5];
+        if p.optics.classification == Classification::PreIntegrated {
+            // The table resolves the transfer function to 1/255 of the range where the CPU
+            // integrates it exactly (SPEC §4). Measured with midpoint cells: mean 4e-6, p99 2e-5
+            // (emission–absorption); emission only adds every segment's error unattenuated: mean
+            // 1.5e-5, p99 3e-4. Allowed: mean 5e-5, p99 1e-3 (a table of entries at the grid
+            // values instead of the cells' midpoints gives p99 7e-3).
+            check(&ctx, &mut rm, &v, &p, &format!("variant-{i}-{:?}-preintegrated", p.optics.model), 5e-5, 1e-3);
+            continue;
+        }
         let name = format!("variant-{i}-{:?}-{:?}", p.optics.model, p.optics.classification);
         check(&ctx, &mut rm, &v, &p, &name, MEAN, P99);
     }

@@ -134,10 +134,10 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     if a.feature_cost {
-        let vol = a.volume.load()?.reoriented_to_ras();
+        let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
         return feature_cost(a, &vol, &preset.params);
     }
-    let vol = a.volume.load()?.reoriented_to_ras();
+    let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     let (w, h) = a.size;
     let mut p = preset.params.clone();
     let mut times = Vec::new();
@@ -198,8 +198,8 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         println!("samples/s      ≤ {:.3e}", samples / med);
         if a.renderer == Renderer::Gpu {
             let (lo, hi) = scene.value_range();
-            let lut = preset.params.transfer.one_d.bake(lo, hi, preset.params.quality.lut_size.max(2));
-            let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(&crate::gpu::skip_bricks(&scene), &lut, lo, hi));
+            let table = crate::gpu::ClassTable::of(&preset.params, lo, hi);
+            let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(&crate::gpu::skip_bricks(&scene), &table.value_opacity(), lo, hi));
             let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| crate::gpu::skip_applies(&f));
             let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else { "skipped" };
             println!("empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}", 100.0 * empty, crate::gpu::BRICK);

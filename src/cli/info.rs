@@ -14,7 +14,7 @@ pub struct InfoArgs {
 }
 
 pub fn run(a: &InfoArgs) -> anyhow::Result<()> {
-    let v = a.volume.load()?;
+    let v = a.volume.load(None)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&info_json(&v))?);
     } else {

@@ -47,8 +47,8 @@ pub enum Command {
 pub struct VolumeArgs {
     /// A file, a folder (DICOM series, slice stack), a glob (quoted), or a built-in phantom
     /// `synth:NAME[:N]` (sphere, radial2, marschner-lobb, shepp-logan, torus, tissue-bone, constant).
-    #[arg(default_value = "synth:shepp-logan")]
-    pub volume: String,
+    /// Default: the volume the preset names, else the Shepp–Logan phantom.
+    pub volume: Option<String>,
     /// Read headerless raw samples of this type: u8, i8, u16, i16, u32, i32, f32 or f64.
     #[arg(long, value_name = "TYPE", value_parser = parse_type)]
     pub raw: Option<VoxelType>,
@@ -102,9 +102,14 @@ impl VolumeArgs {
         Ok(LoadOptions { raw })
     }
 
-    /// Loads the volume.
-    pub fn load(&self) -> anyhow::Result<crate::volume::Volume> {
-        Ok(crate::volume::load(&self.volume, &self.load_options()?)?)
+    /// The volume to load: VOLUME, else the one `preset` names, else the Shepp–Logan phantom.
+    pub fn spec(&self, preset: Option<&crate::preset::Preset>) -> String {
+        self.volume.clone().or_else(|| preset.and_then(|p| p.volume.clone())).unwrap_or_else(|| "synth:shepp-logan".into())
+    }
+
+    /// Loads the volume ([`VolumeArgs::spec`]).
+    pub fn load(&self, preset: Option<&crate::preset::Preset>) -> anyhow::Result<crate::volume::Volume> {
+        Ok(crate::volume::load(&self.spec(preset), &self.load_options()?)?)
     }
 }
 
@@ -124,11 +129,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let (memory, mut note) = memory_path.as_deref().map(Memory::load).unwrap_or_default();
             // No VOLUME and no --preset: the last session's, where there is one.
             let restore = cli.volume.is_none() && cli.preset.is_none();
-            let mut spec = cli.volume.clone().or_else(|| if restore { memory.volume.clone() } else { None }).unwrap_or_else(|| DEFAULT.into());
+            // --preset P without VOLUME: the volume P names (a file it names that is gone falls
+            // back to the default phantom, with a note).
+            let named = match (&cli.volume, &cli.preset) {
+                (None, Some(p)) => crate::preset::Preset::load(p).ok().and_then(|l| l.preset.volume),
+                _ => None,
+            };
+            let mut spec = cli.volume.clone().or_else(|| if restore { memory.volume.clone() } else { named.clone() }).unwrap_or_else(|| DEFAULT.into());
             let volume = match crate::volume::load(&spec, &Default::default()) {
                 Ok(v) => v,
-                Err(e) if restore && spec != DEFAULT => {
-                    note = Some(format!("the last session's volume did not open ({e}); showing the default phantom"));
+                Err(e) if (restore || named.is_some()) && spec != DEFAULT => {
+                    let whose = if restore { "the last session's volume" } else { "the preset's volume" };
+                    note = Some(format!("{whose} did not open ({e}); showing the default phantom"));
                     spec = DEFAULT.into();
                     crate::volume::load(&spec, &Default::default())?
                 }

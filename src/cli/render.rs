@@ -78,7 +78,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
         Some(Renderer::Slices) => drop(crate::gpu::compose::slices_features(&preset.params)?),
         Some(Renderer::Cpu) | None => {}
     }
-    let vol = a.volume.load()?.reoriented_to_ras();
+    let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     if a.timestep >= vol.timesteps {
         anyhow::bail!("--timestep {}: {} has {} timesteps", a.timestep, vol.name, vol.timesteps);
     }
@@ -97,7 +97,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
         },
     };
     let secs = t0.elapsed().as_secs_f64();
-    img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.volume)])
+    img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.spec(Some(&preset)))])
         .with_context(|| format!("writing {}", a.out.display()))?;
     eprintln!("rendered {} with {:?} ({}) at {w}x{h} in {secs:.2} s → {}", vol.name, used, preset.name, a.out.display());
     Ok(())

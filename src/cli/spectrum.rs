@@ -40,7 +40,7 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
 }
 
 pub fn run(a: &SpectrumArgs) -> anyhow::Result<()> {
-    let v = a.volume.load()?;
+    let v = a.volume.load(None)?;
     let p = SpectrumParams { isovalues: a.isovalues, range: a.range, components: !a.no_components };
     let t0 = std::time::Instant::now();
     let s = compute(&v, a.timestep, &p, &Control::default())?;

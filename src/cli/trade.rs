@@ -170,7 +170,7 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
         return stress(a, n);
     }
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
-    let vol = a.volume.load()?.reoriented_to_ras();
+    let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     let (w, h) = a.size;
     let (rows, orders) = measure(&vol, &preset.params, w, h, a.gpu)?;
     if a.json {

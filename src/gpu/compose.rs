@@ -52,6 +52,14 @@ impl Features {
             OpticalModel::Isosurface => {
                 f.insert("MODEL_ISO");
             }
+            OpticalModel::SingleScattering | OpticalModel::SingleScatteringShadows => {
+                f.insert("MODEL_INTEGRAL");
+                f.insert("MODEL_EA");
+                f.insert("SCATTER");
+                if p.optics.model == OpticalModel::SingleScatteringShadows {
+                    f.insert("SHADOWS");
+                }
+            }
             m => return no(&format!("the optical model {m:?}")),
         }
         match p.optics.classification {
@@ -63,13 +71,16 @@ impl Features {
                 f.insert("CLASS_PRE");
                 f.insert("CLASS_OW");
             }
-            Classification::PreIntegrated => return no("pre-integrated classification"),
+            Classification::PreIntegrated => {
+                f.insert("PREINT");
+            }
         }
-        if p.transfer.kind == TransferKind::TwoD {
-            return no("2D transfer functions");
-        }
-        if p.transfer.one_d.gradient_opacity.is_some() {
-            return no("gradient-magnitude opacity modulation");
+        let two_d = p.transfer.kind == TransferKind::TwoD || p.transfer.one_d.gradient_opacity.is_some();
+        if two_d {
+            if f.contains("PREINT") {
+                return no("pre-integration with a 2D transfer function or gradient-opacity modulation (its table is 1D)");
+            }
+            f.insert("TF2D");
         }
         if p.quality.reconstruction != Reconstruction::Trilinear {
             return no(&format!("{:?} reconstruction", p.quality.reconstruction));
@@ -81,6 +92,10 @@ impl Features {
             return no("more than 4 lights");
         }
         let integral = f.contains("MODEL_INTEGRAL");
+        if !integral {
+            // The projections and the isosurface classify single values.
+            f.remove("PREINT");
+        }
         if integral {
             let il = &p.illustration;
             for (on, name) in [(il.boundary, "BOUNDARY"), (il.silhouette, "SILHOUETTE"), (il.oriented_fading, "FADING"), (il.boundary_color, "BCOLOR"), (il.distance_color, "DISTANCE"), (il.halos, "HALOS"), (il.tone, "TONE")] {
@@ -91,7 +106,8 @@ impl Features {
             if p.shading.model == ShadingModel::BlinnPhong {
                 f.insert("PHONG");
             }
-            if p.optics.opacity_correction {
+            // A pre-integrated segment's opacity is always for its length.
+            if p.optics.opacity_correction || f.contains("PREINT") {
                 f.insert("OPACITY_CORRECTION");
             }
             if p.optics.compositing == Compositing::BackToFront && f.contains("MODEL_EA") {
@@ -213,6 +229,12 @@ pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
     let f = Features::of(p)?;
     if !f.has("MODEL_INTEGRAL") {
         return Err(Unsupported(format!("the slicing renderer composites emission and absorption; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
+    }
+    if f.has("SCATTER") {
+        return Err(Unsupported(format!("the slicing renderer does not scatter light; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
+    }
+    if f.has("PREINT") {
+        return Err(Unsupported("the slicing renderer classifies each slice on its own; it does not support pre-integrated classification (use --renderer gpu or cpu)".into()));
     }
     Ok(f)
 }

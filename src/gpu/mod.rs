@@ -7,7 +7,7 @@ pub mod slicer;
 pub mod uniforms;
 
 use crate::render::cpu::Scene;
-use crate::render::params::RenderParams;
+use crate::render::params::{RenderParams, TransferKind};
 use crate::render::Image;
 use compose::{Features, Unsupported};
 use std::collections::HashMap;
@@ -169,6 +169,53 @@ pub struct Volumes {
 /// shaders/raymarch.wgsl).
 pub const BRICK: usize = 8;
 
+/// Gradient-magnitude entries of a 2D classification table, over normalised |∇f| ∈ [0, 1].
+pub const GRADIENT_ENTRIES: usize = 256;
+/// The most value entries of a 2D table (a 1D LUT may have more): 1024 × 256 entries are 4 MiB.
+pub const MAX_VALUE_ENTRIES_2D: usize = 1024;
+
+/// A frame's classification table as the shader's `classify` reads it: straight RGB and reference
+/// α at `nv` values over the scene's [lo, hi] (read linearly), times `ng` normalised gradient
+/// magnitudes over [0, 1] (read bilinearly, value fastest) for a 2D transfer function or a
+/// gradient-opacity modulation; `ng` is 1 for a plain 1D function.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClassTable {
+    pub entries: Vec<[f32; 4]>,
+    pub nv: usize,
+    pub ng: usize,
+}
+
+impl ClassTable {
+    /// The table of `p`'s transfer function over [lo, hi]. A gradient-opacity factor is baked as
+    /// the product α(v)·γ(g): bilinear interpolation of a product of two piecewise-linear
+    /// functions sampled at their grid is the product of their linear interpolations, so this
+    /// matches the CPU reference's α(v)·γ(g) to the tables' resolution.
+    pub fn of(p: &RenderParams, lo: f64, hi: f64) -> ClassTable {
+        let t = &p.transfer;
+        let n = p.quality.lut_size.max(2);
+        if t.kind == TransferKind::TwoD {
+            let nv = n.min(MAX_VALUE_ENTRIES_2D);
+            return ClassTable { entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES), nv, ng: GRADIENT_ENTRIES };
+        }
+        let lut = t.one_d.bake(lo, hi, n);
+        let Some(_) = &t.one_d.gradient_opacity else { return ClassTable { entries: lut, nv: n, ng: 1 } };
+        let nv = n.min(MAX_VALUE_ENTRIES_2D);
+        let lut = if nv == n { lut } else { t.one_d.bake(lo, hi, nv) };
+        let mut entries = Vec::with_capacity(nv * GRADIENT_ENTRIES);
+        for j in 0..GRADIENT_ENTRIES {
+            let gf = t.one_d.gradient_factor(j as f64 / (GRADIENT_ENTRIES - 1) as f64);
+            entries.extend(lut.iter().map(|e| [e[0], e[1], e[2], (e[3] as f64 * gf).clamp(0.0, 1.0) as f32]));
+        }
+        ClassTable { entries, nv, ng: GRADIENT_ENTRIES }
+    }
+
+    /// Per value entry, the largest opacity at any gradient magnitude: what [`occupancy`] needs
+    /// (a bilinear read never exceeds the largest of its four entries).
+    pub fn value_opacity(&self) -> Vec<[f32; 4]> {
+        (0..self.nv).map(|i| [0.0, 0.0, 0.0, (0..self.ng).map(|j| self.entries[i + self.nv * j][3]).fold(0.0, f32::max)]).collect()
+    }
+}
+
 /// Skipping pays for its one extra texel load a sample only where this fraction of the bricks
 /// at least is empty.
 pub const SKIP_WORTHWHILE: f64 = 0.05;
@@ -182,7 +229,46 @@ const ENTRY_MARGIN: f64 = 1.0 / 16.0;
 /// where a transparent sample adds exactly nothing, without halos (which add opacity where the
 /// transfer function has none).
 pub fn skip_applies(f: &Features) -> bool {
-    f.has("MODEL_INTEGRAL") && !f.has("HALOS")
+    // A pre-integrated segment reaches the next sample, which may lie outside the brick.
+    f.has("MODEL_INTEGRAL") && !f.has("HALOS") && !f.has("PREINT")
+}
+
+/// Entries of the phase-function table of single scattering, over cos θ ∈ [−1, 1]: Henyey–
+/// Greenstein at g = 0.9 varies by 1 % between neighbours.
+pub const PHASE_ENTRIES: usize = 4096;
+
+/// Φ = 4π p(cos θ) at [`PHASE_ENTRIES`] cosines evenly over [−1, 1].
+pub fn phase_table(p: &RenderParams) -> Vec<f32> {
+    let n = PHASE_ENTRIES;
+    (0..n).map(|k| (4.0 * std::f64::consts::PI * p.optics.phase.p(-1.0 + 2.0 * k as f64 / (n - 1) as f64)) as f32).collect()
+}
+
+/// The pre-integration table of a frame for a full step, as the shader reads it: n =
+/// `quality.preintegration_size` values v_i over the scene's range. The table's window for
+/// (s_f, s_b) composites the cells between the grid values, each as one constant, so the
+/// function is baked at the cells' midpoints v_i + Δ/2 (the midpoint rule, second order, where
+/// entries at v_i would shift every segment by half a cell); the diagonal s_f = s_b, a
+/// homogeneous segment, takes the function at v_i itself.
+pub fn preint_table(p: &RenderParams, scene: &Scene) -> Vec<[f32; 4]> {
+    use crate::transfer::preintegration::{corrected, PreIntegrationTable};
+    let (lo, hi) = scene.value_range();
+    let n = p.quality.preintegration_size.max(2);
+    let tf = &p.transfer.one_d;
+    let span = hi - lo;
+    let cells: Vec<[f32; 4]> = (0..n)
+        .map(|i| {
+            let (c, a) = tf.eval(lo + span * (i as f64 + 0.5) / (n - 1) as f64);
+            [c[0] as f32, c[1] as f32, c[2] as f32, a as f32]
+        })
+        .collect();
+    let r = scene.step() / scene.opacity_unit();
+    let mut t = PreIntegrationTable::incremental(&cells, r);
+    for i in 0..n {
+        let (c, a) = tf.eval(lo + span * i as f64 / (n - 1) as f64);
+        let a = corrected(a, r);
+        t.entries[i + n * i] = [c[0] * a, c[1] * a, c[2] * a, a];
+    }
+    t.entries.iter().map(|e| e.map(|c| c as f32)).collect()
 }
 
 /// The min/max bricks of a scene for skipping, with a halo of one voxel: trilinear and
@@ -331,6 +417,13 @@ impl RayMarcher {
             if f.has("SKIP") {
                 entries.push(layout_entry(8, compute, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Uint, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false }));
             }
+            let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
+            if f.has("SCATTER") {
+                entries.push(layout_entry(9, compute, storage));
+            }
+            if f.has("PREINT") {
+                entries.push(layout_entry(10, compute, storage));
+            }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("raymarch"), entries: &entries });
             let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("raymarch"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
             let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -349,13 +442,16 @@ impl RayMarcher {
     pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
         let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
-        let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
+        let table = ClassTable::of(p, lo, hi);
         // Skipping empty bricks changes no sample that counts (see `skip_applies`).
-        let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &lut)).flatten();
+        let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &table.value_opacity())).flatten();
         let f = f.with("SKIP", occupancy.is_some());
         let dev = &ctx.device;
         let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
-        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&lut), usage: wgpu::BufferUsages::STORAGE });
+        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
+        let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
+        let phase = f.has("SCATTER").then(|| storage("phase", bytemuck::cast_slice(&phase_table(p))));
+        let preint = f.has("PREINT").then(|| storage("pre-integration", bytemuck::cast_slice(&preint_table(p, scene))));
         let (pipeline, bgl) = {
             let (pl, bgl) = self.pipeline(ctx, &f);
             (pl.clone(), bgl.clone())
@@ -364,7 +460,7 @@ impl RayMarcher {
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
-                let u = uniforms::Uniforms::new(scene, p, lut.len(), width, height, x0, y0, tw, th);
+                let u = uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th);
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
                 let bytes = (tw * th * 16) as u64;
                 let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
@@ -373,6 +469,12 @@ impl RayMarcher {
                 entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
                 if let Some(o) = &occupancy {
                     entries.push(wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(o) });
+                }
+                if let Some(b) = &phase {
+                    entries.push(wgpu::BindGroupEntry { binding: 9, resource: b.as_entire_binding() });
+                }
+                if let Some(b) = &preint {
+                    entries.push(wgpu::BindGroupEntry { binding: 10, resource: b.as_entire_binding() });
                 }
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });

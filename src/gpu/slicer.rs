@@ -176,10 +176,10 @@ impl Slicer {
         let f = compose::slices_features(p)?.with("HW_FILTER", ctx.exact_filtering);
         let blend = Blend::of(&f, p);
         let (lo, hi) = scene.value_range();
-        let lut: Vec<[f32; 4]> = p.transfer.one_d.bake(lo, hi, p.quality.lut_size.max(2));
+        let table = super::ClassTable::of(p, lo, hi);
         let dev = &ctx.device;
         let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
-        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&lut), usage: wgpu::BufferUsages::STORAGE });
+        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
         let view = scene.view();
         let tris = slice_triangles(view, scene.half_extents(), scene.step(), blend == Blend::BackToFront);
         let mut pixels = vec![[0f64; 4]; width * height];
@@ -193,7 +193,7 @@ impl Slicer {
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
-                let u = super::uniforms::Uniforms::new(scene, p, lut.len(), width, height, x0, y0, tw, th);
+                let u = super::uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th);
                 let su = SliceUniforms { forward_ds: [view.forward[0] as f32, view.forward[1] as f32, view.forward[2] as f32, scene.step() as f32], tile: [x0 as f32, y0 as f32, tw as f32, th as f32] };
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
                 let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slice uniforms"), contents: bytemuck::bytes_of(&su), usage: wgpu::BufferUsages::UNIFORM });

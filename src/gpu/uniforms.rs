@@ -30,6 +30,9 @@ pub struct Uniforms {
     pub tone: [f32; 4],
     pub halo: [f32; 4],
     pub halo_color: [f32; 4],
+    pub tf2d: [f32; 4],
+    pub scatter: [f32; 4],
+    pub preint: [f32; 4],
 }
 
 fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
@@ -40,7 +43,7 @@ impl Uniforms {
     /// From the prepared scene and its parameters, for a tile at (x0, y0) of a `width × height`
     /// image whose tile is `tw × th`.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(s: &Scene, p: &RenderParams, lut_len: usize, width: usize, height: usize, x0: usize, y0: usize, tw: usize, th: usize) -> Uniforms {
+    pub fn new(s: &Scene, p: &RenderParams, table: &super::ClassTable, width: usize, height: usize, x0: usize, y0: usize, tw: usize, th: usize) -> Uniforms {
         let v = s.view();
         let dims = s.dims();
         let (lo, hi) = s.value_range();
@@ -57,7 +60,7 @@ impl Uniforms {
             up: v4(v.up, 0.0),
             half_ds: v4(s.half_extents(), s.step()),
             voxel_runit: v4(s.voxel_world(), 1.0 / s.opacity_unit()),
-            dims_lut: [dims[0] as f32, dims[1] as f32, dims[2] as f32, lut_len as f32],
+            dims_lut: [dims[0] as f32, dims[1] as f32, dims[2] as f32, table.nv as f32],
             image: [tw as f32, th as f32, v.half_height as f32, v.aspect as f32],
             tile: [x0 as f32, y0 as f32, width as f32, height as f32],
             lut_range: [lo as f32, hi as f32, s.gradient_normaliser() as f32, if v.projection == Projection::Orthographic { 1.0 } else { 0.0 }],
@@ -74,6 +77,9 @@ impl Uniforms {
             tone: [il.k_ta as f32, il.k_td as f32, il.k_ty as f32, il.k_tb as f32],
             halo: [il.halo_strength as f32, 0.0, 0.0, 0.0],
             halo_color: v4(il.halo_color, 0.0),
+            tf2d: [table.ng as f32, 0.0, 0.0, 0.0],
+            scatter: [p.optics.albedo as f32, super::PHASE_ENTRIES as f32, 0.0, 0.0],
+            preint: [p.quality.preintegration_size.max(2) as f32, (s.step() / s.opacity_unit()) as f32, 0.0, 0.0],
         }
     }
 }
