@@ -501,3 +501,109 @@ fn a_file_dialogs_choice_opens_loads_or_saves() {
     assert!(h.state().status.contains("no file chosen"));
     assert_eq!(h.state().volume.dims, [16; 3], "a cancelled dialog changes nothing");
 }
+
+/// The screen position of (value, normalised gradient) in the 2D editor as drawn last frame.
+fn tf2d_pos(h: &Harness<'static, StudioApp>, v: f64, g: f64) -> egui::Pos2 {
+    h.state().tf2d_editor.plot.as_ref().expect("the 2D editor was drawn").position_from_point(&egui_plot::PlotPoint::new(v, g))
+}
+
+fn drag_from_to(h: &mut Harness<'static, StudioApp>, from: egui::Pos2, to: egui::Pos2) {
+    h.hover_at(from);
+    h.run();
+    h.drag_at(from);
+    h.run();
+    h.hover_at(egui::pos2(0.5 * (from.x + to.x), 0.5 * (from.y + to.y)));
+    h.run();
+    h.hover_at(to);
+    h.run();
+    h.drop_at(to);
+    h.run();
+}
+
+#[test]
+fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
+    use volstudio::transfer::WidgetShape;
+    let v = volstudio::volume::synth::from_spec("sphere:32").unwrap();
+    let app = StudioApp::new(v, "synth:sphere:32", volstudio::preset::studio_default(), "p.json", RenderMode::Off);
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    h.run();
+    h.get_by_label("2D editor (value × gradient)").click();
+    h.run();
+    // The value × |∇f| histogram is computed in the background.
+    run_until(&mut h, |app| app.tf2d_editor.histogram.is_some());
+    let hist = h.state().tf2d_editor.histogram.clone().expect("the 2D histogram").1;
+    assert_eq!(hist.counts.iter().sum::<u64>(), 32 * 32 * 32, "every voxel binned");
+    assert_eq!(h.state().preset.params.transfer.kind, volstudio::render::params::TransferKind::OneD);
+    let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
+    let span = hi - lo;
+    // A click with the Gaussian tool adds one there, selected, and switches the 2D function on.
+    h.get_by_label("Gaussian").click();
+    h.run();
+    let (v0, g0) = (lo + 0.4 * span, 0.5);
+    let at = tf2d_pos(&h, v0, g0);
+    h.hover_at(at);
+    h.run();
+    h.drag_at(at);
+    h.drop_at(at);
+    h.run();
+    let t = h.state().preset.params.transfer.clone();
+    assert_eq!(t.kind, volstudio::render::params::TransferKind::TwoD, "adding a widget renders with it");
+    assert_eq!(t.two_d.widgets.len(), 1);
+    assert_eq!(h.state().tf2d_editor.selected, Some(0));
+    let WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } = t.two_d.widgets[0].shape else { panic!("a Gaussian: {:?}", t.two_d.widgets[0]) };
+    assert!((value - v0).abs() < 0.01 * span && (gradient - g0).abs() < 0.02, "at the click: {value} {gradient}");
+    // Drag its value-σ handle outwards: σ grows to the pointer.
+    let from = tf2d_pos(&h, value + sigma_value, gradient);
+    let to = tf2d_pos(&h, value + 2.5 * sigma_value, gradient);
+    drag_from_to(&mut h, from, to);
+    let WidgetShape::Gaussian { value: v1, sigma_value: s1, sigma_gradient: sg1, .. } = h.state().preset.params.transfer.two_d.widgets[0].shape else { panic!() };
+    assert!((s1 - 2.5 * sigma_value).abs() < 0.02 * span, "σ {sigma_value} → {s1}");
+    assert_eq!(v1, value, "resizing does not move it");
+    assert_eq!(sg1, sigma_gradient);
+    // Drag its body: it moves by the pointer's travel.
+    // (Grabbed half a σ left of its centre, far from both handles on this short plot.)
+    let from = tf2d_pos(&h, value - 0.5 * s1, gradient);
+    let to = tf2d_pos(&h, value - 0.5 * s1 + 0.1 * span, gradient - 0.2);
+    drag_from_to(&mut h, from, to);
+    let WidgetShape::Gaussian { value: v2, gradient: g2, sigma_value: s2, .. } = h.state().preset.params.transfer.two_d.widgets[0].shape else { panic!() };
+    assert!((v2 - (value + 0.1 * span)).abs() < 0.01 * span && (g2 - (gradient - 0.2)).abs() < 0.02, "moved to {v2} {g2}");
+    assert_eq!(s2, s1, "moving does not resize");
+    // A box elsewhere; its corner handle resizes it.
+    h.get_by_label("box").click();
+    h.run();
+    let at = tf2d_pos(&h, lo + 0.85 * span, 0.2);
+    h.hover_at(at);
+    h.run();
+    h.drag_at(at);
+    h.drop_at(at);
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 2);
+    let WidgetShape::Box { value_max, gradient_max, .. } = h.state().preset.params.transfer.two_d.widgets[1].shape else { panic!() };
+    let (from, to) = (tf2d_pos(&h, value_max, gradient_max), tf2d_pos(&h, value_max + 0.05 * span, 0.6));
+    drag_from_to(&mut h, from, to);
+    let WidgetShape::Box { value_max: vm, gradient_max: gm, .. } = h.state().preset.params.transfer.two_d.widgets[1].shape else { panic!() };
+    assert!((vm - (value_max + 0.05 * span)).abs() < 0.01 * span && (gm - 0.6).abs() < 0.02, "corner to {vm} {gm}");
+    // The selected widget's opacity is a field in the header.
+    assert!(h.query_by_label("opacity").is_some());
+    // Right-click removes the widget under the pointer; undo brings it back.
+    let at = tf2d_pos(&h, v2, g2);
+    h.hover_at(at);
+    h.run();
+    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
+    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Secondary, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 1, "right-click removed the Gaussian");
+    assert!(matches!(h.state().preset.params.transfer.two_d.widgets[0].shape, WidgetShape::Box { .. }));
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 2, "undo restores it");
+    // With the 2D function on, a click on the contour spectrum places a triangle widget.
+    h.state_mut().place_feature(lo + 0.5 * span, 0.6);
+    let w = h.state().preset.params.transfer.two_d.widgets.last().unwrap().clone();
+    assert!(matches!(w.shape, WidgetShape::Triangle { value, .. } if (value - (lo + 0.5 * span)).abs() < 1e-9), "{w:?}");
+    // Switching the 2D function off keeps the widgets.
+    h.get_by_label("render with the 2D function").click();
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.kind, volstudio::render::params::TransferKind::OneD);
+    assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 3);
+}

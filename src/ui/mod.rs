@@ -6,6 +6,7 @@
 use eframe::egui;
 pub mod memory;
 mod panels;
+pub mod tf2d_editor;
 pub mod tf_editor;
 
 use crate::preset::Preset;
@@ -88,8 +89,8 @@ pub struct StudioApp {
     memory_path: Option<std::path::PathBuf>,
     interacting: bool,
     viewport_size: (usize, usize),
-    /// The bottom panel shows the contour spectrum instead of the opacity editor.
-    pub show_spectrum: bool,
+    /// What the bottom panel shows.
+    pub bottom: BottomTab,
     /// The geometric spectrum (A, V, G) being computed.
     pub spectrum_job: Option<crate::spectrum::job::SpectrumJob>,
     /// Then the component counts of the spectrum shown.
@@ -102,6 +103,8 @@ pub struct StudioApp {
     pub spectrum_curves: [bool; 4],
     /// The transfer-function editor's selection and drag.
     pub tf_editor: tf_editor::TfEditor,
+    /// The 2D editor's selection, drag and histogram.
+    pub tf2d_editor: tf2d_editor::Tf2dEditor,
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
     awaiting_paste: bool,
     /// The screenshot export's settings.
@@ -111,6 +114,16 @@ pub struct StudioApp {
     /// A native file dialog open on its own thread (so the window keeps drawing): what it is
     /// for, and the path chosen (`None`: cancelled, or no dialog on this desktop).
     dialog: Option<(Dialog, mpsc::Receiver<Option<std::path::PathBuf>>)>,
+}
+
+/// The bottom panel's tabs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BottomTab {
+    /// The 1D opacity editor with the colour strip.
+    Opacity,
+    /// The 2D editor of widgets over value × |∇f|.
+    TwoD,
+    Spectrum,
 }
 
 /// What a native file dialog was opened for.
@@ -187,7 +200,7 @@ impl StudioApp {
             memory_path: None,
             interacting: false,
             viewport_size: (256, 256),
-            show_spectrum: false,
+            bottom: BottomTab::Opacity,
             spectrum_job: None,
             components_job: None,
             components_cancelled: false,
@@ -195,6 +208,7 @@ impl StudioApp {
             spectrum_cache: Default::default(),
             spectrum_curves: [true, true, true, true],
             tf_editor: Default::default(),
+            tf2d_editor: Default::default(),
             awaiting_paste: false,
             shot: Shot::default(),
             shot_job: None,
@@ -281,10 +295,23 @@ impl StudioApp {
     }
 
     /// Places a narrow opacity tent (±1 % of the value range, peak `peak`) at an isovalue,
-    /// replacing the points it covers.
+    /// replacing the points it covers; with the 2D function on, a triangle widget there.
     pub fn place_feature(&mut self, w: f64, peak: f64) {
         let (lo, hi) = (self.histogram.lo, self.histogram.hi);
         let d = ((hi - lo) * 0.01).max(1e-12);
+        if self.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD {
+            // In 2D: a boundary widget (a triangle over every gradient magnitude) coloured as the
+            // 1D function colours that value.
+            let t = &mut self.preset.params.transfer;
+            let color = t.one_d.color_at(w);
+            t.two_d.widgets.push(crate::transfer::Widget {
+                shape: crate::transfer::WidgetShape::Triangle { value: w, half_width: 2.0 * d, gradient_min: 0.0, gradient_max: 1.0 },
+                color,
+                opacity: peak.clamp(0.0, 1.0),
+            });
+            self.tf2d_editor.selected = Some(t.two_d.widgets.len() - 1);
+            return;
+        }
         let tf = &mut self.preset.params.transfer.one_d;
         tf.opacity.retain(|q| (q.value - w).abs() > d);
         for (v, a) in [(w - d, 0.0), (w, peak.clamp(0.0, 1.0)), (w + d, 0.0)] {
@@ -616,13 +643,14 @@ impl StudioApp {
         });
         egui::Panel::bottom("transfer").resizable(true).default_size(230.0).show(ui, |ui| {
             ui.horizontal(|ui| {
-                ui.selectable_value(&mut self.show_spectrum, false, "Opacity editor");
-                ui.selectable_value(&mut self.show_spectrum, true, "Contour spectrum");
+                ui.selectable_value(&mut self.bottom, BottomTab::Opacity, "Opacity editor");
+                ui.selectable_value(&mut self.bottom, BottomTab::TwoD, "2D editor (value × gradient)");
+                ui.selectable_value(&mut self.bottom, BottomTab::Spectrum, "Contour spectrum");
             });
-            if self.show_spectrum {
-                panels::spectrum_ui(self, ui);
-            } else {
-                tf_editor::transfer_ui(self, ui);
+            match self.bottom {
+                BottomTab::Opacity => tf_editor::transfer_ui(self, ui),
+                BottomTab::TwoD => tf2d_editor::transfer_2d_ui(self, ui),
+                BottomTab::Spectrum => panels::spectrum_ui(self, ui),
             }
         });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));

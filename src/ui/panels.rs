@@ -382,7 +382,8 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     if resp.response.clicked() {
         if let Some(p) = resp.inner {
             app.place_feature(p.x, 0.6);
-            app.status = format!("opacity feature placed at isovalue {:.4}", p.x);
+            let what = if app.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD { "2D triangle widget" } else { "opacity feature" };
+            app.status = format!("{what} placed at isovalue {:.4}", p.x);
         }
     }
 }
