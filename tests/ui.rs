@@ -607,3 +607,49 @@ fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
     assert_eq!(h.state().preset.params.transfer.kind, volstudio::render::params::TransferKind::OneD);
     assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 3);
 }
+
+#[test]
+fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
+    let user = tempfile::tempdir().unwrap();
+    let v = volstudio::volume::synth::from_spec("sphere:24").unwrap();
+    let mut app = StudioApp::new(v, "synth:sphere:24", volstudio::preset::studio_default(), "p.json", RenderMode::Off);
+    app.browser.user_dir = Some(user.path().join("presets"));
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    h.run();
+    h.get_by_label("Preset browser").click();
+    h.run();
+    let shipped = h.state().browser.entries.iter().filter(|e| !e.user).count();
+    assert!(shipped >= 20, "the shipped presets are listed: {shipped}");
+    assert!(h.state().browser.entries.iter().all(|e| e.preset.is_ok()), "every shipped preset loads");
+    // Thumbnails arrive in the background, one per preset.
+    run_until(&mut h, |app| app.browser.thumbnails >= 2);
+    assert!(h.state().browser.thumbnails >= 2, "thumbnails rendered: {}", h.state().browser.thumbnails);
+    // Clicking a preset's name (in the first row, in view) loads it, as one undo step.
+    h.get_by_label("ct-bone").click();
+    h.run();
+    assert_eq!(h.state().preset.name, "ct-bone", "{:?}", h.state().error);
+    let want = volstudio::preset::Preset::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/ct-bone.json")).unwrap().preset;
+    assert_eq!(h.state().preset.params, want.params);
+    // Save the current preset into the user's folder: it appears under "Mine".
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "save the current preset to my presets as").focus();
+    h.run();
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "save the current preset to my presets as").type_text("my look");
+    h.run();
+    h.get_by_label("Save to my presets").click();
+    h.run();
+    let saved = user.path().join("presets/my look.json");
+    assert!(saved.exists(), "{:?} / {:?}", h.state().error, h.state().status);
+    assert!(h.state().browser.entries.iter().any(|e| e.user && e.path == saved));
+    assert_eq!(volstudio::preset::Preset::load(&saved).unwrap().preset.params, h.state().preset.params);
+    // A broken file in the folder is listed as not loading, naming why; the rest still work.
+    std::fs::write(user.path().join("presets/broken.json"), "{ \"version\": 1, \"camera\": 3 }").unwrap();
+    h.get_by_label("Rescan").click();
+    h.run();
+    let broken = h.state().browser.entries.iter().find(|e| e.path.ends_with("broken.json")).expect("listed");
+    let err = broken.preset.as_ref().unwrap_err();
+    assert!(err.contains("broken.json") && err.contains("camera"), "{err}");
+    assert!(h.query_by_label("does not load").is_some());
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().preset.name, volstudio::preset::studio_default().name, "undo returns to the preset before the load");
+}

@@ -72,9 +72,20 @@ impl Preset {
         Ok(Loaded { preset, warnings })
     }
 
+    /// Reads a preset file. A relative volume path in it is taken relative to the preset's
+    /// folder, where a file is there (a shipped preset names `../../shared/data/…` from
+    /// `presets/`), else as it stands (relative to the working directory).
     pub fn load(path: &Path) -> Result<Loaded, PresetError> {
         let text = std::fs::read_to_string(path).map_err(|e| PresetError::Io { path: path.display().to_string(), source: e })?;
-        Self::from_json(&text, &path.display().to_string())
+        let mut l = Self::from_json(&text, &path.display().to_string())?;
+        if let (Some(spec), Some(dir)) = (&l.preset.volume, path.parent()) {
+            let relative = !spec.starts_with("synth:") && Path::new(spec).is_relative();
+            let beside = dir.join(spec);
+            if relative && !dir.as_os_str().is_empty() && beside.exists() {
+                l.preset.volume = Some(beside.display().to_string());
+            }
+        }
+        Ok(l)
     }
 
     /// Writes the preset atomically: a temporary file beside it, then a rename, so an interrupted

@@ -4,6 +4,7 @@
 //! size while the user drags, and at full size when idle.
 
 use eframe::egui;
+pub mod browser;
 pub mod memory;
 mod panels;
 pub mod tf2d_editor;
@@ -105,6 +106,8 @@ pub struct StudioApp {
     pub tf_editor: tf_editor::TfEditor,
     /// The 2D editor's selection, drag and histogram.
     pub tf2d_editor: tf2d_editor::Tf2dEditor,
+    /// The preset browser window.
+    pub browser: browser::Browser,
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
     awaiting_paste: bool,
     /// The screenshot export's settings.
@@ -209,6 +212,7 @@ impl StudioApp {
             spectrum_curves: [true, true, true, true],
             tf_editor: Default::default(),
             tf2d_editor: Default::default(),
+            browser: browser::Browser::with_dirs(None),
             awaiting_paste: false,
             shot: Shot::default(),
             shot_job: None,
@@ -654,6 +658,7 @@ impl StudioApp {
             }
         });
         egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
+        browser::browser_ui(self, &ctx);
         let pointer_down = ctx.input(|i| i.pointer.any_down());
         self.after_edits(pointer_down);
         self.pump(&ctx);
@@ -700,6 +705,7 @@ impl StudioApp {
     /// Remembers the session in `path` (recent files now, the last volume and preset on exit).
     pub fn with_memory(mut self, path: std::path::PathBuf, m: memory::Memory) -> StudioApp {
         self.memory = m;
+        self.browser.user_dir = browser::Browser::with_dirs(Some(&path)).user_dir;
         self.memory_path = Some(path);
         self
     }

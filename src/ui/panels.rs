@@ -40,7 +40,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
         ui.horizontal_wrapped(|ui| {
             let l = ui.label("Volume");
-            ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(170.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(140.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
             if ui.button("Open volume").on_hover_text("the path in the field").clicked() {
                 let p = app.volume_path.clone();
                 app.open_volume(&p);
@@ -52,7 +52,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             }
             ui.separator();
             let l = ui.label("Preset");
-            ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(170.0)).labelled_by(l.id);
+            ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(140.0)).labelled_by(l.id);
             if ui.button("Load preset").clicked() {
                 let p = app.preset_path.clone();
                 app.load_preset(&p);
@@ -62,6 +62,12 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 app.save_preset(&p);
             }
             dialog_menu(app, ui, "Preset files…", &[("load a preset or screenshot…", super::Dialog::LoadPreset), ("save the preset as…", super::Dialog::SavePresetAs)]);
+            if ui.selectable_label(app.browser.open, "Preset browser").on_hover_text("every shipped preset and yours, with thumbnails on the current volume").clicked() {
+                app.browser.open = !app.browser.open;
+                if app.browser.open {
+                    app.browser.rescan();
+                }
+            }
             if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
                 app.preset_path = p.clone();
                 app.load_preset(&p);
