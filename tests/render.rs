@@ -555,3 +555,25 @@ fn colormaps_reproduce_their_published_stops() {
         assert_eq!(tf.color_space, if m == Colormap::CoolWarm { ColorSpace::Lab } else { ColorSpace::Rgb });
     }
 }
+
+#[test]
+fn a_presets_relative_volume_path_is_taken_from_its_folder() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(d.path().join("presets")).unwrap();
+    std::fs::write(d.path().join("scan.nrrd"), b"not read here").unwrap();
+    let mut p = volstudio::preset::studio_default();
+    let save = |p: &volstudio::preset::Preset, name: &str| {
+        let path = d.path().join("presets").join(name);
+        p.save(&path).unwrap();
+        volstudio::preset::Preset::load(&path).unwrap().preset.volume
+    };
+    // Beside the preset's folder: resolved against it.
+    p.volume = Some("../scan.nrrd".into());
+    let got = save(&p, "a.json").unwrap();
+    assert_eq!(std::path::Path::new(&got), d.path().join("presets").join("../scan.nrrd"));
+    // Not there: left as it stands (relative to the working directory); phantoms untouched.
+    p.volume = Some("../missing.nrrd".into());
+    assert_eq!(save(&p, "b.json").as_deref(), Some("../missing.nrrd"));
+    p.volume = Some("synth:sphere:16".into());
+    assert_eq!(save(&p, "c.json").as_deref(), Some("synth:sphere:16"));
+}
