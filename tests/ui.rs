@@ -653,3 +653,49 @@ fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
     h.run();
     assert_eq!(h.state().preset.name, volstudio::preset::studio_default().name, "undo returns to the preset before the load");
 }
+
+#[test]
+fn the_difference_view_shows_a_minus_b_for_a_second_setting_or_a_snapshot() {
+    use volstudio::render::params::Classification;
+    let v = volstudio::volume::synth::from_spec("tissue-bone:24").unwrap();
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), StudioApp::new(v, "synth:tissue-bone:24", volstudio::preset::studio_default(), "p.json", RenderMode::Synchronous));
+    h.run();
+    h.get_by_label("Difference view").click();
+    h.run();
+    h.get_by_label("show |A − B| (A: the current settings)").click();
+    h.run();
+    // The lecture's comparison: A separate, B opacity-weighted interpolation.
+    h.get_by_label("Separate − opacity-weighted").click();
+    h.run();
+    h.run();
+    let app = h.state();
+    assert_eq!(app.preset.params.optics.classification, Classification::PreSeparate);
+    let e = app.difference.stats.clone().expect("a difference was rendered");
+    assert!(e.mean_abs > 1e-4, "the two interpolation orders differ: {e:?}");
+    // The image shown is |A − B| × gain of the two renders (the synchronous view is the CPU
+    // reference at up to 48 pixels).
+    let shown = app.last_image.clone().unwrap();
+    let (w, hh) = (shown.width, shown.height);
+    let a = volstudio::render::cpu::render(&app.volume, 0, &app.preset.params, w, hh);
+    let b = volstudio::render::cpu::render(&app.volume, 0, &app.difference.b_of(&app.preset).params, w, hh);
+    assert_eq!(app.difference.b_of(&app.preset).params.optics.classification, Classification::PreOpacityWeighted);
+    let want = volstudio::ui::difference::difference_image(&a, &b, app.difference.gain).0;
+    assert_eq!(shown.pixels, want.pixels);
+    assert!(app.renderer_name.contains("|A − B|"), "{}", app.renderer_name);
+    // A snapshot of the current settings as B: no difference; an edit of A shows again.
+    h.get_by_label("Take snapshot as B").click();
+    h.run();
+    h.run();
+    let e = h.state().difference.stats.clone().unwrap();
+    assert_eq!(e.max_abs, 0.0, "A against its own snapshot");
+    assert!(h.state().last_image.as_ref().unwrap().pixels.iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0));
+    h.get_by_label("opacity correction 1 − (1 − α)^(ds/ds0)").click();
+    h.run();
+    h.run();
+    assert!(h.state().difference.stats.as_ref().unwrap().max_abs > 0.0, "the edit shows in the difference");
+    // Off: the plain view again.
+    h.get_by_label("show |A − B| (A: the current settings)").click();
+    h.run();
+    h.run();
+    assert!(h.state().difference.stats.is_none());
+}

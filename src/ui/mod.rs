@@ -5,6 +5,7 @@
 
 use eframe::egui;
 pub mod browser;
+pub mod difference;
 pub mod memory;
 mod panels;
 pub mod tf2d_editor;
@@ -30,6 +31,8 @@ pub enum RenderMode {
 struct Request {
     volume: Arc<Volume>,
     preset: Preset,
+    /// The difference view's B and gain.
+    compare: Option<(Preset, f64)>,
     width: usize,
     height: usize,
     renderer: ViewRenderer,
@@ -51,6 +54,8 @@ struct Rendered {
     image: Image,
     seconds: f64,
     renderer: String,
+    /// For a difference view: A compared with B.
+    difference: Option<crate::render::image::ImageError>,
 }
 
 /// The studio's state.
@@ -108,6 +113,10 @@ pub struct StudioApp {
     pub tf2d_editor: tf2d_editor::Tf2dEditor,
     /// The preset browser window.
     pub browser: browser::Browser,
+    /// The difference view's settings (a studio setting, not part of the preset).
+    pub difference: difference::Difference,
+    /// The difference settings as of the last frame, to notice changes.
+    last_difference: (bool, f64, Option<Preset>),
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
     awaiting_paste: bool,
     /// The screenshot export's settings.
@@ -213,6 +222,8 @@ impl StudioApp {
             tf_editor: Default::default(),
             tf2d_editor: Default::default(),
             browser: browser::Browser::with_dirs(None),
+            difference: Default::default(),
+            last_difference: (false, 0.0, None),
             awaiting_paste: false,
             shot: Shot::default(),
             shot_job: None,
@@ -661,6 +672,12 @@ impl StudioApp {
         browser::browser_ui(self, &ctx);
         let pointer_down = ctx.input(|i| i.pointer.any_down());
         self.after_edits(pointer_down);
+        let d = &self.difference;
+        let now = (d.on, d.gain, d.on.then(|| d.b_of(&self.preset)));
+        if now != self.last_difference {
+            self.last_difference = now;
+            self.generation += 1;
+        }
         self.pump(&ctx);
         self.pump_accuracy();
     }
@@ -753,7 +770,8 @@ impl StudioApp {
             match self.mode {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
-                        let _ = tx.send(Request { volume: self.volume.clone(), preset, width: rw, height: rh, renderer: self.renderer });
+                        let compare = self.difference.on.then(|| (self.difference.b_of(&preset), self.difference.gain));
+                        let _ = tx.send(Request { volume: self.volume.clone(), preset, compare, width: rw, height: rh, renderer: self.renderer });
                     }
                     self.shown_generation = self.generation;
                 }
@@ -761,7 +779,14 @@ impl StudioApp {
                     let (sw, sh) = (rw.min(48), rh.min(48));
                     let t = std::time::Instant::now();
                     let image = crate::render::cpu::render(&self.volume, 0, &self.preset.params, sw, sh);
-                    self.show(ctx, Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer: "CPU reference".into() });
+                    let (image, difference) = if self.difference.on {
+                        let b = crate::render::cpu::render(&self.volume, 0, &self.difference.b_of(&self.preset).params, sw, sh);
+                        let (d, e) = difference::difference_image(&image, &b, self.difference.gain);
+                        (d, Some(e))
+                    } else {
+                        (image, None)
+                    };
+                    self.show(ctx, Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference });
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Off => {}
@@ -857,55 +882,77 @@ impl StudioApp {
             None => self.texture = Some(ctx.load_texture("viewport", img, egui::TextureOptions::LINEAR)),
         }
         self.frame_seconds = r.seconds;
-        self.renderer_name = r.renderer;
+        self.renderer_name = match &r.difference {
+            Some(_) => format!("|A − B| ×{:.0} (B: {}) · {}", self.difference.gain, self.difference.b_name(), r.renderer),
+            None => r.renderer,
+        };
+        self.difference.stats = r.difference;
         self.last_image = Some(r.image);
+    }
+}
+
+/// The worker's renderers and the scenes it has prepared (for A and for the difference view's B).
+struct ViewRenderers {
+    gpu: Result<crate::gpu::GpuContext, String>,
+    rm: crate::gpu::RayMarcher,
+    sl: crate::gpu::slicer::Slicer,
+    scenes: [Option<(Arc<Volume>, crate::render::cpu::Scene)>; 2],
+}
+
+impl ViewRenderers {
+    /// Renders `p` with the renderer asked for (the CPU reference where the GPU lacks a feature
+    /// or is lost, saying why) and names the renderer used. `slot` keeps a prepared scene per
+    /// setting: while only the camera or the image size changes, an orbit re-renders without
+    /// preparing the volume again.
+    fn render(&mut self, volume: &Arc<Volume>, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize) -> (Image, String) {
+        let cpu = |why: String| (crate::render::cpu::render(volume, 0, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
+        let ctx = match (&self.gpu, which) {
+            (_, ViewRenderer::Cpu) => return cpu(String::new()),
+            (Err(e), _) => return cpu(format!("no GPU: {e}")),
+            (Ok(ctx), _) => ctx,
+        };
+        let scene = &mut self.scenes[slot];
+        let same = scene.as_ref().is_some_and(|(v, s)| {
+            Arc::ptr_eq(v, volume) && {
+                let mut a = s.params.clone();
+                a.camera = p.camera.clone();
+                a == *p
+            }
+        });
+        if same {
+            scene.as_mut().expect("checked above").1.set_camera(&p.camera, w, h);
+        } else {
+            *scene = Some((volume.clone(), crate::render::cpu::Scene::new(volume, 0, p, w, h)));
+        }
+        let s = &scene.as_ref().expect("prepared above").1;
+        let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render(ctx, s, p, w, h), "GPU ray march") };
+        match r {
+            Ok(img) => (img, format!("{name} ({})", ctx.adapter_info.name)),
+            // A feature the GPU lacks, or a lost device: the reference draws, the status says why.
+            Err(e) => cpu(e.to_string()),
+        }
     }
 }
 
 /// Renders the newest request, skipping older ones.
 fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
-    let gpu = crate::gpu::GpuContext::new().map_err(|e| e.to_string());
-    let mut rm = crate::gpu::RayMarcher::new();
-    let mut sl = crate::gpu::slicer::Slicer::new();
-    let mut scene: Option<(Arc<Volume>, crate::render::cpu::Scene)> = None;
+    let mut r = ViewRenderers { gpu: crate::gpu::GpuContext::new().map_err(|e| e.to_string()), rm: crate::gpu::RayMarcher::new(), sl: crate::gpu::slicer::Slicer::new(), scenes: [None, None] };
     while let Ok(mut req) = rx.recv() {
         while let Ok(newer) = rx.try_recv() {
             req = newer;
         }
         let t = std::time::Instant::now();
-        let p = &req.preset.params;
         let (w, h) = (req.width, req.height);
-        let cpu = |why: String| (crate::render::cpu::render(&req.volume, 0, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
-        let mut on_gpu = |ctx: &crate::gpu::GpuContext, slices: bool, rm: &mut crate::gpu::RayMarcher, sl: &mut crate::gpu::slicer::Slicer| {
-            // The prepared scene (samples, gradients, uploads) is kept while only the camera or
-            // the image size changes: an orbit re-renders without preparing the volume again.
-            let same = scene.as_ref().is_some_and(|(v, s): &(Arc<Volume>, crate::render::cpu::Scene)| {
-                Arc::ptr_eq(v, &req.volume) && {
-                    let mut a = s.params.clone();
-                    a.camera = p.camera.clone();
-                    a == *p
-                }
-            });
-            if same {
-                let s = &mut scene.as_mut().expect("checked above").1;
-                s.set_camera(&p.camera, w, h);
-            } else {
-                scene = Some((req.volume.clone(), crate::render::cpu::Scene::new(&req.volume, 0, p, w, h)));
+        let (image, renderer) = r.render(&req.volume, &req.preset.params, w, h, req.renderer, 0);
+        let (image, difference) = match &req.compare {
+            None => (image, None),
+            Some((b, gain)) => {
+                let (ib, _) = r.render(&req.volume, &b.params, w, h, req.renderer, 1);
+                let (d, e) = difference::difference_image(&image, &ib, *gain);
+                (d, Some(e))
             }
-            let s = &scene.as_ref().expect("prepared above").1;
-            let (r, name) = if slices { (sl.render(ctx, s, p, w, h), "GPU slices") } else { (rm.render(ctx, s, p, w, h), "GPU ray march") };
-            r.map(|img| (img, format!("{name} ({})", ctx.adapter_info.name))).map_err(|e| e.to_string())
         };
-        let (image, renderer) = match (&gpu, req.renderer) {
-            (_, ViewRenderer::Cpu) => cpu(String::new()),
-            (Err(e), _) => cpu(format!("no GPU: {e}")),
-            (Ok(ctx), r) => match on_gpu(ctx, r == ViewRenderer::Slices, &mut rm, &mut sl) {
-                Ok(x) => x,
-                // A feature the GPU lacks, or a lost device: the reference draws, the status says why.
-                Err(e) => cpu(e),
-            },
-        };
-        if tx.send(Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer }).is_err() {
+        if tx.send(Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer, difference }).is_err() {
             return;
         }
     }

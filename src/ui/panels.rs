@@ -212,6 +212,8 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             }
         }
     });
+    egui::CollapsingHeader::new("Difference view").default_open(false).show(ui, |ui| super::difference::difference_ui(app, ui));
+    let p = &mut app.preset.params;
     egui::CollapsingHeader::new("Optics").default_open(true).show(ui, |ui| {
         use OpticalModel::*;
         enum_ui(ui, "optical model", &mut p.optics.model, &[EmissionAbsorption, AbsorptionOnly, EmissionOnly, SingleScattering, SingleScatteringShadows, MultipleScattering, Mip, Minip, Average, Isosurface]);
