@@ -699,3 +699,53 @@ fn the_difference_view_shows_a_minus_b_for_a_second_setting_or_a_snapshot() {
     h.run();
     assert!(h.state().difference.stats.is_none());
 }
+
+#[test]
+fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
+    // Three timesteps: a ball of value 1 growing from radius 3 to 7 voxels in a 16³ box.
+    let n = 16usize;
+    let mut data = Vec::new();
+    for t in 0..3 {
+        let r = 3.0 + 2.0 * t as f64;
+        for i in 0..n * n * n {
+            let (x, y, z) = ((i % n) as f64 - 7.5, (i / n % n) as f64 - 7.5, (i / n / n) as f64 - 7.5);
+            data.push(if (x * x + y * y + z * z).sqrt() < r { 1.0f32 } else { 0.0 });
+        }
+    }
+    let mut v = volstudio::volume::Volume::new("growing", [n; 3], 3, volstudio::volume::VoxelData::F32(data));
+    v.update_stats();
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), StudioApp::new(v, "growing", volstudio::preset::studio_default(), "p.json", RenderMode::Synchronous));
+    h.run();
+    h.run();
+    let first = h.state().last_image.clone().unwrap();
+    // The slider steps to timestep 1: the view shows that timestep, as the reference draws it.
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "timestep of 3").focus();
+    h.run();
+    h.key_press(egui::Key::ArrowRight);
+    h.run();
+    h.run();
+    assert_eq!(h.state().timestep, 1);
+    let shown = h.state().last_image.clone().unwrap();
+    assert_ne!(shown.pixels, first.pixels, "another timestep, another image");
+    let want = volstudio::render::cpu::render(&h.state().volume, 1, &h.state().preset.params, shown.width, shown.height);
+    assert_eq!(shown.pixels, want.pixels);
+    assert!(!h.state().can_undo(), "moving in time is not an edit of the preset");
+    // Play steps through the timesteps (wrapping round) as frames arrive; Pause stops.
+    h.get_by_label("Play").click();
+    h.state_mut().play_fps = 60.0;
+    let mut seen = std::collections::BTreeSet::new();
+    for _ in 0..60 {
+        h.run();
+        seen.insert(h.state().timestep);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert_eq!(seen.len(), 3, "played every timestep: {seen:?}");
+    h.get_by_label("Pause").click();
+    h.run();
+    let t = h.state().timestep;
+    for _ in 0..5 {
+        h.run();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert_eq!(h.state().timestep, t, "paused");
+}

@@ -30,6 +30,8 @@ pub enum RenderMode {
 
 struct Request {
     volume: Arc<Volume>,
+    timestep: usize,
+    generation: u64,
     preset: Preset,
     /// The difference view's B and gain.
     compare: Option<(Preset, f64)>,
@@ -51,6 +53,8 @@ pub enum ViewRenderer {
 }
 
 struct Rendered {
+    /// The request's generation (what the play loop waits for).
+    generation: u64,
     image: Image,
     seconds: f64,
     renderer: String,
@@ -113,6 +117,14 @@ pub struct StudioApp {
     pub tf2d_editor: tf2d_editor::Tf2dEditor,
     /// The preset browser window.
     pub browser: browser::Browser,
+    /// The timestep shown of a time-varying volume.
+    pub timestep: usize,
+    /// Playing the timesteps, at `play_fps` a second at most (each waits for its frame).
+    pub playing: bool,
+    pub play_fps: f64,
+    last_step: std::time::Instant,
+    /// The generation of the frame on screen.
+    displayed_generation: u64,
     /// The difference view's settings (a studio setting, not part of the preset).
     pub difference: difference::Difference,
     /// The difference settings as of the last frame, to notice changes.
@@ -223,6 +235,11 @@ impl StudioApp {
             tf2d_editor: Default::default(),
             browser: browser::Browser::with_dirs(None),
             difference: Default::default(),
+            timestep: 0,
+            playing: false,
+            play_fps: 5.0,
+            last_step: std::time::Instant::now(),
+            displayed_generation: 0,
             last_difference: (false, 0.0, None),
             awaiting_paste: false,
             shot: Shot::default(),
@@ -421,6 +438,8 @@ impl StudioApp {
                 self.components_job = None;
                 self.components_cancelled = false;
                 self.spectrum = None;
+                self.timestep = 0;
+                self.playing = false;
                 self.generation += 1;
                 self.error = None;
                 self.status = format!("opened {spec}");
@@ -441,12 +460,12 @@ impl StudioApp {
         }
         let mut preset = self.preset.clone();
         preset.params.transparent_background = transparent || preset.params.transparent_background;
-        let (volume, spec, file) = (self.volume.clone(), self.volume_spec.clone(), path.to_string());
+        let (volume, spec, file, t) = (self.volume.clone(), self.volume_spec.clone(), path.to_string(), self.timestep);
         let export = move || -> Result<String, String> {
             let p = &preset.params;
-            let (img, how) = match crate::gpu::render(&volume, 0, p, w, h) {
+            let (img, how) = match crate::gpu::render(&volume, t, p, w, h) {
                 Ok(img) => (img, "GPU"),
-                Err(_) => (crate::render::cpu::render(&volume, 0, p, w, h), "CPU reference"),
+                Err(_) => (crate::render::cpu::render(&volume, t, p, w, h), "CPU reference"),
             };
             img.save_png(std::path::Path::new(&file), &[(crate::render::image::PNG_PRESET_KEY, &preset.to_json()), (crate::render::image::PNG_VOLUME_KEY, &spec)])
                 .map(|()| format!("saved {file} ({w}×{h}, {how}{})", if p.transparent_background { ", transparent" } else { "" }))
@@ -682,6 +701,35 @@ impl StudioApp {
         self.pump_accuracy();
     }
 
+    /// The timestep slider with play/pause, for a time-varying volume.
+    fn timestep_ui(&mut self, ui: &mut egui::Ui) {
+        let n = self.volume.timesteps;
+        if n <= 1 {
+            return;
+        }
+        let before = self.timestep;
+        ui.horizontal(|ui| {
+            if ui.button(if self.playing { "Pause" } else { "Play" }).on_hover_text("step through the timesteps, each as soon as its frame is shown (at most the rate beside)").clicked() {
+                self.playing = !self.playing;
+                self.last_step = std::time::Instant::now();
+            }
+            ui.add(egui::Slider::new(&mut self.timestep, 0..=n - 1).text(format!("timestep of {n}")));
+            ui.add(egui::DragValue::new(&mut self.play_fps).range(0.1..=60.0).speed(0.1).suffix(" /s"));
+        });
+        if self.playing {
+            let due = self.last_step.elapsed().as_secs_f64() >= 1.0 / self.play_fps.max(0.1);
+            let shown = self.displayed_generation == self.generation || self.mode == RenderMode::Off;
+            if due && shown {
+                self.timestep = (self.timestep + 1) % n;
+                self.last_step = std::time::Instant::now();
+            }
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(15));
+        }
+        if self.timestep != before {
+            self.generation += 1;
+        }
+    }
+
     fn viewport_ui(&mut self, ui: &mut egui::Ui) {
         let avail = ui.available_size();
         let size = ((avail.x.max(16.0)) as usize, (avail.y.max(16.0) - 20.0).max(16.0) as usize);
@@ -690,6 +738,7 @@ impl StudioApp {
             self.generation += 1;
         }
         ui.label(format!("{} · {:.0} ms · {} · {}", self.renderer_name, self.frame_seconds * 1000.0, self.accuracy_text(), self.volume_spec));
+        self.timestep_ui(ui);
         let (rect, response) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
         if let Some(t) = &self.texture {
             ui.painter().image(t.id(), rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
@@ -771,22 +820,23 @@ impl StudioApp {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
                         let compare = self.difference.on.then(|| (self.difference.b_of(&preset), self.difference.gain));
-                        let _ = tx.send(Request { volume: self.volume.clone(), preset, compare, width: rw, height: rh, renderer: self.renderer });
+                        let _ = tx.send(Request { volume: self.volume.clone(), timestep: self.timestep, generation: self.generation, preset, compare, width: rw, height: rh, renderer: self.renderer });
                     }
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Synchronous => {
                     let (sw, sh) = (rw.min(48), rh.min(48));
-                    let t = std::time::Instant::now();
-                    let image = crate::render::cpu::render(&self.volume, 0, &self.preset.params, sw, sh);
+                    let started = std::time::Instant::now();
+                    let t = self.timestep;
+                    let image = crate::render::cpu::render(&self.volume, t, &self.preset.params, sw, sh);
                     let (image, difference) = if self.difference.on {
-                        let b = crate::render::cpu::render(&self.volume, 0, &self.difference.b_of(&self.preset).params, sw, sh);
+                        let b = crate::render::cpu::render(&self.volume, t, &self.difference.b_of(&self.preset).params, sw, sh);
                         let (d, e) = difference::difference_image(&image, &b, self.difference.gain);
                         (d, Some(e))
                     } else {
                         (image, None)
                     };
-                    self.show(ctx, Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference });
+                    self.show(ctx, Rendered { generation: self.generation, image, seconds: started.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference });
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Off => {}
@@ -835,13 +885,13 @@ impl StudioApp {
         let (vw, vh) = self.viewport_size;
         let w = if self.mode == RenderMode::Synchronous { 12 } else { 64 };
         let h = (w * vh / vw.max(1)).clamp(4, 2 * w);
-        let (vol, p, g) = (self.volume.clone(), self.preset.params.clone(), self.generation);
+        let (vol, p, g, t) = (self.volume.clone(), self.preset.params.clone(), self.generation, self.timestep);
         let estimate = move |cancel: &AtomicBool| -> Option<f64> {
-            let current = crate::render::cpu::render(&vol, 0, &p, w, h);
+            let current = crate::render::cpu::render(&vol, t, &p, w, h);
             if cancel.load(Ordering::Relaxed) {
                 return None;
             }
-            let reference = crate::render::cpu::render(&vol, 0, &p.converged(), w, h);
+            let reference = crate::render::cpu::render(&vol, t, &p.converged(), w, h);
             Some(crate::render::image::compare(&current, &reference).psnr)
         };
         if self.mode == RenderMode::Synchronous {
@@ -882,6 +932,7 @@ impl StudioApp {
             None => self.texture = Some(ctx.load_texture("viewport", img, egui::TextureOptions::LINEAR)),
         }
         self.frame_seconds = r.seconds;
+        self.displayed_generation = r.generation;
         self.renderer_name = match &r.difference {
             Some(_) => format!("|A − B| ×{:.0} (B: {}) · {}", self.difference.gain, self.difference.b_name(), r.renderer),
             None => r.renderer,
@@ -896,7 +947,8 @@ struct ViewRenderers {
     gpu: Result<crate::gpu::GpuContext, String>,
     rm: crate::gpu::RayMarcher,
     sl: crate::gpu::slicer::Slicer,
-    scenes: [Option<(Arc<Volume>, crate::render::cpu::Scene)>; 2],
+    /// (volume, timestep, scene) per slot.
+    scenes: [Option<(Arc<Volume>, usize, crate::render::cpu::Scene)>; 2],
 }
 
 impl ViewRenderers {
@@ -904,27 +956,28 @@ impl ViewRenderers {
     /// or is lost, saying why) and names the renderer used. `slot` keeps a prepared scene per
     /// setting: while only the camera or the image size changes, an orbit re-renders without
     /// preparing the volume again.
-    fn render(&mut self, volume: &Arc<Volume>, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize) -> (Image, String) {
-        let cpu = |why: String| (crate::render::cpu::render(volume, 0, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
+    #[allow(clippy::too_many_arguments)]
+    fn render(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize) -> (Image, String) {
+        let cpu = |why: String| (crate::render::cpu::render(volume, t, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
         let ctx = match (&self.gpu, which) {
             (_, ViewRenderer::Cpu) => return cpu(String::new()),
             (Err(e), _) => return cpu(format!("no GPU: {e}")),
             (Ok(ctx), _) => ctx,
         };
         let scene = &mut self.scenes[slot];
-        let same = scene.as_ref().is_some_and(|(v, s)| {
-            Arc::ptr_eq(v, volume) && {
+        let same = scene.as_ref().is_some_and(|(v, st, s)| {
+            Arc::ptr_eq(v, volume) && *st == t && {
                 let mut a = s.params.clone();
                 a.camera = p.camera.clone();
                 a == *p
             }
         });
         if same {
-            scene.as_mut().expect("checked above").1.set_camera(&p.camera, w, h);
+            scene.as_mut().expect("checked above").2.set_camera(&p.camera, w, h);
         } else {
-            *scene = Some((volume.clone(), crate::render::cpu::Scene::new(volume, 0, p, w, h)));
+            *scene = Some((volume.clone(), t, crate::render::cpu::Scene::new(volume, t, p, w, h)));
         }
-        let s = &scene.as_ref().expect("prepared above").1;
+        let s = &scene.as_ref().expect("prepared above").2;
         let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render(ctx, s, p, w, h), "GPU ray march") };
         match r {
             Ok(img) => (img, format!("{name} ({})", ctx.adapter_info.name)),
@@ -943,16 +996,16 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         }
         let t = std::time::Instant::now();
         let (w, h) = (req.width, req.height);
-        let (image, renderer) = r.render(&req.volume, &req.preset.params, w, h, req.renderer, 0);
+        let (image, renderer) = r.render(&req.volume, req.timestep, &req.preset.params, w, h, req.renderer, 0);
         let (image, difference) = match &req.compare {
             None => (image, None),
             Some((b, gain)) => {
-                let (ib, _) = r.render(&req.volume, &b.params, w, h, req.renderer, 1);
+                let (ib, _) = r.render(&req.volume, req.timestep, &b.params, w, h, req.renderer, 1);
                 let (d, e) = difference::difference_image(&image, &ib, *gain);
                 (d, Some(e))
             }
         };
-        if tx.send(Rendered { image, seconds: t.elapsed().as_secs_f64(), renderer, difference }).is_err() {
+        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference }).is_err() {
             return;
         }
     }
