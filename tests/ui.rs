@@ -749,3 +749,49 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
     }
     assert_eq!(h.state().timestep, t, "paused");
 }
+
+#[test]
+fn opening_a_volume_runs_in_the_background_and_can_be_cancelled() {
+    let mut app = StudioApp::with_defaults(RenderMode::Off);
+    app.async_loading = true;
+    // (Steps, not runs: the spinner repaints while a volume opens.)
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    h.step();
+    // Opened on a worker: the window shows it is opening, then the volume is in place.
+    h.state_mut().open_volume("synth:sphere:48");
+    assert_eq!(h.state().loading(), Some("synth:sphere:48"));
+    h.step();
+    assert!(h.query_by_label("Cancel opening").is_some(), "a Cancel button while it opens");
+    step_until(&mut h, |app| app.loading().is_none());
+    assert_eq!(h.state().volume_spec, "synth:sphere:48");
+    assert_eq!(h.state().volume.dims, [48; 3]);
+    assert_eq!(h.state().histogram.counts.iter().sum::<u64>(), 48 * 48 * 48, "its histogram came with it");
+    // Cancel: the current volume stays, whatever the reader does afterwards.
+    h.state_mut().open_volume("synth:marschner-lobb:64");
+    h.step();
+    h.get_by_label("Cancel opening").click();
+    h.step();
+    assert!(h.state().loading().is_none());
+    for _ in 0..20 {
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert_eq!(h.state().volume_spec, "synth:sphere:48", "cancelled: the volume stays");
+    assert!(h.state().status.contains("cancelled"), "{}", h.state().status);
+    // A file that does not open: the error names it, and the volume stays.
+    h.state_mut().open_volume("/nonexistent/scan.nrrd");
+    step_until(&mut h, |app| app.loading().is_none());
+    assert!(h.state().error.as_deref().is_some_and(|e| e.contains("/nonexistent/scan.nrrd")), "{:?}", h.state().error);
+    assert_eq!(h.state().volume_spec, "synth:sphere:48");
+}
+
+/// Steps frames (a spinner keeps repainting, so `run` would not settle) until `done`, for at most 4 s.
+fn step_until(h: &mut Harness<'static, StudioApp>, done: impl Fn(&StudioApp) -> bool) {
+    for _ in 0..400 {
+        h.step();
+        if done(h.state()) {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}

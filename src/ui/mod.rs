@@ -127,6 +127,11 @@ pub struct StudioApp {
     displayed_generation: u64,
     /// The difference view's settings (a studio setting, not part of the preset).
     pub difference: difference::Difference,
+    /// Open volumes on a worker thread (the studio; tests may choose).
+    pub async_loading: bool,
+    /// A volume being opened: its spec, since when, and the reader's result.
+    #[allow(clippy::type_complexity)]
+    load_job: Option<(String, std::time::Instant, mpsc::Receiver<Result<(Volume, crate::volume::histogram::Histogram), String>>)>,
     /// The difference settings as of the last frame, to notice changes.
     last_difference: (bool, f64, Option<Preset>),
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
@@ -235,6 +240,8 @@ impl StudioApp {
             tf2d_editor: Default::default(),
             browser: browser::Browser::with_dirs(None),
             difference: Default::default(),
+            async_loading: mode == RenderMode::Background,
+            load_job: None,
             timestep: 0,
             playing: false,
             play_fps: 5.0,
@@ -425,28 +432,90 @@ impl StudioApp {
         }
     }
 
-    /// Opens a volume; on error the current one stays.
+    /// Opens a volume; on error the current one stays. With `async_loading` (the studio) the
+    /// file is read on a worker thread while the window keeps drawing, with the time so far and
+    /// a Cancel button; a newer open replaces a pending one.
     pub fn open_volume(&mut self, spec: &str) {
-        match crate::volume::load(spec, &Default::default()) {
-            Ok(v) => {
-                let v = v.reoriented_to_ras();
-                self.histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
-                self.volume = Arc::new(v);
-                self.volume_spec = spec.to_string();
-                // Dropping a job cancels it.
-                self.spectrum_job = None;
-                self.components_job = None;
-                self.components_cancelled = false;
-                self.spectrum = None;
-                self.timestep = 0;
-                self.playing = false;
-                self.generation += 1;
-                self.error = None;
-                self.status = format!("opened {spec}");
-                self.remember_volume(spec);
+        let load = |spec: &str| -> Result<(Volume, crate::volume::histogram::Histogram), String> {
+            let v = crate::volume::load(spec, &Default::default()).map_err(|e| e.to_string())?.reoriented_to_ras();
+            let h = crate::volume::histogram::histogram_1d(&v, 0, 256);
+            Ok((v, h))
+        };
+        if !self.async_loading {
+            match load(spec) {
+                Ok((v, h)) => self.install_volume(spec, v, h),
+                Err(e) => self.error = Some(e),
             }
-            Err(e) => self.error = Some(e.to_string()),
+            return;
         }
+        let (tx, rx) = mpsc::channel();
+        let owned = spec.to_string();
+        std::thread::Builder::new()
+            .name("volstudio-load".into())
+            .spawn(move || {
+                let _ = tx.send(load(&owned));
+            })
+            .ok();
+        self.load_job = Some((spec.to_string(), std::time::Instant::now(), rx));
+        self.status = format!("opening {spec}…");
+    }
+
+    /// Whether a volume is being opened in the background.
+    pub fn loading(&self) -> Option<&str> {
+        self.load_job.as_ref().map(|j| j.0.as_str())
+    }
+
+    /// How long the volume being opened has taken so far.
+    pub fn loading_seconds(&self) -> f64 {
+        self.load_job.as_ref().map(|j| j.1.elapsed().as_secs_f64()).unwrap_or(0.0)
+    }
+
+    /// Stops waiting for the volume being opened: the current one stays. (The reader finishes
+    /// on its thread and its result is dropped.)
+    pub fn cancel_loading(&mut self) {
+        if let Some((spec, _, _)) = self.load_job.take() {
+            self.status = format!("cancelled opening {spec}");
+        }
+    }
+
+    fn poll_loading(&mut self, ctx: &egui::Context) {
+        let Some((spec, _, rx)) = &self.load_job else { return };
+        match rx.try_recv() {
+            Ok(r) => {
+                let spec = spec.clone();
+                self.load_job = None;
+                match r {
+                    Ok((v, h)) => self.install_volume(&spec, v, h),
+                    Err(e) => {
+                        self.error = Some(e);
+                        self.status.clear();
+                    }
+                }
+            }
+            Err(mpsc::TryRecvError::Empty) => ctx.request_repaint_after(std::time::Duration::from_millis(50)),
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.error = Some(format!("{spec}: the reader stopped without a result"));
+                self.load_job = None;
+            }
+        }
+    }
+
+    /// Puts a loaded volume in place.
+    fn install_volume(&mut self, spec: &str, v: Volume, histogram: crate::volume::histogram::Histogram) {
+        self.histogram = histogram;
+        self.volume = Arc::new(v);
+        self.volume_spec = spec.to_string();
+        // Dropping a job cancels it.
+        self.spectrum_job = None;
+        self.components_job = None;
+        self.components_cancelled = false;
+        self.spectrum = None;
+        self.timestep = 0;
+        self.playing = false;
+        self.generation += 1;
+        self.error = None;
+        self.status = format!("opened {spec}");
+        self.remember_volume(spec);
     }
 
     /// Exports the view at `w × h` with the preset and volume embedded, rendered off-screen at
@@ -664,6 +733,7 @@ impl StudioApp {
         }
         self.poll_screenshot();
         self.poll_dialog();
+        self.poll_loading(&ctx);
         if self.dialog.is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }

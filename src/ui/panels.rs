@@ -94,9 +94,18 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 ui.menu_button("Screenshot", |ui| screenshot_menu_ui(app, ui));
             });
         });
+        if let Some(spec) = app.loading().map(str::to_string) {
+            ui.horizontal(|ui| {
+                ui.spinner();
+                ui.label(format!("opening {spec}… {:.1} s", app.loading_seconds()));
+                if ui.button("Cancel opening").clicked() {
+                    app.cancel_loading();
+                }
+            });
+        }
         if let Some(e) = &app.error {
             ui.colored_label(egui::Color32::from_rgb(220, 60, 60), e);
-        } else if !app.status.is_empty() {
+        } else if !app.status.is_empty() && app.loading().is_none() {
             ui.label(&app.status);
         }
     });
