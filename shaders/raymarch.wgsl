@@ -46,6 +46,8 @@ struct Uniforms {
     scatter: vec4<f32>,
     // entries per side of the pre-integration table; reference distances of its full step
     preint: vec4<f32>,
+    // data = x·texel + y: the values texture is R8Unorm or R16Unorm for 8- and 16-bit samples
+    value_map: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
@@ -117,7 +119,7 @@ fn trilinear(t: texture_3d<f32>, p: vec3<f32>) -> vec4<f32> {
 
 fn load_value(i: vec3<i32>) -> f32 {
     let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
-    return textureLoad(values, clamp(i, vec3<i32>(0), d), 0).x;
+    return textureLoad(values, clamp(i, vec3<i32>(0), d), 0).x * u.value_map.x + u.value_map.y;
 }
 
 // Trilinear reconstruction of texture `t` at world position `x`.
@@ -131,7 +133,8 @@ fn reconstruct(t: texture_3d<f32>, x: vec3<f32>) -> vec4<f32> {
 }
 
 fn value_at(x: vec3<f32>) -> f32 {
-    return reconstruct(values, x).x;
+    // The map is affine, so it commutes with trilinear interpolation.
+    return reconstruct(values, x).x * u.value_map.x + u.value_map.y;
 }
 
 // #if GRADIENTS

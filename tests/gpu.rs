@@ -146,7 +146,7 @@ fn uniform_mirror_matches_nagas_layout() {
     let ty = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Uniforms")).map(|(_, t)| t).expect("struct Uniforms");
     let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("Uniforms is not a struct") };
     assert_eq!(*span as usize, std::mem::size_of::<Uniforms>(), "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl");
-    assert_eq!(members.len(), 26);
+    assert_eq!(members.len(), 27);
     assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("lights")).map(|m| m.offset), Some(14 * 16));
 }
 
@@ -529,4 +529,89 @@ fn a_feature_off_composes_the_shader_of_a_build_without_it() {
         assert_ne!(compose::raymarch_source(&on), compose::raymarch_source_without(&on, name), "{label}: on must differ from without");
         validate(&compose::raymarch_source_without(&on, name));
     }
+}
+
+#[test]
+fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image() {
+    let Some(mut ctx) = device() else { return };
+    // u8 as stored (Marschner–Lobb quantised), and i16 with a CT-like rescale (slope 0.5,
+    // intercept −1024) of the tissue-and-bone phantom.
+    let ml = open("synth:marschner-lobb-u8:32");
+    let tb = open("synth:tissue-bone:32");
+    let codes: Vec<i16> = (0..tb.voxel_count()).map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16).collect();
+    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
+    ct.spacing = tb.spacing;
+    ct.value_scale = 0.5;
+    ct.value_offset = -1024.0;
+    ct.update_stats();
+    let mut native_seen = 0;
+    // With the shader's own filter (as on hardware with 8-bit filter weights) and with the
+    // texture units' where this device has them exact on f32: a narrow format is used only where
+    // its filter is exact too (lavapipe filters 8-bit textures in fixed point).
+    let hw = ctx.exact_filtering;
+    for exact in [false, hw] {
+        ctx.exact_filtering = exact;
+        for (v, bits) in [(&ml, 8), (&ct, 16)] {
+            let narrow = if bits == 8 { wgpu::TextureFormat::R8Unorm } else { wgpu::TextureFormat::R16Unorm };
+            let available = bits == 8 || ctx.norm16;
+            let filter_ok = !exact || if bits == 8 { ctx.exact_unorm.0 } else { ctx.exact_unorm.1 };
+            let want = if available && filter_ok { narrow } else { wgpu::TextureFormat::R32Float };
+            for p in [RenderParams::default(), { let mut p = RenderParams::default(); p.shading.model = ShadingModel::BlinnPhong; p.optics.classification = Classification::PreOpacityWeighted; p }] {
+                let (lo, hi) = (v.stats.min, v.stats.max);
+                let mut p = p;
+                // A smooth ramp over the data range, in data units.
+                p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: lo, opacity: 0.0 }, volstudio::transfer::OpacityPoint { value: hi, opacity: 0.4 }];
+                p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint { value: lo, color: [0.1, 0.2, 0.9] }, volstudio::transfer::ColorPoint { value: hi, color: [1.0, 0.9, 0.3] }];
+                p.camera.distance = 5.0;
+                let scene = Scene::new(v, 0, &p, 40, 32);
+                assert_eq!(volstudio::gpu::values_format(&ctx, &scene, false), want, "{} (texture filter {exact})", v.name);
+                native_seen += usize::from(want == narrow);
+                let mut native = RayMarcher::new();
+                let mut wide = RayMarcher::new();
+                wide.volumes.force_f32 = true;
+                let a = native.render(&ctx, &scene, &p, 40, 32).unwrap();
+                let b = wide.render(&ctx, &scene, &p, 40, 32).unwrap();
+                let e = compare(&a, &b);
+                // The texel is code/255 (or /65535) in f32, mapped back to data units: rounding
+                // of 1e-7 relative, far below a LUT entry.
+                assert!(e.mean_abs < 1e-6 && e.max_abs < 1e-4, "{} {:?} (texture filter {exact}): native vs f32 upload {e:?}", v.name, p.optics.classification);
+                assert!(a.pixels.iter().any(|q| q[0] > 0.05), "{}: the image is not blank", v.name);
+                // And both match the CPU reference.
+                let cpu = cpu_render(v, 0, &p, 40, 32);
+                assert!(compare(&a, &cpu).mean_abs < 2e-5, "{}: vs CPU {:?}", v.name, compare(&a, &cpu));
+            }
+        }
+    }
+    assert!(native_seen >= 2, "8-bit samples always have a narrow path with the shader's filter");
+}
+
+#[test]
+fn timestamp_queries_time_the_ray_marcher_where_the_device_has_them() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:sphere:24");
+    let p = RenderParams::default();
+    let scene = Scene::new(&v, 0, &p, 64, 64);
+    let mut rm = RayMarcher::new();
+    let t = std::time::Instant::now();
+    rm.render(&ctx, &scene, &p, 64, 64).unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    match rm.last_gpu_seconds {
+        Some(g) => assert!(g > 0.0 && g <= wall, "GPU time {g} s within the frame's {wall} s"),
+        None => assert!(!ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY), "the device has timestamp queries, yet no GPU time"),
+    }
+}
+
+#[test]
+fn a_volume_over_the_3d_texture_limit_is_refused_by_name_not_a_panic() {
+    let Some(ctx) = device() else { return };
+    let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+    let n = 2 * 2 * (limit + 1);
+    let mut v = Volume::new("tall", [2, 2, limit + 1], 1, volstudio::volume::VoxelData::F32((0..n).map(|i| (i % 7) as f32).collect()));
+    v.update_stats();
+    let p = RenderParams::default();
+    let scene = Scene::new(&v, 0, &p, 8, 8);
+    let e = RayMarcher::new().render(&ctx, &scene, &p, 8, 8).unwrap_err().to_string();
+    assert!(e.contains(&format!("at most {limit}")) && e.contains(&format!("{}", limit + 1)), "{e}");
+    let e = volstudio::gpu::slicer::Slicer::new().render(&ctx, &scene, &p, 8, 8).unwrap_err().to_string();
+    assert!(e.contains(&format!("at most {limit}")), "{e}");
 }

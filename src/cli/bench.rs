@@ -141,6 +141,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let (w, h) = a.size;
     let mut p = preset.params.clone();
     let mut times = Vec::new();
+    let mut gpu_times = Vec::new();
     let t_first;
     let device;
     match a.renderer {
@@ -154,20 +155,23 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new()?;
             let filter = if ctx.exact_filtering { "texture units' trilinear filter (exact on this device)" } else { "trilinear in the shader (8 loads)" };
-            device = format!("{} ({:?}){}; reconstruction: {filter}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
+            let name = format!("{} ({:?}){}; reconstruction: {filter}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
             let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
             rm.skip_empty = !a.no_skip;
             let params = p.clone();
-            let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h) } else { rm.render(&ctx, scene, &params, w, h) };
             let mut scene = Scene::new(&vol, 0, &params, w, h);
+            let format = crate::gpu::values_format(&ctx, &scene, false);
+            device = format!("{name}; values texture {format:?}");
+            let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h).map(|_| None) } else { rm.render(&ctx, scene, &params, w, h).map(|_| rm.last_gpu_seconds) };
             draw(&scene)?;
             t_first = t0.elapsed().as_secs_f64();
             for _ in 0..a.frames {
                 p.camera.azimuth_deg += a.turn;
                 let t = std::time::Instant::now();
                 scene.set_camera(&p.camera, w, h);
-                draw(&scene)?;
+                let gpu = draw(&scene)?;
                 times.push(t.elapsed().as_secs_f64());
+                gpu_times.extend(gpu);
             }
         }
         Renderer::Cpu => {
@@ -184,12 +188,14 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         }
     }
     let med = median(&mut times);
+    // GPU time from timestamp queries where the device has them (the ray marcher).
+    let gpu_med = (!gpu_times.is_empty()).then(|| median(&mut gpu_times));
     // Samples per frame: rays × (diagonal / step), an upper bound for rays through the box.
     let scene = Scene::new(&vol, 0, &preset.params, w, h);
     let diag = 2.0 * (scene.half_extents().iter().map(|x| x * x).sum::<f64>()).sqrt();
     let samples = (w * h) as f64 * diag / scene.step();
     if a.json {
-        println!("{}", serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med}));
+        println!("{}", serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "median_gpu_s": gpu_med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med}));
     } else {
         println!("device         {device}");
         println!("scene          {} with {} at {w}×{h}", vol.name, preset.name);
@@ -204,7 +210,10 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else { "skipped" };
             println!("empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}", 100.0 * empty, crate::gpu::BRICK);
         }
-        println!("note           wall time per frame after a finish, readback included (no timestamp queries yet)");
+        match gpu_med {
+            Some(g) => println!("GPU time       {g:.4} s median per frame from timestamp queries (compute passes only; the frame time above adds upload of uniforms, readback and waiting)"),
+            None => println!("note           wall time per frame after a finish, readback included (this device or renderer has no timestamp queries)"),
+        }
     }
     Ok(())
 }

@@ -41,6 +41,11 @@ pub struct GpuContext {
     pub exact_filtering: bool,
     /// The linear, clamp-to-edge sampler of that filter.
     pub linear: wgpu::Sampler,
+    /// Whether R16Unorm textures are available (TEXTURE_FORMAT_16BIT_NORM).
+    pub norm16: bool,
+    /// Whether the texture filter is exact on R8Unorm and on R16Unorm textures too (probed
+    /// where it is on R32Float).
+    pub exact_unorm: (bool, bool),
 }
 
 impl GpuContext {
@@ -67,7 +72,7 @@ impl GpuContext {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("volstudio"),
             required_limits: limits,
-            required_features: adapter.features() & wgpu::Features::FLOAT32_FILTERABLE,
+            required_features: adapter.features() & (wgpu::Features::FLOAT32_FILTERABLE | wgpu::Features::TEXTURE_FORMAT_16BIT_NORM | wgpu::Features::TIMESTAMP_QUERY),
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
@@ -77,10 +82,15 @@ impl GpuContext {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let mut ctx = GpuContext { device, queue, adapter_info, exact_filtering: false, linear };
+        let norm16 = device.features().contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM);
+        let mut ctx = GpuContext { device, queue, adapter_info, exact_filtering: false, linear, norm16, exact_unorm: (false, false) };
         let forced_manual = std::env::var("VOLSTUDIO_FILTER").is_ok_and(|v| v.eq_ignore_ascii_case("manual"));
         if !forced_manual && ctx.device.features().contains(wgpu::Features::FLOAT32_FILTERABLE) {
             ctx.exact_filtering = filter_error(&ctx).is_ok_and(|e| e < FILTER_EXACT);
+            if ctx.exact_filtering {
+                let exact = |f| filter_error_of(&ctx, f).is_ok_and(|e| e < FILTER_EXACT);
+                ctx.exact_unorm = (exact(wgpu::TextureFormat::R8Unorm), ctx.norm16 && exact(wgpu::TextureFormat::R16Unorm));
+            }
         }
         Ok(ctx)
     }
@@ -93,6 +103,13 @@ pub const FILTER_EXACT: f32 = 1e-5;
 /// The device's trilinear filter against exact interpolation: the worst error over 256
 /// fractions between two texels of an R32Float 3D texture holding 0 and 1.
 pub fn filter_error(ctx: &GpuContext) -> Result<f32, GpuError> {
+    filter_error_of(ctx, wgpu::TextureFormat::R32Float)
+}
+
+/// [`filter_error`] for a texture of `format` (R32Float, R8Unorm or R16Unorm): software
+/// rasterisers may filter 8-bit textures with fixed-point weights even where their f32 filter
+/// is exact (lavapipe does).
+pub fn filter_error_of(ctx: &GpuContext, format: wgpu::TextureFormat) -> Result<f32, GpuError> {
     const SRC: &str = r#"
 @group(0) @binding(0) var t: texture_3d<f32>;
 @group(0) @binding(1) var s: sampler;
@@ -106,11 +123,16 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
 "#;
     let dev = &ctx.device;
     let texel = [0f32, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
+    let data: Vec<u8> = match format {
+        wgpu::TextureFormat::R8Unorm => texel.iter().map(|&x| (x * 255.0) as u8).collect(),
+        wgpu::TextureFormat::R16Unorm => texel.iter().flat_map(|&x| ((x * 65535.0) as u16).to_le_bytes()).collect(),
+        _ => bytemuck::cast_slice(&texel).to_vec(),
+    };
     let tex = dev.create_texture_with_data(
         &ctx.queue,
-        &wgpu::TextureDescriptor { label: Some("filter probe"), size: wgpu::Extent3d { width: 2, height: 2, depth_or_array_layers: 2 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format: wgpu::TextureFormat::R32Float, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
+        &wgpu::TextureDescriptor { label: Some("filter probe"), size: wgpu::Extent3d { width: 2, height: 2, depth_or_array_layers: 2 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
         wgpu::util::TextureDataOrder::LayerMajor,
-        bytemuck::cast_slice(&texel),
+        &data,
     );
     let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("filter probe"), source: wgpu::ShaderSource::Wgsl(SRC.into()) });
     let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: Some("filter probe"), layout: None, module: &module, entry_point: Some("main"), compilation_options: Default::default(), cache: None });
@@ -147,22 +169,67 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
 /// (uploaded again only when the samples change; the halo field follows the view).
 pub struct RayMarcher {
     pipelines: HashMap<Features, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>,
-    volumes: Volumes,
+    pub volumes: Volumes,
     /// A feature whose code is deleted from the WGSL before composition, as in a build that
     /// never had it (the feature-cost benchmark's baseline).
     without: Option<String>,
     /// Skip empty bricks where the frame allows it (on by default; off to measure or check it).
     pub skip_empty: bool,
+    /// The GPU time of the last frame's compute passes from timestamp queries (all tiles
+    /// together), where the device has TIMESTAMP_QUERY.
+    pub last_gpu_seconds: Option<f64>,
 }
 
 /// The scene's textures on the device: values and (when a term needs them) gradients, uploaded
 /// again only when the samples change; the halo field, which follows the view, every frame.
 #[derive(Default)]
 pub struct Volumes {
-    /// (scene id, gradients present) → values and gradient views.
-    uploaded: Option<((u64, bool), wgpu::TextureView, Option<wgpu::TextureView>)>,
+    /// (scene id, gradients present, forced f32) → values and gradient views.
+    uploaded: Option<((u64, bool, bool), Uploaded)>,
+    /// Upload every volume as R32Float (to compare with the native widths).
+    pub force_f32: bool,
     /// The scene's min/max bricks for empty-space skipping, by scene id.
     bricks: Option<(u64, crate::volume::bricks::BrickGrid)>,
+}
+
+/// A scene's volume textures on the device.
+#[derive(Clone)]
+pub struct Uploaded {
+    pub values: wgpu::TextureView,
+    /// The values texture's format: R8Unorm or R16Unorm for 8- and 16-bit samples (where the
+    /// device has R16Unorm), else R32Float.
+    pub format: wgpu::TextureFormat,
+    /// data = a·texel + b, the map from a texel read back to data units.
+    pub value_map: (f32, f32),
+    pub grads: Option<wgpu::TextureView>,
+    pub halos: Option<wgpu::TextureView>,
+}
+
+/// The values texture for a scene on a device: 8- and 16-bit samples in their own width (a half
+/// or a quarter of the memory and bandwidth of R32Float), with the map back to data units; f32
+/// otherwise, or everywhere with `VOLSTUDIO_UPLOAD=f32`. Where the texture units reconstruct
+/// (exact on f32) but are not exact on the narrow format, f32 keeps both speed and exactness.
+pub fn values_texel(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> (wgpu::TextureFormat, Vec<u8>, (f32, f32)) {
+    let format = values_format(ctx, scene, force_f32);
+    match scene.stored_width() {
+        Some(w) if format != wgpu::TextureFormat::R32Float => {
+            let (a, b) = w.texel_map();
+            let bytes: Vec<u8> = if w.bits == 8 { scene.values().iter().map(|&v| w.code(v) as u8).collect() } else { scene.values().iter().flat_map(|&v| (w.code(v) as u16).to_le_bytes()).collect() };
+            (format, bytes, (a as f32, b as f32))
+        }
+        _ => (wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()).to_vec(), (1.0, 0.0)),
+    }
+}
+
+/// The values texture's format for a scene on a device (see [`values_texel`]).
+pub fn values_format(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> wgpu::TextureFormat {
+    let forced = force_f32 || std::env::var("VOLSTUDIO_UPLOAD").is_ok_and(|v| v.eq_ignore_ascii_case("f32"));
+    let filter_ok = |exact: bool| !ctx.exact_filtering || exact;
+    match scene.stored_width() {
+        Some(w) if !forced && w.bits == 8 && filter_ok(ctx.exact_unorm.0) => wgpu::TextureFormat::R8Unorm,
+        Some(w) if !forced && w.bits == 16 && ctx.norm16 && filter_ok(ctx.exact_unorm.1) => wgpu::TextureFormat::R16Unorm,
+        _ => wgpu::TextureFormat::R32Float,
+    }
 }
 
 /// Voxels per brick edge of the empty-space-skipping grid (keep in sync with `BRICK` in
@@ -319,8 +386,13 @@ pub fn occupancy(grid: &crate::volume::bricks::BrickGrid, lut: &[[f32; 4]], lo: 
 
 impl Volumes {
     /// The values, gradient and halo textures of `scene` for the features `f`.
-    pub fn ensure(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> (wgpu::TextureView, Option<wgpu::TextureView>, Option<wgpu::TextureView>) {
+    pub fn ensure(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> Result<Uploaded, GpuError> {
         let dims = scene.dims();
+        let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+        if dims.iter().any(|&d| d > limit) {
+            // Refused before wgpu would panic on the texture; a caller falls back to the CPU.
+            return Err(GpuError::Unsupported(Unsupported(format!("a volume of {} × {} × {} voxels: this GPU's 3D textures hold at most {limit} a side (bricking is not built yet); use --renderer cpu", dims[0], dims[1], dims[2]))));
+        }
         let dev = &ctx.device;
         let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
         let make = |label: &str, format: wgpu::TextureFormat, data: &[u8]| -> wgpu::TextureView {
@@ -332,21 +404,21 @@ impl Volumes {
             )
             .create_view(&wgpu::TextureViewDescriptor::default())
         };
-        let key = (scene.id(), f.has("GRADIENTS"));
+        let key = (scene.id(), f.has("GRADIENTS"), self.force_f32);
         if self.uploaded.as_ref().map(|u| u.0) != Some(key) {
-            let values = make("values", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()));
+            let (format, bytes, value_map) = values_texel(ctx, scene, self.force_f32);
+            let values = make("values", format, &bytes);
             let grads = f.has("GRADIENTS").then(|| {
                 let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
                 make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
             });
-            self.uploaded = Some((key, values, grads));
+            self.uploaded = Some((key, Uploaded { values, format, value_map, grads, halos: None }));
         }
-        let u = self.uploaded.as_ref().expect("uploaded above");
         let halos = f.has("HALOS").then(|| {
             let h = scene.halo().map(|h| h.to_vec()).unwrap_or_else(|| vec![0.0; scene.values().len()]);
             make("halos", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&h))
         });
-        (u.1.clone(), u.2.clone(), halos)
+        Ok(Uploaded { halos, ..self.uploaded.as_ref().expect("uploaded above").1.clone() })
     }
 }
 
@@ -394,7 +466,7 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true }
+        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true, last_gpu_seconds: None }
     }
 
     /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
@@ -447,7 +519,7 @@ impl RayMarcher {
         let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &table.value_opacity())).flatten();
         let f = f.with("SKIP", occupancy.is_some());
         let dev = &ctx.device;
-        let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
+        let up = self.volumes.ensure(ctx, scene, &f)?;
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
         let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
         let phase = f.has("SCATTER").then(|| storage("phase", bytemuck::cast_slice(&phase_table(p))));
@@ -457,15 +529,23 @@ impl RayMarcher {
             (pl.clone(), bgl.clone())
         };
         let mut pixels = vec![[0f64; 4]; width * height];
+        // Timestamps around each tile's pass, where the device has them.
+        let timing = dev.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
+            let set = dev.create_query_set(&wgpu::QuerySetDescriptor { label: Some("raymarch time"), ty: wgpu::QueryType::Timestamp, count: 2 });
+            let resolve = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("timestamps"), size: 16, usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+            let read = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("timestamps readback"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+            (set, resolve, read)
+        });
+        let mut gpu_ns = 0.0f64;
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
-                let u = uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th);
+                let u = uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0], ..uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
                 let bytes = (tw * th * 16) as u64;
                 let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-                let mut entries = shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
+                let mut entries = shared_bindings(&ubuf, &up.values, &lut_buf, up.grads.as_ref(), up.halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
                 if let Some(o) = &occupancy {
                     entries.push(wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(o) });
@@ -479,12 +559,17 @@ impl RayMarcher {
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
                 {
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raymarch"), timestamp_writes: None });
+                    let timestamp_writes = timing.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites { query_set: set, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raymarch"), timestamp_writes });
                     pass.set_pipeline(&pipeline);
                     pass.set_bind_group(0, &bg, &[]);
                     pass.dispatch_workgroups(tw.div_ceil(8) as u32, th.div_ceil(8) as u32, 1);
                 }
                 enc.copy_buffer_to_buffer(&out, 0, &staging, 0, bytes);
+                if let Some((set, resolve, read)) = &timing {
+                    enc.resolve_query_set(set, 0..2, resolve, 0);
+                    enc.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
+                }
                 ctx.queue.submit([enc.finish()]);
                 let slice = map_read(ctx, &staging)?;
                 {
@@ -499,8 +584,18 @@ impl RayMarcher {
                     }
                 }
                 staging.unmap();
+                if let Some((_, _, read)) = &timing {
+                    let slice = map_read(ctx, read)?;
+                    {
+                        let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+                        let t: &[u64] = bytemuck::cast_slice(&data);
+                        gpu_ns += t[1].saturating_sub(t[0]) as f64 * ctx.queue.get_timestamp_period() as f64;
+                    }
+                    read.unmap();
+                }
             }
         }
+        self.last_gpu_seconds = timing.is_some().then_some(gpu_ns * 1e-9);
         Ok(Image { width, height, pixels })
     }
 }

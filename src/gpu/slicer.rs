@@ -178,7 +178,7 @@ impl Slicer {
         let (lo, hi) = scene.value_range();
         let table = super::ClassTable::of(p, lo, hi);
         let dev = &ctx.device;
-        let (values, grads, halos) = self.volumes.ensure(ctx, scene, &f);
+        let up = self.volumes.ensure(ctx, scene, &f)?;
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
         let view = scene.view();
         let tris = slice_triangles(view, scene.half_extents(), scene.step(), blend == Blend::BackToFront);
@@ -193,11 +193,11 @@ impl Slicer {
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
-                let u = super::uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th);
+                let u = super::uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0], ..super::uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
                 let su = SliceUniforms { forward_ds: [view.forward[0] as f32, view.forward[1] as f32, view.forward[2] as f32, scene.step() as f32], tile: [x0 as f32, y0 as f32, tw as f32, th as f32] };
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
                 let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slice uniforms"), contents: bytemuck::bytes_of(&su), usage: wgpu::BufferUsages::UNIFORM });
-                let mut entries = super::shared_bindings(&ubuf, &values, &lut_buf, grads.as_ref(), halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
+                let mut entries = super::shared_bindings(&ubuf, &up.values, &lut_buf, up.grads.as_ref(), up.halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 6, resource: sbuf.as_entire_binding() });
                 let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slices"), layout: &bgl, entries: &entries });
                 let target = dev.create_texture(&wgpu::TextureDescriptor {

@@ -33,6 +33,7 @@ pub struct Uniforms {
     pub tf2d: [f32; 4],
     pub scatter: [f32; 4],
     pub preint: [f32; 4],
+    pub value_map: [f32; 4],
 }
 
 fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
@@ -79,6 +80,8 @@ impl Uniforms {
             halo_color: v4(il.halo_color, 0.0),
             tf2d: [table.ng as f32, 0.0, 0.0, 0.0],
             scatter: [p.optics.albedo as f32, super::PHASE_ENTRIES as f32, 0.0, 0.0],
+            // R32Float by default; the renderers set the map of an 8- or 16-bit texture.
+            value_map: [1.0, 0.0, 0.0, 0.0],
             preint: [p.quality.preintegration_size.max(2) as f32, (s.step() / s.opacity_unit()) as f32, 0.0, 0.0],
         }
     }

@@ -27,6 +27,8 @@ pub struct Scene {
     dims: [usize; 3],
     /// Data-unit values of the timestep; NaN/Inf voxels replaced by the lowest finite value.
     values: Vec<f32>,
+    /// The samples' stored width where it is 8 or 16 bits (so a GPU may keep them so).
+    stored: Option<StoredWidth>,
     vmin: f64,
     vmax: f64,
     grads: Option<Gradients>,
@@ -46,6 +48,39 @@ pub struct Scene {
     light_dirs: Vec<(V3, f64)>,
 }
 
+/// How integer samples of 8 or 16 bits were stored: data = (code − bias)·scale + offset, with
+/// code the unsigned sample (bias 2^(bits−1) for a signed type).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StoredWidth {
+    pub bits: u32,
+    pub signed: bool,
+    pub scale: f64,
+    pub offset: f64,
+}
+
+impl StoredWidth {
+    /// The largest code.
+    pub fn max_code(&self) -> f64 {
+        ((1u64 << self.bits) - 1) as f64
+    }
+
+    /// The bias of a signed type.
+    pub fn bias(&self) -> f64 {
+        if self.signed { (1u64 << (self.bits - 1)) as f64 } else { 0.0 }
+    }
+
+    /// The unsigned code of a data-unit value of such a volume (exact: the value came from
+    /// one, and f32 holds 24 bits).
+    pub fn code(&self, v: f32) -> u32 {
+        (((v as f64 - self.offset) / self.scale).round() + self.bias()).clamp(0.0, self.max_code()) as u32
+    }
+
+    /// (a, b) with data = a·texel + b for a normalised texel code / max_code.
+    pub fn texel_map(&self) -> (f64, f64) {
+        (self.max_code() * self.scale, self.offset - self.bias() * self.scale)
+    }
+}
+
 impl Scene {
     /// Prepares timestep `t` of `vol` for an image of `width × height`. Gradients and halo
     /// fields are computed only when an enabled term needs them.
@@ -60,6 +95,17 @@ impl Scene {
                 if x.is_finite() { x as f32 } else { lo as f32 }
             })
             .collect();
+        let stored = {
+            use crate::volume::VoxelData::*;
+            let (bits, signed) = match &vol.data {
+                U8(_) => (8, false),
+                I8(_) => (8, true),
+                U16(_) => (16, false),
+                I16(_) => (16, true),
+                _ => (0, false),
+            };
+            (bits > 0 && vol.value_scale != 0.0 && vol.value_scale.is_finite() && vol.value_offset.is_finite()).then_some(StoredWidth { bits, signed, scale: vol.value_scale, offset: vol.value_offset })
+        };
         let extent = vol.extent();
         let max_extent = extent.iter().cloned().fold(0.0, f64::max);
         let world_scale = if max_extent > 0.0 { 2.0 / max_extent } else { 1.0 };
@@ -101,6 +147,7 @@ impl Scene {
             id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             dims: vol.dims,
             values,
+            stored,
             vmin: vol.stats.min,
             vmax: vol.stats.max,
             grads,
@@ -144,6 +191,10 @@ impl Scene {
     /// Data-unit values (x fastest), NaN/Inf replaced.
     pub fn values(&self) -> &[f32] {
         &self.values
+    }
+    /// The samples' stored width where it is 8 or 16 bits.
+    pub fn stored_width(&self) -> Option<StoredWidth> {
+        self.stored
     }
     pub fn dims(&self) -> [usize; 3] {
         self.dims
