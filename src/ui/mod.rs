@@ -952,6 +952,11 @@ impl StudioApp {
         if self.accuracy.is_some_and(|(g, _)| g == self.generation) {
             return;
         }
+        // After the view's own frame: on a software GPU both compete for the same cores, and
+        // the frame is what the user waits for.
+        if self.mode == RenderMode::Background && self.displayed_generation != self.generation {
+            return;
+        }
         let (vw, vh) = self.viewport_size;
         let w = if self.mode == RenderMode::Synchronous { 12 } else { 64 };
         let h = (w * vh / vw.max(1)).clamp(4, 2 * w);
