@@ -236,3 +236,46 @@ fn mlca_reproduces_the_27_tap_kernel_and_keeps_linear_fields() {
         assert_close(out.data.get_f64(i), lin.data.get_f64(i), 1e-5, "linear field invariant");
     }
 }
+
+#[test]
+fn downsampling_keeps_the_box_and_linear_fields_and_averages_away_detail_finer_than_the_new_grid() {
+    use volstudio::volume::resample::{downsampled, fitted_dims};
+    assert_eq!(fitted_dims([300, 20, 5000], 2048), [300, 20, 2048]);
+    // A ramp in data units (raw u16 with a rescale), shrunk along x and z: the world box, origin
+    // and orientation stay, and a linear field is reproduced at every sample away from the ends
+    // (the tent is symmetric), where the mirrored ends bias it by at most one new spacing's ramp.
+    let dims = [41, 3, 61];
+    let raw: Vec<u16> = (0..dims[0] * dims[1] * dims[2]).map(|i| (i % dims[0] + 2 * (i / (dims[0] * dims[1]))) as u16).collect();
+    let mut v = Volume::new("ramp", dims, 1, VoxelData::U16(raw));
+    v.spacing = [0.5, 1.0, 0.25];
+    v.origin = [-3.0, 1.0, 2.0];
+    v.value_scale = 2.0;
+    v.value_offset = -10.0;
+    v.update_stats();
+    let d = downsampled(&v, 0, [11, 3, 16]);
+    assert_eq!(d.dims, [11, 3, 16]);
+    assert_eq!(d.origin, v.origin);
+    for a in 0..3 {
+        assert_close(d.extent()[a], v.extent()[a], 1e-12, "the world box is kept");
+    }
+    assert!(d.notes.last().is_some_and(|n| n.contains("41 × 3 × 61") && n.contains("11 × 3 × 16")), "{:?}", d.notes);
+    for z in 1..15 {
+        for x in 1..10 {
+            let (sx, sz) = (x as f64 * 4.0, z as f64 * 4.0);
+            assert_close(d.value(x, 1, z, 0), 2.0 * (sx + 2.0 * sz) - 10.0, 1e-3, "a linear field at an interior sample");
+        }
+    }
+    // Alternating ±1 along x, the finest detail the source holds, shrunk 2:1: the tent's taps
+    // (¼, ½, ¼) cancel it exactly, where point sampling would keep ±1 (aliasing).
+    let alt = f32_volume([9, 1, 1], [1.0; 3], |x, _, _| if (x as usize) % 2 == 0 { 1.0 } else { -1.0 });
+    let d = downsampled(&alt, 0, [5, 1, 1]);
+    for x in 1..4 {
+        assert_close(d.value(x, 0, 0, 0), 0.0, 1e-6, "alternating detail averaged away");
+    }
+    // NaN samples stay out of a mean; a window of NaN alone is NaN.
+    let holes = f32_volume([9, 1, 1], [1.0; 3], |x, _, _| if x >= 6.0 { f64::NAN } else if x == 3.0 { f64::NAN } else { 5.0 });
+    let d = downsampled(&holes, 0, [5, 1, 1]);
+    assert_close(d.value(1, 0, 0, 0), 5.0, 1e-6, "a NaN neighbour is left out");
+    assert_eq!(d.value(2, 0, 0, 0), 5.0);
+    assert!(d.value(4, 0, 0, 0).is_nan(), "a window of NaN alone");
+}

@@ -306,6 +306,13 @@ fn check(ctx: &GpuContext, rm: &mut RayMarcher, v: &Volume, p: &RenderParams, na
     let scene = Scene::new(v, 0, p, w, h);
     let gpu = rm.render(ctx, &scene, p, w, h).unwrap();
     let cpu = cpu_render(v, 0, p, w, h);
+    assert_images_close(&gpu, &cpu, name, mean_tol, p99_tol);
+}
+
+/// Asserts a GPU image within `mean_tol` and `p99_tol` of the reference; on failure writes both
+/// and their difference (×10) under target/gpu-test-failures.
+fn assert_images_close(gpu: &volstudio::render::Image, cpu: &volstudio::render::Image, name: &str, mean_tol: f64, p99_tol: f64) {
+    let (w, h) = (gpu.width, gpu.height);
     assert!(gpu.is_finite(), "{name}: NaN on the GPU");
     let first = cpu.pixels[0];
     assert!(cpu.pixels.iter().any(|q| (0..3).any(|k| (q[k] - first[k]).abs() > 1e-3)), "{name}: the reference image is empty");
@@ -315,7 +322,7 @@ fn check(ctx: &GpuContext, rm: &mut RayMarcher, v: &Volume, p: &RenderParams, na
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/gpu-test-failures");
         std::fs::create_dir_all(&dir).ok();
         let diff = volstudio::render::Image { width: w, height: h, pixels: gpu.pixels.iter().zip(&cpu.pixels).map(|(a, b)| [(a[0] - b[0]).abs() * 10.0, (a[1] - b[1]).abs() * 10.0, (a[2] - b[2]).abs() * 10.0, 1.0]).collect() };
-        for (img, suffix) in [(&gpu, "gpu"), (&cpu, "cpu"), (&diff, "diff-x10")] {
+        for (img, suffix) in [(gpu, "gpu"), (cpu, "cpu"), (&diff, "diff-x10")] {
             img.save_png(&dir.join(format!("{name}-{suffix}.png")), &[]).ok();
         }
         panic!("{name}: GPU vs CPU mean |Δ| {:.5} (≤ {mean_tol}), p99 {:.5} (≤ {p99_tol}); images in {}", e.mean_abs, e.p99, dir.display());
@@ -614,4 +621,39 @@ fn a_volume_over_the_3d_texture_limit_is_refused_by_name_not_a_panic() {
     assert!(e.contains(&format!("at most {limit}")) && e.contains(&format!("{}", limit + 1)), "{e}");
     let e = volstudio::gpu::slicer::Slicer::new().render(&ctx, &scene, &p, 8, 8).unwrap_err().to_string();
     assert!(e.contains(&format!("at most {limit}")), "{e}");
+}
+
+#[test]
+fn a_volume_over_the_3d_texture_limit_is_drawn_downsampled_with_a_notice_close_to_the_reference() {
+    let Some(ctx) = device() else { return };
+    let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+    // A slab (limit + 300) samples deep over a cube, smooth along z (four periods): the GPU draws
+    // it on `limit` samples; the CPU reference draws every one.
+    let dims = [12, 12, limit + 300];
+    let h = 2.0 / (dims[2] - 1) as f64;
+    let mut data = Vec::with_capacity(dims.iter().product());
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let r = ((x as f64 - 5.5).powi(2) + (y as f64 - 5.5).powi(2)).sqrt() / 5.5;
+                data.push(((0.5 + 0.4 * (4.0 * std::f64::consts::PI * z as f64 * h).sin()) * (1.0 - r).max(0.0)) as f32);
+            }
+        }
+    }
+    let mut v = Volume::new("deep", dims, 1, volstudio::volume::VoxelData::F32(data));
+    v.spacing = [2.0 / 11.0, 2.0 / 11.0, h];
+    v.origin = [-1.0; 3];
+    v.update_stats();
+    let mut p = RenderParams::default();
+    p.camera.azimuth_deg = 90.0;
+    p.camera.elevation_deg = 0.0;
+    let (gpu, notice) = volstudio::gpu::render(&v, 0, &p, 48, 48).unwrap();
+    let notice = notice.expect("a notice of the downsampling");
+    assert!(notice.contains(&format!("limit of {limit}")) && notice.contains(&format!("{}", limit + 300)) && notice.contains(&format!("12 × 12 × {limit}")), "{notice}");
+    let cpu = cpu_render(&v, 0, &p, 48, 48);
+    // The tent prefilter lowers a sinusoid of k periods over n samples by about
+    // (π k / n)² / 3 of its amplitude at a spacing n/limit larger: a few 1e-5 of a level here;
+    // the bounds are those of a plain GPU-vs-reference scene, widened ten times for it.
+    assert_images_close(&gpu, &cpu, "downsampled", 2e-4, 2e-3);
+    assert!(gpu.pixels.iter().any(|q| q[0] > 0.05), "the slab is drawn");
 }

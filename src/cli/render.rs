@@ -84,12 +84,18 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     }
     let (w, h) = a.size;
     let t0 = std::time::Instant::now();
+    let noted = |(img, notice): (crate::render::image::Image, Option<String>)| {
+        if let Some(n) = notice {
+            eprintln!("note: {n}");
+        }
+        img
+    };
     let (img, used) = match a.renderer {
-        Some(Renderer::Gpu) => (crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?, Renderer::Gpu),
-        Some(Renderer::Slices) => (crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?, Renderer::Slices),
+        Some(Renderer::Gpu) => (noted(crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?), Renderer::Gpu),
+        Some(Renderer::Slices) => (noted(crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?), Renderer::Slices),
         Some(Renderer::Cpu) => (crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h), Renderer::Cpu),
         None => match crate::gpu::render(&vol, a.timestep, &preset.params, w, h) {
-            Ok(img) => (img, Renderer::Gpu),
+            Ok(r) => (noted(r), Renderer::Gpu),
             Err(e) => {
                 eprintln!("note: rendering with the CPU reference: {e}");
                 (crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h), Renderer::Cpu)

@@ -659,11 +659,34 @@ pub(crate) fn map_read<'a>(ctx: &GpuContext, staging: &'a wgpu::Buffer) -> Resul
     Ok(slice)
 }
 
+/// Where timestep `t` of `vol` is over `ctx`'s 3D texture limit on some axis: the timestep
+/// downsampled to fit (see [`crate::volume::resample`]) and the notice to show the user.
+pub fn fitted_to_device(ctx: &GpuContext, vol: &crate::volume::Volume, t: usize) -> Option<(crate::volume::Volume, String)> {
+    let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+    let dims = crate::volume::resample::fitted_dims(vol.dims, limit);
+    (dims != vol.dims).then(|| {
+        let notice = format!(
+            "{}: {} × {} × {} voxels are over this GPU's 3D texture limit of {limit} a side; the GPU draws it downsampled to {} × {} × {} (the CPU reference draws every voxel)",
+            vol.name, vol.dims[0], vol.dims[1], vol.dims[2], dims[0], dims[1], dims[2]
+        );
+        (crate::volume::resample::downsampled(vol, t, dims), notice)
+    })
+}
+
+/// Prepares the scene a GPU renderer draws: timestep `t` of `vol`, downsampled with a notice
+/// where the device's 3D textures cannot hold it.
+pub fn gpu_scene(ctx: &GpuContext, vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> (Scene, Option<String>) {
+    match fitted_to_device(ctx, vol, t) {
+        Some((small, notice)) => (Scene::new(&small, 0, p, width, height), Some(notice)),
+        None => (Scene::new(vol, t, p, width, height), None),
+    }
+}
+
 /// Renders with a fresh device: prepares the scene on the CPU (values, gradients and halo field
-/// only when needed) and ray-marches it on the GPU.
-pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+/// only when needed) and ray-marches it on the GPU; with the notice of a downsampling, if any.
+pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<(Image, Option<String>), GpuError> {
     Features::of(p)?;
     let ctx = GpuContext::new()?;
-    let scene = Scene::new(vol, t, p, width, height);
-    RayMarcher::new().render(&ctx, &scene, p, width, height)
+    let (scene, notice) = gpu_scene(&ctx, vol, t, p, width, height);
+    Ok((RayMarcher::new().render(&ctx, &scene, p, width, height)?, notice))
 }

@@ -274,10 +274,10 @@ fn finish(blend: Blend, q: [f64; 4], bg: [f64; 3], transparent: bool) -> [f64; 4
     }
 }
 
-/// Renders with a fresh device by slicing.
-pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+/// Renders with a fresh device by slicing; with the notice of a downsampling, if any.
+pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<(Image, Option<String>), GpuError> {
     compose::slices_features(p)?;
     let ctx = GpuContext::new()?;
-    let scene = Scene::new(vol, t, p, width, height);
-    Slicer::new().render(&ctx, &scene, p, width, height)
+    let (scene, notice) = super::gpu_scene(&ctx, vol, t, p, width, height);
+    Ok((Slicer::new().render(&ctx, &scene, p, width, height)?, notice))
 }

@@ -533,8 +533,9 @@ impl StudioApp {
         let export = move || -> Result<String, String> {
             let p = &preset.params;
             let (img, how) = match crate::gpu::render(&volume, t, p, w, h) {
-                Ok(img) => (img, "GPU"),
-                Err(_) => (crate::render::cpu::render(&volume, t, p, w, h), "CPU reference"),
+                Ok((img, None)) => (img, "GPU".to_string()),
+                Ok((img, Some(notice))) => (img, format!("GPU; {notice}")),
+                Err(_) => (crate::render::cpu::render(&volume, t, p, w, h), "CPU reference".to_string()),
             };
             img.save_png(std::path::Path::new(&file), &[(crate::render::image::PNG_PRESET_KEY, &preset.to_json()), (crate::render::image::PNG_VOLUME_KEY, &spec)])
                 .map(|()| format!("saved {file} ({w}×{h}, {how}{})", if p.transparent_background { ", transparent" } else { "" }))
@@ -1024,6 +1025,9 @@ struct ViewRenderers {
     sl: crate::gpu::slicer::Slicer,
     /// (volume, timestep, scene) per slot.
     scenes: [Option<(Arc<Volume>, usize, crate::render::cpu::Scene)>; 2],
+    /// (volume, timestep, its downsampling and the notice) where the volume is over the
+    /// device's 3D texture limit: made once, not again for every edit.
+    fitted: Option<(Arc<Volume>, usize, Arc<Volume>, String)>,
 }
 
 impl ViewRenderers {
@@ -1047,15 +1051,25 @@ impl ViewRenderers {
                 a == *p
             }
         });
+        let fits = crate::volume::resample::fitted_dims(volume.dims, ctx.device.limits().max_texture_dimension_3d as usize) == volume.dims;
+        if !fits && !self.fitted.as_ref().is_some_and(|(v, st, _, _)| Arc::ptr_eq(v, volume) && *st == t) {
+            let (small, notice) = crate::gpu::fitted_to_device(ctx, volume, t).expect("over the limit, checked above");
+            self.fitted = Some((volume.clone(), t, Arc::new(small), notice));
+        }
+        let notice = (!fits).then(|| self.fitted.as_ref().expect("made above").3.clone());
         if same {
             scene.as_mut().expect("checked above").2.set_camera(&p.camera, w, h);
         } else {
-            *scene = Some((volume.clone(), t, crate::render::cpu::Scene::new(volume, t, p, w, h)));
+            let s = match &self.fitted {
+                Some((_, _, small, _)) if !fits => crate::render::cpu::Scene::new(small, 0, p, w, h),
+                _ => crate::render::cpu::Scene::new(volume, t, p, w, h),
+            };
+            *scene = Some((volume.clone(), t, s));
         }
         let s = &scene.as_ref().expect("prepared above").2;
         let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render(ctx, s, p, w, h), "GPU ray march") };
         match r {
-            Ok(img) => (img, format!("{name} ({})", ctx.adapter_info.name)),
+            Ok(img) => (img, format!("{name} ({}){}", ctx.adapter_info.name, notice.map(|n| format!(" · {n}")).unwrap_or_default())),
             // A feature the GPU lacks, or a lost device: the reference draws, the status says why.
             Err(e) => cpu(e.to_string()),
         }
@@ -1064,7 +1078,7 @@ impl ViewRenderers {
 
 /// Renders the newest request, skipping older ones.
 fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
-    let mut r = ViewRenderers { gpu: crate::gpu::GpuContext::new().map_err(|e| e.to_string()), rm: crate::gpu::RayMarcher::new(), sl: crate::gpu::slicer::Slicer::new(), scenes: [None, None] };
+    let mut r = ViewRenderers { gpu: crate::gpu::GpuContext::new().map_err(|e| e.to_string()), rm: crate::gpu::RayMarcher::new(), sl: crate::gpu::slicer::Slicer::new(), scenes: [None, None], fitted: None };
     while let Ok(mut req) = rx.recv() {
         while let Ok(newer) = rx.try_recv() {
             req = newer;

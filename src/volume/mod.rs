@@ -12,6 +12,7 @@ pub mod gradient;
 pub mod histogram;
 pub mod io;
 mod load;
+pub mod resample;
 pub mod synth;
 
 pub use error::VolumeError;
