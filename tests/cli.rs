@@ -89,8 +89,7 @@ fn render_uses_the_gpu_by_default_and_says_when_it_falls_back() {
         assert!(err.contains("with Cpu") && err.contains("no GPU adapter"), "{err}");
     }
     // A preset the GPU cannot render: the reference draws it, and the note names the feature.
-    let ms = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json");
-    let o = volstudio(&["render", "synth:sphere:8", "--preset", ms, "--out", out.to_str().unwrap(), "--size", "8x8", "--set", "optics.samples_per_pixel=1"]);
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--size", "8x8", "--set", "quality.reconstruction=\"catmull-rom\""]);
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{err}");
     assert!(err.contains("note: rendering with the CPU reference") && err.contains("with Cpu"), "{err}");
@@ -129,10 +128,9 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let o = volstudio(&["render", "synth:sphere:8", "--preset", mip, "--out", out.to_str().unwrap(), "--renderer", "slices"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("slicing renderer"), "{}", String::from_utf8_lossy(&o.stderr));
-    let ms = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json");
-    let o = volstudio(&["render", "synth:sphere:8", "--preset", ms, "--out", out.to_str().unwrap(), "--renderer", "gpu"]);
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "gpu", "--set", "quality.reconstruction=\"catmull-rom\""]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("does not support the optical model MultipleScattering"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not support CatmullRom reconstruction"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

@@ -60,7 +60,11 @@ impl Features {
                     f.insert("SHADOWS");
                 }
             }
-            m => return no(&format!("the optical model {m:?}")),
+            OpticalModel::MultipleScattering => {
+                // Delta tracking classifies post-interpolation values, whatever the order.
+                f.insert("MODEL_PATH");
+                f.insert("SCATTER");
+            }
         }
         match p.optics.classification {
             Classification::PostClassified => {}
@@ -73,6 +77,11 @@ impl Features {
             }
             Classification::PreIntegrated => {
                 f.insert("PREINT");
+            }
+        }
+        if f.contains("MODEL_PATH") {
+            for name in ["CLASS_PRE", "CLASS_OW", "PREINT"] {
+                f.remove(name);
             }
         }
         let two_d = p.transfer.kind == TransferKind::TwoD || p.transfer.one_d.gradient_opacity.is_some();
@@ -117,7 +126,7 @@ impl Features {
                 f.insert("EARLY_TERMINATION");
             }
         }
-        if p.quality.jitter {
+        if p.quality.jitter && !f.contains("MODEL_PATH") {
             f.insert("JITTER");
         }
         if p.needs_gradients() && (integral || f.contains("MODEL_ISO")) {

@@ -512,6 +512,15 @@ impl RayMarcher {
 
     /// Renders a prepared scene (tiled for large images) and reads the image back.
     pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+        self.render_progressive(ctx, scene, p, width, height, &mut |_, _| true)
+    }
+
+    /// As [`RayMarcher::render`]; multiple scattering accumulates its samples per pixel in
+    /// passes ([`path_passes`]), each a short dispatch, and after each pass `progress` gets the
+    /// image of the samples so far and their number: it returns whether to go on (false: the
+    /// image so far is the result, as when a newer frame is wanted). Other models render in one
+    /// pass and call it once.
+    pub fn render_progressive(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize, progress: &mut dyn FnMut(&Image, u32) -> bool) -> Result<Image, GpuError> {
         let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
         let table = ClassTable::of(p, lo, hi);
@@ -522,26 +531,43 @@ impl RayMarcher {
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
         let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
-        let phase = f.has("SCATTER").then(|| storage("phase", bytemuck::cast_slice(&phase_table(p))));
+        let path = f.has("MODEL_PATH");
+        let phase = f.has("SCATTER").then(|| {
+            let mut t = phase_table(p);
+            if path {
+                t.extend(phase_inverse_cdf(p));
+            }
+            storage("phase", bytemuck::cast_slice(&t))
+        });
         let preint = f.has("PREINT").then(|| storage("pre-integration", bytemuck::cast_slice(&preint_table(p, scene))));
         let (pipeline, bgl) = {
             let (pl, bgl) = self.pipeline(ctx, &f);
             (pl.clone(), bgl.clone())
         };
-        let mut pixels = vec![[0f64; 4]; width * height];
-        // Timestamps around each tile's pass, where the device has them.
+        // Timestamps around each dispatch, where the device has them.
         let timing = dev.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
             let set = dev.create_query_set(&wgpu::QuerySetDescriptor { label: Some("raymarch time"), ty: wgpu::QueryType::Timestamp, count: 2 });
             let resolve = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("timestamps"), size: 16, usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
             let read = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("timestamps readback"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
             (set, resolve, read)
         });
-        let mut gpu_ns = 0.0f64;
+        struct Tile {
+            x0: usize,
+            y0: usize,
+            tw: usize,
+            th: usize,
+            u: uniforms::Uniforms,
+            ubuf: wgpu::Buffer,
+            out: wgpu::Buffer,
+            staging: wgpu::Buffer,
+            bg: wgpu::BindGroup,
+        }
+        let mut tiles = Vec::new();
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
                 let u = uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0], ..uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
-                let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
+                let ubuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("uniforms"), size: std::mem::size_of::<uniforms::Uniforms>() as u64, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
                 let bytes = (tw * th * 16) as u64;
                 let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
@@ -557,47 +583,96 @@ impl RayMarcher {
                     entries.push(wgpu::BindGroupEntry { binding: 10, resource: b.as_entire_binding() });
                 }
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
+                tiles.push(Tile { x0, y0, tw, th, u, ubuf, out, staging, bg });
+            }
+        }
+        let passes = if path { path_passes(p.optics.samples_per_pixel) } else { vec![(0, 1)] };
+        let mut sums = vec![[0f64; 4]; width * height];
+        let mut gpu_ns = 0.0f64;
+        let mut image = Image { width, height, pixels: Vec::new() };
+        for &(first, count) in &passes {
+            for t in &tiles {
+                let u = uniforms::Uniforms { path: [t.u.path[0], t.u.path[1], first as f32, count as f32], ..t.u };
+                ctx.queue.write_buffer(&t.ubuf, 0, bytemuck::bytes_of(&u));
+                let bytes = (t.tw * t.th * 16) as u64;
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
                 {
                     let timestamp_writes = timing.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites { query_set: set, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raymarch"), timestamp_writes });
                     pass.set_pipeline(&pipeline);
-                    pass.set_bind_group(0, &bg, &[]);
-                    pass.dispatch_workgroups(tw.div_ceil(8) as u32, th.div_ceil(8) as u32, 1);
+                    pass.set_bind_group(0, &t.bg, &[]);
+                    pass.dispatch_workgroups(t.tw.div_ceil(8) as u32, t.th.div_ceil(8) as u32, 1);
                 }
-                enc.copy_buffer_to_buffer(&out, 0, &staging, 0, bytes);
+                enc.copy_buffer_to_buffer(&t.out, 0, &t.staging, 0, bytes);
                 if let Some((set, resolve, read)) = &timing {
                     enc.resolve_query_set(set, 0..2, resolve, 0);
                     enc.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
                 }
                 ctx.queue.submit([enc.finish()]);
-                let slice = map_read(ctx, &staging)?;
+                let slice = map_read(ctx, &t.staging)?;
                 {
                     let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
                     let px: &[[f32; 4]] = bytemuck::cast_slice(&data);
-                    for y in 0..th {
-                        for x in 0..tw {
-                            let q = px[x + tw * y];
+                    for y in 0..t.th {
+                        for x in 0..t.tw {
                             // Not sanitised: a NaN here is a bug the tests must see.
-                            pixels[(x0 + x) + width * (y0 + y)] = q.map(|c| c as f64);
+                            sums[(t.x0 + x) + width * (t.y0 + y)] = px[x + t.tw * y].map(|c| c as f64);
                         }
                     }
                 }
-                staging.unmap();
+                t.staging.unmap();
                 if let Some((_, _, read)) = &timing {
                     let slice = map_read(ctx, read)?;
                     {
                         let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
-                        let t: &[u64] = bytemuck::cast_slice(&data);
-                        gpu_ns += t[1].saturating_sub(t[0]) as f64 * ctx.queue.get_timestamp_period() as f64;
+                        let ts: &[u64] = bytemuck::cast_slice(&data);
+                        gpu_ns += ts[1].saturating_sub(ts[0]) as f64 * ctx.queue.get_timestamp_period() as f64;
                     }
                     read.unmap();
                 }
             }
+            let done = first + count;
+            image.pixels = if path {
+                // The running sums: radiance and coverage over `done` samples.
+                let n = done as f64;
+                sums.iter().map(|q| [q[0] / n, q[1] / n, q[2] / n, if p.transparent_background { q[3] / n } else { 1.0 }]).collect()
+            } else {
+                sums.clone()
+            };
+            if !progress(&image, done) {
+                break;
+            }
         }
         self.last_gpu_seconds = timing.is_some().then_some(gpu_ns * 1e-9);
-        Ok(Image { width, height, pixels })
+        Ok(image)
     }
+}
+
+/// The passes (first sample, samples) of multiple scattering at `spp` samples per pixel (clamped
+/// as the CPU reference clamps it): 1, 1, 2 and then at most 4 samples a pass, so that the first
+/// images come quickly and no dispatch runs long enough for a driver's watchdog.
+pub fn path_passes(spp: u32) -> Vec<(u32, u32)> {
+    let spp = spp.clamp(1, crate::render::cpu::MAX_SAMPLES_PER_PIXEL);
+    let mut v = Vec::new();
+    let mut first = 0;
+    while first < spp {
+        let count = match first {
+            0 | 1 => 1,
+            2 => 2,
+            _ => 4,
+        }
+        .min(spp - first);
+        v.push((first, count));
+        first += count;
+    }
+    v
+}
+
+/// The phase function's inverse CDF: cos θ at [`PHASE_ENTRIES`] values of ξ evenly over [0, 1],
+/// as multiple scattering draws new directions (read linearly).
+pub fn phase_inverse_cdf(p: &RenderParams) -> Vec<f32> {
+    let n = PHASE_ENTRIES;
+    (0..n).map(|k| p.optics.phase.sample_cos(k as f64 / (n - 1) as f64) as f32).collect()
 }
 
 /// A bind-group-layout entry.

@@ -34,6 +34,7 @@ pub struct Uniforms {
     pub scatter: [f32; 4],
     pub preint: [f32; 4],
     pub value_map: [f32; 4],
+    pub path: [f32; 4],
 }
 
 fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
@@ -83,6 +84,8 @@ impl Uniforms {
             // R32Float by default; the renderers set the map of an 8- or 16-bit texture.
             value_map: [1.0, 0.0, 0.0, 0.0],
             preint: [p.quality.preintegration_size.max(2) as f32, (s.step() / s.opacity_unit()) as f32, 0.0, 0.0],
+            // The renderer sets the pass (first sample, samples) of multiple scattering.
+            path: [if p.optics.model == crate::render::params::OpticalModel::MultipleScattering { s.path_majorant() as f32 } else { 0.0 }, p.optics.max_bounces as f32, 0.0, 0.0],
         }
     }
 }

@@ -763,15 +763,9 @@ impl Scene {
     #[allow(clippy::too_many_arguments)]
     fn path_traced(&self, px: usize, py: usize, w: usize, o: V3, d: V3, t0: f64, t1: f64) -> [f64; 4] {
         let p = &self.params;
-        let spp = p.optics.samples_per_pixel.clamp(1, 1 << 16);
+        let spp = p.optics.samples_per_pixel.clamp(1, MAX_SAMPLES_PER_PIXEL);
         let ds0 = self.opacity_unit_distance();
-        // The majorant: the transfer function's largest opacity over the values the volume
-        // holds (its knots inside the data range and the range's ends; it is piecewise linear),
-        // not over all values: a dense feature the data never reaches would make every flight
-        // take millions of null collisions.
-        let (lo, hi) = self.value_range();
-        let alpha_max = p.transfer.one_d.opacity.iter().map(|q| q.value).filter(|v| *v > lo && *v < hi).chain([lo, hi]).map(|v| self.classify_value(v, 0.0).1).fold(0.0f64, f64::max).clamp(0.0, 1.0 - 1e-9);
-        let tau_max = -(1.0 - alpha_max).ln() / ds0;
+        let tau_max = self.path_majorant();
         let bg = p.background;
         let mut sum = [0.0; 3];
         let mut coverage = 0.0;
@@ -847,6 +841,17 @@ impl Scene {
         if p.transparent_background { [c[0], c[1], c[2], coverage / n] } else { [c[0], c[1], c[2], 1.0] }
     }
 
+    /// The majorant extinction of delta tracking, per world unit: from the transfer function's
+    /// largest opacity over the values the volume holds (its knots inside the data range and the
+    /// range's ends; it is piecewise linear), not over all values: a dense feature the data never
+    /// reaches would make every flight take millions of null collisions.
+    pub fn path_majorant(&self) -> f64 {
+        let p = &self.params;
+        let (lo, hi) = self.value_range();
+        let alpha_max = p.transfer.one_d.opacity.iter().map(|q| q.value).filter(|v| *v > lo && *v < hi).chain([lo, hi]).map(|v| self.classify_value(v, 0.0).1).fold(0.0f64, f64::max).clamp(0.0, 1.0 - 1e-9);
+        -(1.0 - alpha_max).ln() / self.opacity_unit_distance()
+    }
+
     /// Transmittance toward a light by ratio tracking (unbiased, never zero-variance-free).
     fn ratio_tracking(&self, x: V3, l: V3, tau_max: f64, ds0: f64, rng: &mut Pcg) -> f64 {
         let Some((_, t1)) = intersect_box(x, l, self.half) else { return 1.0 };
@@ -872,7 +877,10 @@ impl Scene {
 /// path length exceeds about 10⁶ (a nearly opaque medium at a tiny opacity unit distance), where
 /// a flight this long has essentially no chance of getting through; the bounded cost is the
 /// point (no hang), at the price of a bias there.
-const MAX_NULL_COLLISIONS: usize = 1 << 20;
+pub const MAX_NULL_COLLISIONS: usize = 1 << 20;
+
+/// The most Monte Carlo samples per pixel taken (the preset's `samples_per_pixel` is clamped).
+pub const MAX_SAMPLES_PER_PIXEL: u32 = 1 << 16;
 
 /// A unit normal only where the gradient is meaningful (SPEC §6.3: orientation terms are skipped
 /// where |∇f| vanishes).

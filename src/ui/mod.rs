@@ -60,6 +60,8 @@ struct Rendered {
     renderer: String,
     /// For a difference view: A compared with B.
     difference: Option<crate::render::image::ImageError>,
+    /// An image of the Monte Carlo samples so far; the frame goes on.
+    partial: bool,
 }
 
 /// The studio's state.
@@ -882,6 +884,8 @@ impl StudioApp {
             let mut p = self.preset.clone();
             p.params.quality.step_voxels = p.params.quality.step_voxels.max(1.0);
             p.params.quality.jitter = false;
+            // Monte Carlo: a couple of samples per pixel; the full count when the camera stops.
+            p.params.optics.samples_per_pixel = p.params.optics.samples_per_pixel.min(2);
             p
         } else {
             self.preset.clone()
@@ -907,7 +911,7 @@ impl StudioApp {
                     } else {
                         (image, None)
                     };
-                    self.show(ctx, Rendered { generation: self.generation, image, seconds: started.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference });
+                    self.show(ctx, Rendered { generation: self.generation, image, seconds: started.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference, partial: false });
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Off => {}
@@ -1008,7 +1012,9 @@ impl StudioApp {
             None => self.texture = Some(ctx.load_texture("viewport", img, egui::TextureOptions::LINEAR)),
         }
         self.frame_seconds = r.seconds;
-        self.displayed_generation = r.generation;
+        if !r.partial {
+            self.displayed_generation = r.generation;
+        }
         self.renderer_name = match &r.difference {
             Some(_) => format!("|A − B| ×{:.0} (B: {}) · {}", self.difference.gain, self.difference.b_name(), r.renderer),
             None => r.renderer,
@@ -1036,7 +1042,7 @@ impl ViewRenderers {
     /// setting: while only the camera or the image size changes, an orbit re-renders without
     /// preparing the volume again.
     #[allow(clippy::too_many_arguments)]
-    fn render(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize) -> (Image, String) {
+    fn render(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize, progress: &mut dyn FnMut(&Image, u32) -> bool) -> (Image, String) {
         let cpu = |why: String| (crate::render::cpu::render(volume, t, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
         let ctx = match (&self.gpu, which) {
             (_, ViewRenderer::Cpu) => return cpu(String::new()),
@@ -1067,7 +1073,7 @@ impl ViewRenderers {
             *scene = Some((volume.clone(), t, s));
         }
         let s = &scene.as_ref().expect("prepared above").2;
-        let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render(ctx, s, p, w, h), "GPU ray march") };
+        let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render_progressive(ctx, s, p, w, h, progress), "GPU ray march") };
         match r {
             Ok(img) => (img, format!("{name} ({}){}", ctx.adapter_info.name, notice.map(|n| format!(" · {n}")).unwrap_or_default())),
             // A feature the GPU lacks, or a lost device: the reference draws, the status says why.
@@ -1076,25 +1082,56 @@ impl ViewRenderers {
     }
 }
 
-/// Renders the newest request, skipping older ones.
+/// Renders the newest request, skipping older ones. Multiple scattering on the GPU shows its
+/// image after each pass of samples, and a newer request ends it between passes.
 fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
     let mut r = ViewRenderers { gpu: crate::gpu::GpuContext::new().map_err(|e| e.to_string()), rm: crate::gpu::RayMarcher::new(), sl: crate::gpu::slicer::Slicer::new(), scenes: [None, None], fitted: None };
-    while let Ok(mut req) = rx.recv() {
+    let mut next: Option<Request> = None;
+    loop {
+        let mut req = match next.take() {
+            Some(q) => q,
+            None => match rx.recv() {
+                Ok(q) => q,
+                Err(_) => return,
+            },
+        };
         while let Ok(newer) = rx.try_recv() {
             req = newer;
         }
         let t = std::time::Instant::now();
         let (w, h) = (req.width, req.height);
-        let (image, renderer) = r.render(&req.volume, req.timestep, &req.preset.params, w, h, req.renderer, 0);
+        let params = &req.preset.params;
+        let total = if params.optics.model == crate::render::params::OpticalModel::MultipleScattering { params.optics.samples_per_pixel.clamp(1, crate::render::cpu::MAX_SAMPLES_PER_PIXEL) } else { 1 };
+        let shows_passes = req.compare.is_none() && total > 1;
+        let mut progress = |img: &Image, done: u32| -> bool {
+            if !shows_passes || done >= total {
+                return true;
+            }
+            let partial = Rendered { generation: req.generation, image: img.clone(), seconds: t.elapsed().as_secs_f64(), renderer: format!("GPU ray march · {done} of {total} samples"), difference: None, partial: true };
+            if tx.send(partial).is_err() {
+                return false;
+            }
+            match rx.try_recv() {
+                Ok(newer) => {
+                    next = Some(newer);
+                    false
+                }
+                Err(_) => true,
+            }
+        };
+        let (image, renderer) = r.render(&req.volume, req.timestep, params, w, h, req.renderer, 0, &mut progress);
+        if next.is_some() {
+            continue; // superseded between passes: the newer request renders instead
+        }
         let (image, difference) = match &req.compare {
             None => (image, None),
             Some((b, gain)) => {
-                let (ib, _) = r.render(&req.volume, req.timestep, &b.params, w, h, req.renderer, 1);
+                let (ib, _) = r.render(&req.volume, req.timestep, &b.params, w, h, req.renderer, 1, &mut |_, _| true);
                 let (d, e) = difference::difference_image(&image, &ib, *gain);
                 (d, Some(e))
             }
         };
-        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference }).is_err() {
+        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference, partial: false }).is_err() {
             return;
         }
     }
