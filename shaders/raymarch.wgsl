@@ -135,9 +135,50 @@ fn reconstruct(t: texture_3d<f32>, x: vec3<f32>) -> vec4<f32> {
 // #endif
 }
 
+// #if TRICUBIC
+// The cubic weights of the four samples around fraction t: Catmull–Rom (interpolating) or the
+// cubic B-spline (approximating), as the CPU reference's `value`.
+fn cubic_weights(t: f32) -> vec4<f32> {
+    let t2 = t * t;
+    let t3 = t2 * t;
+// #if CATMULL_ROM
+    return vec4<f32>((-t3 + 2.0 * t2 - t) / 2.0, (3.0 * t3 - 5.0 * t2 + 2.0) / 2.0, (-3.0 * t3 + 4.0 * t2 + t) / 2.0, (t3 - t2) / 2.0);
+// #else
+    let s = 1.0 - t;
+    return vec4<f32>(s * s * s / 6.0, (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0, (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0, t3 / 6.0);
+// #endif
+}
+
+// Tricubic reconstruction from the 4 × 4 × 4 samples around continuous voxel coordinates p
+// (clamped at the faces), then clamped to the data range (Catmull–Rom overshoots).
+fn tricubic(p: vec3<f32>) -> f32 {
+    let b = floor(p);
+    let f = p - b;
+    let i = vec3<i32>(b) - vec3<i32>(1);
+    let wx = cubic_weights(f.x);
+    let wy = cubic_weights(f.y);
+    let wz = cubic_weights(f.z);
+    var v = 0.0;
+    for (var c = 0; c < 4; c++) {
+        for (var bj = 0; bj < 4; bj++) {
+            var row = 0.0;
+            for (var a = 0; a < 4; a++) {
+                row += wx[a] * load_value(i + vec3<i32>(a, bj, c));
+            }
+            v += wz[c] * wy[bj] * row;
+        }
+    }
+    return clamp(v, u.misc.z, u.misc.w);
+}
+// #endif
+
 fn value_at(x: vec3<f32>) -> f32 {
+// #if TRICUBIC
+    return tricubic(voxel_coords(x));
+// #else
     // The map is affine, so it commutes with trilinear interpolation.
     return reconstruct(values, x).x * u.value_map.x + u.value_map.y;
+// #endif
 }
 
 // #if GRADIENTS
@@ -346,6 +387,20 @@ fn shade_segment(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32, vf: f32, vb: f32) 
 }
 // #endif
 
+// #if PHASE
+// The phase function (single and multiple scattering, Blinn's gaseous layer, SPEC §5):
+// Φ(cos θ) = 4π p(cos θ) tabulated at u.scatter.y cosines evenly over [−1, 1] (any phase function,
+// mixtures and tables included), read linearly.
+@group(0) @binding(9) var<storage, read> phase_table: array<f32>;
+
+fn phase(cos_theta: f32) -> f32 {
+    let n = u32(u.scatter.y);
+    let t = clamp((cos_theta + 1.0) * 0.5, 0.0, 1.0) * f32(n - 1u);
+    let i = min(u32(floor(t)), n - 2u);
+    return mix(phase_table[i], phase_table[i + 1u], t - f32(i));
+}
+// #endif
+
 // A classified sample (straight colour c, reference opacity a): the illustration terms, shading
 // and opacity correction, as the CPU reference's `finish_sample`.
 fn shade_classified(x: vec3<f32>, v: vec3<f32>, dv: f32, r: f32, g: f32, has_normal: bool, n: vec3<f32>, c_in: vec3<f32>, a_in: f32) -> vec4<f32> {
@@ -372,6 +427,25 @@ fn shade_classified(x: vec3<f32>, v: vec3<f32>, dv: f32, r: f32, g: f32, has_nor
     if (oh > 0.0) {
         c = mix(c, u.halo_color.rgb, oh);
         a = a + oh * (1.0 - a);
+    }
+// #endif
+// #if GASEOUS
+    // Blinn's gaseous layer (1982) replaces the sample's colour and opacity where it has a
+    // normal: per light B = ω0 Φ μ0/(μ + μ0) (1 − e^(−τ(1/μ + 1/μ0))) of the step's optical
+    // depth τ, transparency e^(−τ/μ).
+    if (has_normal) {
+        let tau = -log(1.0 - min(opacity_correct(a, r), 1.0 - 1e-7));
+        let mu = max(abs(dot(n, v)), 1e-4);
+        var b = vec3<f32>(0.0);
+        var tr = 1.0;
+        for (var i = 0u; i < u32(u.light_count.x); i++) {
+            let l = u.lights[2u * i].xyz;
+            let mu0 = max(abs(dot(n, l)), 1e-4);
+            let bb = u.scatter.x * phase(dot(-l, v)) * mu0 / (mu + mu0) * (1.0 - exp(-tau * (1.0 / mu + 1.0 / mu0)));
+            b += bb * u.lights[2u * i].w * u.lights[2u * i + 1u].xyz * c;
+            tr = exp(-tau / mu);
+        }
+        return vec4<f32>(b, clamp(1.0 - tr, 0.0, 1.0));
     }
 // #endif
 // #if TONE
@@ -444,16 +518,6 @@ fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
 }
 
 // #if SCATTER
-// Single scattering (SPEC §5): Φ(cos θ) = 4π p(cos θ) tabulated at u.scatter.y cosines evenly
-// over [−1, 1] (any phase function, mixtures and tables included), read linearly.
-@group(0) @binding(9) var<storage, read> phase_table: array<f32>;
-
-fn phase(cos_theta: f32) -> f32 {
-    let n = u32(u.scatter.y);
-    let t = clamp((cos_theta + 1.0) * 0.5, 0.0, 1.0) * f32(n - 1u);
-    let i = min(u32(floor(t)), n - 2u);
-    return mix(phase_table[i], phase_table[i + 1u], t - f32(i));
-}
 
 // #if SHADOWS
 // Transmittance from x toward the light direction l out of the box: a shadow ray of steps

@@ -98,6 +98,25 @@ fn variants() -> Vec<RenderParams> {
     let mut p = RenderParams::default();
     p.transfer.one_d.gradient_opacity = Some(vec![]);
     out.push(p);
+    // Tricubic reconstruction (B-spline and Catmull–Rom) for the integral, the isosurface and
+    // with shading; Blinn's gaseous layer with a forward-scattering phase function, and under tone
+    // shading (which takes precedence).
+    for r in [Reconstruction::TricubicBSpline, Reconstruction::CatmullRom] {
+        for model in [OpticalModel::EmissionAbsorption, OpticalModel::Isosurface] {
+            let mut p = RenderParams::default();
+            p.quality.reconstruction = r;
+            p.optics.model = model;
+            p.shading.model = ShadingModel::BlinnPhong;
+            out.push(p);
+        }
+    }
+    let mut p = RenderParams::default();
+    p.shading.model = ShadingModel::BlinnGaseous;
+    p.optics.phase = volstudio::optics::phase::Phase::HenyeyGreenstein { g: 0.5 };
+    p.optics.albedo = 0.9;
+    out.push(p.clone());
+    p.illustration.tone = true;
+    out.push(p);
     // Multiple scattering, with a 1D and a 2D transfer function (compared statistically in
     // `multiple_scattering_on_the_gpu_…`).
     for kind in [TransferKind::OneD, TransferKind::TwoD] {
@@ -179,8 +198,8 @@ fn a_feature_that_is_off_contains_none_of_its_code() {
     assert!(!off.contains("var grads"));
     // Unsupported features are refused by name, never substituted.
     let mut p = base.clone();
-    p.quality.reconstruction = Reconstruction::CatmullRom;
-    assert!(Features::of(&p).unwrap_err().to_string().contains("CatmullRom"));
+    p.shading.lights = vec![p.shading.lights[0].clone(); 5];
+    assert!(Features::of(&p).unwrap_err().to_string().contains("more than 4 lights"));
 }
 
 /// A device, or a loud skip (a failure when `CI` is set).
@@ -389,7 +408,7 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
             check(&ctx, &mut rm, &v, &p, &format!("variant-{i}-{:?}-preintegrated", p.optics.model), 5e-5, 1e-3);
             continue;
         }
-        let name = format!("variant-{i}-{:?}-{:?}", p.optics.model, p.optics.classification);
+        let name = format!("variant-{i}-{:?}-{:?}-{:?}-{:?}", p.optics.model, p.optics.classification, p.quality.reconstruction, p.shading.model);
         check(&ctx, &mut rm, &v, &p, &name, MEAN, P99);
     }
 }

@@ -91,11 +91,15 @@ impl Features {
             }
             f.insert("TF2D");
         }
-        if p.quality.reconstruction != Reconstruction::Trilinear {
-            return no(&format!("{:?} reconstruction", p.quality.reconstruction));
-        }
-        if p.shading.model == ShadingModel::BlinnGaseous {
-            return no("Blinn's gaseous shading");
+        match p.quality.reconstruction {
+            Reconstruction::Trilinear => {}
+            Reconstruction::TricubicBSpline => {
+                f.insert("TRICUBIC");
+            }
+            Reconstruction::CatmullRom => {
+                f.insert("TRICUBIC");
+                f.insert("CATMULL_ROM");
+            }
         }
         if p.shading.lights.len() > 4 {
             return no("more than 4 lights");
@@ -115,6 +119,10 @@ impl Features {
             if p.shading.model == ShadingModel::BlinnPhong {
                 f.insert("PHONG");
             }
+            // Tone shading takes precedence over the gaseous layer, as in the reference.
+            if p.shading.model == ShadingModel::BlinnGaseous && !il.tone {
+                f.insert("GASEOUS");
+            }
             // A pre-integrated segment's opacity is always for its length.
             if p.optics.opacity_correction || f.contains("PREINT") {
                 f.insert("OPACITY_CORRECTION");
@@ -125,6 +133,9 @@ impl Features {
             if p.quality.early_termination > 0.0 && !f.contains("BTF") {
                 f.insert("EARLY_TERMINATION");
             }
+        }
+        if f.contains("SCATTER") || f.contains("GASEOUS") {
+            f.insert("PHASE");
         }
         if p.quality.jitter && !f.contains("MODEL_PATH") {
             f.insert("JITTER");
@@ -244,6 +255,9 @@ pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
     }
     if f.has("PREINT") {
         return Err(Unsupported("the slicing renderer classifies each slice on its own; it does not support pre-integrated classification (use --renderer gpu or cpu)".into()));
+    }
+    if f.has("GASEOUS") {
+        return Err(Unsupported("the slicing renderer does not support Blinn's gaseous shading (use --renderer gpu or cpu)".into()));
     }
     Ok(f)
 }

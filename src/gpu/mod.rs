@@ -297,7 +297,8 @@ const ENTRY_MARGIN: f64 = 1.0 / 16.0;
 /// transfer function has none).
 pub fn skip_applies(f: &Features) -> bool {
     // A pre-integrated segment reaches the next sample, which may lie outside the brick.
-    f.has("MODEL_INTEGRAL") && !f.has("HALOS") && !f.has("PREINT")
+    // A tricubic sample reads two voxels around it, past the bricks' halo of one.
+    f.has("MODEL_INTEGRAL") && !f.has("HALOS") && !f.has("PREINT") && !f.has("TRICUBIC")
 }
 
 /// Entries of the phase-function table of single scattering, over cos θ ∈ [−1, 1]: Henyey–
@@ -490,7 +491,7 @@ impl RayMarcher {
                 entries.push(layout_entry(8, compute, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Uint, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false }));
             }
             let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
-            if f.has("SCATTER") {
+            if f.has("PHASE") {
                 entries.push(layout_entry(9, compute, storage));
             }
             if f.has("PREINT") {
@@ -532,7 +533,7 @@ impl RayMarcher {
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
         let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
         let path = f.has("MODEL_PATH");
-        let phase = f.has("SCATTER").then(|| {
+        let phase = f.has("PHASE").then(|| {
             let mut t = phase_table(p);
             if path {
                 t.extend(phase_inverse_cdf(p));
