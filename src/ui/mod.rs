@@ -38,6 +38,9 @@ struct Request {
     width: usize,
     height: usize,
     renderer: ViewRenderer,
+    /// Woken when an image is ready, so the window need not poll (on a software GPU, every
+    /// repaint of the window takes the cores the renderer needs).
+    repaint: egui::Context,
 }
 
 /// Which renderer draws the viewport (a studio setting, not part of the preset).
@@ -895,7 +898,7 @@ impl StudioApp {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
                         let compare = self.difference.on.then(|| (self.difference.b_of(&preset), self.difference.gain));
-                        let _ = tx.send(Request { volume: self.volume.clone(), timestep: self.timestep, generation: self.generation, preset, compare, width: rw, height: rh, renderer: self.renderer });
+                        let _ = tx.send(Request { volume: self.volume.clone(), timestep: self.timestep, generation: self.generation, preset, compare, width: rw, height: rh, renderer: self.renderer, repaint: ctx.clone() });
                     }
                     self.shown_generation = self.generation;
                 }
@@ -927,7 +930,12 @@ impl StudioApp {
             self.show(ctx, r);
         }
         if self.mode == RenderMode::Background {
-            ctx.request_repaint_after(std::time::Duration::from_millis(30));
+            // The worker wakes the window with each image; the accuracy estimate is polled.
+            if self.accuracy_job.is_some() {
+                ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            } else if self.displayed_generation != self.generation {
+                ctx.request_repaint_after(std::time::Duration::from_millis(500));
+            }
         }
     }
 
@@ -1111,6 +1119,7 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
             if tx.send(partial).is_err() {
                 return false;
             }
+            req.repaint.request_repaint();
             match rx.try_recv() {
                 Ok(newer) => {
                     next = Some(newer);
@@ -1134,6 +1143,7 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference, partial: false }).is_err() {
             return;
         }
+        req.repaint.request_repaint();
     }
 }
 
