@@ -730,6 +730,20 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
     let want = volstudio::render::cpu::render(&h.state().volume, 1, &h.state().preset.params, shown.width, shown.height);
     assert_eq!(shown.pixels, want.pixels);
     assert!(!h.state().can_undo(), "moving in time is not an edit of the preset");
+    // The editor's histogram and the contour spectrum are of the timestep shown (the ball has
+    // grown: more voxels at 1, a larger isosurface), over the range of all timesteps.
+    let vol = h.state().volume.clone();
+    let hist = |t| volstudio::volume::histogram::histogram_1d(&vol, t, 256).counts;
+    assert_eq!(h.state().histogram.counts, hist(1));
+    assert_ne!(hist(1), hist(0));
+    h.get_by_label("Contour spectrum").click();
+    step_until(&mut h, |a| a.spectrum.as_ref().is_some_and(|s| s.components.is_some()));
+    let geometry = |t| volstudio::spectrum::compute(&vol, t, &StudioApp::spectrum_params(), &Default::default()).unwrap();
+    let shown = h.state().spectrum.clone().expect("the spectrum of timestep 1");
+    assert_eq!(shown.area, geometry(1).area);
+    assert_ne!(geometry(1).area, geometry(0).area);
+    h.get_by_label("Opacity editor").click();
+    h.run();
     // Play steps through the timesteps (wrapping round) as frames arrive; Pause stops.
     h.get_by_label("Play").click();
     h.state_mut().play_fps = 60.0;

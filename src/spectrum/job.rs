@@ -8,6 +8,8 @@ use std::thread::JoinHandle;
 
 /// A spectrum being computed on its own thread.
 pub struct SpectrumJob {
+    /// The timestep it is of.
+    pub timestep: usize,
     ctl: Arc<Control>,
     handle: Option<JoinHandle<Result<Spectrum, SpectrumError>>>,
 }
@@ -21,7 +23,7 @@ impl SpectrumJob {
             .name("volstudio-spectrum".into())
             .spawn(move || compute(&volume, t, &params, &c))
             .ok();
-        SpectrumJob { ctl, handle }
+        SpectrumJob { timestep: t, ctl, handle }
     }
 
     /// Adds the component counts to a finished geometric spectrum of timestep `t` (the second,
@@ -37,7 +39,7 @@ impl SpectrumJob {
                 Ok(s)
             })
             .ok();
-        SpectrumJob { ctl, handle }
+        SpectrumJob { timestep: t, ctl, handle }
     }
 
     /// Fraction done, in [0, 1].

@@ -296,16 +296,25 @@ impl StudioApp {
     }
 
     /// Drives the spectrum panel's two background stages: the geometric spectrum first (shown as
-    /// soon as it is there), then its component counts; both cached per volume.
+    /// soon as it is there), then its component counts; both of the timestep shown and cached per
+    /// volume and timestep (a job for a timestep no longer shown is cancelled).
     pub fn poll_spectrum(&mut self) {
         use crate::spectrum::job::SpectrumJob;
         let geometry = Self::spectrum_params();
         let full = crate::spectrum::SpectrumParams { components: true, ..geometry.clone() };
+        let t = self.timestep;
+        if self.spectrum_job.as_ref().is_some_and(|j| j.timestep != t) {
+            self.spectrum_job = None; // dropping cancels it
+        }
+        if self.components_job.as_ref().is_some_and(|j| j.timestep != t) {
+            self.components_job = None;
+        }
         if let Some(job) = &mut self.spectrum_job {
             if let Some(r) = job.try_take() {
                 self.spectrum_job = None;
                 match r {
-                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, 0, geometry, s)),
+                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, t, geometry, s)),
+                    Err(crate::spectrum::SpectrumError::Cancelled) => {}
                     Err(e) => self.error = Some(format!("contour spectrum: {e}")),
                 }
             }
@@ -315,7 +324,7 @@ impl StudioApp {
             if let Some(r) = job.try_take() {
                 self.components_job = None;
                 match r {
-                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, 0, full, s)),
+                    Ok(s) => self.spectrum = Some(self.spectrum_cache.insert(&self.volume, t, full, s)),
                     Err(crate::spectrum::SpectrumError::Cancelled) => self.components_cancelled = true,
                     Err(e) => {
                         self.components_cancelled = true;
@@ -325,16 +334,16 @@ impl StudioApp {
             }
             return;
         }
-        if let Some(s) = self.spectrum_cache.get(&self.volume, 0, &full) {
+        if let Some(s) = self.spectrum_cache.get(&self.volume, t, &full) {
             self.spectrum = Some(s);
-        } else if let Some(s) = self.spectrum_cache.get(&self.volume, 0, &geometry) {
+        } else if let Some(s) = self.spectrum_cache.get(&self.volume, t, &geometry) {
             if !self.components_cancelled {
-                self.components_job = Some(SpectrumJob::spawn_components(self.volume.clone(), 0, s.clone()));
+                self.components_job = Some(SpectrumJob::spawn_components(self.volume.clone(), t, s.clone()));
             }
             self.spectrum = Some(s);
         } else {
             self.spectrum = None;
-            self.spectrum_job = Some(SpectrumJob::spawn(self.volume.clone(), 0, geometry));
+            self.spectrum_job = Some(SpectrumJob::spawn(self.volume.clone(), t, geometry));
         }
     }
 
@@ -802,6 +811,9 @@ impl StudioApp {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(15));
         }
         if self.timestep != before {
+            // The transfer-function editor's histogram follows the timestep (over the range of
+            // all of them, so the axis stays put); the spectrum and the 2D histogram follow too.
+            self.histogram = crate::volume::histogram::histogram_1d(&self.volume, self.timestep, 256);
             self.generation += 1;
         }
     }

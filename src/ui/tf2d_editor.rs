@@ -169,11 +169,16 @@ fn color32(c: [f64; 3], alpha: u8) -> egui::Color32 {
     egui::Color32::from_rgba_unmultiplied(s.r(), s.g(), s.b(), alpha)
 }
 
+/// A histogram's key: the volume's address and the timestep.
+fn histogram_key(volume: &Arc<crate::volume::Volume>, t: usize) -> usize {
+    (Arc::as_ptr(volume) as usize).wrapping_add(t.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
 impl Tf2dEditor {
     /// The histogram of `app`'s volume: computed on a worker thread (gradients, then the bins)
     /// and kept; `None` until it is there.
-    fn histogram_for(&mut self, volume: &Arc<crate::volume::Volume>, estimator: crate::volume::gradient::GradientMethod) -> Option<Arc<Histogram2d>> {
-        let key = Arc::as_ptr(volume) as usize;
+    fn histogram_for(&mut self, volume: &Arc<crate::volume::Volume>, t: usize, estimator: crate::volume::gradient::GradientMethod) -> Option<Arc<Histogram2d>> {
+        let key = histogram_key(volume, t);
         if let Some((k, h)) = &self.histogram {
             if *k == key {
                 return Some(h.clone());
@@ -195,8 +200,8 @@ impl Tf2dEditor {
         std::thread::Builder::new()
             .name("volstudio-histogram-2d".into())
             .spawn(move || {
-                let g = crate::volume::gradient::compute(&v, 0, estimator);
-                let _ = tx.send(crate::volume::histogram::histogram_2d(&v, 0, &g, BINS.0, BINS.1));
+                let g = crate::volume::gradient::compute(&v, t, estimator);
+                let _ = tx.send(crate::volume::histogram::histogram_2d(&v, t, &g, BINS.0, BINS.1));
             })
             .ok();
         self.job = Some((key, rx));
@@ -234,13 +239,13 @@ pub fn transfer_2d_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let (lo, hi) = (app.histogram.lo, app.histogram.hi);
     let span = if hi > lo { hi - lo } else { 1.0 };
     let estimator = app.preset.params.quality.gradient;
-    let hist = app.tf2d_editor.histogram_for(&app.volume, estimator);
+    let hist = app.tf2d_editor.histogram_for(&app.volume, app.timestep, estimator);
     let ed = &mut app.tf2d_editor;
     let t = &mut app.preset.params.transfer;
     ed.selected = ed.selected.filter(|&i| i < t.two_d.widgets.len());
     header_ui(ui, ed, t, span);
     let (x0, x1) = if hi > lo { (lo, hi) } else { (lo - 0.5, lo + 0.5) };
-    let texture = hist.as_ref().map(|h| ed.texture(ui.ctx(), Arc::as_ptr(&app.volume) as usize, h));
+    let texture = hist.as_ref().map(|h| ed.texture(ui.ctx(), histogram_key(&app.volume, app.timestep), h));
     if hist.is_none() {
         ui.ctx().request_repaint_after(std::time::Duration::from_millis(100));
     }
