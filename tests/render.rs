@@ -577,3 +577,41 @@ fn a_presets_relative_volume_path_is_taken_from_its_folder() {
     p.volume = Some("synth:sphere:16".into());
     assert_eq!(save(&p, "c.json").as_deref(), Some("synth:sphere:16"));
 }
+
+#[test]
+fn a_scene_takes_new_parameters_as_a_freshly_prepared_one_would() {
+    use volstudio::render::cpu::Scene;
+    use volstudio::volume::gradient::GradientMethod;
+    let v = open("synth:tissue-bone:20");
+    let base = RenderParams::default();
+    let mut scene = Scene::new(&v, 0, &base, 24, 24);
+    let mut id = scene.id();
+    // Each change (in sequence) renders exactly as a scene prepared afresh with it; the
+    // identity (the GPU's upload cache) changes only where the gradients were recomputed.
+    let steps: Vec<(&str, fn(&mut RenderParams), bool)> = vec![
+        ("shading on (gradients computed)", |p| p.shading.model = ShadingModel::BlinnPhong, true),
+        ("a finer step", |p| p.quality.step_voxels = 0.25, false),
+        ("boundary enhancement", |p| p.illustration.boundary = true, false),
+        ("a gradient normaliser", |p| p.illustration.gradient_normaliser = Some(0.5), false),
+        ("halos", |p| p.illustration.halos = true, false),
+        ("the camera and a halo exponent", |p| {
+            p.camera.azimuth_deg = 80.0;
+            p.illustration.k_hpe = 2.0;
+        }, false),
+        ("another gradient estimator", |p| p.quality.gradient = GradientMethod::Sobel, true),
+        ("no term needs gradients", |p| {
+            p.shading.model = ShadingModel::None;
+            p.illustration.boundary = false;
+            p.illustration.halos = false;
+        }, false),
+    ];
+    let mut p = base.clone();
+    for (what, change, regrad) in steps {
+        change(&mut p);
+        scene.set_params(&v, 0, &p, 24, 24);
+        let fresh = Scene::new(&v, 0, &p, 24, 24);
+        assert!(scene.render(24, 24).pixels == fresh.render(24, 24).pixels, "{what}: the image differs from a freshly prepared scene's");
+        assert_eq!(scene.id() != id, regrad, "{what}: a new identity exactly when the gradients were recomputed");
+        id = scene.id();
+    }
+}

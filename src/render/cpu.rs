@@ -48,6 +48,12 @@ pub struct Scene {
     light_dirs: Vec<(V3, f64)>,
 }
 
+/// Gives a scene a new identity (never one used before), for the GPU's upload cache.
+fn static_next_id(id: &mut u64) {
+    static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    *id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// How integer samples of 8 or 16 bits were stored: data = (code − bias)·scale + offset, with
 /// code the unsigned sample (bias 2^(bits−1) for a signed type).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -141,10 +147,9 @@ impl Scene {
             .or_else(|| grads.as_ref().map(|g| g.max_magnitude as f64))
             .filter(|g| *g > 0.0)
             .unwrap_or(1.0);
-        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let mut s = Scene {
             params: params.clone(),
-            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+            id: 0,
             dims: vol.dims,
             values,
             stored,
@@ -160,15 +165,62 @@ impl Scene {
             view,
             lights,
         };
+        static_next_id(&mut s.id);
         if params.illustration.halos {
             s.halo = Some(s.halo_field());
         }
         s
     }
 
+    /// Takes new parameters for the same timestep of the same volume `vol` (the one this scene
+    /// was prepared from) without preparing it again: the values stay, the gradients stay unless
+    /// their estimator changed or they were not computed, and what depends on the parameters
+    /// (step, normaliser, view, lights, halo field) is redone. The scene keeps its identity, so
+    /// the GPU keeps its textures, unless the gradients were recomputed. The result equals
+    /// `Scene::new(vol, t, params, width, height)`.
+    pub fn set_params(&mut self, vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) {
+        let t = t.min(vol.timesteps.saturating_sub(1));
+        let extent = vol.extent();
+        let max_extent = extent.iter().cloned().fold(0.0, f64::max);
+        let world_scale = if max_extent > 0.0 { 2.0 / max_extent } else { 1.0 };
+        let regrad = params.needs_gradients() && (self.grads.is_none() || params.quality.gradient != self.params.quality.gradient);
+        if regrad {
+            let mut g = gradient::compute(vol, t, params.quality.gradient);
+            let inv = 1.0 / world_scale as f32;
+            g.data.iter_mut().for_each(|v| *v = v.map(|c| c * inv));
+            g.max_magnitude *= inv;
+            self.grads = Some(g);
+            static_next_id(&mut self.id);
+        } else if !params.needs_gradients() {
+            self.grads = None;
+        }
+        self.gnorm = params
+            .illustration
+            .gradient_normaliser
+            .filter(|g| g.is_finite() && *g > 0.0)
+            .or_else(|| self.grads.as_ref().map(|g| g.max_magnitude as f64))
+            .filter(|g| *g > 0.0)
+            .unwrap_or(1.0);
+        let min_voxel = self.voxel_world.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.ds = params.quality.step_voxels.clamp(1e-3, 1e3) * min_voxel;
+        self.params = params.clone();
+        self.halo = None;
+        self.set_camera(&params.camera, width, height);
+    }
+
     /// Moves the camera (turntables, interaction) without preparing the volume again; the
     /// view-dependent halo field is recomputed when halos are on.
     pub fn set_camera(&mut self, camera: &Camera, width: usize, height: usize) {
+        self.set_camera_keeping_halos(camera, width, height);
+        if self.params.illustration.halos {
+            self.halo = Some(self.halo_field());
+        }
+    }
+
+    /// As [`Scene::set_camera`], but the halo field stays that of the previous view (it is
+    /// view-dependent and costs a (2r + 1)³ window per voxel): for previews while the camera
+    /// moves, refined with `set_camera` when it stops.
+    pub fn set_camera_keeping_halos(&mut self, camera: &Camera, width: usize, height: usize) {
         self.view = View::new(camera, width, height);
         self.lights = self
             .params
@@ -178,9 +230,6 @@ impl Scene {
             .map(|l| (if l.headlight { self.view.to_world(l.direction) } else { normalize(l.direction) }, l.intensity, l.color))
             .collect();
         self.light_dirs = self.lights.iter().map(|l| (l.0, l.1)).collect();
-        if self.params.illustration.halos {
-            self.halo = Some(self.halo_field());
-        }
     }
 
     /// This scene's identity: the same for its lifetime (camera moves included), never reused.

@@ -38,6 +38,9 @@ struct Request {
     width: usize,
     height: usize,
     renderer: ViewRenderer,
+    /// A preview while the camera or a slider moves (the halo field may stay that of the last
+    /// view).
+    preview: bool,
     /// Woken when an image is ready, so the window need not poll (on a software GPU, every
     /// repaint of the window takes the cores the renderer needs).
     repaint: egui::Context,
@@ -910,7 +913,7 @@ impl StudioApp {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
                         let compare = self.difference.on.then(|| (self.difference.b_of(&preset), self.difference.gain));
-                        let _ = tx.send(Request { volume: self.volume.clone(), timestep: self.timestep, generation: self.generation, preset, compare, width: rw, height: rh, renderer: self.renderer, repaint: ctx.clone() });
+                        let _ = tx.send(Request { volume: self.volume.clone(), timestep: self.timestep, generation: self.generation, preset, compare, width: rw, height: rh, renderer: self.renderer, preview: self.interacting, repaint: ctx.clone() });
                     }
                     self.shown_generation = self.generation;
                 }
@@ -1062,7 +1065,7 @@ impl ViewRenderers {
     /// setting: while only the camera or the image size changes, an orbit re-renders without
     /// preparing the volume again.
     #[allow(clippy::too_many_arguments)]
-    fn render(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize, progress: &mut dyn FnMut(&Image, u32) -> bool) -> (Image, String) {
+    fn render(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize, preview: bool, progress: &mut dyn FnMut(&Image, u32) -> bool) -> (Image, String) {
         let cpu = |why: String| (crate::render::cpu::render(volume, t, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
         let ctx = match (&self.gpu, which) {
             (_, ViewRenderer::Cpu) => return cpu(String::new()),
@@ -1070,13 +1073,13 @@ impl ViewRenderers {
             (Ok(ctx), _) => ctx,
         };
         let scene = &mut self.scenes[slot];
-        let same = scene.as_ref().is_some_and(|(v, st, s)| {
-            Arc::ptr_eq(v, volume) && *st == t && {
+        let same_volume = scene.as_ref().is_some_and(|(v, st, _)| Arc::ptr_eq(v, volume) && *st == t);
+        let same = same_volume
+            && scene.as_ref().is_some_and(|(_, _, s)| {
                 let mut a = s.params.clone();
                 a.camera = p.camera.clone();
                 a == *p
-            }
-        });
+            });
         let fits = crate::volume::resample::fitted_dims(volume.dims, ctx.device.limits().max_texture_dimension_3d as usize) == volume.dims;
         if !fits && !self.fitted.as_ref().is_some_and(|(v, st, _, _)| Arc::ptr_eq(v, volume) && *st == t) {
             let (small, notice) = crate::gpu::fitted_to_device(ctx, volume, t).expect("over the limit, checked above");
@@ -1084,7 +1087,20 @@ impl ViewRenderers {
         }
         let notice = (!fits).then(|| self.fitted.as_ref().expect("made above").3.clone());
         if same {
-            scene.as_mut().expect("checked above").2.set_camera(&p.camera, w, h);
+            let s = &mut scene.as_mut().expect("checked above").2;
+            if preview {
+                s.set_camera_keeping_halos(&p.camera, w, h);
+            } else {
+                s.set_camera(&p.camera, w, h);
+            }
+        } else if same_volume {
+            // Other parameters of the same timestep: the values (and usually the gradients) stay.
+            let from: &Volume = match &self.fitted {
+                Some((_, _, small, _)) if !fits => small,
+                _ => volume,
+            };
+            let ft = if fits { t } else { 0 };
+            scene.as_mut().expect("checked above").2.set_params(from, ft, p, w, h);
         } else {
             let s = match &self.fitted {
                 Some((_, _, small, _)) if !fits => crate::render::cpu::Scene::new(small, 0, p, w, h),
@@ -1140,14 +1156,14 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
                 Err(_) => true,
             }
         };
-        let (image, renderer) = r.render(&req.volume, req.timestep, params, w, h, req.renderer, 0, &mut progress);
+        let (image, renderer) = r.render(&req.volume, req.timestep, params, w, h, req.renderer, 0, req.preview, &mut progress);
         if next.is_some() {
             continue; // superseded between passes: the newer request renders instead
         }
         let (image, difference) = match &req.compare {
             None => (image, None),
             Some((b, gain)) => {
-                let (ib, _) = r.render(&req.volume, req.timestep, &b.params, w, h, req.renderer, 1, &mut |_, _| true);
+                let (ib, _) = r.render(&req.volume, req.timestep, &b.params, w, h, req.renderer, 1, req.preview, &mut |_, _| true);
                 let (d, e) = difference::difference_image(&image, &ib, *gain);
                 (d, Some(e))
             }
