@@ -89,7 +89,7 @@ fn render_uses_the_gpu_by_default_and_says_when_it_falls_back() {
         assert!(err.contains("with Cpu") && err.contains("no GPU adapter"), "{err}");
     }
     // A preset the GPU cannot render: the reference draws it, and the note names the feature.
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--size", "8x8", "--set", "quality.reconstruction=\"catmull-rom\""]);
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--size", "8x8", "--set", "transfer.kind=\"two-d\"", "--set", "optics.classification=\"pre-integrated\""]);
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{err}");
     assert!(err.contains("note: rendering with the CPU reference") && err.contains("with Cpu"), "{err}");
@@ -128,9 +128,9 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let o = volstudio(&["render", "synth:sphere:8", "--preset", mip, "--out", out.to_str().unwrap(), "--renderer", "slices"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("slicing renderer"), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "gpu", "--set", "quality.reconstruction=\"catmull-rom\""]);
+    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "gpu", "--set", "transfer.kind=\"two-d\"", "--set", "optics.classification=\"pre-integrated\""]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("does not support CatmullRom reconstruction"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not support pre-integration with a 2D transfer function"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]
