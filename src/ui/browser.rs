@@ -105,6 +105,9 @@ impl Browser {
                 let gpu = crate::gpu::GpuContext::new().ok();
                 let mut rm = crate::gpu::RayMarcher::new();
                 let mut named: HashMap<String, Option<Arc<Volume>>> = HashMap::new();
+                // A prepared scene per volume, taking each preset's parameters in turn: the values,
+                // the gradients (per estimator) and the GPU's textures are made once.
+                let mut scenes: HashMap<usize, crate::render::cpu::Scene> = HashMap::new();
                 for (path, mut p) in items {
                     if stop.load(Ordering::Relaxed) {
                         return;
@@ -115,8 +118,15 @@ impl Browser {
                     p.params.transparent_background = false;
                     let p = &p.params;
                     let on_gpu = gpu.as_ref().filter(|_| crate::gpu::compose::Features::of(p).is_ok()).and_then(|ctx| {
-                        let scene = crate::render::cpu::Scene::new(volume, 0, p, THUMB, THUMB);
-                        rm.render(ctx, &scene, p, THUMB, THUMB).ok()
+                        let scene = match scenes.entry(Arc::as_ptr(volume) as usize) {
+                            std::collections::hash_map::Entry::Occupied(e) => {
+                                let s = e.into_mut();
+                                s.set_params(volume, 0, p, THUMB, THUMB);
+                                s
+                            }
+                            std::collections::hash_map::Entry::Vacant(e) => e.insert(crate::render::cpu::Scene::new(volume, 0, p, THUMB, THUMB)),
+                        };
+                        rm.render(ctx, scene, p, THUMB, THUMB).ok()
                     });
                     let img = on_gpu.unwrap_or_else(|| crate::render::cpu::render(volume, 0, p, THUMB, THUMB));
                     if tx.send((path, img)).is_err() {
