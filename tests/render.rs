@@ -615,3 +615,61 @@ fn a_scene_takes_new_parameters_as_a_freshly_prepared_one_would() {
         id = scene.id();
     }
 }
+
+#[test]
+fn the_halo_field_is_the_sum_of_spec_neighbour_terms() {
+    // SPEC §6.1 evaluated directly at every voxel (the oracle `il::halo_neighbour`, checked
+    // against closed forms in the optics tests), against the scene's field, for exponents
+    // including 0 (where a neighbour pointing away still counts) and an anisotropic grid.
+    use volstudio::optics::illustration as il;
+    use volstudio::render::cpu::Scene;
+    let mut v = open("synth:tissue-bone:14");
+    v.spacing = [v.spacing[0], v.spacing[1] * 1.5, v.spacing[2]];
+    for (k_hpe, k_hse, radius) in [(1.0, 2.0, 2), (0.0, 2.0, 1), (2.5, 0.0, 3)] {
+        let mut p = RenderParams::default();
+        p.illustration.halos = true;
+        p.illustration.k_hpe = k_hpe;
+        p.illustration.k_hse = k_hse;
+        p.illustration.halo_radius_voxels = radius;
+        p.camera.azimuth_deg = 20.0;
+        p.camera.elevation_deg = 35.0;
+        let s = Scene::new(&v, 0, &p, 8, 8);
+        let field = s.halo().expect("halos on");
+        let g = s.gradients().unwrap();
+        let [nx, ny, nz] = s.dims();
+        let vw = s.voxel_world();
+        let view = s.view().forward.map(|c| -c);
+        let unit = |j: usize| {
+            let q = g.data[j].map(|c| c as f64);
+            let m = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();
+            if m > 0.0 { (q.map(|c| c / m), (m / s.gradient_normaliser()).clamp(0.0, 1.0)) } else { ([0.0; 3], 0.0) }
+        };
+        let r = radius as isize;
+        let mut worst = 0.0f64;
+        for z in 0..nz as isize {
+            for y in 0..ny as isize {
+                for x in 0..nx as isize {
+                    let mut sum = 0.0;
+                    for dz in -r..=r {
+                        for dy in -r..=r {
+                            for dx in -r..=r {
+                                let (a, b, c) = (x + dx, y + dy, z + dz);
+                                if a < 0 || b < 0 || c < 0 || a >= nx as isize || b >= ny as isize || c >= nz as isize {
+                                    continue;
+                                }
+                                let (n, gm) = unit(a as usize + nx * (b as usize + ny * c as usize));
+                                let d = [-(dx as f64) * vw[0], -(dy as f64) * vw[1], -(dz as f64) * vw[2]];
+                                sum += il::halo_neighbour(n, d, view, k_hpe, k_hse) * gm;
+                            }
+                        }
+                    }
+                    let i = x as usize + nx * (y as usize + ny * z as usize);
+                    let want = il::halo(sum * vw[0] * vw[0], unit(i).1);
+                    worst = worst.max((field[i] as f64 - want).abs() / want.abs().max(1e-3));
+                }
+            }
+        }
+        assert!(worst < 1e-5, "k_hpe {k_hpe}, k_hse {k_hse}, radius {radius}: the field is off by {worst:.2e} (relative)");
+        assert!(field.iter().any(|&h| h > 0.01), "a visible halo somewhere");
+    }
+}
