@@ -431,9 +431,12 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
         let v = open(&format!("synth:{}:32", spec.split(':').next().unwrap()));
         // Presets use sharp transfer functions (Shepp–Logan's features 0.01 wide over a range of 2,
         // close to the LUT spacing; thin skull ramps), where the LUT and f32 sample positions move
-        // single samples across a feature edge. Measured worst: mean 7e-4, p99 1.7e-2 (default);
-        // allowed: mean 2e-3, p99 4e-2.
-        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 2e-3, 4e-2);
+        // single samples across a feature edge. The default also ramps its gradient-opacity factor
+        // from 1 to 0 over 0.08 of normalised |∇f|, which at 32³ changes by more than that between
+        // samples: another such edge (without the ramp the default measures mean 7.0e-4, p99
+        // 1.7e-2; with a ramp over 0.3, 7.6e-4 and 1.7e-2; with its own, 2.3e-3 and 5.5e-2).
+        // Allowed: mean 4e-3, p99 8e-2.
+        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 4e-3, 8e-2);
         count += 1;
     }
     assert!(count >= 15, "only {count} presets ran on the GPU");

@@ -658,7 +658,11 @@ fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
 fn the_difference_view_shows_a_minus_b_for_a_second_setting_or_a_snapshot() {
     use volstudio::render::params::Classification;
     let v = volstudio::volume::synth::from_spec("tissue-bone:24").unwrap();
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), StudioApp::new(v, "synth:tissue-bone:24", volstudio::preset::studio_default(), "p.json", RenderMode::Synchronous));
+    // Without the default's gradient-opacity modulation, which hides the material boundaries
+    // where the two interpolation orders differ.
+    let mut preset = volstudio::preset::studio_default();
+    preset.params.transfer.one_d.gradient_opacity = None;
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), StudioApp::new(v, "synth:tissue-bone:24", preset, "p.json", RenderMode::Synchronous));
     h.run();
     h.get_by_label("Difference view").click();
     h.run();
@@ -808,4 +812,39 @@ fn step_until(h: &mut Harness<'static, StudioApp>, done: impl Fn(&StudioApp) -> 
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
+}
+
+#[test]
+fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
+    use volstudio::transfer::OpacityPoint;
+    let mut h = harness(RenderMode::Synchronous);
+    h.run();
+    h.get_by_label("Gradient-opacity modulation").click();
+    h.run();
+    // The default preset suppresses boundaries; switched off, then on again (γ = 1).
+    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_ref().map(|g| g.len()), Some(3), "on in the default");
+    h.get_by_label("modulate opacity by |grad f|").click();
+    h.run();
+    assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off");
+    h.get_by_label("modulate opacity by |grad f|").click();
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_deref(), Some(&[OpacityPoint { value: 0.0, opacity: 1.0 }, OpacityPoint { value: 1.0, opacity: 1.0 }][..]), "on: γ = 1, the image as before");
+    h.get_by_label("suppress boundaries").click();
+    h.run();
+    h.run();
+    let g = h.state().preset.params.transfer.one_d.gradient_opacity.clone().unwrap();
+    assert_eq!(g.iter().map(|q| (q.value, q.opacity)).collect::<Vec<_>>(), vec![(0.0, 1.0), (10.0 / 255.0, 1.0), (31.0 / 255.0, 0.0)]);
+    // The view renders it (as the reference does), and each step is one undo.
+    let shown = h.state().last_image.clone().unwrap();
+    let want = volstudio::render::cpu::render(&h.state().volume, 0, &h.state().preset.params, shown.width, shown.height);
+    assert_eq!(shown.pixels, want.pixels);
+    h.get_by_label("add point").click();
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_ref().unwrap().len(), 4);
+    h.get_by_label("Undo").click();
+    h.run();
+    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_ref().unwrap().len(), 3, "undo removes the point");
+    h.get_by_label("modulate opacity by |grad f|").click();
+    h.run();
+    assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off again");
 }

@@ -234,6 +234,7 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         phase_ui(ui, &mut p.optics.phase);
         ui.add(egui::Slider::new(&mut p.optics.isovalue, app.histogram.lo..=app.histogram.hi.max(app.histogram.lo + 1e-9)).text("isovalue"));
     });
+    egui::CollapsingHeader::new("Gradient-opacity modulation").default_open(false).show(ui, |ui| gradient_opacity_ui(ui, &mut p.transfer.one_d));
     egui::CollapsingHeader::new("Shading").show(ui, |ui| {
         enum_ui(ui, "shading", &mut p.shading.model, &[ShadingModel::None, ShadingModel::BlinnPhong, ShadingModel::BlinnGaseous]);
         ui.add(egui::Slider::new(&mut p.shading.ambient, 0.0..=1.0).text("ambient"));
@@ -402,5 +403,49 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             let what = if app.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD { "2D triangle widget" } else { "opacity feature" };
             app.status = format!("{what} placed at isovalue {:.4}", p.x);
         }
+    }
+}
+
+/// The 1D function's gradient-opacity modulation: α(v)·γ(|∇f|) with γ piecewise linear over the
+/// normalised gradient magnitude (0 to 1), off by default. Two shapes one click away
+/// (suppressing boundaries, Levoy's emphasising them), and each point's |∇f| and factor.
+pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::TransferFunction1D) {
+    use crate::transfer::OpacityPoint;
+    let mut on = tf.gradient_opacity.is_some();
+    if ui.checkbox(&mut on, "modulate opacity by |grad f|").on_hover_text("α(v) · γ(|grad f|), γ piecewise linear over |grad f| normalised to [0, 1]").changed() {
+        tf.gradient_opacity = on.then(|| vec![OpacityPoint { value: 0.0, opacity: 1.0 }, OpacityPoint { value: 1.0, opacity: 1.0 }]);
+    }
+    let Some(points) = &mut tf.gradient_opacity else { return };
+    ui.horizontal(|ui| {
+        if ui.button("suppress boundaries").on_hover_text("γ = 1 in homogeneous regions, falling to 0 at |grad f| ≥ 0.12 (as the default preset): thin shells at material boundaries vanish").clicked() {
+            // Knots on the GPU table's rows (k/255), where its bilinear reading is exact.
+            *points = vec![OpacityPoint { value: 10.0 / 255.0, opacity: 1.0 }, OpacityPoint { value: 31.0 / 255.0, opacity: 0.0 }];
+            points.insert(0, OpacityPoint { value: 0.0, opacity: 1.0 });
+        }
+        if ui.button("emphasise boundaries").on_hover_text("γ rising from 0 to 1 over |grad f| in [0, 0.1] (Levoy 1988): homogeneous regions vanish").clicked() {
+            *points = vec![OpacityPoint { value: 0.0, opacity: 0.0 }, OpacityPoint { value: 0.1, opacity: 1.0 }];
+        }
+    });
+    let mut remove = None;
+    for (i, q) in points.iter_mut().enumerate() {
+        ui.horizontal(|ui| {
+            ui.add(egui::DragValue::new(&mut q.value).range(0.0..=1.0).speed(0.005).prefix("|grad f| "));
+            ui.add(egui::DragValue::new(&mut q.opacity).range(0.0..=4.0).speed(0.01).prefix("γ "));
+            if ui.small_button("remove").clicked() {
+                remove = Some(i);
+            }
+        });
+    }
+    if let Some(i) = remove.filter(|_| points.len() > 1) {
+        points.remove(i);
+    }
+    if ui.small_button("add point").clicked() {
+        let last = points.last().map(|q| (q.value, q.opacity)).unwrap_or((0.0, 1.0));
+        points.push(OpacityPoint { value: (last.0 + 0.1).min(1.0), opacity: last.1 });
+    }
+    // Evaluated over sorted points: sorted once a drag ends (not during it, which would hand
+    // the drag to another row).
+    if !ui.input(|i| i.pointer.any_down()) {
+        points.sort_by(|a, b| a.value.total_cmp(&b.value));
     }
 }
