@@ -580,9 +580,9 @@ fn rng_next(state: ptr<function, u32>) -> f32 {
     return f32(((word >> 22u) ^ word) >> 8u) / 16777216.0;
 }
 
-fn extinction(x: vec3<f32>) -> f32 {
-    let a = min(classify(value_at(x), 0.0).a, 1.0 - 1e-7);
-    return -log(1.0 - a) * u.voxel_runit.w;
+// Extinction τ = −ln(1 − α)/ds0 per world unit of a reference opacity α.
+fn extinction_of(a: f32) -> f32 {
+    return -log(1.0 - min(a, 1.0 - 1e-7)) * u.voxel_runit.w;
 }
 
 fn sample_phase_cos(xi: f32) -> f32 {
@@ -616,7 +616,7 @@ fn ratio_tracking(x: vec3<f32>, l: vec3<f32>, state: ptr<function, u32>) -> f32 
         if (t >= tt.y || tr < 1e-6) {
             return tr;
         }
-        tr *= 1.0 - extinction(x + l * t) / tau_max;
+        tr *= 1.0 - extinction_of(classify(value_at(x + l * t), 0.0).a) / tau_max;
     }
     return 0.0;
 }
@@ -644,8 +644,7 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
                 }
                 y = x + dir * t;
                 let s = classify(value_at(y), 0.0);
-                let tau = -log(1.0 - min(s.a, 1.0 - 1e-7)) * u.voxel_runit.w;
-                if (rng_next(state) < tau / tau_max) {
+                if (rng_next(state) < extinction_of(s.a) / tau_max) {
                     hit = true;
                     c = s.rgb;
                     break;

@@ -638,7 +638,8 @@ impl RayMarcher {
                 let n = done as f64;
                 sums.iter().map(|q| [q[0] / n, q[1] / n, q[2] / n, if p.transparent_background { q[3] / n } else { 1.0 }]).collect()
             } else {
-                sums.clone()
+                // The one pass: the image as read.
+                std::mem::take(&mut sums)
             };
             if !progress(&image, done) {
                 break;

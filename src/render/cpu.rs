@@ -48,10 +48,16 @@ pub struct Scene {
     light_dirs: Vec<(V3, f64)>,
 }
 
-/// Gives a scene a new identity (never one used before), for the GPU's upload cache.
-fn static_next_id(id: &mut u64) {
+/// A scene identity never used before, for the GPU's upload cache.
+fn next_id() -> u64 {
     static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-    *id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
+/// World units per physical unit: the volume's longest extent becomes 2 (the box [−1, 1]).
+fn world_scale(vol: &Volume) -> f64 {
+    let max_extent = vol.extent().iter().cloned().fold(0.0, f64::max);
+    if max_extent > 0.0 { 2.0 / max_extent } else { 1.0 }
 }
 
 /// How integer samples of 8 or 16 bits were stored: data = (code − bias)·scale + offset, with
@@ -112,63 +118,29 @@ impl Scene {
             };
             (bits > 0 && vol.value_scale != 0.0 && vol.value_scale.is_finite() && vol.value_offset.is_finite()).then_some(StoredWidth { bits, signed, scale: vol.value_scale, offset: vol.value_offset })
         };
-        let extent = vol.extent();
-        let max_extent = extent.iter().cloned().fold(0.0, f64::max);
-        let world_scale = if max_extent > 0.0 { 2.0 / max_extent } else { 1.0 };
-        let half = extent.map(|e| 0.5 * e * world_scale);
-        let voxel_world = vol.spacing.map(|s| s * world_scale);
-        let min_voxel = voxel_world.iter().cloned().fold(f64::INFINITY, f64::min);
-        let ds = params.quality.step_voxels.clamp(1e-3, 1e3) * min_voxel;
-        let view = View::new(&params.camera, width, height);
-        let lights: Vec<(V3, f64, V3)> = params
-            .shading
-            .lights
-            .iter()
-            .map(|l| {
-                let d = if l.headlight { view.to_world(l.direction) } else { normalize(l.direction) };
-                (d, l.intensity, l.color)
-            })
-            .collect();
-        let grads = params.needs_gradients().then(|| {
-            // Gradients of the (reoriented) volume in data units per physical unit; rescaled to the
-            // normalised world frame below.
-            gradient::compute(vol, t, params.quality.gradient)
-        });
-        let grads = grads.map(|mut g| {
-            let inv = 1.0 / world_scale as f32;
-            g.data.iter_mut().for_each(|v| *v = v.map(|c| c * inv));
-            g.max_magnitude *= inv;
-            g
-        });
-        let gnorm = params
-            .illustration
-            .gradient_normaliser
-            .filter(|g| g.is_finite() && *g > 0.0)
-            .or_else(|| grads.as_ref().map(|g| g.max_magnitude as f64))
-            .filter(|g| *g > 0.0)
-            .unwrap_or(1.0);
+        let world_scale = world_scale(vol);
+        let half = vol.extent().map(|e| 0.5 * e * world_scale);
         let mut s = Scene {
             params: params.clone(),
-            id: 0,
+            id: next_id(),
             dims: vol.dims,
             values,
             stored,
             vmin: vol.stats.min,
             vmax: vol.stats.max,
-            grads,
-            gnorm,
+            grads: None,
+            gnorm: 1.0,
             halo: None,
             half,
-            voxel_world,
-            ds,
-            light_dirs: lights.iter().map(|l| (l.0, l.1)).collect(),
-            view,
-            lights,
+            voxel_world: vol.spacing.map(|s| s * world_scale),
+            ds: 0.0,
+            view: View::new(&params.camera, width, height),
+            lights: Vec::new(),
+            light_dirs: Vec::new(),
         };
-        static_next_id(&mut s.id);
-        if params.illustration.halos {
-            s.halo = Some(s.halo_field());
-        }
+        // Everything that depends on the parameters (gradients only when an enabled term needs
+        // them, the halo field only when halos are on).
+        s.set_params(vol, t, params, width, height);
         s
     }
 
@@ -180,17 +152,16 @@ impl Scene {
     /// `Scene::new(vol, t, params, width, height)`.
     pub fn set_params(&mut self, vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) {
         let t = t.min(vol.timesteps.saturating_sub(1));
-        let extent = vol.extent();
-        let max_extent = extent.iter().cloned().fold(0.0, f64::max);
-        let world_scale = if max_extent > 0.0 { 2.0 / max_extent } else { 1.0 };
         let regrad = params.needs_gradients() && (self.grads.is_none() || params.quality.gradient != self.params.quality.gradient);
         if regrad {
+            // Gradients of the (reoriented) volume in data units per physical unit, rescaled to
+            // the normalised world frame.
             let mut g = gradient::compute(vol, t, params.quality.gradient);
-            let inv = 1.0 / world_scale as f32;
+            let inv = 1.0 / world_scale(vol) as f32;
             g.data.iter_mut().for_each(|v| *v = v.map(|c| c * inv));
             g.max_magnitude *= inv;
             self.grads = Some(g);
-            static_next_id(&mut self.id);
+            self.id = next_id();
         } else if !params.needs_gradients() {
             self.grads = None;
         }

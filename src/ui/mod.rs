@@ -1085,7 +1085,11 @@ impl ViewRenderers {
             let (small, notice) = crate::gpu::fitted_to_device(ctx, volume, t).expect("over the limit, checked above");
             self.fitted = Some((volume.clone(), t, Arc::new(small), notice));
         }
-        let notice = (!fits).then(|| self.fitted.as_ref().expect("made above").3.clone());
+        // What the scene is prepared from: the timestep itself, or its downsampling.
+        let (from, ft, notice): (&Volume, usize, Option<&str>) = match &self.fitted {
+            Some((_, _, small, n)) if !fits => (small, 0, Some(n)),
+            _ => (volume, t, None),
+        };
         if same {
             let s = &mut scene.as_mut().expect("checked above").2;
             if preview {
@@ -1095,18 +1099,9 @@ impl ViewRenderers {
             }
         } else if same_volume {
             // Other parameters of the same timestep: the values (and usually the gradients) stay.
-            let from: &Volume = match &self.fitted {
-                Some((_, _, small, _)) if !fits => small,
-                _ => volume,
-            };
-            let ft = if fits { t } else { 0 };
             scene.as_mut().expect("checked above").2.set_params(from, ft, p, w, h);
         } else {
-            let s = match &self.fitted {
-                Some((_, _, small, _)) if !fits => crate::render::cpu::Scene::new(small, 0, p, w, h),
-                _ => crate::render::cpu::Scene::new(volume, t, p, w, h),
-            };
-            *scene = Some((volume.clone(), t, s));
+            *scene = Some((volume.clone(), t, crate::render::cpu::Scene::new(from, ft, p, w, h)));
         }
         let s = &scene.as_ref().expect("prepared above").2;
         let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render_progressive(ctx, s, p, w, h, progress), "GPU ray march") };

@@ -419,8 +419,7 @@ pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::Transfer
     ui.horizontal(|ui| {
         if ui.button("suppress boundaries").on_hover_text("γ = 1 in homogeneous regions, falling to 0 at |grad f| ≥ 0.12 (as the default preset): thin shells at material boundaries vanish").clicked() {
             // Knots on the GPU table's rows (k/255), where its bilinear reading is exact.
-            *points = vec![OpacityPoint { value: 10.0 / 255.0, opacity: 1.0 }, OpacityPoint { value: 31.0 / 255.0, opacity: 0.0 }];
-            points.insert(0, OpacityPoint { value: 0.0, opacity: 1.0 });
+            *points = vec![OpacityPoint { value: 0.0, opacity: 1.0 }, OpacityPoint { value: 10.0 / 255.0, opacity: 1.0 }, OpacityPoint { value: 31.0 / 255.0, opacity: 0.0 }];
         }
         if ui.button("emphasise boundaries").on_hover_text("γ rising from 0 to 1 over |grad f| in [0, 0.1] (Levoy 1988): homogeneous regions vanish").clicked() {
             *points = vec![OpacityPoint { value: 0.0, opacity: 0.0 }, OpacityPoint { value: 0.1, opacity: 1.0 }];
