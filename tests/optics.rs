@@ -129,6 +129,16 @@ fn preintegration_tables_incremental_equals_brute_force() {
         // Opacity is symmetric in (s_f, s_b); colour is not.
         assert_close(a.entries[3 + 48 * 20][3], a.entries[20 + 48 * 3][3], 1e-9, "α symmetric");
     }
+    // Runs of entries that are opaque but not quite: each removal from a window divides by
+    // 1 − α (here ~1e-3), and successive ones multiply the rounding error, until a rebuild; a
+    // CT-like ramp to α = 0.6 over a long segment (r = 8) gave errors of 0.2 in rendered pixels.
+    let lut: Vec<[f32; 4]> = (0..256).map(|i| { let a = if i < 13 { 0.0 } else { 0.6 * (i - 13) as f32 / 242.0 }; [0.1 + 0.9 * i as f32 / 255.0, 0.5, 0.9 - 0.8 * i as f32 / 255.0, a] }).collect();
+    for r in [2.0, 8.0, 30.0] {
+        let a = PreIntegrationTable::incremental(&lut, r);
+        let b = PreIntegrationTable::brute_force(&lut, r);
+        let worst = a.entries.iter().zip(&b.entries).map(|(x, y)| (0..4).map(|k| (x[k] - y[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
+        assert!(worst < 1e-9, "r = {r}: incremental vs brute force, worst {worst:e}");
+    }
     // Nearly opaque entries take the direct path instead of dividing by 1 − α.
     let lut = vec![[1.0, 0.5, 0.2, 1.0f32]; 8];
     let t = PreIntegrationTable::incremental(&lut, 1.0);

@@ -69,9 +69,13 @@ impl PreIntegrationTable {
 /// the front entry (lo − 1), push the back one (lo + k − 1). Descending windows from their high end:
 /// put the new entry lo + k − 1 in front (over), take the old lowest lo − 1 off the back (the inverse
 /// of `acc = A over B`: α_A = (α − α_B)/(1 − α_B), Ĉ_A = Ĉ − (1 − α_A) Ĉ_B). A window is rebuilt
-/// from scratch every 64 steps (against drift) and whenever an entry to remove is nearly opaque
-/// (both inverses divide by 1 − α).
+/// from scratch every 64 steps (against drift), and before the removals since the last rebuild
+/// (both inverses divide by 1 − α of the entry removed, and these factors multiply) would
+/// magnify rounding more than 10⁴-fold: runs of nearly opaque entries, each under a per-entry
+/// threshold, once compounded until whole windows were wrong.
 fn slide(lut: &[[f32; 4]], r: f64, ascending: bool, mut set: impl FnMut(usize, usize, [f64; 4])) {
+    // f64 rounding (1e-16) times this stays far below the f32 the shader reads.
+    const MAX_GAIN: f64 = 1e4;
     let n = lut.len();
     for k in 1..n {
         let e = r / k as f64;
@@ -94,12 +98,16 @@ fn slide(lut: &[[f32; 4]], r: f64, ascending: bool, mut set: impl FnMut(usize, u
         };
         let mut acc = [0.0f64; 4];
         let mut since_rebuild = 64;
+        // How much the removals since the last rebuild have magnified the window's rounding
+        // error: each divides by 1 − α of the entry it removes, and these multiply.
+        let mut gain = 1.0f64;
         for lo in 0..n - k {
             let out = lo.checked_sub(1);
             match out {
-                Some(j) if since_rebuild < 64 && alpha(j) <= 1.0 - 1e-4 => {
+                Some(j) if since_rebuild < 64 && gain / (1.0 - alpha(j)) <= MAX_GAIN => {
                     let ej = entry(j);
                     let a = ej[3];
+                    gain /= 1.0 - a;
                     if ascending {
                         // Pop the front: acc = e_j over rest → rest = (acc − e_j)/(1 − α_j).
                         for c in 0..4 {
@@ -120,6 +128,7 @@ fn slide(lut: &[[f32; 4]], r: f64, ascending: bool, mut set: impl FnMut(usize, u
                 _ => {
                     acc = build(lo);
                     since_rebuild = 0;
+                    gain = 1.0;
                 }
             }
             let v = [acc[0].max(0.0), acc[1].max(0.0), acc[2].max(0.0), acc[3].clamp(0.0, 1.0)];
