@@ -172,12 +172,63 @@ fn tricubic(p: vec3<f32>) -> f32 {
 }
 // #endif
 
+// #if PACKED
+// The values as one 32-bit word per voxel in a storage buffer, reconstructed by hand: on a CPU
+// device two to eight word loads cost less than a texture sample (src/gpu/mod.rs,
+// `packed_values`). PACKED8: the 8-bit codes at (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1) of
+// slice z; PACKED16: the 16-bit codes at x and x + 1; neither: the f32 value. Neighbours past a
+// face repeat it. data = code·value_map.z + value_map.w.
+@group(0) @binding(11) var<storage, read> packed: array<u32>;
+
+fn packed_value(x: vec3<f32>) -> f32 {
+    let dm = u.dims_lut.xyz - vec3<f32>(1.0);
+    // Clamping the coordinates to the voxel centres is clamp-to-edge addressing.
+    let p = clamp(voxel_coords(x), vec3<f32>(0.0), dm);
+    // The cell's low corner, one short of the far face, where the weight reaches 1.
+    let b = min(floor(p), max(dm - vec3<f32>(1.0), vec3<f32>(0.0)));
+    let f = p - b;
+    let i = vec3<u32>(b);
+    let w = u32(u.dims_lut.x);
+    let slab = w * u32(u.dims_lut.y);
+    let k = i.x + w * i.y + slab * i.z;
+    // Strides to the next row and slice; 0 along an axis one voxel thick (its weight is 0).
+    let sy = select(w, 0u, dm.y < 0.5);
+    let sz = select(slab, 0u, dm.z < 0.5);
+// #if PACKED8
+    let m = vec4<u32>(255u);
+    let sh = vec4<u32>(0u, 8u, 16u, 24u);
+    let c = mix(vec4<f32>((vec4<u32>(packed[k]) >> sh) & m), vec4<f32>((vec4<u32>(packed[k + sz]) >> sh) & m), f.z);
+    let r = mix(c.xz, c.yw, f.x);
+    let v = mix(r.x, r.y, f.y);
+// #else
+    // The four x-rows (y, z), (y + 1, z), (y, z + 1), (y + 1, z + 1), each along x.
+// #if PACKED16
+    let q = vec4<u32>(packed[k], packed[k + sy], packed[k + sz], packed[k + sy + sz]);
+    let e = mix(vec4<f32>(q & vec4<u32>(0xffffu)), vec4<f32>(q >> vec4<u32>(16u)), f.x);
+// #else
+    let sx = select(1u, 0u, dm.x < 0.5);
+    let q0 = bitcast<vec4<f32>>(vec4<u32>(packed[k], packed[k + sy], packed[k + sz], packed[k + sy + sz]));
+    let k1 = k + sx;
+    let q1 = bitcast<vec4<f32>>(vec4<u32>(packed[k1], packed[k1 + sy], packed[k1 + sz], packed[k1 + sy + sz]));
+    let e = mix(q0, q1, f.x);
+// #endif
+    let r = mix(e.xz, e.yw, f.y);
+    let v = mix(r.x, r.y, f.z);
+// #endif
+    return v * u.value_map.z + u.value_map.w;
+}
+// #endif
+
 fn value_at(x: vec3<f32>) -> f32 {
+// #if PACKED
+    return packed_value(x);
+// #else
 // #if TRICUBIC
     return tricubic(voxel_coords(x));
 // #else
     // The map is affine, so it commutes with trilinear interpolation.
     return reconstruct(values, x).x * u.value_map.x + u.value_map.y;
+// #endif
 // #endif
 }
 
@@ -694,18 +745,18 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
 // #endif
 
 // #if SKIP
-// Empty-space skipping: one texel per BRICK³ voxels, 0 where the transfer function gives no
+// Empty-space skipping: one word per BRICK³ voxels (x fastest), 0 where the transfer function gives no
 // opacity anywhere in the brick's value range, halo included (src/gpu/mod.rs builds it per frame).
-@group(0) @binding(8) var occupancy: texture_3d<u32>;
+@group(0) @binding(8) var<storage, read> occupancy: array<u32>;
 // Keep in sync with `gpu::BRICK`.
 const BRICK: f32 = 8.0;
 
 // How many samples from sample i on (towards lower indices when `backward`) lie in the empty
 // brick that holds x, which contains i; 0 when that brick is occupied.
 fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitter: f32, ds: f32, n: u32, backward: bool) -> u32 {
-    let nb = vec3<i32>(textureDimensions(occupancy));
+    let nb = vec3<i32>(ceil(u.dims_lut.xyz / BRICK));
     let b = clamp(vec3<i32>(floor(voxel_coords(x) / BRICK)), vec3<i32>(0), nb - vec3<i32>(1));
-    if (textureLoad(occupancy, b, 0).x != 0u) {
+    if (occupancy[b.x + nb.x * (b.y + nb.y * b.z)] != 0u) {
         return 0u;
     }
     // The brick's box in world units, and the ray parameters where it enters and leaves it (an

@@ -143,16 +143,19 @@ fn every_composed_shader_variant_parses_and_validates() {
     assert!(vs.len() > 30, "the variant list must not be empty");
     let mut seen = std::collections::BTreeSet::new();
     for p in &vs {
-        // Each with the shader's own trilinear filter and with the texture units'.
-        // Each with the shader's own trilinear filter and with the texture units', and with
-        // empty-space skipping where it applies.
+        // Each with the shader's own trilinear filter and with the texture units', with
+        // empty-space skipping where it applies, and with the values from the texture or from
+        // the packed buffer of each width where trilinear values are read.
         let f = Features::of(p).unwrap();
         let skips = if volstudio::gpu::skip_applies(&f) { vec![false, true] } else { vec![false] };
+        let packs: &[u32] = if f.has("TRICUBIC") || f.has("CLASS_PRE") { &[0] } else { &[0, 8, 16, 32] };
         for hw in [false, true] {
             for &skip in &skips {
-                let f = f.clone().with("HW_FILTER", hw).with("SKIP", skip);
-                if seen.insert(f.clone()) {
-                    validate(&compose::raymarch_source(&f));
+                for &bits in packs {
+                    let f = f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16);
+                    if seen.insert(f.clone()) {
+                        validate(&compose::raymarch_source(&f));
+                    }
                 }
             }
         }
@@ -624,6 +627,82 @@ fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image()
         }
     }
     assert!(native_seen >= 2, "8-bit samples always have a narrow path with the shader's filter");
+}
+
+#[test]
+fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
+    use volstudio::gpu::PackedUse;
+    let Some(mut ctx) = device() else { return };
+    let ml = open("synth:marschner-lobb-u8:32");
+    let tb = open("synth:tissue-bone:32");
+    let codes: Vec<i16> = (0..tb.voxel_count()).map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16).collect();
+    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
+    ct.spacing = tb.spacing;
+    ct.value_scale = 0.5;
+    ct.value_offset = -1024.0;
+    ct.update_stats();
+    // An axis two voxels thick: one cell, whose far face has weight 1. (An axis one voxel thick
+    // has no extent at all: the box runs between voxel centres.)
+    let thin_codes: Vec<u8> = (0..24 * 2 * 16).map(|i| ((i * 37) % 251) as u8).collect();
+    let mut thin = Volume::new("thin u8", [24, 2, 16], 1, volstudio::volume::VoxelData::U8(thin_codes));
+    thin.update_stats();
+    let mut widths_seen = std::collections::BTreeSet::new();
+    for (v, bits) in [(&ml, 8), (&ct, 16), (&tb, 32), (&thin, 8)] {
+        let mut base = RenderParams::default();
+        let (lo, hi) = (v.stats.min, v.stats.max);
+        // Transparent a little above the minimum: at the minimum itself, where air lies, f32 and
+        // f64 rounding would decide which samples a projection counts.
+        let start = lo + 0.05 * (hi - lo);
+        base.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: start, opacity: 0.0 }, volstudio::transfer::OpacityPoint { value: hi, opacity: 0.6 }];
+        base.transfer.one_d.color = vec![volstudio::transfer::ColorPoint { value: lo, color: [0.1, 0.2, 0.9] }, volstudio::transfer::ColorPoint { value: hi, color: [1.0, 0.9, 0.3] }];
+        base.camera.distance = 4.0;
+        base.camera.elevation_deg = 35.0;
+        base.camera.azimuth_deg = 40.0;
+        let mut cases = vec![base.clone()];
+        for model in [OpticalModel::Mip, OpticalModel::Isosurface] {
+            let mut p = base.clone();
+            p.optics.model = model;
+            p.optics.isovalue = 0.5 * (lo + hi);
+            cases.push(p);
+        }
+        let mut p = base.clone();
+        p.optics.classification = Classification::PreIntegrated;
+        cases.push(p.clone());
+        p.shading.model = ShadingModel::BlinnPhong;
+        cases.push(p);
+        for p in &cases {
+            let scene = Scene::new(v, 0, p, 40, 32);
+            assert_eq!(volstudio::gpu::packed_values_bits(&scene, false), bits, "{}", v.name);
+            let f = Features::of(p).unwrap();
+            let mut images = Vec::new();
+            for use_ in [PackedUse::Never, PackedUse::Always] {
+                ctx.packed_values = use_;
+                assert_eq!(volstudio::gpu::packed_applies(&ctx, &scene, &f), use_ == PackedUse::Always, "{}", v.name);
+                images.push(RayMarcher::new().render(&ctx, &scene, p, 40, 32).unwrap());
+            }
+            widths_seen.insert(bits);
+            let e = compare(&images[1], &images[0]);
+            // Both interpolate the same samples in f32 (the buffer the integer codes, mapped
+            // afterwards): rounding of 1e-7 relative, far below a LUT entry; the isosurface's
+            // bisection may settle one f32 step apart.
+            assert!(e.mean_abs < 2e-6 && e.max_abs < 2e-3, "{} {:?}: packed buffer vs texture {e:?}", v.name, p.optics.model);
+            assert!(images[1].pixels.iter().any(|q| q[0].max(q[1]).max(q[2]) > 0.05), "{} {:?}: the image is not blank", v.name, p.optics.model);
+            let cpu = cpu_render(v, 0, p, 40, 32);
+            let c = compare(&images[1], &cpu);
+            assert!(c.mean_abs < 1e-4, "{} {:?} {:?}: packed buffer vs CPU {c:?}", v.name, p.optics.model, p.optics.classification);
+        }
+    }
+    assert_eq!(widths_seen.len(), 3);
+    // By default a CPU device packs 8-bit volumes only (where it measured faster); hardware never.
+    let fresh = GpuContext::new().unwrap();
+    let forced = std::env::var("VOLSTUDIO_FILTER").unwrap_or_default().to_ascii_lowercase();
+    let want = match forced.as_str() {
+        "packed" => PackedUse::Always,
+        "texture" | "manual" => PackedUse::Never,
+        _ if fresh.adapter_info.device_type == wgpu::DeviceType::Cpu => PackedUse::EightBit,
+        _ => PackedUse::Never,
+    };
+    assert_eq!(fresh.packed_values, want);
 }
 
 #[test]

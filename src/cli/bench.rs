@@ -39,6 +39,10 @@ pub struct BenchArgs {
     /// Ray-march without empty-space skipping (to see what it saves).
     #[arg(long)]
     pub no_skip: bool,
+    /// Also render the first frame's view with the converged CPU reference at the same size and
+    /// report the PSNR of the timed renderer's image against it (speed and accuracy side by side).
+    #[arg(long)]
+    pub accuracy: bool,
 }
 
 fn feature_cost(a: &BenchArgs, vol: &crate::volume::Volume, base: &RenderParams) -> anyhow::Result<()> {
@@ -144,6 +148,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let mut gpu_times = Vec::new();
     let t_first;
     let device;
+    let first_image;
     match a.renderer {
         Renderer::Gpu | Renderer::Slices => {
             let slices = a.renderer == Renderer::Slices;
@@ -155,21 +160,27 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new()?;
             let filter = if ctx.exact_filtering { "texture units' trilinear filter (exact on this device)" } else { "trilinear in the shader (8 loads)" };
-            let name = format!("{} ({:?}){}; reconstruction: {filter}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
+            let packed = !slices && crate::gpu::compose::Features::of(&p).is_ok_and(|f| crate::gpu::packed_applies(&ctx, &Scene::new(&vol, 0, &p, 1, 1), &f));
+            let name = format!("{} ({:?}){}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
             let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
             rm.skip_empty = !a.no_skip;
             let params = p.clone();
             let mut scene = Scene::new(&vol, 0, &params, w, h);
             let format = crate::gpu::values_format(&ctx, &scene, false);
-            device = format!("{name}; values texture {format:?}");
-            let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h).map(|_| None) } else { rm.render(&ctx, scene, &params, w, h).map(|_| rm.last_gpu_seconds) };
-            draw(&scene)?;
+            device = if packed {
+                let bits = crate::gpu::packed_values_bits(&scene, false);
+                format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })
+            } else {
+                format!("{name}; reconstruction: {filter}; values texture {format:?}")
+            };
+            let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h).map(|i| (i, None)) } else { rm.render(&ctx, scene, &params, w, h).map(|i| (i, rm.last_gpu_seconds)) };
+            first_image = Some(draw(&scene)?.0);
             t_first = t0.elapsed().as_secs_f64();
             for _ in 0..a.frames {
                 p.camera.azimuth_deg += a.turn;
                 let t = std::time::Instant::now();
                 scene.set_camera(&p.camera, w, h);
-                let gpu = draw(&scene)?;
+                let gpu = draw(&scene)?.1;
                 times.push(t.elapsed().as_secs_f64());
                 gpu_times.extend(gpu);
             }
@@ -177,7 +188,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         Renderer::Cpu => {
             device = format!("CPU reference, {} threads", rayon::current_num_threads());
             let t0 = std::time::Instant::now();
-            crate::render::cpu::render(&vol, 0, &p, w, h);
+            first_image = Some(crate::render::cpu::render(&vol, 0, &p, w, h));
             t_first = t0.elapsed().as_secs_f64();
             for _ in 0..a.frames {
                 p.camera.azimuth_deg += a.turn;
@@ -194,8 +205,13 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let scene = Scene::new(&vol, 0, &preset.params, w, h);
     let diag = 2.0 * (scene.half_extents().iter().map(|x| x * x).sum::<f64>()).sqrt();
     let samples = (w * h) as f64 * diag / scene.step();
+    // The first frame (the preset's own view) against the converged reference of that view.
+    let accuracy = match (a.accuracy, &first_image) {
+        (true, Some(img)) => Some(crate::render::image::compare(img, &crate::render::cpu::render(&vol, 0, &preset.params.converged(), w, h))),
+        _ => None,
+    };
     if a.json {
-        println!("{}", serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "median_gpu_s": gpu_med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med}));
+        println!("{}", serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "median_gpu_s": gpu_med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med, "psnr_db": accuracy.as_ref().map(|e| e.psnr), "rmse": accuracy.as_ref().map(|e| e.rmse)}));
     } else {
         println!("device         {device}");
         println!("scene          {} with {} at {w}×{h}", vol.name, preset.name);
@@ -213,6 +229,9 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         match gpu_med {
             Some(g) => println!("GPU time       {g:.4} s median per frame from timestamp queries (compute passes only; the frame time above adds upload of uniforms, readback and waiting)"),
             None => println!("note           wall time per frame after a finish, readback included (this device or renderer has no timestamp queries)"),
+        }
+        if let Some(e) = &accuracy {
+            println!("accuracy       PSNR {:.1} dB, RMSE {:.2e}, max {:.2e} against the converged CPU reference of the first frame's view", e.psnr, e.rmse, e.max_abs);
         }
     }
     Ok(())

@@ -41,11 +41,28 @@ pub struct GpuContext {
     pub exact_filtering: bool,
     /// The linear, clamp-to-edge sampler of that filter.
     pub linear: wgpu::Sampler,
+    /// Which volumes the ray marcher reads interpolated values of from a packed storage buffer
+    /// ([`packed_values`]) instead of the values texture.
+    pub packed_values: PackedUse,
     /// Whether R16Unorm textures are available (TEXTURE_FORMAT_16BIT_NORM).
     pub norm16: bool,
     /// Whether the texture filter is exact on R8Unorm and on R16Unorm textures too (probed
     /// where it is on R32Float).
     pub exact_unorm: (bool, bool),
+}
+
+/// Where the packed values buffer replaces the values texture ([`GpuContext::packed_values`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PackedUse {
+    /// Never (hardware devices: their texture units filter).
+    Never,
+    /// For 8-bit samples, the default on CPU devices (lavapipe): two word loads a sample, where
+    /// a texture sample there is a long software routine reading four cache lines. Measured on
+    /// lavapipe at 512², 256³ volumes: 25–30 % less GPU time a frame; no change on volumes that
+    /// fit the caches; 16-bit and f32 volumes gain nothing on small volumes, or lose.
+    EightBit,
+    /// For every volume (`VOLSTUDIO_FILTER=packed`; `=texture` or `=manual`: never).
+    Always,
 }
 
 impl GpuContext {
@@ -83,8 +100,15 @@ impl GpuContext {
             ..Default::default()
         });
         let norm16 = device.features().contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM);
-        let mut ctx = GpuContext { device, queue, adapter_info, exact_filtering: false, linear, norm16, exact_unorm: (false, false) };
-        let forced_manual = std::env::var("VOLSTUDIO_FILTER").is_ok_and(|v| v.eq_ignore_ascii_case("manual"));
+        let filter = std::env::var("VOLSTUDIO_FILTER").unwrap_or_default().to_ascii_lowercase();
+        let packed_values = match filter.as_str() {
+            "packed" => PackedUse::Always,
+            "texture" | "manual" => PackedUse::Never,
+            _ if adapter_info.device_type == wgpu::DeviceType::Cpu => PackedUse::EightBit,
+            _ => PackedUse::Never,
+        };
+        let mut ctx = GpuContext { device, queue, adapter_info, exact_filtering: false, linear, packed_values, norm16, exact_unorm: (false, false) };
+        let forced_manual = filter == "manual";
         if !forced_manual && ctx.device.features().contains(wgpu::Features::FLOAT32_FILTERABLE) {
             ctx.exact_filtering = filter_error(&ctx).is_ok_and(|e| e < FILTER_EXACT);
             if ctx.exact_filtering {
@@ -190,6 +214,8 @@ pub struct Volumes {
     pub force_f32: bool,
     /// The scene's min/max bricks for empty-space skipping, by scene id.
     bricks: Option<(u64, crate::volume::bricks::BrickGrid)>,
+    /// (scene id, forced f32) → the packed values buffer, its sample width and its map.
+    packed: Option<((u64, bool), (wgpu::Buffer, u32, (f32, f32)))>,
 }
 
 /// A scene's volume textures on the device.
@@ -221,15 +247,79 @@ pub fn values_texel(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> (wgpu::
     }
 }
 
+/// Whether `VOLSTUDIO_UPLOAD=f32` asks for every volume in f32 on the device.
+pub fn upload_forced_f32() -> bool {
+    std::env::var("VOLSTUDIO_UPLOAD").is_ok_and(|v| v.eq_ignore_ascii_case("f32"))
+}
+
 /// The values texture's format for a scene on a device (see [`values_texel`]).
 pub fn values_format(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> wgpu::TextureFormat {
-    let forced = force_f32 || std::env::var("VOLSTUDIO_UPLOAD").is_ok_and(|v| v.eq_ignore_ascii_case("f32"));
+    let forced = force_f32 || upload_forced_f32();
     let filter_ok = |exact: bool| !ctx.exact_filtering || exact;
     match scene.stored_width() {
         Some(w) if !forced && w.bits == 8 && filter_ok(ctx.exact_unorm.0) => wgpu::TextureFormat::R8Unorm,
         Some(w) if !forced && w.bits == 16 && ctx.norm16 && filter_ok(ctx.exact_unorm.1) => wgpu::TextureFormat::R16Unorm,
         _ => wgpu::TextureFormat::R32Float,
     }
+}
+
+/// A scene's samples as the ray marcher's packed values buffer holds them (`packed_value` in
+/// shaders/raymarch.wgsl), one 32-bit word per voxel, x fastest: for 8-bit samples the codes at
+/// (x, y), (x + 1, y), (x, y + 1) and (x + 1, y + 1) of the voxel's slice, low byte first, so
+/// that a trilinear sample takes two loads; for 16-bit samples the codes at x and x + 1 (four
+/// loads); otherwise the f32 value (eight loads). Neighbours past a face repeat the face's
+/// sample (clamp to edge). data = code·a + b with (a, b) the map returned beside the width.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PackedValues {
+    pub words: Vec<u32>,
+    /// 8, 16 or 32 (f32).
+    pub bits: u32,
+    pub map: (f32, f32),
+}
+
+/// The sample width [`packed_values`] packs a scene in: 8, 16 or 32 (f32).
+pub fn packed_values_bits(scene: &Scene, force_f32: bool) -> u32 {
+    match scene.stored_width() {
+        Some(w) if !force_f32 && (w.bits == 8 || w.bits == 16) => w.bits,
+        _ => 32,
+    }
+}
+
+pub fn packed_values(scene: &Scene, force_f32: bool) -> PackedValues {
+    let [nx, ny, nz] = scene.dims();
+    let v = scene.values();
+    let at = |x: usize, y: usize, z: usize| v[x.min(nx - 1) + nx * (y.min(ny - 1) + ny * z)];
+    let mut words = Vec::with_capacity(v.len());
+    match scene.stored_width() {
+        Some(w) if !force_f32 && (w.bits == 8 || w.bits == 16) => {
+            let code = |x, y, z| w.code(at(x, y, z));
+            for z in 0..nz {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        words.push(if w.bits == 8 { code(x, y, z) | code(x + 1, y, z) << 8 | code(x, y + 1, z) << 16 | code(x + 1, y + 1, z) << 24 } else { code(x, y, z) | code(x + 1, y, z) << 16 });
+                    }
+                }
+            }
+            let (a, b) = w.texel_map();
+            PackedValues { words, bits: w.bits, map: ((a / w.max_code()) as f32, b as f32) }
+        }
+        _ => PackedValues { words: v.iter().map(|x| x.to_bits()).collect(), bits: 32, map: (1.0, 0.0) },
+    }
+}
+
+/// Whether a frame of feature set `f` reads its values from the packed buffer on this device:
+/// where the device wants it for this volume ([`GpuContext::packed_values`]), for trilinear reconstruction of
+/// interpolated values (tricubic and pre-classified samples load single voxels from the
+/// texture), and where one word a voxel fits the device's storage-buffer limits.
+pub fn packed_applies(ctx: &GpuContext, scene: &Scene, f: &Features) -> bool {
+    let bytes = 4 * scene.values().len() as u64;
+    let limits = ctx.device.limits();
+    let wanted = match ctx.packed_values {
+        PackedUse::Never => false,
+        PackedUse::EightBit => packed_values_bits(scene, upload_forced_f32()) == 8,
+        PackedUse::Always => true,
+    };
+    wanted && !f.has("TRICUBIC") && !f.has("CLASS_PRE") && bytes <= limits.max_storage_buffer_binding_size as u64 && bytes <= limits.max_buffer_size
 }
 
 /// Voxels per brick edge of the empty-space-skipping grid (keep in sync with `BRICK` in
@@ -283,7 +373,7 @@ impl ClassTable {
     }
 }
 
-/// Skipping pays for its one extra texel load a sample only where this fraction of the bricks
+/// Skipping pays for its one extra load a sample only where this fraction of the bricks
 /// at least is empty.
 pub const SKIP_WORTHWHILE: f64 = 0.05;
 
@@ -424,9 +514,25 @@ impl Volumes {
 }
 
 impl Volumes {
-    /// The empty-space-skipping texture for this frame's transfer function, or `None` where too
+    /// The packed values buffer of `scene` where the frame reads it ([`packed_applies`]), with
+    /// its sample width and map; built again only when the samples change.
+    pub fn packed(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> Option<(wgpu::Buffer, u32, (f32, f32))> {
+        if !packed_applies(ctx, scene, f) {
+            return None;
+        }
+        let forced = self.force_f32 || upload_forced_f32();
+        let key = (scene.id(), forced);
+        if self.packed.as_ref().map(|q| q.0) != Some(key) {
+            let q = packed_values(scene, forced);
+            let buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("packed values"), contents: bytemuck::cast_slice(&q.words), usage: wgpu::BufferUsages::STORAGE });
+            self.packed = Some((key, (buf, q.bits, q.map)));
+        }
+        self.packed.as_ref().map(|q| q.1.clone())
+    }
+
+    /// The empty-space-skipping buffer (one word per brick) for this frame's transfer function, or `None` where too
     /// few bricks are empty for skipping to pay.
-    pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]]) -> Option<wgpu::TextureView> {
+    pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]]) -> Option<wgpu::Buffer> {
         if self.bricks.as_ref().map(|b| b.0) != Some(scene.id()) {
             self.bricks = Some((scene.id(), skip_bricks(scene)));
         }
@@ -436,23 +542,8 @@ impl Volumes {
         if empty_fraction(&occ) < SKIP_WORTHWHILE {
             return None;
         }
-        let [bx, by, bz] = grid.bricks;
-        let tex = ctx.device.create_texture_with_data(
-            &ctx.queue,
-            &wgpu::TextureDescriptor {
-                label: Some("occupancy"),
-                size: wgpu::Extent3d { width: bx as u32, height: by as u32, depth_or_array_layers: bz as u32 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D3,
-                format: wgpu::TextureFormat::R8Uint,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            },
-            wgpu::util::TextureDataOrder::LayerMajor,
-            &occ,
-        );
-        Some(tex.create_view(&wgpu::TextureViewDescriptor::default()))
+        let words: Vec<u32> = occ.iter().map(|&o| o as u32).collect();
+        Some(ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("occupancy"), contents: bytemuck::cast_slice(&words), usage: wgpu::BufferUsages::STORAGE }))
     }
 }
 
@@ -488,7 +579,7 @@ impl RayMarcher {
             let mut entries = shared_layout(f, compute, compute);
             entries.push(layout_entry(3, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: false }, has_dynamic_offset: false, min_binding_size: None }));
             if f.has("SKIP") {
-                entries.push(layout_entry(8, compute, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Uint, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false }));
+                entries.push(layout_entry(8, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None }));
             }
             let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
             if f.has("PHASE") {
@@ -496,6 +587,9 @@ impl RayMarcher {
             }
             if f.has("PREINT") {
                 entries.push(layout_entry(10, compute, storage));
+            }
+            if f.has("PACKED") {
+                entries.push(layout_entry(11, compute, storage));
             }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("raymarch"), entries: &entries });
             let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("raymarch"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
@@ -530,6 +624,11 @@ impl RayMarcher {
         let f = f.with("SKIP", occupancy.is_some());
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
+        let packed = self.volumes.packed(ctx, scene, &f);
+        let f = match &packed {
+            Some((_, bits, _)) => f.with("PACKED", true).with("PACKED8", *bits == 8).with("PACKED16", *bits == 16),
+            None => f,
+        };
         let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
         let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
         let path = f.has("MODEL_PATH");
@@ -567,7 +666,8 @@ impl RayMarcher {
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
-                let u = uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0], ..uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
+                let pm = packed.as_ref().map_or((1.0, 0.0), |q| q.2);
+                let u = uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, pm.0, pm.1], ..uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
                 let ubuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("uniforms"), size: std::mem::size_of::<uniforms::Uniforms>() as u64, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
                 let bytes = (tw * th * 16) as u64;
                 let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
@@ -575,13 +675,16 @@ impl RayMarcher {
                 let mut entries = shared_bindings(&ubuf, &up.values, &lut_buf, up.grads.as_ref(), up.halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
                 if let Some(o) = &occupancy {
-                    entries.push(wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(o) });
+                    entries.push(wgpu::BindGroupEntry { binding: 8, resource: o.as_entire_binding() });
                 }
                 if let Some(b) = &phase {
                     entries.push(wgpu::BindGroupEntry { binding: 9, resource: b.as_entire_binding() });
                 }
                 if let Some(b) = &preint {
                     entries.push(wgpu::BindGroupEntry { binding: 10, resource: b.as_entire_binding() });
+                }
+                if let Some((b, _, _)) = &packed {
+                    entries.push(wgpu::BindGroupEntry { binding: 11, resource: b.as_entire_binding() });
                 }
                 let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
                 tiles.push(Tile { x0, y0, tw, th, u, ubuf, out, staging, bg });
