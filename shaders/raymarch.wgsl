@@ -245,7 +245,8 @@ fn halo_at(x: vec3<f32>) -> f32 {
 // #endif
 
 // The transfer function: straight rgb and reference α at value v, linear between LUT entries;
-// with TF2D the table has u.tf2d.x rows over normalised |∇f| = g ∈ [0, 1], read bilinearly.
+// with TF2D the table has u.tf2d.x rows over normalised |∇f| = g ∈ [0, 1], read bilinearly, or
+// with TF_SEPARABLE a 1D factor γ(g) follows the value table (src/gpu/mod.rs, `ClassTable`).
 fn classify(v: f32, g: f32) -> vec4<f32> {
     let n = u32(u.dims_lut.w);
     let lo = u.lut_range.x;
@@ -261,9 +262,15 @@ fn classify(v: f32, g: f32) -> vec4<f32> {
     let tg = clamp(g, 0.0, 1.0) * f32(m - 1u);
     let j = min(u32(floor(tg)), m - 2u);
     let fg = tg - f32(j);
+// #if TF_SEPARABLE
+    // α(v)·γ(g), γ in the α of the u.tf2d.x entries after the value table's.
+    let c = mix(lut[i], lut[i + 1u], f);
+    return vec4<f32>(c.rgb, clamp(c.a * mix(lut[n + j].a, lut[n + j + 1u].a, fg), 0.0, 1.0));
+// #else
     let r0 = i + n * j;
     let r1 = r0 + n;
     return mix(mix(lut[r0], lut[r0 + 1u], f), mix(lut[r1], lut[r1 + 1u], f), fg);
+// #endif
 // #else
     return mix(lut[i], lut[i + 1u], f);
 // #endif

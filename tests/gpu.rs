@@ -417,6 +417,36 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
 }
 
 #[test]
+fn the_classification_table_resolves_the_narrowest_feature_of_the_transfer_function() {
+    use volstudio::gpu::{table_entries, ClassTable, ENTRIES_PER_GAP, MAX_LUT_ENTRIES};
+    // Knots 0.01 apart over [0, 2]: 64 entries across that gap.
+    let n = table_entries([0.5, 1.02, 1.03, 1.7].into_iter(), 0.0, 2.0, 1024);
+    assert!((n - 1) as f64 * 0.01 / 2.0 >= ENTRIES_PER_GAP, "{n} entries");
+    assert!(n <= 2 * (ENTRIES_PER_GAP as usize * 200) + 1);
+    // Smooth functions keep the preset's size; knots outside the range or repeated do not count.
+    assert_eq!(table_entries([0.0, 1.0, 2.0, 2.0, 9.0].into_iter(), 0.0, 2.0, 1024), 1024);
+    // Extreme ranges and gaps are capped, never overflow.
+    assert_eq!(table_entries([0.0, 1e-300].into_iter(), 0.0, 1e300, 2), MAX_LUT_ENTRIES);
+    assert_eq!(table_entries([f64::NAN, 0.5].into_iter(), 0.0, 1.0, 16), 16);
+    // A gradient-opacity modulation is a second 1D table after the first, and the shader's
+    // product reproduces the CPU's α(v)·γ(g) at every entry.
+    let p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/default.json"))).unwrap().preset.params;
+    let (lo, hi) = (0.0, 2.0);
+    let t = ClassTable::of(&p, lo, hi);
+    assert!(t.separable && t.entries.len() == t.nv + t.ng, "{} + {} entries", t.nv, t.ng);
+    let tf = &p.transfer.one_d;
+    for (i, j) in [(0, 0), (t.nv / 2, 5), (t.nv - 1, t.ng - 1), (t.nv / 3, 20)] {
+        let (v, g) = (lo + (hi - lo) * i as f64 / (t.nv - 1) as f64, j as f64 / (t.ng - 1) as f64);
+        let want = tf.eval(v).1 * tf.gradient_factor(g);
+        let got = t.entries[i][3] as f64 * t.entries[t.nv + j][3] as f64;
+        assert!((got - want).abs() < 1e-6, "entry ({i}, {j}): {got} vs {want}");
+    }
+    // Occupancy sees the largest opacity over all gradient magnitudes.
+    let top = t.entries[t.nv..].iter().map(|e| e[3]).fold(0.0, f32::max);
+    assert!(t.value_opacity().iter().zip(&t.entries).all(|(o, e)| o[3] == (e[3] * top).min(1.0)));
+}
+
+#[test]
 fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
     let Some(ctx) = device() else { return };
     let mut rm = RayMarcher::new();
@@ -432,14 +462,16 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
         }
         let Some(spec) = p.volume.as_deref().and_then(|s| s.strip_prefix("synth:")) else { continue };
         let v = open(&format!("synth:{}:32", spec.split(':').next().unwrap()));
-        // Presets use sharp transfer functions (Shepp–Logan's features 0.01 wide over a range of 2,
-        // close to the LUT spacing; thin skull ramps), where the LUT and f32 sample positions move
-        // single samples across a feature edge. The default also ramps its gradient-opacity factor
-        // from 1 to 0 over 0.08 of normalised |∇f|, which at 32³ changes by more than that between
-        // samples: another such edge (without the ramp the default measures mean 7.0e-4, p99
-        // 1.7e-2; with a ramp over 0.3, 7.6e-4 and 1.7e-2; with its own, 2.3e-3 and 5.5e-2).
-        // Allowed: mean 4e-3, p99 8e-2.
-        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 4e-3, 8e-2);
+        // Presets use sharp transfer functions (Shepp–Logan's features 0.01 wide over a range of 2;
+        // thin skull ramps). The GPU's table resolves each with 64 entries across the narrowest
+        // gap between knots (`gpu::table_entries`); a fixed 1024 entries cut the corners of those
+        // features, and the default measured mean 2.3e-3, p99 5.5e-2 (28 dB against the
+        // converged reference at 460×250, where the CPU reached 54 dB). Now the largest are
+        // the default's, mean 1.6e-4 and p99 4.4e-3 (its gradient-opacity ramp from 1 to 0 over
+        // 0.08 of normalised |∇f| changes by more than that between samples at 32³, and f32
+        // gradients move single samples across it), and MinIP's mean 1.6e-4 (one pixel whose
+        // minimum sits on a feature edge). Allowed: mean 5e-4, p99 1e-2.
+        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 5e-4, 1e-2);
         count += 1;
     }
     assert!(count >= 15, "only {count} presets ran on the GPU");

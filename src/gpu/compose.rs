@@ -90,6 +90,10 @@ impl Features {
                 return no("pre-integration with a 2D transfer function or gradient-opacity modulation (its table is 1D)");
             }
             f.insert("TF2D");
+            if p.transfer.kind == TransferKind::OneD {
+                // α(v)·γ(|∇f|): two 1D tables instead of one 2D one.
+                f.insert("TF_SEPARABLE");
+            }
         }
         match p.quality.reconstruction {
             Reconstruction::Trilinear => {}

@@ -331,44 +331,68 @@ pub const GRADIENT_ENTRIES: usize = 256;
 /// The most value entries of a 2D table (a 1D LUT may have more): 1024 × 256 entries are 4 MiB.
 pub const MAX_VALUE_ENTRIES_2D: usize = 1024;
 
+/// The most entries of a 1D table (1 MiB).
+pub const MAX_LUT_ENTRIES: usize = 65536;
+/// Entries a table gives the narrowest gap between two knots of the function it tabulates, at
+/// least. Linear interpolation of a table reproduces a piecewise-linear function except in the
+/// cells holding its knots, where it cuts the corner; the default preset's features are 0.01
+/// wide over a range of 2, and 1024 entries drew its view at 33 dB against the converged reference
+/// where the CPU reference, evaluating exactly, reached 42.5 dB (16384 entries: 42.0 dB).
+pub const ENTRIES_PER_GAP: f64 = 64.0;
+
+/// The entries a 1D table over [lo, hi] needs for a piecewise-linear function with knots at
+/// `knots`: at least `at_least`, and [`ENTRIES_PER_GAP`] across the narrowest gap between two
+/// distinct knots inside the range, at most [`MAX_LUT_ENTRIES`].
+pub fn table_entries(knots: impl Iterator<Item = f64>, lo: f64, hi: f64, at_least: usize) -> usize {
+    let mut k: Vec<f64> = knots.filter(|v| v.is_finite() && *v >= lo && *v <= hi).collect();
+    k.sort_by(|a, b| a.total_cmp(b));
+    let gap = k.windows(2).map(|w| w[1] - w[0]).filter(|g| *g > 0.0).fold(f64::INFINITY, f64::min);
+    // In f64 up to the cap: extreme ranges and gaps overflow any integer.
+    let needed = if gap.is_finite() && hi > lo { ((ENTRIES_PER_GAP * (hi - lo) / gap).ceil() + 1.0).min(MAX_LUT_ENTRIES as f64) as usize } else { 2 };
+    needed.max(at_least).clamp(2, MAX_LUT_ENTRIES)
+}
+
 /// A frame's classification table as the shader's `classify` reads it: straight RGB and reference
-/// α at `nv` values over the scene's [lo, hi] (read linearly), times `ng` normalised gradient
-/// magnitudes over [0, 1] (read bilinearly, value fastest) for a 2D transfer function or a
-/// gradient-opacity modulation; `ng` is 1 for a plain 1D function.
+/// α at `nv` values over the scene's [lo, hi] (read linearly). A 2D transfer function adds
+/// `ng` normalised gradient magnitudes over [0, 1] (read bilinearly, value fastest). A 1D
+/// function with gradient-opacity modulation is `separable`: the `nv` entries are followed by
+/// `ng` entries of γ(|∇f|) in their α. For a plain 1D function `ng` is 1.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassTable {
     pub entries: Vec<[f32; 4]>,
     pub nv: usize,
     pub ng: usize,
+    pub separable: bool,
 }
 
 impl ClassTable {
-    /// The table of `p`'s transfer function over [lo, hi]. A gradient-opacity factor is baked as
-    /// the product α(v)·γ(g): bilinear interpolation of a product of two piecewise-linear
-    /// functions sampled at their grid is the product of their linear interpolations, so this
-    /// matches the CPU reference's α(v)·γ(g) to the tables' resolution.
+    /// The table of `p`'s transfer function over [lo, hi], with at least `quality.lut_size` value
+    /// entries and as many more as its knots need ([`table_entries`]). A gradient-opacity factor
+    /// is tabulated on its own, and the shader multiplies α(v)·γ(g) as the CPU reference does.
     pub fn of(p: &RenderParams, lo: f64, hi: f64) -> ClassTable {
         let t = &p.transfer;
         let n = p.quality.lut_size.max(2);
         if t.kind == TransferKind::TwoD {
             let nv = n.min(MAX_VALUE_ENTRIES_2D);
-            return ClassTable { entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES), nv, ng: GRADIENT_ENTRIES };
+            return ClassTable { entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES), nv, ng: GRADIENT_ENTRIES, separable: false };
         }
-        let lut = t.one_d.bake(lo, hi, n);
-        let Some(_) = &t.one_d.gradient_opacity else { return ClassTable { entries: lut, nv: n, ng: 1 } };
-        let nv = n.min(MAX_VALUE_ENTRIES_2D);
-        let lut = if nv == n { lut } else { t.one_d.bake(lo, hi, nv) };
-        let mut entries = Vec::with_capacity(nv * GRADIENT_ENTRIES);
-        for j in 0..GRADIENT_ENTRIES {
-            let gf = t.one_d.gradient_factor(j as f64 / (GRADIENT_ENTRIES - 1) as f64);
-            entries.extend(lut.iter().map(|e| [e[0], e[1], e[2], (e[3] as f64 * gf).clamp(0.0, 1.0) as f32]));
-        }
-        ClassTable { entries, nv, ng: GRADIENT_ENTRIES }
+        let tf = &t.one_d;
+        let nv = table_entries(tf.opacity.iter().map(|k| k.value).chain(tf.color.iter().map(|k| k.value)), lo, hi, n);
+        let mut entries = tf.bake(lo, hi, nv);
+        let Some(points) = &tf.gradient_opacity else { return ClassTable { entries, nv, ng: 1, separable: false } };
+        let ng = table_entries(points.iter().map(|k| k.value), 0.0, 1.0, GRADIENT_ENTRIES);
+        entries.extend((0..ng).map(|j| [0.0, 0.0, 0.0, tf.gradient_factor(j as f64 / (ng - 1) as f64) as f32]));
+        ClassTable { entries, nv, ng, separable: true }
     }
 
     /// Per value entry, the largest opacity at any gradient magnitude: what [`occupancy`] needs
-    /// (a bilinear read never exceeds the largest of its four entries).
+    /// (a bilinear read never exceeds the largest of its four entries, nor a product of linear
+    /// reads the product of the largest).
     pub fn value_opacity(&self) -> Vec<[f32; 4]> {
+        if self.separable {
+            let top = self.entries[self.nv..].iter().map(|e| e[3]).fold(0.0, f32::max);
+            return self.entries[..self.nv].iter().map(|e| [0.0, 0.0, 0.0, (e[3] * top).min(1.0)]).collect();
+        }
         (0..self.nv).map(|i| [0.0, 0.0, 0.0, (0..self.ng).map(|j| self.entries[i + self.nv * j][3]).fold(0.0, f32::max)]).collect()
     }
 }
