@@ -599,6 +599,14 @@ fn a_scene_takes_new_parameters_as_a_freshly_prepared_one_would() {
             p.illustration.k_hpe = 2.0;
         }, false),
         ("another gradient estimator", |p| p.quality.gradient = GradientMethod::Sobel, true),
+        ("jitter", |p| p.quality.jitter = true, false),
+        ("gradient-opacity modulation", |p| p.transfer.one_d.gradient_opacity = Some(vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: 1.0 }, volstudio::transfer::OpacityPoint { value: 0.3, opacity: 0.2 }]), false),
+        ("the converged reference's settings", |p| *p = p.converged(), false),
+        ("back to post-classification at a coarse step", |p| {
+            p.optics.classification = Classification::PostClassified;
+            p.quality.step_voxels = 1.0;
+            p.quality.jitter = true;
+        }, false),
         ("no term needs gradients", |p| {
             p.shading.model = ShadingModel::None;
             p.illustration.boundary = false;

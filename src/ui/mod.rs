@@ -100,6 +100,9 @@ pub struct StudioApp {
     /// their converged reference, at reduced resolution on the CPU).
     pub accuracy: Option<(u64, f64)>,
     accuracy_job: Option<(u64, mpsc::Receiver<f64>, Arc<std::sync::atomic::AtomicBool>)>,
+    /// The accuracy estimate's prepared scene, kept between estimates: a new view or setting of
+    /// the same timestep takes new parameters instead of preparing the volume again.
+    accuracy_scene: AccuracyScene,
     /// Edits while the pointer is held (a drag of the camera, a slider, a point) are one undo step.
     coalescing: bool,
     /// What is remembered between runs, and where (nowhere unless [`StudioApp::with_memory`]).
@@ -232,6 +235,7 @@ impl StudioApp {
             renderer: ViewRenderer::default(),
             accuracy: None,
             accuracy_job: None,
+            accuracy_scene: AccuracyScene::default(),
             coalescing: false,
             memory: memory::Memory::default(),
             memory_path: None,
@@ -989,12 +993,28 @@ impl StudioApp {
         let w = if self.mode == RenderMode::Synchronous { 12 } else { 64 };
         let h = (w * vh / vw.max(1)).clamp(4, 2 * w);
         let (vol, p, g, t) = (self.volume.clone(), self.preset.params.clone(), self.generation, self.timestep);
+        let cache = self.accuracy_scene.clone();
         let estimate = move |cancel: &AtomicBool| -> Option<f64> {
-            let current = crate::render::cpu::render(&vol, t, &p, w, h);
+            // One estimate at a time holds the scene; a cancelled one still running finishes
+            // its render first. Preparing the volume (gradients above all) took seconds at 256³
+            // and shared the cores with the view's next frame.
+            let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
+            let scene = match &mut *cache {
+                Some((v, st, scene)) if Arc::ptr_eq(v, &vol) && *st == t => {
+                    scene.set_params(&vol, t, &p, w, h);
+                    scene
+                }
+                slot => &mut slot.insert((vol.clone(), t, crate::render::cpu::Scene::new(&vol, t, &p, w, h))).2,
+            };
             if cancel.load(Ordering::Relaxed) {
                 return None;
             }
-            let reference = crate::render::cpu::render(&vol, t, &p.converged(), w, h);
+            let current = scene.render(w, h);
+            if cancel.load(Ordering::Relaxed) {
+                return None;
+            }
+            scene.set_params(&vol, t, &p.converged(), w, h);
+            let reference = scene.render(w, h);
             Some(crate::render::image::compare(&current, &reference).psnr)
         };
         if self.mode == RenderMode::Synchronous {
@@ -1112,6 +1132,9 @@ impl ViewRenderers {
         }
     }
 }
+
+/// The accuracy estimate's scene: the volume and timestep it was prepared from, and the scene.
+type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize, crate::render::cpu::Scene)>>>;
 
 /// Renders the newest request, skipping older ones. Multiple scattering on the GPU shows its
 /// image after each pass of samples, and a newer request ends it between passes.
