@@ -58,8 +58,9 @@ pub enum PackedUse {
     Never,
     /// For 8-bit samples, the default on CPU devices (lavapipe): two word loads a sample, where
     /// a texture sample there is a long software routine reading four cache lines. Measured on
-    /// lavapipe at 512², 256³ volumes: 25–30 % less GPU time a frame; no change on volumes that
-    /// fit the caches; 16-bit and f32 volumes gain nothing on small volumes, or lose.
+    /// lavapipe, 256³ volumes: 25–35 % less GPU time a frame at 512² with early termination
+    /// (bench-ml; the bonsai under ct-bone unshaded: 22 %), nothing beyond noise on volumes that
+    /// fit the caches; 16-bit and f32 packings gained nothing on a small volume, or lost.
     EightBit,
     /// For every volume (`VOLSTUDIO_FILTER=packed`; `=texture` or `=manual`: never).
     Always,
