@@ -673,13 +673,16 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
     ct.value_scale = 0.5;
     ct.value_offset = -1024.0;
     ct.update_stats();
-    // An axis two voxels thick: one cell, whose far face has weight 1. (An axis one voxel thick
-    // has no extent at all: the box runs between voxel centres.)
+    // An axis two voxels thick: one cell, whose far face has weight 1.
     let thin_codes: Vec<u8> = (0..24 * 2 * 16).map(|i| ((i * 37) % 251) as u8).collect();
     let mut thin = Volume::new("thin u8", [24, 2, 16], 1, volstudio::volume::VoxelData::U8(thin_codes));
     thin.update_stats();
+    // A single image, one voxel thick: a slab one spacing deep (it had no box at all).
+    let flat_codes: Vec<u8> = (0..24 * 20).map(|i| ((i * 29) % 239) as u8).collect();
+    let mut flat = Volume::new("single image u8", [24, 20, 1], 1, volstudio::volume::VoxelData::U8(flat_codes));
+    flat.update_stats();
     let mut widths_seen = std::collections::BTreeSet::new();
-    for (v, bits) in [(&ml, 8), (&ct, 16), (&tb, 32), (&thin, 8)] {
+    for (v, bits) in [(&ml, 8), (&ct, 16), (&tb, 32), (&thin, 8), (&flat, 8)] {
         let mut base = RenderParams::default();
         let (lo, hi) = (v.stats.min, v.stats.max);
         // Transparent a little above the minimum: at the minimum itself, where air lies, f32 and

@@ -371,9 +371,11 @@ impl Volume {
         self.data.get_f64(i) * self.value_scale + self.value_offset
     }
 
-    /// The range of the world box along each index axis: `(dims - 1) · spacing`.
+    /// The range of the world box along each index axis: `(dims - 1) · spacing`, from the first
+    /// voxel centre to the last; an axis one voxel thick (a single image) spans one spacing, so
+    /// that it has a box to render rather than none.
     pub fn extent(&self) -> [f64; 3] {
-        [0, 1, 2].map(|a| (self.dims[a].saturating_sub(1)) as f64 * self.spacing[a])
+        [0, 1, 2].map(|a| (self.dims[a].saturating_sub(1)).max(1) as f64 * self.spacing[a])
     }
 
     /// Recomputes [`ValueStats`] (in parallel).
