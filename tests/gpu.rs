@@ -607,6 +607,17 @@ fn a_feature_off_composes_the_shader_of_a_build_without_it() {
     }
 }
 
+/// The tissue-and-bone phantom as i16 codes with a CT-like rescale (slope 0.5, intercept −1024).
+fn ct_like_i16(tb: &Volume) -> Volume {
+    let codes: Vec<i16> = (0..tb.voxel_count()).map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16).collect();
+    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
+    ct.spacing = tb.spacing;
+    ct.value_scale = 0.5;
+    ct.value_offset = -1024.0;
+    ct.update_stats();
+    ct
+}
+
 #[test]
 fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image() {
     let Some(mut ctx) = device() else { return };
@@ -614,12 +625,7 @@ fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image()
     // intercept −1024) of the tissue-and-bone phantom.
     let ml = open("synth:marschner-lobb-u8:32");
     let tb = open("synth:tissue-bone:32");
-    let codes: Vec<i16> = (0..tb.voxel_count()).map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16).collect();
-    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
-    ct.spacing = tb.spacing;
-    ct.value_scale = 0.5;
-    ct.value_offset = -1024.0;
-    ct.update_stats();
+    let ct = ct_like_i16(&tb);
     let mut native_seen = 0;
     // With the shader's own filter (as on hardware with 8-bit filter weights) and with the
     // texture units' where this device has them exact on f32: a narrow format is used only where
@@ -667,12 +673,7 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
     let Some(mut ctx) = device() else { return };
     let ml = open("synth:marschner-lobb-u8:32");
     let tb = open("synth:tissue-bone:32");
-    let codes: Vec<i16> = (0..tb.voxel_count()).map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16).collect();
-    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
-    ct.spacing = tb.spacing;
-    ct.value_scale = 0.5;
-    ct.value_offset = -1024.0;
-    ct.update_stats();
+    let ct = ct_like_i16(&tb);
     // An axis two voxels thick: one cell, whose far face has weight 1.
     let thin_codes: Vec<u8> = (0..24 * 2 * 16).map(|i| ((i * 37) % 251) as u8).collect();
     let mut thin = Volume::new("thin u8", [24, 2, 16], 1, volstudio::volume::VoxelData::U8(thin_codes));
@@ -712,7 +713,7 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
             let mut images = Vec::new();
             for use_ in [PackedUse::Never, PackedUse::Always] {
                 ctx.packed_values = use_;
-                assert_eq!(volstudio::gpu::packed_applies(&ctx, &scene, &f), use_ == PackedUse::Always, "{}", v.name);
+                assert_eq!(volstudio::gpu::packed_applies(&ctx, &scene, &f, false), use_ == PackedUse::Always, "{}", v.name);
                 images.push(RayMarcher::new().render(&ctx, &scene, p, 40, 32).unwrap());
             }
             widths_seen.insert(bits);

@@ -160,13 +160,13 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new()?;
             let filter = if ctx.exact_filtering { "texture units' trilinear filter (exact on this device)" } else { "trilinear in the shader (8 loads)" };
-            let packed = !slices && crate::gpu::compose::Features::of(&p).is_ok_and(|f| crate::gpu::packed_applies(&ctx, &Scene::new(&vol, 0, &p, 1, 1), &f));
             let name = format!("{} ({:?}){}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
             let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
             rm.skip_empty = !a.no_skip;
             let params = p.clone();
             let mut scene = Scene::new(&vol, 0, &params, w, h);
             let format = crate::gpu::values_format(&ctx, &scene, false);
+            let packed = !slices && crate::gpu::compose::Features::of(&p).is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
             device = if packed {
                 let bits = crate::gpu::packed_values_bits(&scene, false);
                 format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })

@@ -215,8 +215,8 @@ pub struct Volumes {
     pub force_f32: bool,
     /// The scene's min/max bricks for empty-space skipping, by scene id.
     bricks: Option<(u64, crate::volume::bricks::BrickGrid)>,
-    /// (scene id, forced f32) → the packed values buffer, its sample width and its map.
-    packed: Option<((u64, bool), (wgpu::Buffer, u32, (f32, f32)))>,
+    /// (scene id, sample width) → the packed values buffer, its sample width and its map.
+    packed: Option<((u64, u32), (wgpu::Buffer, u32, (f32, f32)))>,
 }
 
 /// A scene's volume textures on the device.
@@ -278,10 +278,11 @@ pub struct PackedValues {
     pub map: (f32, f32),
 }
 
-/// The sample width [`packed_values`] packs a scene in: 8, 16 or 32 (f32).
+/// The sample width [`packed_values`] packs a scene in: 8, 16 or 32 (f32, also wherever
+/// `force_f32` or `VOLSTUDIO_UPLOAD=f32` asks for it, as for the values texture).
 pub fn packed_values_bits(scene: &Scene, force_f32: bool) -> u32 {
     match scene.stored_width() {
-        Some(w) if !force_f32 && (w.bits == 8 || w.bits == 16) => w.bits,
+        Some(w) if !(force_f32 || upload_forced_f32()) && (w.bits == 8 || w.bits == 16) => w.bits,
         _ => 32,
     }
 }
@@ -292,7 +293,7 @@ pub fn packed_values(scene: &Scene, force_f32: bool) -> PackedValues {
     let at = |x: usize, y: usize, z: usize| v[x.min(nx - 1) + nx * (y.min(ny - 1) + ny * z)];
     let mut words = Vec::with_capacity(v.len());
     match scene.stored_width() {
-        Some(w) if !force_f32 && (w.bits == 8 || w.bits == 16) => {
+        Some(w) if packed_values_bits(scene, force_f32) != 32 => {
             let code = |x, y, z| w.code(at(x, y, z));
             for z in 0..nz {
                 for y in 0..ny {
@@ -311,16 +312,17 @@ pub fn packed_values(scene: &Scene, force_f32: bool) -> PackedValues {
 /// Whether a frame of feature set `f` reads its values from the packed buffer on this device:
 /// where the device wants it for this volume ([`GpuContext::packed_values`]), for trilinear reconstruction of
 /// interpolated values (tricubic and pre-classified samples load single voxels from the
-/// texture), and where one word a voxel fits the device's storage-buffer limits.
-pub fn packed_applies(ctx: &GpuContext, scene: &Scene, f: &Features) -> bool {
+/// texture), and where one word a voxel fits the device's storage-buffer limits. `force_f32` as
+/// for [`packed_values_bits`].
+pub fn packed_applies(ctx: &GpuContext, scene: &Scene, f: &Features, force_f32: bool) -> bool {
     let bytes = 4 * scene.values().len() as u64;
     let limits = ctx.device.limits();
     let wanted = match ctx.packed_values {
         PackedUse::Never => false,
-        PackedUse::EightBit => packed_values_bits(scene, upload_forced_f32()) == 8,
+        PackedUse::EightBit => packed_values_bits(scene, force_f32) == 8,
         PackedUse::Always => true,
     };
-    wanted && !f.has("TRICUBIC") && !f.has("CLASS_PRE") && bytes <= limits.max_storage_buffer_binding_size as u64 && bytes <= limits.max_buffer_size
+    wanted && !f.has("TRICUBIC") && !f.has("CLASS_PRE") && bytes <= limits.max_storage_buffer_binding_size && bytes <= limits.max_buffer_size
 }
 
 /// Voxels per brick edge of the empty-space-skipping grid (keep in sync with `BRICK` in
@@ -542,13 +544,12 @@ impl Volumes {
     /// The packed values buffer of `scene` where the frame reads it ([`packed_applies`]), with
     /// its sample width and map; built again only when the samples change.
     pub fn packed(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> Option<(wgpu::Buffer, u32, (f32, f32))> {
-        if !packed_applies(ctx, scene, f) {
+        if !packed_applies(ctx, scene, f, self.force_f32) {
             return None;
         }
-        let forced = self.force_f32 || upload_forced_f32();
-        let key = (scene.id(), forced);
+        let key = (scene.id(), packed_values_bits(scene, self.force_f32));
         if self.packed.as_ref().map(|q| q.0) != Some(key) {
-            let q = packed_values(scene, forced);
+            let q = packed_values(scene, self.force_f32);
             let buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("packed values"), contents: bytemuck::cast_slice(&q.words), usage: wgpu::BufferUsages::STORAGE });
             self.packed = Some((key, (buf, q.bits, q.map)));
         }
