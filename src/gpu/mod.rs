@@ -3,6 +3,7 @@
 //! will share the renderer through egui-wgpu.
 
 pub mod compose;
+pub mod display;
 pub mod slicer;
 pub mod uniforms;
 

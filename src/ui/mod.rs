@@ -89,6 +89,11 @@ pub struct StudioApp {
     generation: u64,
     shown_generation: u64,
     texture: Option<egui::TextureHandle>,
+    /// Where the window has a wgpu device: the image for [`crate::gpu::display::ImageDisplay`]
+    /// (in egui-wgpu's callback resources), drawn instead of `texture`.
+    display: Option<Arc<DisplayImage>>,
+    /// Whether the window paints the viewport with [`crate::gpu::display::ImageDisplay`].
+    display_on_window: bool,
     pub last_image: Option<Image>,
     tx: Option<mpsc::Sender<Request>>,
     rx: Option<mpsc::Receiver<Rendered>>,
@@ -227,6 +232,8 @@ impl StudioApp {
             generation: 1,
             shown_generation: 0,
             texture: None,
+            display: None,
+            display_on_window: false,
             last_image: None,
             tx,
             rx,
@@ -764,10 +771,10 @@ impl StudioApp {
             self.drop_path(&path);
         }
         panels::top_bar_ui(self, ui);
-        egui::Panel::left("controls").resizable(true).default_size(340.0).show(ui, |ui| {
+        egui::Panel::left("controls").frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style()))).resizable(true).default_size(340.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
         });
-        egui::Panel::bottom("transfer").resizable(true).default_size(230.0).show(ui, |ui| {
+        egui::Panel::bottom("transfer").frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style()))).resizable(true).default_size(230.0).show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut self.bottom, BottomTab::Opacity, "Opacity editor");
                 ui.selectable_value(&mut self.bottom, BottomTab::TwoD, "2D editor (value × gradient)");
@@ -779,7 +786,7 @@ impl StudioApp {
                 BottomTab::Spectrum => panels::spectrum_ui(self, ui),
             }
         });
-        egui::CentralPanel::default().show(ui, |ui| self.viewport_ui(ui));
+        egui::CentralPanel::default().frame(unfilled(egui::Frame::central_panel(&ctx.global_style()))).show(ui, |ui| self.viewport_ui(ui));
         browser::browser_ui(self, &ctx);
         let pointer_down = ctx.input(|i| i.pointer.any_down());
         self.after_edits(pointer_down);
@@ -835,7 +842,9 @@ impl StudioApp {
         ui.label(format!("{} · {:.0} ms · {} · {}", self.renderer_name, self.frame_seconds * 1000.0, self.accuracy_text(), self.volume_spec));
         self.timestep_ui(ui);
         let (rect, response) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
-        if let Some(t) = &self.texture {
+        if let Some(d) = &self.display {
+            ui.painter().add(eframe::egui_wgpu::Callback::new_paint_callback(rect, ViewportPaint(d.clone())));
+        } else if let Some(t) = &self.texture {
             ui.painter().image(t.id(), rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
         }
         if ui.ctx().input(|i| !i.raw.hovered_files.is_empty()) {
@@ -1048,11 +1057,16 @@ impl StudioApp {
     }
 
     fn show(&mut self, ctx: &egui::Context, r: Rendered) {
-        let rgba = r.image.to_rgba8();
-        let img = egui::ColorImage::from_rgba_unmultiplied([r.image.width, r.image.height], &rgba);
-        match &mut self.texture {
-            Some(t) => t.set(img, egui::TextureOptions::LINEAR),
-            None => self.texture = Some(ctx.load_texture("viewport", img, egui::TextureOptions::LINEAR)),
+        if self.display_on_window {
+            let serial = self.display.as_ref().map_or(0, |d| d.serial + 1);
+            self.display = Some(Arc::new(DisplayImage { serial, width: r.image.width as u32, height: r.image.height as u32, rgba: crate::gpu::display::premultiplied_rgba8(&r.image) }));
+        } else {
+            let rgba = r.image.to_rgba8();
+            let img = egui::ColorImage::from_rgba_unmultiplied([r.image.width, r.image.height], &rgba);
+            match &mut self.texture {
+                Some(t) => t.set(img, egui::TextureOptions::LINEAR),
+                None => self.texture = Some(ctx.load_texture("viewport", img, egui::TextureOptions::LINEAR)),
+            }
         }
         self.frame_seconds = r.seconds;
         if !r.partial {
@@ -1201,9 +1215,50 @@ impl eframe::App for StudioApp {
         self.ui_contents(ui);
     }
 
+    /// The panel colour: the panels are unfilled ([`unfilled`]), so the clear is their background.
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
+    }
+
     fn on_exit(&mut self) {
         self.persist();
     }
+}
+
+/// A viewport image for the window's [`crate::gpu::display::ImageDisplay`]: uploaded once, when
+/// its serial is new.
+pub struct DisplayImage {
+    serial: u64,
+    width: u32,
+    height: u32,
+    /// [`crate::gpu::display::premultiplied_rgba8`].
+    rgba: Vec<u8>,
+}
+
+/// egui-wgpu's paint callback for the viewport: uploads a new image in `prepare` and draws it
+/// over the callback's rectangle in `paint`.
+struct ViewportPaint(Arc<DisplayImage>);
+
+impl eframe::egui_wgpu::CallbackTrait for ViewportPaint {
+    fn prepare(&self, device: &wgpu::Device, queue: &wgpu::Queue, _screen: &eframe::egui_wgpu::ScreenDescriptor, _encoder: &mut wgpu::CommandEncoder, resources: &mut eframe::egui_wgpu::CallbackResources) -> Vec<wgpu::CommandBuffer> {
+        if let Some(d) = resources.get_mut::<crate::gpu::display::ImageDisplay>() {
+            d.upload(device, queue, self.0.serial, self.0.width, self.0.height, &self.0.rgba);
+        }
+        Vec::new()
+    }
+
+    fn paint(&self, _info: egui::PaintCallbackInfo, pass: &mut wgpu::RenderPass<'static>, resources: &eframe::egui_wgpu::CallbackResources) {
+        if let Some(d) = resources.get::<crate::gpu::display::ImageDisplay>() {
+            d.draw(pass);
+        }
+    }
+}
+
+/// A panel frame without its fill: the window is cleared with the panel colour
+/// ([`StudioApp::clear_color`]), and on a software GPU (lavapipe) a fill is not free: one over the
+/// whole 1280×800 window measured about 60 ms of CPU per repaint, time the renderer needs.
+pub fn unfilled(frame: egui::Frame) -> egui::Frame {
+    frame.fill(egui::Color32::TRANSPARENT)
 }
 
 /// Opens the studio window.
@@ -1217,5 +1272,16 @@ pub fn run(volume: Volume, spec: &str, preset: Preset, preset_path: &str, memory
         }
     }
     let options = eframe::NativeOptions { viewport: egui::ViewportBuilder::default().with_inner_size(size).with_title("volstudio"), ..Default::default() };
-    eframe::run_native("volstudio", options, Box::new(move |_cc| Ok(Box::new(app)))).map_err(|e| anyhow::anyhow!("the studio window could not open: {e}"))
+    eframe::run_native(
+        "volstudio",
+        options,
+        Box::new(move |cc| {
+            // The viewport's image is drawn by a pipeline of its own on the window's device.
+            if let Some(rs) = &cc.wgpu_render_state {
+                rs.renderer.write().callback_resources.insert(crate::gpu::display::ImageDisplay::new(&rs.device, rs.target_format));
+                app.display_on_window = true;
+            }
+            Ok(Box::new(app))
+        }),
+    ).map_err(|e| anyhow::anyhow!("the studio window could not open: {e}"))
 }

@@ -36,7 +36,7 @@ fn dialog_menu(app: &mut StudioApp, ui: &mut egui::Ui, label: &str, entries: &[(
 }
 
 pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
-    egui::Panel::top("top").show(ui, |ui| {
+    egui::Panel::top("top").frame(super::unfilled(egui::Frame::side_top_panel(&ui.ctx().global_style()))).show(ui, |ui| {
         // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
         ui.horizontal_wrapped(|ui| {
             let l = ui.label("Volume");

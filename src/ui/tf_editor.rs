@@ -44,7 +44,17 @@ pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let h = &app.histogram;
     let max = h.counts.iter().copied().max().unwrap_or(1).max(1) as f64;
     let width = (h.hi - h.lo) / h.counts.len().max(1) as f64;
-    let bars: Vec<egui_plot::Bar> = h.counts.iter().enumerate().map(|(i, &c)| egui_plot::Bar::new(h.bin_centre(i), (1.0 + c as f64).ln() / (1.0 + max).ln()).width(width)).collect();
+    // The histogram as one skyline mesh (two points per bin, no outlines): on a software GPU
+    // every 4×4 pixel block a triangle touches costs, and 256 bars, each with an outline and
+    // anti-aliased edges, measured about 20 ms of CPU per repaint of the window.
+    let (mut xs, mut ys) = (Vec::with_capacity(2 * h.counts.len()), Vec::with_capacity(2 * h.counts.len()));
+    for (i, &c) in h.counts.iter().enumerate() {
+        let y = (1.0 + c as f64).ln() / (1.0 + max).ln();
+        let centre = h.bin_centre(i);
+        xs.extend([centre - 0.5 * width, centre + 0.5 * width]);
+        ys.extend([y, y]);
+    }
+    let zeros = vec![0.0; xs.len()];
     let pts: Vec<[f64; 2]> = tf.opacity.iter().map(|q| [q.value, q.opacity]).collect();
     let selected: Vec<[f64; 2]> = ed.opacity.map(|i| vec![pts[i]]).unwrap_or_default();
     // Fixed bounds (the data range, opacity 0 to 1), so that the axes hold still while a point
@@ -61,7 +71,7 @@ pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         .default_x_bounds(x0, x1)
         .default_y_bounds(-0.02, 1.05)
         .show(ui, |pui| {
-            pui.bar_chart(egui_plot::BarChart::new("histogram", bars).color(egui::Color32::from_gray(110)));
+            pui.add(egui_plot::FilledArea::new("histogram", &xs, &zeros, &ys).fill_color(egui::Color32::from_gray(80)).allow_hover(false));
             pui.line(egui_plot::Line::new("opacity", pts.clone()).color(egui::Color32::from_rgb(240, 170, 60)));
             pui.points(egui_plot::Points::new("points", pts.clone()).radius(4.0).color(egui::Color32::from_rgb(250, 200, 80)));
             pui.points(egui_plot::Points::new("selected", selected).radius(6.0).filled(false).color(egui::Color32::WHITE));
@@ -232,15 +242,20 @@ fn color_strip_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunctio
     ed.strip = Some(rect);
     let painter = ui.painter_at(rect);
     let value_at = |x: f32| tr.value_from_position(egui::pos2(x, frame.center().y)).x;
+    // One mesh of flat segments, without the anti-aliased edges a rectangle each would have: on a
+    // software GPU those thin edge triangles measured about 25 ms of CPU per repaint, the mesh
+    // about 1 ms.
     const SEGMENTS: usize = 128;
+    let mut mesh = egui::Mesh::default();
     for k in 0..SEGMENTS {
         let x0 = rect.left() + rect.width() * k as f32 / SEGMENTS as f32;
         let x1 = rect.left() + rect.width() * (k + 1) as f32 / SEGMENTS as f32;
         let c = tf.eval(value_at(0.5 * (x0 + x1))).0;
         // Stops hold linear RGB; egui's Rgba is linear and converts to sRGB for display.
         let col: egui::Color32 = egui::Rgba::from_rgb(c[0] as f32, c[1] as f32, c[2] as f32).into();
-        painter.rect_filled(egui::Rect::from_x_y_ranges(x0..=x1, rect.y_range()), 0.0, col);
+        mesh.add_colored_rect(egui::Rect::from_x_y_ranges(x0..=x1, rect.y_range()), col);
     }
+    painter.add(egui::Shape::mesh(mesh));
     let screen: Vec<egui::Pos2> = tf.color.iter().map(|c| egui::pos2(tr.position_from_point_x(c.value), rect.center().y)).collect();
     for (i, (p, c)) in screen.iter().zip(&tf.color).enumerate() {
         let fill: egui::Color32 = egui::Rgba::from_rgb(c.color[0] as f32, c.color[1] as f32, c.color[2] as f32).into();
