@@ -161,7 +161,7 @@ impl Browser {
         if done {
             self.job = None;
         } else {
-            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            ctx.request_repaint_after(super::PROGRESS_REPAINT);
         }
     }
 }

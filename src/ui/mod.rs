@@ -197,6 +197,12 @@ impl Default for Shot {
     }
 }
 
+/// How often the window redraws to show a background job's progress (loading, the spectrum, the
+/// 2D histogram, thumbnails, an open file dialog). Not faster: on a software GPU (lavapipe) a
+/// repaint of the 1280×800 window costs tens of milliseconds of the cores that the job, and the
+/// view's renderer, need.
+pub const PROGRESS_REPAINT: std::time::Duration = std::time::Duration::from_millis(250);
+
 /// The largest screenshot edge (16384: 1 GiB of f64 pixels at most, and every GPU's tiling works).
 pub const MAX_SHOT_EDGE: usize = 16384;
 
@@ -520,7 +526,7 @@ impl StudioApp {
                     }
                 }
             }
-            Err(mpsc::TryRecvError::Empty) => ctx.request_repaint_after(std::time::Duration::from_millis(50)),
+            Err(mpsc::TryRecvError::Empty) => ctx.request_repaint_after(PROGRESS_REPAINT),
             Err(mpsc::TryRecvError::Disconnected) => {
                 self.error = Some(format!("{spec}: the reader stopped without a result"));
                 self.load_job = None;
@@ -764,7 +770,7 @@ impl StudioApp {
         self.poll_dialog();
         self.poll_loading(&ctx);
         if self.dialog.is_some() {
-            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            ctx.request_repaint_after(PROGRESS_REPAINT);
         }
         let dropped: Vec<std::path::PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
         for path in dropped {
@@ -797,7 +803,7 @@ impl StudioApp {
             self.generation += 1;
         }
         self.pump(&ctx);
-        self.pump_accuracy();
+        self.pump_accuracy(&ctx);
     }
 
     /// The timestep slider with play/pause, for a time-varying volume.
@@ -957,20 +963,14 @@ impl StudioApp {
         if let Some(r) = latest {
             self.show(ctx, r);
         }
-        if self.mode == RenderMode::Background {
-            // The worker wakes the window with each image; the accuracy estimate is polled.
-            if self.accuracy_job.is_some() {
-                ctx.request_repaint_after(std::time::Duration::from_millis(100));
-            } else if self.displayed_generation != self.generation {
-                ctx.request_repaint_after(std::time::Duration::from_millis(500));
-            }
-        }
+        // No polling: the worker wakes the window with each image, and the accuracy estimate
+        // when it is done.
     }
 
     /// Keeps the accuracy readout current: one background estimate at a time, at 64 pixels
     /// across; a result for an older view is dropped (and its reference render skipped if it
     /// has not started) and the estimate restarts for the current one.
-    fn pump_accuracy(&mut self) {
+    fn pump_accuracy(&mut self, ctx: &egui::Context) {
         use std::sync::atomic::{AtomicBool, Ordering};
         if self.mode == RenderMode::Off || self.interacting {
             return;
@@ -1033,9 +1033,12 @@ impl StudioApp {
         let (tx, rx) = mpsc::channel();
         let cancel = Arc::new(AtomicBool::new(false));
         let c = cancel.clone();
+        let wake = ctx.clone();
         if std::thread::Builder::new().name("accuracy".into()).spawn(move || {
             if let Some(psnr) = estimate(&c) {
                 let _ = tx.send(psnr);
+                // The window sleeps until then: it need not poll.
+                wake.request_repaint();
             }
         }).is_ok() {
             self.accuracy_job = Some((g, rx, cancel));

@@ -330,7 +330,7 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         if ui.button("Cancel spectrum").clicked() {
             job.cancel();
         }
-        ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
         return;
     }
     let Some(s) = app.spectrum.clone() else { return };
@@ -343,7 +343,7 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             if ui.button("Cancel components").clicked() {
                 job.cancel();
             }
-            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+            ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
         } else if s.components.is_some() {
             ui.checkbox(&mut app.spectrum_curves[3], "components β₀(w)")
                 .on_hover_text("connected components of the isosurface {f = w}, from the contour tree's join and split sweeps");

@@ -247,7 +247,7 @@ pub fn transfer_2d_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let (x0, x1) = if hi > lo { (lo, hi) } else { (lo - 0.5, lo + 0.5) };
     let texture = hist.as_ref().map(|h| ed.texture(ui.ctx(), histogram_key(&app.volume, app.timestep), h));
     if hist.is_none() {
-        ui.ctx().request_repaint_after(std::time::Duration::from_millis(100));
+        ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
     }
     let active = t.kind == TransferKind::TwoD;
     let widgets = t.two_d.widgets.clone();
