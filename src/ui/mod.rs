@@ -203,6 +203,11 @@ impl Default for Shot {
 /// view's renderer, need.
 pub const PROGRESS_REPAINT: std::time::Duration = std::time::Duration::from_millis(250);
 
+/// The longest the window waits for a preview in flight before it paints without it
+/// ([`StudioApp::pump`]): a bound, so that a slow preview (a large volume, the CPU reference)
+/// never stalls the window for more than this.
+pub const PREVIEW_WAIT: std::time::Duration = std::time::Duration::from_millis(150);
+
 /// The largest screenshot edge (16384: 1 GiB of f64 pixels at most, and every GPU's tiling works).
 pub const MAX_SHOT_EDGE: usize = 16384;
 
@@ -956,6 +961,17 @@ impl StudioApp {
         }
         let mut latest = None;
         if let Some(rx) = &self.rx {
+            // While the camera moves, the window paints at the pace of the previews: it waits a
+            // little for the one in flight instead of painting again without it. On a software
+            // GPU each repaint costs tens of milliseconds of the cores the preview needs, and
+            // the pointer's motion arrives faster than either (at 256³, four interleaved drags:
+            // previews took a median 0.07–0.17 s a drag this way, 0.11–0.14 s painting on every
+            // motion; 0.06–0.08 s headless). The motion meanwhile adds up into the next drag.
+            if self.interacting && self.displayed_generation < self.shown_generation {
+                if let Ok(r) = rx.recv_timeout(PREVIEW_WAIT) {
+                    latest = Some(r);
+                }
+            }
             while let Ok(r) = rx.try_recv() {
                 latest = Some(r);
             }
