@@ -848,3 +848,36 @@ fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
     h.run();
     assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off again");
 }
+
+/// While the camera moves, the previews' step adapts to their measured time (as VTK's mappers
+/// adjust their sample distance to meet an interactive rate): toward the step that meets
+/// `PREVIEW_TARGET`, never finer than 1 voxel or the preset's step, never coarser than
+/// `MAX_PREVIEW_STEP`, and not swung by one slow frame.
+#[test]
+fn the_preview_step_adapts_to_the_previews_time_within_its_bounds() {
+    use volstudio::ui::{next_preview_step, preview_step_bounds, MAX_PREVIEW_STEP, PREVIEW_TARGET};
+    assert_eq!(preview_step_bounds(0.5), (1.0, MAX_PREVIEW_STEP));
+    assert_eq!(preview_step_bounds(2.0), (2.0, MAX_PREVIEW_STEP));
+    assert_eq!(preview_step_bounds(6.0), (6.0, 6.0), "a preset coarser than the cap keeps its step");
+    assert_eq!(preview_step_bounds(f64::NAN), (1.0, MAX_PREVIEW_STEP));
+    // A scene whose preview takes 10 ms plus 100 ms per voxel of step⁻¹ (110 ms at 1 voxel):
+    // the target is met at 100 / (40 − 10) = 3.33 voxels.
+    let cost = |step: f64| 0.01 + 0.1 / step;
+    let (least, most) = preview_step_bounds(1.0);
+    let mut step = least;
+    let mut steps = vec![step];
+    for _ in 0..12 {
+        step = next_preview_step(step, cost(step), least, most);
+        steps.push(step);
+    }
+    assert!(steps.windows(2).all(|w| w[1] >= w[0] - 1e-12), "it approaches from below without overshooting back: {steps:?}");
+    assert!((cost(step) - PREVIEW_TARGET).abs() < 0.002, "after 12 previews {:.1} ms at {step:.2} voxels", cost(step) * 1e3);
+    // A cheap scene stays at the finest step; one that cannot meet the target stops at the cap.
+    assert_eq!(next_preview_step(1.0, 0.005, least, most), least);
+    assert_eq!(next_preview_step(most, 1.0, least, most), most);
+    // One frame four times too slow (the window painting meanwhile) doubles the step, not four times.
+    assert!((next_preview_step(1.5, 4.0 * PREVIEW_TARGET, least, most) - 3.0).abs() < 1e-12);
+    // Nothing measured (a zero or broken time): the finest step.
+    assert_eq!(next_preview_step(3.0, f64::NAN, least, most), least);
+    assert_eq!(next_preview_step(3.0, 0.0, least, most), least);
+}

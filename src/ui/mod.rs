@@ -68,6 +68,8 @@ struct Rendered {
     difference: Option<crate::render::image::ImageError>,
     /// An image of the Monte Carlo samples so far; the frame goes on.
     partial: bool,
+    /// A preview's step (voxels), which its time adapts ([`next_preview_step`]).
+    preview_step: Option<f64>,
 }
 
 /// The studio's state.
@@ -114,6 +116,8 @@ pub struct StudioApp {
     pub memory: memory::Memory,
     memory_path: Option<std::path::PathBuf>,
     interacting: bool,
+    /// The previews' step in voxels, adapted to their measured time ([`next_preview_step`]).
+    preview_step: f64,
     viewport_size: (usize, usize),
     /// What the bottom panel shows.
     pub bottom: BottomTab,
@@ -208,6 +212,33 @@ pub const PROGRESS_REPAINT: std::time::Duration = std::time::Duration::from_mill
 /// never stalls the window for more than this.
 pub const PREVIEW_WAIT: std::time::Duration = std::time::Duration::from_millis(150);
 
+/// What a preview should take (seconds): the studio's goal is 50 ms, less the window's upload
+/// and paint.
+pub const PREVIEW_TARGET: f64 = 0.04;
+
+/// The coarsest preview step (voxels): beyond it a preview misses thin features altogether.
+pub const MAX_PREVIEW_STEP: f64 = 4.0;
+
+/// The range of a preview's step for a preset's step: at least the Preview level's 1 voxel and
+/// the preset's own, at most [`MAX_PREVIEW_STEP`] (or the preset's step, if coarser).
+pub fn preview_step_bounds(preset_step: f64) -> (f64, f64) {
+    let least = if preset_step.is_finite() { preset_step.max(1.0) } else { 1.0 };
+    (least, MAX_PREVIEW_STEP.max(least))
+}
+
+/// The next preview's step from the last one's: its time scales about as 1/step (the samples a
+/// ray takes), so the step that would have met [`PREVIEW_TARGET`] is step × seconds / target;
+/// the next one goes half way there (in the logarithm), so that one slow frame (the window
+/// painting meanwhile) does not swing it, within `least..=most`. The sample-distance adjustment
+/// VTK's volume mappers make to meet an interactive frame rate, from measured frame times.
+pub fn next_preview_step(step: f64, seconds: f64, least: f64, most: f64) -> f64 {
+    if !(step.is_finite() && step > 0.0 && seconds.is_finite() && seconds > 0.0) {
+        return least;
+    }
+    let ideal = step * seconds / PREVIEW_TARGET;
+    (step * ideal).sqrt().clamp(least, most)
+}
+
 /// The largest screenshot edge (16384: 1 GiB of f64 pixels at most, and every GPU's tiling works).
 pub const MAX_SHOT_EDGE: usize = 16384;
 
@@ -258,6 +289,7 @@ impl StudioApp {
             memory: memory::Memory::default(),
             memory_path: None,
             interacting: false,
+            preview_step: 1.0,
             viewport_size: (256, 256),
             bottom: BottomTab::Opacity,
             spectrum_job: None,
@@ -919,12 +951,15 @@ impl StudioApp {
     /// Sends render requests and takes finished images.
     fn pump(&mut self, ctx: &egui::Context) {
         let (w, h) = self.viewport_size;
-        // A cheaper preview while the camera moves: a quarter of the width and height and at
-        // least the Preview level's step (1 voxel), no jitter; the full frame when it stops.
+        // A cheaper preview while the camera moves: a quarter of the width and height, a step of
+        // at least the Preview level's 1 voxel that grows where previews take longer than
+        // PREVIEW_TARGET (`next_preview_step`), no jitter; the full frame when it stops.
         let (rw, rh) = if self.interacting { ((w / 4).max(8), (h / 4).max(8)) } else { (w, h) };
         let preset = if self.interacting {
             let mut p = self.preset.clone();
-            p.params.quality.step_voxels = p.params.quality.step_voxels.max(1.0);
+            let (least, most) = preview_step_bounds(p.params.quality.step_voxels);
+            self.preview_step = self.preview_step.clamp(least, most);
+            p.params.quality.step_voxels = self.preview_step;
             p.params.quality.jitter = false;
             // Monte Carlo: a couple of samples per pixel; the full count when the camera stops.
             p.params.optics.samples_per_pixel = p.params.optics.samples_per_pixel.min(2);
@@ -953,7 +988,7 @@ impl StudioApp {
                     } else {
                         (image, None)
                     };
-                    self.show(ctx, Rendered { generation: self.generation, image, seconds: started.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference, partial: false });
+                    self.show(ctx, Rendered { generation: self.generation, image, seconds: started.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference, partial: false, preview_step: None });
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Off => {}
@@ -1088,6 +1123,10 @@ impl StudioApp {
             }
         }
         self.frame_seconds = r.seconds;
+        if let Some(step) = r.preview_step {
+            let (least, most) = preview_step_bounds(self.preset.params.quality.step_voxels);
+            self.preview_step = next_preview_step(step, r.seconds, least, most);
+        }
         if !r.partial {
             self.displayed_generation = r.generation;
         }
@@ -1095,6 +1134,9 @@ impl StudioApp {
             Some(_) => format!("|A − B| ×{:.0} (B: {}) · {}", self.difference.gain, self.difference.b_name(), r.renderer),
             None => r.renderer,
         };
+        if let Some(step) = r.preview_step {
+            self.renderer_name.push_str(&format!(" · preview, step {step:.1} voxels"));
+        }
         self.difference.stats = r.difference;
         self.last_image = Some(r.image);
     }
@@ -1194,7 +1236,7 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
             if !shows_passes || done >= total {
                 return true;
             }
-            let partial = Rendered { generation: req.generation, image: img.clone(), seconds: t.elapsed().as_secs_f64(), renderer: format!("GPU ray march · {done} of {total} samples"), difference: None, partial: true };
+            let partial = Rendered { generation: req.generation, image: img.clone(), seconds: t.elapsed().as_secs_f64(), renderer: format!("GPU ray march · {done} of {total} samples"), difference: None, partial: true, preview_step: None };
             if tx.send(partial).is_err() {
                 return false;
             }
@@ -1219,7 +1261,8 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
                 (d, Some(e))
             }
         };
-        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference, partial: false }).is_err() {
+        let preview_step = req.preview.then_some(params.quality.step_voxels);
+        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference, partial: false, preview_step }).is_err() {
             return;
         }
         req.repaint.request_repaint();
