@@ -911,10 +911,10 @@ fn multiple_scattering_accumulates_in_passes_and_stops_when_asked() {
     assert!(compare(&all, &reference).rmse < 0.6 * compare(&images[0], &reference).rmse);
 }
 
-/// Draws `display` over a `w`×`h` Rgba8Unorm target cleared to `under` (encoded values) and reads
-/// it back.
-fn draw_display(ctx: &GpuContext, display: &volstudio::gpu::display::ImageDisplay, w: u32, h: u32, under: f64) -> Vec<u8> {
-    let target = ctx.device.create_texture(&wgpu::TextureDescriptor { label: None, size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D2, format: wgpu::TextureFormat::Rgba8Unorm, usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC, view_formats: &[] });
+/// Draws `display` over a `w`×`h` target of `format` cleared to `under` (in the target's own
+/// encoding) and reads it back.
+fn draw_display(ctx: &GpuContext, display: &volstudio::gpu::display::ImageDisplay, format: wgpu::TextureFormat, w: u32, h: u32, under: f64) -> Vec<u8> {
+    let target = ctx.device.create_texture(&wgpu::TextureDescriptor { label: None, size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D2, format, usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC, view_formats: &[] });
     let view = target.create_view(&Default::default());
     let row = (4 * w).div_ceil(256) * 256;
     let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor { label: None, size: (row * h) as u64, usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ, mapped_at_creation: false });
@@ -953,11 +953,11 @@ fn the_viewport_display_shows_the_image_as_egui_did() {
     assert_eq!(rgba, egui_texels, "the texels of egui's own texture");
     let Some(ctx) = device() else { return };
     let mut display = ImageDisplay::new(&ctx.device, wgpu::TextureFormat::Rgba8Unorm);
-    assert!(draw_display(&ctx, &display, 8, 8, 0.25).chunks(4).all(|p| p == [64, 64, 64, 255]), "nothing before an image");
+    assert!(draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 8, 8, 0.25).chunks(4).all(|p| p == [64, 64, 64, 255]), "nothing before an image");
     display.upload(&ctx.device, &ctx.queue, 7, w as u32, h as u32, &rgba);
     assert_eq!(display.serial(), Some(7));
     // At its own size: premultiplied over the grey beneath, to within rounding (1 of 255).
-    let shown = draw_display(&ctx, &display, w as u32, h as u32, 0.25);
+    let shown = draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, w as u32, h as u32, 0.25);
     let mut worst = 0i32;
     for (s, t) in shown.chunks(4).zip(rgba.chunks(4)) {
         let a = t[3] as f64 / 255.0;
@@ -970,10 +970,18 @@ fn the_viewport_display_shows_the_image_as_egui_did() {
     // A preview scaled 4×: bilinear, so between two texels' values and nowhere a block edge.
     let opaque: Vec<u8> = (0..w * h).flat_map(|i| [((i % w) * 255 / (w - 1)) as u8, 0, 0, 255]).collect();
     display.upload(&ctx.device, &ctx.queue, 8, w as u32, h as u32, &opaque);
-    let big = draw_display(&ctx, &display, 4 * w as u32, 4 * h as u32, 0.0);
+    let big = draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 4 * w as u32, 4 * h as u32, 0.0);
     let reds: Vec<i32> = big[..16 * w].chunks(4).map(|p| p[0] as i32).collect();
     assert!(reds.windows(2).all(|d| d[1] >= d[0] && d[1] - d[0] <= 4), "a smooth ramp, not steps of 7: {reds:?}");
     // The same serial again is not uploaded again (the window repaints without new images).
     display.upload(&ctx.device, &ctx.queue, 8, w as u32, h as u32, &rgba);
-    assert_eq!(draw_display(&ctx, &display, 4 * w as u32, 4 * h as u32, 0.0), big);
+    assert_eq!(draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 4 * w as u32, 4 * h as u32, 0.0), big);
+    // An sRGB framebuffer (where a window offers no other): decoded in the shader and encoded on
+    // store, an opaque image comes back as it went in, to within rounding.
+    let srgb = wgpu::TextureFormat::Rgba8UnormSrgb;
+    let mut display = ImageDisplay::new(&ctx.device, srgb);
+    display.upload(&ctx.device, &ctx.queue, 1, w as u32, h as u32, &opaque);
+    let shown = draw_display(&ctx, &display, srgb, w as u32, h as u32, 0.0);
+    let worst = shown.iter().zip(&opaque).map(|(a, b)| (*a as i32 - *b as i32).abs()).max().unwrap();
+    assert!(worst <= 1, "on an sRGB framebuffer the image differs by {worst} of 255");
 }
