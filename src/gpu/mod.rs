@@ -1,6 +1,7 @@
 //! The GPU layer (wgpu, no egui): the device, shader composition, the uniform mirror and the
-//! compute ray marcher with headless readback. The CLI and tests own their own device; the studio
-//! will share the renderer through egui-wgpu.
+//! compute ray marcher with headless readback. The CLI and tests own their own device; so does the
+//! studio's render worker, whose images the window's device shows through egui-wgpu's paint
+//! callback ([`display`]).
 
 pub mod compose;
 pub mod display;

@@ -1088,9 +1088,12 @@ impl StudioApp {
         if std::thread::Builder::new().name("accuracy".into()).spawn(move || {
             if let Some(psnr) = estimate(&c) {
                 let _ = tx.send(psnr);
-                // The window sleeps until then: it need not poll.
-                wake.request_repaint();
             }
+            // The window does not poll: done or cancelled, it looks again, to show the result
+            // or to start the estimate of the view it now shows. The sender goes first, so that
+            // a cancelled estimate reads as finished (disconnected), not as still running.
+            drop(tx);
+            wake.request_repaint();
         }).is_ok() {
             self.accuracy_job = Some((g, rx, cancel));
         }
