@@ -236,6 +236,19 @@ fn value_at(x: vec3<f32>) -> f32 {
 fn gradient_at(x: vec3<f32>) -> vec3<f32> {
     return reconstruct(grads, x).xyz;
 }
+
+// The gradient (xyz) and the value (w) at x. The gradients texture carries the values in its w
+// (`Volumes::ensure` in src/gpu/mod.rs), so one trilinear sample gives both: on a CPU device
+// (lavapipe) each texture sample is a long software routine, and a shaded sample of the default
+// phantom took some 20 % less time with one sample instead of two. Tricubic values come from
+// their own reconstruction.
+fn value_and_gradient(x: vec3<f32>) -> vec4<f32> {
+// #if TRICUBIC
+    return vec4<f32>(gradient_at(x), value_at(x));
+// #else
+    return reconstruct(grads, x);
+// #endif
+}
 // #endif
 
 // #if HALOS
@@ -376,7 +389,8 @@ fn shade_sample(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32) -> vec4<f32> {
     var has_normal = false;
     var n = vec3<f32>(0.0, 0.0, 1.0);
 // #if GRADIENTS
-    let gv = gradient_at(x);
+    let vg = value_and_gradient(x);
+    let gv = vg.xyz;
     let gm = length(gv);
     g = clamp(gm / u.lut_range.z, 0.0, 1.0);
     if (g > 1e-6 && gm > 0.0) {
@@ -387,7 +401,11 @@ fn shade_sample(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32) -> vec4<f32> {
 // #if CLASS_PRE
     let s = classify_pre(x, g);
 // #else
+// #if GRADIENTS
+    let s = classify(vg.w, g);
+// #else
     let s = classify(value_at(x), g);
+// #endif
 // #endif
     return shade_classified(x, v, dv, r, g, has_normal, n, s.rgb, s.a);
 }
@@ -591,11 +609,13 @@ fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
     var s = step;
     while (s < tt.y && tr > 1e-6) {
         let y = x + l * s;
-        var g = 0.0;
 // #if TF2D
-        g = clamp(length(gradient_at(y)) / u.lut_range.z, 0.0, 1.0);
+        let vg = value_and_gradient(y);
+        let g = clamp(length(vg.xyz) / u.lut_range.z, 0.0, 1.0);
+        tr *= 1.0 - opacity_correct(classify(vg.w, g).a, r);
+// #else
+        tr *= 1.0 - opacity_correct(classify(value_at(y), 0.0).a, r);
 // #endif
-        tr *= 1.0 - opacity_correct(classify(value_at(y), g).a, r);
         s += step;
     }
     return tr;

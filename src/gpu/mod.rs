@@ -12,6 +12,7 @@ use crate::render::cpu::Scene;
 use crate::render::params::{RenderParams, TransferKind};
 use crate::render::Image;
 use compose::{Features, Unsupported};
+use rayon::prelude::*;
 use std::collections::HashMap;
 use wgpu::util::DeviceExt;
 
@@ -230,6 +231,7 @@ pub struct Uploaded {
     pub format: wgpu::TextureFormat,
     /// data = a·texel + b, the map from a texel read back to data units.
     pub value_map: (f32, f32),
+    /// RGBA32Float: the gradient in xyz, the value in data units in w.
     pub grads: Option<wgpu::TextureView>,
     pub halos: Option<wgpu::TextureView>,
 }
@@ -528,9 +530,12 @@ impl Volumes {
         if self.uploaded.as_ref().map(|u| u.0) != Some(key) {
             let (format, bytes, value_map) = values_texel(ctx, scene, self.force_f32);
             let values = make("values", format, &bytes);
+            // The gradient in xyz and the value (data units) in w: a shaded sample reads both with
+            // one trilinear sample (`value_and_gradient` in shaders/raymarch.wgsl).
             let grads = f.has("GRADIENTS").then(|| {
-                let g = scene.gradients().map(|g| g.data.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect::<Vec<[f32; 4]>>()).unwrap_or_else(|| vec![[0.0; 4]; scene.values().len()]);
-                make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&g))
+                let g = scene.gradients().map(|g| g.data.as_slice());
+                let texels: Vec<[f32; 4]> = scene.values().par_iter().enumerate().map(|(i, &v)| g.map_or([0.0, 0.0, 0.0, v], |g| [g[i][0], g[i][1], g[i][2], v])).collect();
+                make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&texels))
             });
             self.uploaded = Some((key, Uploaded { values, format, value_map, grads, halos: None }));
         }
