@@ -624,6 +624,22 @@ fn a_scene_takes_new_parameters_as_a_freshly_prepared_one_would() {
     }
 }
 
+/// The studio's accuracy estimate gives up once its view has changed (`render_unless`); left
+/// alone it is the scene's render.
+#[test]
+fn a_cancelled_render_gives_up_and_one_left_alone_is_the_render() {
+    use std::sync::atomic::AtomicBool;
+    use volstudio::render::cpu::Scene;
+    let v = open("synth:tissue-bone:24");
+    let mut p = RenderParams::default();
+    p.camera.azimuth_deg = 30.0;
+    let s = Scene::new(&v, 0, &p, 20, 16);
+    let img = s.render_unless(20, 16, &AtomicBool::new(false)).expect("not cancelled");
+    assert!(img.pixels == s.render(20, 16).pixels);
+    assert!(img.pixels.iter().any(|q| q[0] > 0.0), "the scene shows something");
+    assert!(s.render_unless(20, 16, &AtomicBool::new(true)).is_none(), "a cancelled render gives no image");
+}
+
 #[test]
 fn the_halo_field_is_the_sum_of_spec_neighbour_terms() {
     // SPEC §6.1 evaluated directly at every voxel (the oracle `il::halo_neighbour`, checked

@@ -14,6 +14,7 @@ use crate::optics::{self, illustration as il, opacity_correct, FrontToBack, Rgba
 use crate::volume::gradient::{self, Gradients};
 use crate::volume::Volume;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The most samples one ray takes (a guard against absurd step settings; validation keeps
 /// normal presets far below it).
@@ -256,14 +257,24 @@ impl Scene {
 
     /// Renders the image.
     pub fn render(&self, width: usize, height: usize) -> Image {
+        self.render_unless(width, height, &AtomicBool::new(false)).expect("never cancelled")
+    }
+
+    /// As [`Scene::render`], but gives up (None) once `cancel` is set: every pixel looks at it
+    /// before it starts, so a cancelled render ends within a pixel's time on each core (the
+    /// studio's accuracy estimate, whose view has changed).
+    pub fn render_unless(&self, width: usize, height: usize, cancel: &AtomicBool) -> Option<Image> {
         let pixels: Vec<[f64; 4]> = (0..width * height)
             .into_par_iter()
             .map(|i| {
+                if cancel.load(Ordering::Relaxed) {
+                    return [0.0; 4];
+                }
                 let (px, py) = (i % width, i / width);
                 self.pixel(px, py, width, height)
             })
             .collect();
-        Image { width, height, pixels }
+        (!cancel.load(Ordering::Relaxed)).then_some(Image { width, height, pixels })
     }
 
     fn pixel(&self, px: usize, py: usize, w: usize, h: usize) -> [f64; 4] {

@@ -839,6 +839,8 @@ impl StudioApp {
             self.last_difference = now;
             self.generation += 1;
         }
+        // Before `pump`, which may wait for a preview: a stale estimate must not run meanwhile.
+        self.cancel_stale_accuracy();
         self.pump(&ctx);
         self.pump_accuracy(&ctx);
     }
@@ -1018,18 +1020,27 @@ impl StudioApp {
         // when it is done.
     }
 
+    /// Stops an estimate for an older view at once (within a pixel of its render), so that it
+    /// never takes the cores from the frames of the view the user has moved to; while the camera
+    /// moves no new one starts ([`StudioApp::pump_accuracy`]).
+    fn cancel_stale_accuracy(&mut self) {
+        if let Some((g, _, cancel)) = &self.accuracy_job {
+            if *g != self.generation {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+
     /// Keeps the accuracy readout current: one background estimate at a time, at 64 pixels
-    /// across; a result for an older view is dropped (and its reference render skipped if it
-    /// has not started) and the estimate restarts for the current one.
+    /// across; an estimate for an older view stops ([`StudioApp::cancel_stale_accuracy`]) and
+    /// restarts for the current one once its frame has shown.
     fn pump_accuracy(&mut self, ctx: &egui::Context) {
-        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::atomic::AtomicBool;
+        self.cancel_stale_accuracy();
         if self.mode == RenderMode::Off || self.interacting {
             return;
         }
-        if let Some((g, rx, cancel)) = &self.accuracy_job {
-            if *g != self.generation {
-                cancel.store(true, Ordering::Relaxed);
-            }
+        if let Some((g, rx, _)) = &self.accuracy_job {
             match rx.try_recv() {
                 Ok(psnr) => {
                     if *g == self.generation {
@@ -1055,9 +1066,9 @@ impl StudioApp {
         let (vol, p, g, t) = (self.volume.clone(), self.preset.params.clone(), self.generation, self.timestep);
         let cache = self.accuracy_scene.clone();
         let estimate = move |cancel: &AtomicBool| -> Option<f64> {
-            // One estimate at a time holds the scene; a cancelled one still running finishes
-            // its render first. Preparing the volume (gradients above all) took seconds at 256³
-            // and shared the cores with the view's next frame.
+            // One estimate at a time holds the scene; a cancelled one still running stops
+            // within a pixel of its render (`render_unless`). Preparing the volume (gradients
+            // above all) took seconds at 256³ and shared the cores with the view's next frame.
             let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
             let scene = match &mut *cache {
                 Some((v, st, scene)) if Arc::ptr_eq(v, &vol) && *st == t => {
@@ -1066,15 +1077,9 @@ impl StudioApp {
                 }
                 slot => &mut slot.insert((vol.clone(), t, crate::render::cpu::Scene::new(&vol, t, &p, w, h))).2,
             };
-            if cancel.load(Ordering::Relaxed) {
-                return None;
-            }
-            let current = scene.render(w, h);
-            if cancel.load(Ordering::Relaxed) {
-                return None;
-            }
+            let current = scene.render_unless(w, h, cancel)?;
             scene.set_params(&vol, t, &p.converged(), w, h);
-            let reference = scene.render(w, h);
+            let reference = scene.render_unless(w, h, cancel)?;
             Some(crate::render::image::compare(&current, &reference).psnr)
         };
         if self.mode == RenderMode::Synchronous {
