@@ -174,6 +174,36 @@ fn a_camera_drag_is_one_undo_step() {
     assert_eq!(h.state().preset.params.camera, after, "and one redo brings it back");
 }
 
+/// The wheel zooms with previews while it turns (egui spreads a notch over several frames) and
+/// the full frame once it has settled; the whole zoom is one undo step.
+#[test]
+fn a_wheel_zoom_previews_while_it_turns_and_is_one_undo_step() {
+    use volstudio::ui::WHEEL_SETTLE;
+    let app = StudioApp::with_defaults(RenderMode::Off);
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).with_step_dt(0.05).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    h.run();
+    let before = h.state().preset.params.camera.distance;
+    h.hover_at(egui::pos2(800.0, 300.0));
+    h.step();
+    assert!(!h.state().interacting());
+    for notch in 0..3 {
+        h.event(egui::Event::MouseWheel { unit: egui::MouseWheelUnit::Line, delta: egui::vec2(0.0, 1.0), phase: egui::TouchPhase::Move, source: egui::MouseWheelSource::Wheel, modifiers: egui::Modifiers::NONE });
+        h.step();
+        assert!(h.state().interacting(), "notch {notch}: the view previews while the wheel turns");
+    }
+    // 1 s of frames at 50 ms: the smooth scroll runs out, then the zoom settles.
+    for _ in 0..20 {
+        h.step();
+    }
+    assert!(WHEEL_SETTLE < 0.5);
+    assert!(!h.state().interacting(), "the full frame once the wheel has settled");
+    let zoomed = h.state().preset.params.camera.distance;
+    assert!(zoomed < before, "the wheel zooms in: {before} → {zoomed}");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().preset.params.camera.distance, before, "one Ctrl+Z undoes the whole zoom");
+}
+
 #[test]
 fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() {
     use volstudio::render::params::QualityLevel;

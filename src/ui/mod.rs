@@ -110,12 +110,17 @@ pub struct StudioApp {
     /// The accuracy estimate's prepared scene, kept between estimates: a new view or setting of
     /// the same timestep takes new parameters instead of preparing the volume again.
     accuracy_scene: AccuracyScene,
-    /// Edits while the pointer is held (a drag of the camera, a slider, a point) are one undo step.
+    /// Edits while the pointer is held (a drag of the camera, a slider, a point) or the wheel
+    /// zooms are one undo step.
     coalescing: bool,
     /// What is remembered between runs, and where (nowhere unless [`StudioApp::with_memory`]).
     pub memory: memory::Memory,
     memory_path: Option<std::path::PathBuf>,
+    /// Whether the camera is moving (a drag, or the wheel within [`WHEEL_SETTLE`]): the view
+    /// renders previews meanwhile.
     interacting: bool,
+    /// When (egui's input time) the wheel last zoomed the view.
+    last_wheel: Option<f64>,
     /// The previews' step in voxels, adapted to their measured time ([`next_preview_step`]).
     preview_step: f64,
     viewport_size: (usize, usize),
@@ -216,6 +221,11 @@ pub const PREVIEW_WAIT: std::time::Duration = std::time::Duration::from_millis(1
 /// and paint.
 pub const PREVIEW_TARGET: f64 = 0.04;
 
+/// How long (seconds) after the wheel's last turn the zoom counts as ended: the view renders
+/// previews while the wheel turns (egui spreads each notch over several frames) and refines
+/// once, this long after it stops; the whole zoom is one undo step.
+pub const WHEEL_SETTLE: f64 = 0.2;
+
 /// The coarsest preview step (voxels): beyond it a preview misses thin features altogether.
 pub const MAX_PREVIEW_STEP: f64 = 4.0;
 
@@ -289,6 +299,7 @@ impl StudioApp {
             memory: memory::Memory::default(),
             memory_path: None,
             interacting: false,
+            last_wheel: None,
             preview_step: 1.0,
             viewport_size: (256, 256),
             bottom: BottomTab::Opacity,
@@ -755,9 +766,9 @@ impl StudioApp {
     }
 
     /// Notices edits made by the widgets this frame: validates, records undo, asks for a render.
-    /// Edits made while the pointer is held down (`pointer_down`) join one undo step.
-    fn after_edits(&mut self, pointer_down: bool) {
-        if !pointer_down {
+    /// Edits made while the pointer is held down or the camera moves (`held`) join one undo step.
+    fn after_edits(&mut self, held: bool) {
+        if !held {
             self.coalescing = false;
         }
         // A knob moved away from the named level: the level no longer describes the preset.
@@ -773,7 +784,7 @@ impl StudioApp {
                     if !self.coalescing {
                         self.undo.push(before);
                         self.redo.clear();
-                        self.coalescing = pointer_down;
+                        self.coalescing = held;
                     }
                     self.generation += 1;
                     self.error = None;
@@ -831,8 +842,9 @@ impl StudioApp {
         });
         egui::CentralPanel::default().frame(unfilled(egui::Frame::central_panel(&ctx.global_style()))).show(ui, |ui| self.viewport_ui(ui));
         browser::browser_ui(self, &ctx);
-        let pointer_down = ctx.input(|i| i.pointer.any_down());
-        self.after_edits(pointer_down);
+        // A drag, or a zoom until the wheel settles, is one undo step.
+        let held = ctx.input(|i| i.pointer.any_down()) || self.interacting;
+        self.after_edits(held);
         let d = &self.difference;
         let now = (d.on, d.gain, d.on.then(|| d.b_of(&self.preset)));
         if now != self.last_difference {
@@ -896,25 +908,41 @@ impl StudioApp {
             ui.painter().rect_filled(rect, 0.0, egui::Color32::from_black_alpha(160));
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Drop a volume, a preset (.json) or a volstudio screenshot (.png)", egui::FontId::proportional(18.0), egui::Color32::WHITE);
         }
-        // Orbit with the primary button, zoom with the wheel.
+        // Orbit with the primary button, zoom with the wheel: previews while either moves the
+        // camera, the full frame when it stops.
         if response.dragged() {
             let d = response.drag_delta();
             let c = &mut self.preset.params.camera;
             c.azimuth_deg -= d.x as f64 * 0.5;
             c.elevation_deg = (c.elevation_deg + d.y as f64 * 0.5).clamp(-89.0, 89.0);
-            self.interacting = true;
-        } else if self.interacting {
-            // The drag ended: render again at full size.
-            self.interacting = false;
-            self.generation += 1;
         }
+        let now = ui.input(|i| i.time);
         if response.hovered() {
             let scroll = ui.input(|i| i.smooth_scroll_delta.y);
             if scroll != 0.0 {
                 let c = &mut self.preset.params.camera;
                 c.distance = (c.distance * (1.0 - scroll as f64 * 0.002)).clamp(0.5, 100.0);
+                self.last_wheel = Some(now);
             }
         }
+        let wheeling = self.last_wheel.is_some_and(|t| now - t < WHEEL_SETTLE);
+        if response.dragged() || wheeling {
+            self.interacting = true;
+            if wheeling {
+                // Nothing else may come to end the zoom: look again once it has settled.
+                ui.ctx().request_repaint_after(std::time::Duration::from_secs_f64(WHEEL_SETTLE));
+            }
+        } else if self.interacting {
+            // The drag or the zoom ended: render again at full size.
+            self.interacting = false;
+            self.last_wheel = None;
+            self.generation += 1;
+        }
+    }
+
+    /// Whether the camera is moving (the view shows previews).
+    pub fn interacting(&self) -> bool {
+        self.interacting
     }
 
     /// Remembers the session in `path` (recent files now, the last volume and preset on exit).
