@@ -882,10 +882,11 @@ fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
 /// While the camera moves, the previews' step adapts to their measured time (as VTK's mappers
 /// adjust their sample distance to meet an interactive rate): toward the step that meets
 /// `PREVIEW_TARGET`, never finer than 1 voxel or the preset's step, never coarser than
-/// `MAX_PREVIEW_STEP`, and not swung by one slow frame.
+/// `MAX_PREVIEW_STEP`, and not swung by one slow frame; a full frame raises it beforehand to what
+/// its time suggests.
 #[test]
 fn the_preview_step_adapts_to_the_previews_time_within_its_bounds() {
-    use volstudio::ui::{next_preview_step, preview_step_bounds, MAX_PREVIEW_STEP, PREVIEW_TARGET};
+    use volstudio::ui::{next_preview_step, preview_step_after_full_frame, preview_step_bounds, MAX_PREVIEW_STEP, PREVIEW_FRACTION, PREVIEW_TARGET};
     assert_eq!(preview_step_bounds(0.5), (1.0, MAX_PREVIEW_STEP));
     assert_eq!(preview_step_bounds(2.0), (2.0, MAX_PREVIEW_STEP));
     assert_eq!(preview_step_bounds(6.0), (6.0, 6.0), "a preset coarser than the cap keeps its step");
@@ -910,4 +911,14 @@ fn the_preview_step_adapts_to_the_previews_time_within_its_bounds() {
     // Nothing measured (a zero or broken time): the finest step.
     assert_eq!(next_preview_step(3.0, f64::NAN, least, most), least);
     assert_eq!(next_preview_step(3.0, 0.0, least, most), least);
+    // A full frame raises the step to where a preview, PREVIEW_FRACTION of it, meets the target.
+    let full = 0.45;
+    let seeded = preview_step_after_full_frame(1.0, 1.0, full, least, most);
+    assert!((seeded * PREVIEW_TARGET - full * PREVIEW_FRACTION).abs() < 1e-12, "{seeded}");
+    assert!(seeded > 2.0 && seeded < most, "0.45 s at 1 voxel: a first preview at {seeded:.2} voxels");
+    assert_eq!(preview_step_after_full_frame(3.5, 1.0, full, least, most), 3.5, "never lowered");
+    assert_eq!(preview_step_after_full_frame(1.0, 1.0, 0.05, least, most), 1.0, "a fast frame leaves it");
+    assert_eq!(preview_step_after_full_frame(1.0, 1.0, 30.0, least, most), most);
+    assert_eq!(preview_step_after_full_frame(2.0, 1.0, f64::NAN, least, most), 2.0);
+    assert_eq!(preview_step_after_full_frame(f64::NAN, 1.0, f64::NAN, least, most), least);
 }

@@ -249,6 +249,25 @@ pub fn next_preview_step(step: f64, seconds: f64, least: f64, most: f64) -> f64 
     (step * ideal).sqrt().clamp(least, most)
 }
 
+/// What a preview (a quarter of the width and height, no jitter) costs against the full frame at
+/// the same step, its time taken as proportional to 1/step: under Xvfb at 256³, previews at
+/// 1.9–3.1 voxels took 42–59 ms after a full frame of 0.48 s at 1 voxel, 0.23–0.27 of it (a
+/// sixteenth of the rays, but far less coherent ones, and the frame's fixed costs stay).
+pub const PREVIEW_FRACTION: f64 = 0.25;
+
+/// The previews' step after a full frame (at `full_step` voxels, `seconds` long): raised to the
+/// step at which a preview would meet [`PREVIEW_TARGET`] if it cost [`PREVIEW_FRACTION`] of that
+/// frame, so that the first preview of a drag is not the slowest; never lowered (the previews' own
+/// times, [`next_preview_step`], are the better measure, and lower it as they come), within
+/// `least..=most`.
+pub fn preview_step_after_full_frame(current: f64, full_step: f64, seconds: f64, least: f64, most: f64) -> f64 {
+    let current = if current.is_finite() { current.clamp(least, most) } else { least };
+    if !(full_step.is_finite() && full_step > 0.0 && seconds.is_finite() && seconds > 0.0) {
+        return current;
+    }
+    (full_step * seconds * PREVIEW_FRACTION / PREVIEW_TARGET).clamp(least, most).max(current)
+}
+
 /// The largest screenshot edge (16384: 1 GiB of f64 pixels at most, and every GPU's tiling works).
 pub const MAX_SHOT_EDGE: usize = 16384;
 
@@ -1159,9 +1178,11 @@ impl StudioApp {
             }
         }
         self.frame_seconds = r.seconds;
+        let (least, most) = preview_step_bounds(self.preset.params.quality.step_voxels);
         if let Some(step) = r.preview_step {
-            let (least, most) = preview_step_bounds(self.preset.params.quality.step_voxels);
             self.preview_step = next_preview_step(step, r.seconds, least, most);
+        } else if !r.partial && r.difference.is_none() {
+            self.preview_step = preview_step_after_full_frame(self.preview_step, self.preset.params.quality.step_voxels, r.seconds, least, most);
         }
         if !r.partial {
             self.displayed_generation = r.generation;
