@@ -242,11 +242,14 @@ pub fn preview_step_bounds(preset_step: f64) -> (f64, f64) {
 /// painting meanwhile) does not swing it, within `least..=most`. The sample-distance adjustment
 /// VTK's volume mappers make to meet an interactive frame rate, from measured frame times.
 pub fn next_preview_step(step: f64, seconds: f64, least: f64, most: f64) -> f64 {
-    if !(step.is_finite() && step > 0.0 && seconds.is_finite() && seconds > 0.0) {
-        return least;
-    }
-    let ideal = step * seconds / PREVIEW_TARGET;
+    let Some(ideal) = step_meeting_target(step, seconds) else { return least };
     (step * ideal).sqrt().clamp(least, most)
+}
+
+/// The step at which a frame that took `seconds` at `step` voxels would take [`PREVIEW_TARGET`],
+/// its time taken as proportional to 1/step; None for a broken step or time.
+fn step_meeting_target(step: f64, seconds: f64) -> Option<f64> {
+    (step.is_finite() && step > 0.0 && seconds.is_finite() && seconds > 0.0).then(|| step * seconds / PREVIEW_TARGET)
 }
 
 /// What a preview (a quarter of the width and height, no jitter) costs against the full frame at
@@ -262,10 +265,8 @@ pub const PREVIEW_FRACTION: f64 = 0.25;
 /// `least..=most`.
 pub fn preview_step_after_full_frame(current: f64, full_step: f64, seconds: f64, least: f64, most: f64) -> f64 {
     let current = if current.is_finite() { current.clamp(least, most) } else { least };
-    if !(full_step.is_finite() && full_step > 0.0 && seconds.is_finite() && seconds > 0.0) {
-        return current;
-    }
-    (full_step * seconds * PREVIEW_FRACTION / PREVIEW_TARGET).clamp(least, most).max(current)
+    let Some(ideal) = step_meeting_target(full_step, seconds * PREVIEW_FRACTION) else { return current };
+    ideal.clamp(least, most).max(current)
 }
 
 /// The largest screenshot edge (16384: 1 GiB of f64 pixels at most, and every GPU's tiling works).
@@ -1079,11 +1080,10 @@ impl StudioApp {
     }
 
     /// Keeps the accuracy readout current: one background estimate at a time, at 64 pixels
-    /// across; an estimate for an older view stops ([`StudioApp::cancel_stale_accuracy`]) and
-    /// restarts for the current one once its frame has shown.
+    /// across; an estimate for an older view has been stopped ([`StudioApp::cancel_stale_accuracy`],
+    /// before `pump`) and restarts for the current one once its frame has shown.
     fn pump_accuracy(&mut self, ctx: &egui::Context) {
         use std::sync::atomic::AtomicBool;
-        self.cancel_stale_accuracy();
         if self.mode == RenderMode::Off || self.interacting {
             return;
         }
