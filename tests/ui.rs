@@ -879,6 +879,27 @@ fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
     assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off again");
 }
 
+/// A preview that finishes after the camera has stopped is not shown when the full frame is
+/// already asked for (the window would repaint for a view it is leaving, on the cores the full
+/// frame needs); one followed by another preview is shown meanwhile. The worker renders the
+/// newest request, so the older ones waiting are dropped either way.
+#[test]
+fn a_preview_overtaken_by_the_full_frame_is_dropped_and_one_overtaken_by_a_preview_is_shown() {
+    use std::sync::mpsc;
+    use volstudio::ui::{after_preview, Next};
+    // (generation, is a preview)
+    let (tx, rx) = mpsc::channel::<(u32, bool)>();
+    let is_preview = |q: &(u32, bool)| q.1;
+    assert_eq!(after_preview(&rx, is_preview), Next::Nothing);
+    tx.send((2, true)).unwrap();
+    tx.send((3, false)).unwrap();
+    assert_eq!(after_preview(&rx, is_preview), Next::FullFrame((3, false)), "the camera stopped");
+    tx.send((4, false)).unwrap();
+    tx.send((5, true)).unwrap();
+    assert_eq!(after_preview(&rx, is_preview), Next::Preview((5, true)), "moving again: the newest is a preview");
+    assert_eq!(after_preview(&rx, is_preview), Next::Nothing, "nothing left waiting");
+}
+
 /// While the camera moves, the previews' step adapts to their measured time (as VTK's mappers
 /// adjust their sample distance to meet an interactive rate): toward the step that meets
 /// `PREVIEW_TARGET`, never finer than 1 voxel or the preset's step, never coarser than

@@ -1268,6 +1268,34 @@ impl ViewRenderers {
 /// The accuracy estimate's scene: the volume and timestep it was prepared from, and the scene.
 type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize, crate::render::cpu::Scene)>>>;
 
+/// What the window asked for while a preview rendered ([`after_preview`]).
+#[derive(Debug, PartialEq)]
+pub enum Next<T> {
+    /// A full frame: the preview is not shown. On a software GPU every repaint of the window
+    /// costs tens of milliseconds of the cores the full frame needs (under Xvfb at 256³ the
+    /// window's painting took about 0.8 of the two cores for the first 0.25 s of the full frame
+    /// after a drag), and the full frame replaces the preview within a second.
+    FullFrame(T),
+    /// Another preview: this one is shown meanwhile (dropping it would leave the view as it was
+    /// while the camera keeps moving).
+    Preview(T),
+    Nothing,
+}
+
+/// The newest of the requests waiting after a preview (older ones are dropped, as the worker
+/// always renders the newest), and whether it supersedes the preview: a full frame does.
+pub fn after_preview<T>(rx: &mpsc::Receiver<T>, is_preview: impl Fn(&T) -> bool) -> Next<T> {
+    let mut newest = None;
+    while let Ok(q) = rx.try_recv() {
+        newest = Some(q);
+    }
+    match newest {
+        Some(q) if !is_preview(&q) => Next::FullFrame(q),
+        Some(q) => Next::Preview(q),
+        None => Next::Nothing,
+    }
+}
+
 /// Renders the newest request, skipping older ones. Multiple scattering on the GPU shows its
 /// image after each pass of samples, and a newer request ends it between passes.
 fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
@@ -1309,6 +1337,18 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         let (image, renderer) = r.render(&req.volume, req.timestep, params, w, h, req.renderer, 0, req.preview, &mut progress);
         if next.is_some() {
             continue; // superseded between passes: the newer request renders instead
+        }
+        if req.preview {
+            match after_preview(&rx, |q| q.preview) {
+                Next::FullFrame(newer) => {
+                    // The camera stopped while this preview rendered: the full frame follows
+                    // at once, and the window is not woken to paint a view it is leaving.
+                    next = Some(newer);
+                    continue;
+                }
+                Next::Preview(newer) => next = Some(newer),
+                Next::Nothing => {}
+            }
         }
         let (image, difference) = match &req.compare {
             None => (image, None),
