@@ -51,6 +51,8 @@ struct Uniforms {
     // multiple scattering: majorant extinction τ_max per world unit; most bounces; first sample
     // of this pass; samples in this pass
     path: vec4<f32>,
+    // x: the stride of the workgroup rows' order (`row_stride`), y: the rows of workgroups.
+    rows: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
@@ -807,8 +809,20 @@ fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitt
 // #endif
 
 // #if RAYMARCH
+// Workgroup row r marches the image's row of 8 × 8 tiles (r · stride) mod rows, stride coprime
+// to rows and near rows / φ. A software GPU (llvmpipe) hands each of its threads a contiguous
+// share of the workgroups, rows at a time: in image order, on two cores one thread would march
+// the top half and the other the bottom half, and where the volume fills one half more (a view
+// panned or tilted) one core would idle while the other finished. In this order each share is
+// spread over the whole image.
 @compute @workgroup_size(8, 8, 1)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let row = (wg.y * u32(u.rows.x)) % max(u32(u.rows.y), 1u);
+    march(vec3<u32>(wg.x * 8u + lid.x, row * 8u + lid.y, 0u));
+}
+
+// One pixel of the tile (gid: its pixel in the tile).
+fn march(gid: vec3<u32>) {
     let tw = u32(u.image.x);
     let th = u32(u.image.y);
     if (gid.x >= tw || gid.y >= th) {

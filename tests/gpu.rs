@@ -176,8 +176,38 @@ fn uniform_mirror_matches_nagas_layout() {
     let ty = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Uniforms")).map(|(_, t)| t).expect("struct Uniforms");
     let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("Uniforms is not a struct") };
     assert_eq!(*span as usize, std::mem::size_of::<Uniforms>(), "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl");
-    assert_eq!(members.len(), 28);
+    assert_eq!(members.len(), 29);
     assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("lights")).map(|m| m.offset), Some(14 * 16));
+    assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("rows")).map(|m| m.offset as usize), Some(std::mem::offset_of!(Uniforms, rows)));
+}
+
+/// The ray marcher marches its rows of 8 × 8 tiles in the order r ↦ (r · stride) mod rows: every
+/// row once, and any contiguous share of the workgroup rows (what each of a software GPU's threads
+/// takes) spread over the whole image, where image order would give one thread the top and the
+/// other the bottom (a view with the volume in one half then left a core idle: measured 0.29–0.31 s
+/// against 0.38–0.48 s a frame at 917 × 486). Image-level equality with the reference is the GPU
+/// tests' part.
+#[test]
+fn the_workgroup_rows_march_every_row_once_with_each_share_spread_over_the_image() {
+    use volstudio::gpu::uniforms::row_stride;
+    for rows in 1..=300u32 {
+        let s = row_stride(rows);
+        let mut order: Vec<u32> = (0..rows).map(|r| (r * s) % rows).collect();
+        // The share of each of 2 and 4 threads: how much of it lies in the top half of the image.
+        for threads in [2u32, 4] {
+            if rows < 32 && threads == 4 || rows < 8 {
+                continue;
+            }
+            let n = (rows / threads) as usize;
+            for share in order.chunks(n).take(threads as usize) {
+                let top = share.iter().filter(|&&r| (r as f64) < rows as f64 / 2.0).count() as f64 / share.len() as f64;
+                let allowed = if rows < 32 { 0.17 } else if threads == 2 { 0.13 } else { 0.17 };
+                assert!((top - 0.5).abs() <= allowed, "{rows} rows, stride {s}, {threads} threads: a share {:.0} % in the top half", top * 100.0);
+            }
+        }
+        order.sort_unstable();
+        assert!(order.iter().enumerate().all(|(i, &r)| r == i as u32), "{rows} rows, stride {s}: not every row once");
+    }
 }
 
 #[test]

@@ -35,6 +35,7 @@ pub struct Uniforms {
     pub preint: [f32; 4],
     pub value_map: [f32; 4],
     pub path: [f32; 4],
+    pub rows: [f32; 4],
 }
 
 fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
@@ -86,6 +87,26 @@ impl Uniforms {
             preint: [p.quality.preintegration_size.max(2) as f32, (s.step() / s.opacity_unit()) as f32, 0.0, 0.0],
             // The renderer sets the pass (first sample, samples) of multiple scattering.
             path: [if p.optics.model == crate::render::params::OpticalModel::MultipleScattering { s.path_majorant() as f32 } else { 0.0 }, p.optics.max_bounces as f32, 0.0, 0.0],
+            // The order of the ray marcher's rows of 8 × 8 workgroups (`main` in raymarch.wgsl).
+            rows: [row_stride(th.div_ceil(8) as u32) as f32, th.div_ceil(8) as f32, 0.0, 0.0],
         }
     }
+}
+
+/// The stride of the order in which the ray marcher's workgroup rows march the image's rows of
+/// tiles (row r marches (r · stride) mod `rows`): coprime to `rows`, so every row is marched once,
+/// and the nearest such to `rows` / φ, so that any contiguous run of workgroup rows (the share a
+/// software GPU's thread takes) is spread evenly over the image.
+pub fn row_stride(rows: u32) -> u32 {
+    if rows <= 2 {
+        return 1;
+    }
+    let gcd = |mut a: u32, mut b: u32| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let ideal = (rows as f64 / 1.618_033_988_749_895).round() as u32;
+    (0..rows).flat_map(|d| [ideal.saturating_sub(d), ideal + d]).find(|&s| s >= 1 && s < rows && gcd(s, rows) == 1).unwrap_or(1)
 }
