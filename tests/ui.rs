@@ -879,6 +879,33 @@ fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
     assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off again");
 }
 
+/// While the camera moves the window waits for the preview of the view it just asked for: an
+/// older preview arriving first does not end the wait (painting on it, the window would paint
+/// while the newest renders), the wait is bounded, and what has arrived is shown either way.
+#[test]
+fn the_window_waits_for_the_newest_preview_not_the_one_before_it() {
+    use std::sync::mpsc;
+    use std::time::{Duration, Instant};
+    use volstudio::ui::newest_until;
+    let (tx, rx) = mpsc::channel::<u32>();
+    let sender = std::thread::spawn(move || {
+        tx.send(1).unwrap();
+        std::thread::sleep(Duration::from_millis(60));
+        tx.send(2).unwrap();
+        std::thread::sleep(Duration::from_millis(400));
+        tx.send(3).unwrap();
+    });
+    let t = Instant::now();
+    assert_eq!(newest_until(&rx, |&g| g >= 2, Duration::from_secs(5)), Some(2), "the older one does not end the wait");
+    assert!(t.elapsed() >= Duration::from_millis(50), "returned after {:?}, before the wanted one was sent", t.elapsed());
+    let t = Instant::now();
+    assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::from_millis(30)), None, "nothing came within the bound");
+    assert!(t.elapsed() < Duration::from_millis(300), "the bound holds: {:?}", t.elapsed());
+    assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::ZERO), None, "no wait: only what is waiting");
+    sender.join().unwrap();
+    assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::ZERO), Some(3));
+}
+
 /// A preview that finishes after the camera has stopped is not shown when the full frame is
 /// already asked for (the window would repaint for a view it is leaving, on the cores the full
 /// frame needs); one followed by another preview is shown meanwhile. The worker renders the

@@ -1052,14 +1052,13 @@ impl StudioApp {
             // the pointer's motion arrives faster than either (at 256³, four interleaved drags:
             // previews took a median 0.07–0.17 s a drag this way, 0.11–0.14 s painting on every
             // motion; 0.06–0.08 s headless). The motion meanwhile adds up into the next drag.
-            if self.interacting && self.displayed_generation < self.shown_generation {
-                if let Ok(r) = rx.recv_timeout(PREVIEW_WAIT) {
-                    latest = Some(r);
-                }
-            }
-            while let Ok(r) = rx.try_recv() {
-                latest = Some(r);
-            }
+            // It waits for the preview of the view just asked for, not the older one that may
+            // arrive first: painting on that one, the window would paint while the newest
+            // preview renders, the two sharing the cores, and stay in that phase (under Xvfb at
+            // 256³ previews took 0.12 s in it against 0.02 s).
+            let wanted = self.shown_generation;
+            let wait = if self.interacting && self.displayed_generation < wanted { PREVIEW_WAIT } else { std::time::Duration::ZERO };
+            latest = newest_until(rx, |r: &Rendered| r.generation >= wanted && !r.partial, wait);
         }
         if let Some(r) = latest {
             self.show(ctx, r);
@@ -1267,6 +1266,33 @@ impl ViewRenderers {
 
 /// The accuracy estimate's scene: the volume and timestep it was prepared from, and the scene.
 type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize, crate::render::cpu::Scene)>>>;
+
+/// The newest of the messages that arrive on `rx` until one `is_wanted` arrives or `timeout`
+/// passes, and any waiting then (none: `None`).
+pub fn newest_until<T>(rx: &mpsc::Receiver<T>, is_wanted: impl Fn(&T) -> bool, timeout: std::time::Duration) -> Option<T> {
+    let deadline = std::time::Instant::now() + timeout;
+    let mut latest = None;
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        match rx.recv_timeout(left) {
+            Ok(r) => {
+                let done = is_wanted(&r);
+                latest = Some(r);
+                if done {
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+    }
+    while let Ok(r) = rx.try_recv() {
+        latest = Some(r);
+    }
+    latest
+}
 
 /// What the window asked for while a preview rendered ([`after_preview`]).
 #[derive(Debug, PartialEq)]
