@@ -1267,6 +1267,11 @@ impl ViewRenderers {
 /// The accuracy estimate's scene: the volume and timestep it was prepared from, and the scene.
 type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize, crate::render::cpu::Scene)>>>;
 
+/// The newest of the messages waiting on `rx` (the older ones are dropped), if any.
+fn newest_waiting<T>(rx: &mpsc::Receiver<T>) -> Option<T> {
+    rx.try_iter().last()
+}
+
 /// The newest of the messages that arrive on `rx` until one `is_wanted` arrives or `timeout`
 /// passes, and any waiting then (none: `None`).
 pub fn newest_until<T>(rx: &mpsc::Receiver<T>, is_wanted: impl Fn(&T) -> bool, timeout: std::time::Duration) -> Option<T> {
@@ -1288,10 +1293,7 @@ pub fn newest_until<T>(rx: &mpsc::Receiver<T>, is_wanted: impl Fn(&T) -> bool, t
             Err(_) => break,
         }
     }
-    while let Ok(r) = rx.try_recv() {
-        latest = Some(r);
-    }
-    latest
+    newest_waiting(rx).or(latest)
 }
 
 /// What the window asked for while a preview rendered ([`after_preview`]).
@@ -1311,11 +1313,7 @@ pub enum Next<T> {
 /// The newest of the requests waiting after a preview (older ones are dropped, as the worker
 /// always renders the newest), and whether it supersedes the preview: a full frame does.
 pub fn after_preview<T>(rx: &mpsc::Receiver<T>, is_preview: impl Fn(&T) -> bool) -> Next<T> {
-    let mut newest = None;
-    while let Ok(q) = rx.try_recv() {
-        newest = Some(q);
-    }
-    match newest {
+    match newest_waiting(rx) {
         Some(q) if !is_preview(&q) => Next::FullFrame(q),
         Some(q) => Next::Preview(q),
         None => Next::Nothing,
@@ -1335,7 +1333,7 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
                 Err(_) => return,
             },
         };
-        while let Ok(newer) = rx.try_recv() {
+        if let Some(newer) = newest_waiting(&rx) {
             req = newer;
         }
         let t = std::time::Instant::now();
