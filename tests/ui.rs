@@ -195,7 +195,8 @@ fn a_wheel_zoom_previews_while_it_turns_and_is_one_undo_step() {
     for _ in 0..20 {
         h.step();
     }
-    assert!(WHEEL_SETTLE < 0.5);
+    // The 1 s of frames above outlasts the settle time (checked when the tests compile).
+    const { assert!(WHEEL_SETTLE < 0.5) };
     assert!(!h.state().interacting(), "the full frame once the wheel has settled");
     let zoomed = h.state().preset.params.camera.distance;
     assert!(zoomed < before, "the wheel zooms in: {before} → {zoomed}");
