@@ -956,27 +956,41 @@ fn march(gid: vec3<u32>) {
     let r_unit = u.voxel_runit.w;
     var c = vec3<f32>(0.0);
     var trans = 1.0;
-    for (var j = 0u; j < n; j++) {
+    var j = 0u;
+    loop {
+// #if SKIP
+        // Past the empty bricks first, in a loop of its own whose body is a brick lookup: a
+        // software GPU (llvmpipe) runs both sides of a branch for every lane of a SIMD group, so
+        // a skip taken inside the sample loop cost as much as a sample. The samples skipped
+        // would each add exactly nothing.
+        loop {
+            if (j >= n) {
+                break;
+            }
+// #if BTF
+            let si = n - 1u - j;
+            let skip = empty_samples(o, d, o + d * (t0 + (f32(si) + jitter) * ds), si, t0, jitter, ds, n, true);
+// #else
+            let skip = empty_samples(o, d, o + d * (t0 + (f32(j) + jitter) * ds), j, t0, jitter, ds, n, false);
+// #endif
+            if (skip == 0u) {
+                break;
+            }
+            j += skip;
+        }
+// #endif
+        if (j >= n) {
+            break;
+        }
 // #if BTF
         // Back to front over the same sample positions.
         let i = n - 1u - j;
 // #else
         let i = j;
 // #endif
+        j += 1u;
         let t = t0 + (f32(i) + jitter) * ds;
         let x = o + d * t;
-// #if SKIP
-// #if BTF
-        let skip = empty_samples(o, d, x, i, t0, jitter, ds, n, true);
-// #else
-        let skip = empty_samples(o, d, x, i, t0, jitter, ds, n, false);
-// #endif
-        if (skip > 0u) {
-            // Those samples would each add exactly nothing.
-            j += skip - 1u;
-            continue;
-        }
-// #endif
         let dv = clamp((t - t0) / max(len, 1e-30), 0.0, 1.0);
         let seg = clamp(t1 - t, 0.0, ds);
 // #if PREINT
