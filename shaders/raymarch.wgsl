@@ -959,10 +959,10 @@ fn march(gid: vec3<u32>) {
     var j = 0u;
     loop {
 // #if SKIP
-        // Past the empty bricks first, in a loop of its own whose body is a brick lookup: a
-        // software GPU (llvmpipe) runs both sides of a branch for every lane of a SIMD group, so
-        // a skip taken inside the sample loop cost as much as a sample. The samples skipped
-        // would each add exactly nothing.
+        // Past the empty bricks first, in a loop of its own whose body is a brick lookup: on a
+        // software GPU (llvmpipe) a skip taken inside the sample loop cost about as much as a
+        // sample (as if both sides of the branch ran for every lane of a SIMD group), 5–10 % of
+        // a frame. The samples skipped would each add exactly nothing.
         loop {
             if (j >= n) {
                 break;
