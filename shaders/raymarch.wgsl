@@ -72,9 +72,26 @@ struct Uniforms {
 @group(0) @binding(7) var linear_clamp: sampler;
 // #endif
 
+// Lavapipe (Mesa's software Vulkan) compiles a shader again, with the uniforms' values folded
+// in, at every dispatch once any of its branch or loop conditions follows from uniform-buffer
+// loads and constants alone (`lvp_find_inlinable_uniforms`): every new camera cost a compilation,
+// 0.17–0.3 s a frame on a 2-core Xeon. `opaque(x)` is x plus a zero that the compiler cannot see
+// through (each entry point sets it from an input that is 0 at run time), so a condition on it
+// follows from the uniforms no longer. A test holds every composed variant to this.
+var<private> opaque_zero: u32;
+
+fn opaque(x: f32) -> f32 {
+    return x + f32(opaque_zero);
+}
+
+// The number of lights, opaque to uniform inlining.
+fn light_count() -> u32 {
+    return u32(opaque(u.light_count.x));
+}
+
 // 0^0 := 1 and negative bases clamp to 0 (SPEC §0): WGSL's pow(0, 0) is undefined.
 fn safe_pow(x: f32, e: f32) -> f32 {
-    if (e == 0.0) {
+    if (opaque(e) == 0.0) {
         return 1.0;
     }
     return pow(max(x, 0.0), e);
@@ -88,7 +105,7 @@ fn pcg_hash(v: u32) -> u32 {
 
 fn opacity_correct(a: f32, r: f32) -> f32 {
     let aa = clamp(a, 0.0, 1.0);
-    if (r <= 0.0) {
+    if (opaque(r) <= 0.0) {
         return 0.0;
     }
     if (aa >= 1.0) {
@@ -267,7 +284,7 @@ fn classify(v: f32, g: f32) -> vec4<f32> {
     let lo = u.lut_range.x;
     let hi = u.lut_range.y;
     var t = 0.0;
-    if (hi > lo) {
+    if (opaque(hi) > lo) {
         t = clamp((v - lo) / (hi - lo), 0.0, 1.0) * f32(n - 1u);
     }
     let i = min(u32(floor(t)), n - 2u);
@@ -369,7 +386,7 @@ fn facing(n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
 fn blinn_phong(c: vec3<f32>, n_in: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     let n = facing(n_in, v);
     var o = c * u.shading.x;
-    for (var i = 0u; i < u32(u.light_count.x); i++) {
+    for (var i = 0u; i < light_count(); i++) {
         let l = u.lights[2u * i].xyz;
         let inten = u.lights[2u * i].w;
         let lc = u.lights[2u * i + 1u].xyz;
@@ -424,7 +441,7 @@ fn preintegrated(vf: f32, vb: f32) -> vec4<f32> {
     let hi = u.lut_range.y;
     var tf = 0.0;
     var tb = 0.0;
-    if (hi > lo) {
+    if (opaque(hi) > lo) {
         tf = clamp((vf - lo) / (hi - lo), 0.0, 1.0) * f32(n - 1u);
         tb = clamp((vb - lo) / (hi - lo), 0.0, 1.0) * f32(n - 1u);
     }
@@ -516,7 +533,7 @@ fn shade_classified(x: vec3<f32>, v: vec3<f32>, dv: f32, r: f32, g: f32, has_nor
         let mu = max(abs(dot(n, v)), 1e-4);
         var b = vec3<f32>(0.0);
         var tr = 1.0;
-        for (var i = 0u; i < u32(u.light_count.x); i++) {
+        for (var i = 0u; i < light_count(); i++) {
             let l = u.lights[2u * i].xyz;
             let mu0 = max(abs(dot(n, l)), 1e-4);
             let bb = u.scatter.x * phase(dot(-l, v)) * mu0 / (mu + mu0) * (1.0 - exp(-tau * (1.0 / mu + 1.0 / mu0)));
@@ -530,7 +547,7 @@ fn shade_classified(x: vec3<f32>, v: vec3<f32>, dv: f32, r: f32, g: f32, has_nor
     if (has_normal) {
         let nn = facing(n, v);
         var t = c * u.tone.x;
-        for (var i = 0u; i < u32(u.light_count.x); i++) {
+        for (var i = 0u; i < light_count(); i++) {
             let l = u.lights[2u * i].xyz;
             let inten = u.lights[2u * i].w;
             let nl = clamp(dot(nn, l), -1.0, 1.0);
@@ -570,7 +587,7 @@ fn shade_classified(x: vec3<f32>, v: vec3<f32>, dv: f32, r: f32, g: f32, has_nor
 fn finish(c: vec3<f32>, a_in: f32) -> vec4<f32> {
     let a = clamp(a_in, 0.0, 1.0);
     let cc = max(c, vec3<f32>(0.0));
-    if (u.background.w > 0.5) {
+    if (opaque(u.background.w) > 0.5) {
         return vec4<f32>(cc, a);
     }
     return vec4<f32>(cc + (1.0 - a) * u.background.rgb, 1.0);
@@ -581,7 +598,8 @@ fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     var t1 = 1e30;
     for (var k = 0; k < 3; k++) {
         let h = u.half_ds[k];
-        if (abs(d[k]) < 1e-30) {
+        // Opaque: a shadow ray's direction is a light's, from the uniforms.
+        if (abs(opaque(d[k])) < 1e-30) {
             if (o[k] < -h || o[k] > h) {
                 return vec2<f32>(1.0, 0.0);
             }
@@ -628,7 +646,7 @@ fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
 // albedo · Φ(−l·v) · transmittance · intensity · colour.
 fn scatter(x: vec3<f32>, d: vec3<f32>, s: vec4<f32>) -> vec4<f32> {
     var c = s.rgb * u.shading.x;
-    for (var i = 0u; i < u32(u.light_count.x); i++) {
+    for (var i = 0u; i < light_count(); i++) {
         let l = u.lights[2u * i].xyz;
         let inten = u.lights[2u * i].w;
         let lc = u.lights[2u * i + 1u].xyz;
@@ -685,7 +703,7 @@ fn rotate_about(d: vec3<f32>, c: f32, phi: f32) -> vec3<f32> {
 
 fn ratio_tracking(x: vec3<f32>, l: vec3<f32>, state: ptr<function, u32>) -> f32 {
     let tt = intersect_box(x, l);
-    let tau_max = u.path.x;
+    let tau_max = opaque(u.path.x);
     if (!(tt.y > tt.x) || tau_max <= 0.0) {
         return 1.0;
     }
@@ -704,13 +722,13 @@ fn ratio_tracking(x: vec3<f32>, l: vec3<f32>, state: ptr<function, u32>) -> f32 
 // One path from the box entry o (direction d, tmax to the exit): (radiance, 1) where it
 // interacted, (background or 0, 0) where it escaped straight through.
 fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32>) -> vec4<f32> {
-    let tau_max = u.path.x;
+    let tau_max = opaque(u.path.x);
     var x = o;
     var dir = d;
     var tmax = tmax_in;
     var thr = vec3<f32>(1.0);
     var radiance = vec3<f32>(0.0);
-    let bounces = u32(u.path.y);
+    let bounces = u32(opaque(u.path.y));
     for (var bounce = 0u; bounce <= bounces; bounce++) {
         var t = 0.0;
         var hit = false;
@@ -735,7 +753,7 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
             radiance += thr * u.background.rgb;
             if (bounce == 0u) {
                 var bg = u.background.rgb;
-                if (u.background.w > 0.5) {
+                if (opaque(u.background.w) > 0.5) {
                     bg = vec3<f32>(0.0);
                 }
                 return vec4<f32>(bg, 0.0);
@@ -743,7 +761,7 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
             break;
         }
         thr *= u.scatter.x * c;
-        for (var i = 0u; i < u32(u.light_count.x); i++) {
+        for (var i = 0u; i < light_count(); i++) {
             let l = u.lights[2u * i].xyz;
             let inten = u.lights[2u * i].w;
             let lc = u.lights[2u * i + 1u].xyz;
@@ -818,6 +836,8 @@ fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitt
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let row = (wg.y * u32(u.rows.x)) % max(u32(u.rows.y), 1u);
+    // The dispatch is one workgroup deep: wg.z is 0.
+    opaque_zero = wg.z;
     march(vec3<u32>(wg.x * 8u + lid.x, row * 8u + lid.y, 0u));
 }
 
@@ -836,7 +856,7 @@ fn march(gid: vec3<u32>) {
     let ys = 1.0 - 2.0 * (py + 0.5) / fh;
     var o = u.eye.xyz;
     var d = u.forward.xyz;
-    if (u.lut_range.w > 0.5) {
+    if (opaque(u.lut_range.w) > 0.5) {
         o = u.eye.xyz + u.right.xyz * (xs * u.image.z) + u.up.xyz * (ys * u.image.z);
     } else {
         d = normalize(u.forward.xyz + u.right.xyz * (xs * u.image.z) + u.up.xyz * (ys * u.image.z));
@@ -846,12 +866,12 @@ fn march(gid: vec3<u32>) {
 // #if MODEL_PATH
     // Sums over this pass's samples, added to the earlier passes'.
     var sum = vec4<f32>(0.0);
-    let first = u32(u.path.z);
-    let count = u32(u.path.w);
+    let first = u32(opaque(u.path.z));
+    let count = u32(opaque(u.path.w));
     for (var s = first; s < first + count; s++) {
         if (!(tt.y > tt.x)) {
             // Outside the box: the background, as an escaped path.
-            if (u.background.w < 0.5) {
+            if (opaque(u.background.w) < 0.5) {
                 sum += vec4<f32>(u.background.rgb, 0.0);
             }
             continue;
@@ -1027,7 +1047,7 @@ fn march(gid: vec3<u32>) {
     out_pixels[idx] = finish(c, 0.0);
 // #endif
 // #if MODEL_ABSORPTION
-    if (u.background.w > 0.5) {
+    if (opaque(u.background.w) > 0.5) {
         out_pixels[idx] = vec4<f32>(0.0, 0.0, 0.0, 1.0 - trans);
     } else {
         out_pixels[idx] = vec4<f32>(u.background.rgb * trans, 1.0);

@@ -16,11 +16,14 @@ struct SliceUniforms {
 struct SliceOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
+    // 0: the instance index of a draw of one instance, for `opaque` (shaders/raymarch.wgsl).
+    @location(1) @interpolate(flat) zero: u32,
 };
 
 // World point → clip space of this tile, the exact inverse of the ray marcher's pixel rays.
 @vertex
-fn vs_main(@location(0) x: vec3<f32>) -> SliceOut {
+fn vs_main(@location(0) x: vec3<f32>, @builtin(instance_index) instance: u32) -> SliceOut {
+    opaque_zero = instance;
     let e = x - u.eye.xyz;
     let xe = dot(e, u.right.xyz);
     let ye = dot(e, u.up.xyz);
@@ -28,7 +31,7 @@ fn vs_main(@location(0) x: vec3<f32>) -> SliceOut {
     let hh = u.image.z;
     let aspect = u.image.w;
     var w = ze;
-    if (u.lut_range.w > 0.5) {
+    if (opaque(u.lut_range.w) > 0.5) {
         w = 1.0;
     }
     // Full-image NDC (times w), then this tile's.
@@ -43,15 +46,17 @@ fn vs_main(@location(0) x: vec3<f32>) -> SliceOut {
     var o: SliceOut;
     o.clip = vec4<f32>(tx * w, ty * w, 0.5 * w, w);
     o.world = x;
+    o.zero = instance;
     return o;
 }
 
 @fragment
 fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
+    opaque_zero = i.zero;
     let x = i.world;
     var o = u.eye.xyz;
     var d = u.forward.xyz;
-    if (u.lut_range.w > 0.5) {
+    if (opaque(u.lut_range.w) > 0.5) {
         // Orthographic: the ray through this point runs along forward from the image plane.
         o = x - d * dot(x - u.eye.xyz, d);
     } else {
