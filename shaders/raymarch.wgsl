@@ -57,7 +57,14 @@ struct Uniforms {
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
 @group(0) @binding(1) var values: texture_3d<f32>;
+// #if LUT_UNIFORM
+// Where the table fits a uniform buffer (src/gpu/mod.rs, `LUT_UNIFORM_ENTRIES`): on a CPU device
+// (lavapipe) a storage-buffer load is a loop over the lanes with a bounds check per component,
+// a uniform-buffer one a plain gather.
+@group(0) @binding(2) var<uniform> lut: array<vec4<f32>, 4096>;
+// #else
 @group(0) @binding(2) var<storage, read> lut: array<vec4<f32>>;
+// #endif
 // #if RAYMARCH
 @group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
 // #endif

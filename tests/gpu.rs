@@ -138,9 +138,9 @@ fn variants() -> Vec<RenderParams> {
 }
 
 /// Every ray-marcher feature set the tests compose: each of `variants()` with the shader's own
-/// trilinear filter and with the texture units', with empty-space skipping where it applies, and
-/// with the values from the texture or from the packed buffer of each width where trilinear
-/// values are read.
+/// trilinear filter and with the texture units', with empty-space skipping where it applies, with
+/// the values from the texture or from the packed buffer of each width where trilinear values are
+/// read, and with the classification table in a uniform or a storage buffer.
 fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
     let vs = variants();
     assert!(vs.len() > 30, "the variant list must not be empty");
@@ -152,7 +152,10 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
         for hw in [false, true] {
             for &skip in &skips {
                 for &bits in packs {
-                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16));
+                    // The table in a uniform buffer (as on a CPU device) with the 8-bit packed
+                    // values and with the texture units' filter, in a storage buffer otherwise.
+                    let lut_uniform = bits == 8 || (bits == 0 && hw);
+                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16).with("LUT_UNIFORM", lut_uniform));
                 }
             }
         }
@@ -528,6 +531,42 @@ fn the_texture_filter_is_used_only_where_exact_and_matches_the_shaders_own() {
         assert!(e.mean_abs < 1e-5 && e.max_abs < 1e-3, "{what}: texture filter vs shader filter {e:?}");
         assert!(a.pixels.iter().any(|q| q[0] > 0.05), "{what}: the image is not blank");
     }
+}
+
+/// On a CPU device a classification table of up to `LUT_UNIFORM_ENTRIES` goes in a uniform
+/// buffer (a gather on lavapipe, where a storage-buffer load is a loop over the lanes): the same
+/// table, so the same pixels as from the storage buffer, for 1D, separable and 2D tables and the
+/// pre-classified orders; a table too large for it stays in the storage buffer.
+#[test]
+fn the_classification_table_in_a_uniform_buffer_changes_no_pixel() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:tissue-bone:24");
+    let mut on = RayMarcher::new();
+    let mut off = RayMarcher::new();
+    off.lut_uniform = false;
+    let mut uniform = 0;
+    for p in variants() {
+        let Ok(f) = Features::of(&p) else { continue };
+        if f.has("MODEL_PATH") {
+            continue; // Monte Carlo: compared statistically elsewhere
+        }
+        let scene = Scene::new(&v, 0, &p, 24, 20);
+        let (lo, hi) = scene.value_range();
+        let table = volstudio::gpu::ClassTable::of(&p, lo, hi);
+        let used = volstudio::gpu::lut_uniform(&ctx, &table);
+        assert_eq!(used, ctx.adapter_info.device_type == wgpu::DeviceType::Cpu && table.entries.len() <= volstudio::gpu::LUT_UNIFORM_ENTRIES, "{} entries", table.entries.len());
+        uniform += used as usize;
+        let a = on.render(&ctx, &scene, &p, 24, 20).unwrap();
+        let b = off.render(&ctx, &scene, &p, 24, 20).unwrap();
+        assert!(a.pixels.iter().flatten().zip(b.pixels.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan())), "{:?}: the uniform buffer's table changed pixels", f.0);
+    }
+    if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
+        assert!(uniform > 30, "only {uniform} variants put the table in the uniform buffer");
+    }
+    // A table of more entries than fit stays in the storage buffer.
+    let mut p = RenderParams::default();
+    p.quality.lut_size = volstudio::gpu::LUT_UNIFORM_ENTRIES + 1;
+    assert!(!volstudio::gpu::lut_uniform(&ctx, &volstudio::gpu::ClassTable::of(&p, 0.0, 1.0)));
 }
 
 #[test]

@@ -167,11 +167,14 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let mut scene = Scene::new(&vol, 0, &params, w, h);
             let format = crate::gpu::values_format(&ctx, &scene, false);
             let packed = !slices && crate::gpu::compose::Features::of(&p).is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
+            let (lo, hi) = scene.value_range();
+            let table = crate::gpu::ClassTable::of(&p, lo, hi);
+            let lut = format!("classification table of {} entries in a {} buffer", table.entries.len(), if !slices && crate::gpu::lut_uniform(&ctx, &table) { "uniform" } else { "storage" });
             device = if packed {
                 let bits = crate::gpu::packed_values_bits(&scene, false);
-                format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })
+                format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}; {lut}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })
             } else {
-                format!("{name}; reconstruction: {filter}; values texture {format:?}")
+                format!("{name}; reconstruction: {filter}; values texture {format:?}; {lut}")
             };
             let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h).map(|i| (i, None)) } else { rm.render(&ctx, scene, &params, w, h).map(|i| (i, rm.last_gpu_seconds)) };
             first_image = Some(draw(&scene)?.0);

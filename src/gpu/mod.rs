@@ -89,7 +89,7 @@ impl GpuContext {
         let adapter = pick.ok_or_else(|| GpuError::NoAdapter(if want.is_empty() { "none at all".into() } else { format!("none of kind {want:?}") }))?;
         let adapter_info = adapter.get_info();
         let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
-        let limits = wgpu::Limits { max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size, max_buffer_size: adapter.limits().max_buffer_size, ..limits };
+        let limits = wgpu::Limits { max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size, max_buffer_size: adapter.limits().max_buffer_size, max_uniform_buffer_binding_size: adapter.limits().max_uniform_buffer_binding_size.max(limits.max_uniform_buffer_binding_size), ..limits };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("volstudio"),
             required_limits: limits,
@@ -203,6 +203,8 @@ pub struct RayMarcher {
     without: Option<String>,
     /// Skip empty bricks where the frame allows it (on by default; off to measure or check it).
     pub skip_empty: bool,
+    /// Whether the classification table goes in a uniform buffer where [`lut_uniform`] allows.
+    pub lut_uniform: bool,
     /// The GPU time of the last frame's compute passes from timestamp queries (all tiles
     /// together), where the device has TIMESTAMP_QUERY.
     pub last_gpu_seconds: Option<f64>,
@@ -591,7 +593,7 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true, last_gpu_seconds: None }
+        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true, lut_uniform: true, last_gpu_seconds: None }
     }
 
     /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
@@ -662,7 +664,8 @@ impl RayMarcher {
             Some((_, bits, _)) => f.with("PACKED", true).with("PACKED8", *bits == 8).with("PACKED16", *bits == 16),
             None => f,
         };
-        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
+        let f = f.with("LUT_UNIFORM", self.lut_uniform && lut_uniform(ctx, &table));
+        let lut_buf = lut_buffer(ctx, &table, f.has("LUT_UNIFORM"));
         let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
         let path = f.has("MODEL_PATH");
         let phase = f.has("PHASE").then(|| {
@@ -827,7 +830,7 @@ pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, st
     let mut entries = vec![
         layout_entry(0, uniform_stages, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
         tex(1),
-        layout_entry(2, stages, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None }),
+        layout_entry(2, stages, wgpu::BindingType::Buffer { ty: if f.has("LUT_UNIFORM") { wgpu::BufferBindingType::Uniform } else { wgpu::BufferBindingType::Storage { read_only: true } }, has_dynamic_offset: false, min_binding_size: None }),
     ];
     if f.has("GRADIENTS") {
         entries.push(tex(4));
@@ -839,6 +842,33 @@ pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, st
         entries.push(layout_entry(7, stages, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)));
     }
     entries
+}
+
+/// Entries of the classification table in a uniform buffer (`LUT_UNIFORM` in
+/// shaders/raymarch.wgsl): 64 KiB.
+pub const LUT_UNIFORM_ENTRIES: usize = 4096;
+
+/// Whether `table` goes in a uniform buffer: where it fits, on a CPU device (lavapipe), whose
+/// storage-buffer loads are a loop over the lanes with a bounds check per component (uniform
+/// ones a gather), unless `VOLSTUDIO_LUT=storage`.
+pub fn lut_uniform(ctx: &GpuContext, table: &ClassTable) -> bool {
+    ctx.adapter_info.device_type == wgpu::DeviceType::Cpu
+        && table.entries.len() <= LUT_UNIFORM_ENTRIES
+        && ctx.device.limits().max_uniform_buffer_binding_size as usize >= LUT_UNIFORM_ENTRIES * 16
+        && std::env::var("VOLSTUDIO_LUT").map_or(true, |v| v != "storage")
+}
+
+/// The classification table's buffer: a uniform buffer padded to [`LUT_UNIFORM_ENTRIES`], or a
+/// storage buffer.
+pub(crate) fn lut_buffer(ctx: &GpuContext, table: &ClassTable, uniform: bool) -> wgpu::Buffer {
+    let dev = &ctx.device;
+    if uniform {
+        let mut e = table.entries.clone();
+        e.resize(LUT_UNIFORM_ENTRIES, [0.0; 4]);
+        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&e), usage: wgpu::BufferUsages::UNIFORM })
+    } else {
+        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE })
+    }
 }
 
 /// The resources of [`shared_layout`]'s bindings.
