@@ -59,8 +59,9 @@ struct Uniforms {
 @group(0) @binding(1) var values: texture_3d<f32>;
 // #if LUT_UNIFORM
 // Where the table fits a uniform buffer (src/gpu/mod.rs, `LUT_UNIFORM_ENTRIES`): on a CPU device
-// (lavapipe) a storage-buffer load is a loop over the lanes with a bounds check per component,
-// a uniform-buffer one a plain gather.
+// (lavapipe) a storage-buffer load is a loop over the lanes with a bounds check per component;
+// a uniform-buffer one, going by gallivm's source, gathers without those branches, and measured
+// faster (README, "The classification table in a uniform buffer"). Keep 4096 in sync with it.
 @group(0) @binding(2) var<uniform> lut: array<vec4<f32>, 4096>;
 // #else
 @group(0) @binding(2) var<storage, read> lut: array<vec4<f32>>;

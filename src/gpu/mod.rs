@@ -850,7 +850,7 @@ pub const LUT_UNIFORM_ENTRIES: usize = 4096;
 
 /// Whether `table` goes in a uniform buffer: where it fits, on a CPU device (lavapipe), whose
 /// storage-buffer loads are a loop over the lanes with a bounds check per component (uniform
-/// ones a gather), unless `VOLSTUDIO_LUT=storage`.
+/// ones, by gallivm's source, a gather without those branches), unless `VOLSTUDIO_LUT=storage`.
 pub fn lut_uniform(ctx: &GpuContext, table: &ClassTable) -> bool {
     ctx.adapter_info.device_type == wgpu::DeviceType::Cpu
         && table.entries.len() <= LUT_UNIFORM_ENTRIES

@@ -179,7 +179,7 @@ impl Slicer {
         let table = super::ClassTable::of(p, lo, hi);
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
-        let lut_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE });
+        let lut_buf = super::lut_buffer(ctx, &table, false);
         let view = scene.view();
         let tris = slice_triangles(view, scene.half_extents(), scene.step(), blend == Blend::BackToFront);
         let mut pixels = vec![[0f64; 4]; width * height];
