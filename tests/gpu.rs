@@ -153,9 +153,11 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
             for &skip in &skips {
                 for &bits in packs {
                     // The table in a uniform buffer (as on a CPU device) with the 8-bit packed
-                    // values and with the texture units' filter, in a storage buffer otherwise.
+                    // values and with the texture units' filter, in a storage buffer otherwise;
+                    // a 1D table even or knotted, each in either buffer.
                     let lut_uniform = bits == 8 || (bits == 0 && hw);
-                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16).with("LUT_UNIFORM", lut_uniform));
+                    let even = (hw != (bits == 8)) && (!f.has("TF2D") || f.has("TF_SEPARABLE"));
+                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16).with("LUT_UNIFORM", lut_uniform).with("LUT_EVEN", even));
                 }
             }
         }
@@ -398,7 +400,7 @@ fn no_branch_of_any_shader_variant_is_decided_by_the_uniforms_alone() {
     for p in variants() {
         if let Ok(f) = compose::slices_features(&p) {
             for hw in [false, true] {
-                shaders.push((format!("slices {:?}", f.0), compose::slices_source(&f.clone().with("HW_FILTER", hw))));
+                shaders.push((format!("slices {:?}", f.0), compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw))));
             }
         }
     }
@@ -725,34 +727,139 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
     }
 }
 
+/// A 1D table of `n` cells from entry `base` read at x ∈ [0, 1] as the shader's `knotted`
+/// (shaders/raymarch.wgsl) reads it, from the layout `gpu::knotted` and `ClassTable` document,
+/// in f64.
+fn read_table(t: &volstudio::gpu::ClassTable, base: usize, n: usize, x: f64) -> [f64; 4] {
+    let e = &t.entries;
+    let x = x.clamp(0.0, 1.0) * n as f64;
+    let c = (x.floor() as usize).min(n - 1);
+    let f = x - c as f64;
+    if t.even {
+        return std::array::from_fn(|i| e[base + c][i] as f64 + (e[base + c + 1][i] as f64 - e[base + c][i] as f64) * f);
+    }
+    let p = e[base + 2 * n + 1 + c / 4][c % 4] as f64;
+    let knot = base + n + 1 + c;
+    let (a, b, s) = if f < p { (base + c, knot, f / p) } else { (knot, base + c + 1, (f - p) / (1.0 - p).max(1e-6)) };
+    let s = s.clamp(0.0, 1.0);
+    std::array::from_fn(|i| e[a][i] as f64 + (e[b][i] as f64 - e[a][i] as f64) * s)
+}
+
+/// The largest difference between a 1D table's read and the transfer function over [lo, hi]:
+/// at 20 001 even values, at every knot and a hair either side of it.
+fn table_error(t: &volstudio::gpu::ClassTable, tf: &volstudio::transfer::TransferFunction1D, lo: f64, hi: f64) -> f64 {
+    let knots = tf.opacity.iter().map(|k| k.value).chain(tf.color.iter().map(|k| k.value));
+    let xs: Vec<f64> = (0..=20000).map(|i| lo + (hi - lo) * i as f64 / 20000.0).chain(knots.flat_map(|k| [k - 1e-9, k, k + 1e-9])).filter(|v| *v >= lo && *v <= hi).collect();
+    let mut worst = 0.0f64;
+    for v in xs {
+        let got = read_table(t, 0, t.nv, (v - lo) / (hi - lo));
+        let (c, a) = tf.eval(v);
+        for (g, w) in got.iter().zip([c[0], c[1], c[2], a]) {
+            worst = worst.max((g - w).abs());
+        }
+    }
+    worst
+}
+
 #[test]
-fn the_classification_table_resolves_the_narrowest_feature_of_the_transfer_function() {
-    use volstudio::gpu::{table_entries, ClassTable, ENTRIES_PER_GAP, MAX_LUT_ENTRIES};
-    // Knots 0.01 apart over [0, 2]: 64 entries across that gap.
-    let n = table_entries([0.5, 1.02, 1.03, 1.7].into_iter(), 0.0, 2.0, 1024);
-    assert!((n - 1) as f64 * 0.01 / 2.0 >= ENTRIES_PER_GAP, "{n} entries");
-    assert!(n <= 2 * (ENTRIES_PER_GAP as usize * 200) + 1);
-    // Smooth functions keep the preset's size; knots outside the range or repeated do not count.
-    assert_eq!(table_entries([0.0, 1.0, 2.0, 2.0, 9.0].into_iter(), 0.0, 2.0, 1024), 1024);
-    // Extreme ranges and gaps are capped, never overflow.
-    assert_eq!(table_entries([0.0, 1e-300].into_iter(), 0.0, 1e300, 2), MAX_LUT_ENTRIES);
-    assert_eq!(table_entries([f64::NAN, 0.5].into_iter(), 0.0, 1.0, 16), 16);
-    // A gradient-opacity modulation is a second 1D table after the first, and the shader's
-    // product reproduces the CPU's α(v)·γ(g) at every entry.
+fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
+    use volstudio::gpu::{aligned_cells, knotted_len, table_cells, ClassTable, LUT_UNIFORM_ENTRIES, MAX_LUT_CELLS};
+    use volstudio::transfer::{ColorPoint, ColorSpace, OpacityPoint};
+    // The default preset: Shepp–Logan's regions sit at its knots 0.005 apart over a range of 2.
+    // An evenly spaced table read linearly cuts the corner at each knot (27 235 entries, 64 across
+    // that gap, measured 45.9 dB on the 256³ phantom). Its knots are multiples of 0.005 and its
+    // gradient-opacity knots of 1/255, so 1200 and 510 cells put them all on cell boundaries: the
+    // even table reads the function to f32 rounding everywhere, and fits the uniform buffer.
     let p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/default.json"))).unwrap().preset.params;
+    let tf = &p.transfer.one_d;
     let (lo, hi) = (0.0, 2.0);
     let t = ClassTable::of(&p, lo, hi);
-    assert!(t.separable && t.entries.len() == t.nv + t.ng, "{} + {} entries", t.nv, t.ng);
-    let tf = &p.transfer.one_d;
-    for (i, j) in [(0, 0), (t.nv / 2, 5), (t.nv - 1, t.ng - 1), (t.nv / 3, 20)] {
-        let (v, g) = (lo + (hi - lo) * i as f64 / (t.nv - 1) as f64, j as f64 / (t.ng - 1) as f64);
-        let want = tf.eval(v).1 * tf.gradient_factor(g);
-        let got = t.entries[i][3] as f64 * t.entries[t.nv + j][3] as f64;
-        assert!((got - want).abs() < 1e-6, "entry ({i}, {j}): {got} vs {want}");
+    assert!(t.separable && t.even && t.nv == 1200 && t.ng == 510, "{} + {} cells", t.nv, t.ng);
+    assert_eq!(t.entries.len(), t.nv + 1 + t.ng + 1);
+    assert!(t.entries.len() <= LUT_UNIFORM_ENTRIES, "{} entries", t.entries.len());
+    let e = table_error(&t, tf, lo, hi);
+    assert!(e < 1e-6, "the default's table is off by {e}");
+    // The same number of entries evenly spaced misses the lesions' opacity at 1.03 by 6e-3.
+    let even = tf.bake(lo, hi, t.entries.len());
+    let x = (1.03 - lo) / (hi - lo) * (even.len() - 1) as f64;
+    let i = x.floor() as usize;
+    let read = even[i][3] as f64 + (even[i + 1][3] as f64 - even[i][3] as f64) * (x - i as f64);
+    assert!((read - tf.eval(1.03).1).abs() > 1e-3, "an even table read {read} at 1.03");
+    // γ(|∇f|), in the α of the second table, at its knots and between.
+    let base = t.len_of(t.nv);
+    for g in (0..=1000).map(|i| i as f64 / 1000.0).chain([10.0 / 255.0, 31.0 / 255.0]) {
+        let got = read_table(&t, base, t.ng, g)[3];
+        assert!((got - tf.gradient_factor(g)).abs() < 1e-6, "γ({g}) = {got}");
     }
-    // Occupancy sees the largest opacity over all gradient magnitudes.
-    let top = t.entries[t.nv..].iter().map(|e| e[3]).fold(0.0, f32::max);
-    assert!(t.value_opacity().iter().zip(&t.entries).all(|(o, e)| o[3] == (e[3] * top).min(1.0)));
+    // Occupancy's per-entry opacity bounds the product α(v)·γ(g) over each cell: the largest
+    // γ is 1.
+    let vo = t.value_opacity();
+    assert_eq!(vo.len(), t.nv + 1);
+    for i in 0..=200_000 {
+        let v = lo + (hi - lo) * i as f64 / 200_000.0;
+        let c = (((v - lo) / (hi - lo) * t.nv as f64).floor() as usize).min(t.nv - 1);
+        let a = tf.eval(v).1;
+        assert!(a <= vo[c][3].max(vo[c + 1][3]) as f64 + 1e-6, "α({v}) = {a} over cell {c}'s {:?}", (vo[c][3], vo[c + 1][3]));
+    }
+    // Knots anywhere (a user's dragged points): random values, steps one cell wide, knots on the
+    // cells' boundaries and outside the range; RGB and α both exact.
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for case in 0..40 {
+        let (lo, hi) = (-1000.0 + 10.0 * case as f64, 3071.0);
+        let mut values: Vec<f64> = (0..3 + case % 9).map(|_| lo - 100.0 + (hi - lo + 200.0) * rnd()).collect();
+        if case % 4 == 0 {
+            let w = values[0];
+            values.push(w + (hi - lo) / 1024.0); // exactly one cell of the preset's size apart
+            values.push(lo + (hi - lo) * 0.25); // on a boundary
+        }
+        values.sort_by(f64::total_cmp);
+        let mut q = RenderParams::default();
+        q.transfer.one_d.opacity = values.iter().map(|&v| OpacityPoint { value: v, opacity: rnd() }).collect();
+        q.transfer.one_d.color = values.iter().rev().step_by(2).map(|&v| ColorPoint { value: v + 1.5, color: [rnd(), rnd(), rnd()] }).rev().collect();
+        let t = ClassTable::of(&q, lo, hi);
+        assert!(!t.even && t.entries.len() == knotted_len(t.nv), "case {case}: {} cells, even: {}", t.nv, t.even);
+        let e = table_error(&t, &q.transfer.one_d, lo, hi);
+        assert!(e < 1e-5, "case {case}: off by {e} with knots {values:?}");
+        // The same knots moved onto boundaries of 1024 cells: an even table.
+        for k in q.transfer.one_d.opacity.iter_mut() {
+            k.value = lo + ((k.value - lo) / (hi - lo) * 1024.0).round() / 1024.0 * (hi - lo);
+        }
+        for k in q.transfer.one_d.color.iter_mut() {
+            k.value = lo + ((k.value - lo) / (hi - lo) * 512.0).round() / 512.0 * (hi - lo);
+        }
+        q.transfer.one_d.opacity.dedup_by(|a, b| a.value == b.value);
+        q.transfer.one_d.color.dedup_by(|a, b| a.value == b.value);
+        let t = ClassTable::of(&q, lo, hi);
+        assert!(t.even && t.nv == 1024, "case {case}: {} cells, even: {}", t.nv, t.even);
+        let e = table_error(&t, &q.transfer.one_d, lo, hi);
+        assert!(e < 1e-5, "case {case}, even: off by {e}");
+    }
+    assert_eq!(aligned_cells(&[0.5, 0.985, 1.035, 1.7, 2.0, -1.0], 0.0, 2.0, 1024, 2048), Some(1200));
+    assert_eq!(aligned_cells(&[0.5, 0.9851], 0.0, 2.0, 1024, 2048), None);
+    // CIELAB colour is curved between knots: read linearly between 1024 cells it is still close.
+    let mut q = RenderParams::default();
+    q.transfer.one_d.color_space = ColorSpace::Lab;
+    q.transfer.one_d.color = vec![ColorPoint { value: 0.0, color: [0.0, 0.0, 1.0] }, ColorPoint { value: 1.0, color: [1.0, 1.0, 0.0] }];
+    let e = table_error(&ClassTable::of(&q, 0.0, 1.0), &q.transfer.one_d, 0.0, 1.0);
+    assert!(e < 1e-4, "CIELAB read off by {e}");
+    // Cells: at least the preset's, no cell two knots; extreme ranges and gaps capped, never
+    // overflowing; knots outside the range or repeated, and NaN, do not count.
+    // (2 / 0.005 is 400 and a little in f64, and one cell more.)
+    assert_eq!(table_cells([0.5, 1.02, 1.03, 1.035, 1.7].into_iter(), 0.0, 2.0, 16), 402);
+    assert_eq!(table_cells([0.0, 1.0, 2.0, 2.0, 9.0].into_iter(), 0.0, 2.0, 1024), 1024);
+    assert_eq!(table_cells([0.0, 1e-300].into_iter(), 0.0, 1e300, 2), MAX_LUT_CELLS);
+    assert_eq!(table_cells([f64::NAN, 0.5].into_iter(), 0.0, 1.0, 16), 16);
+    // Past the cap a cell keeps the knot farthest from its chord, exact there.
+    let mut q = RenderParams::default();
+    q.transfer.one_d.opacity = vec![OpacityPoint { value: 0.5, opacity: 0.0 }, OpacityPoint { value: 0.5 + 1e-9, opacity: 0.01 }, OpacityPoint { value: 0.5 + 2e-9, opacity: 1.0 }];
+    let t = ClassTable::of(&q, 0.0, 1.0);
+    assert_eq!(t.nv, MAX_LUT_CELLS);
+    let at = |v: f64| read_table(&t, 0, t.nv, v)[3];
+    assert!(at(0.5 + 2e-9) > 0.999 && at(0.5) < 1e-3 && at(0.25) == 0.0 && at(0.75) == 1.0, "{} {} {}", at(0.5), at(0.5 + 2e-9), at(0.75));
 }
 
 #[test]
@@ -772,15 +879,15 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
         let Some(spec) = p.volume.as_deref().and_then(|s| s.strip_prefix("synth:")) else { continue };
         let v = open(&format!("synth:{}:32", spec.split(':').next().unwrap()));
         // Presets use sharp transfer functions (Shepp–Logan's features 0.01 wide over a range of 2;
-        // thin skull ramps). The GPU's table resolves each with 64 entries across the narrowest
-        // gap between knots (`gpu::table_entries`); a fixed 1024 entries cut the corners of those
-        // features, and the default measured mean 2.3e-3, p99 5.5e-2 (28 dB against the
-        // converged reference at 460×250, where the CPU reached 54 dB). Now the largest are
-        // the default's, mean 1.6e-4 and p99 4.4e-3 (its gradient-opacity ramp from 1 to 0 over
-        // 0.08 of normalised |∇f| changes by more than that between samples at 32³, and f32
-        // gradients move single samples across it), and MinIP's mean 1.6e-4 (one pixel whose
-        // minimum sits on a feature edge). Allowed: mean 5e-4, p99 1e-2.
-        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 5e-4, 1e-2);
+        // thin skull ramps). The GPU's knotted table is exact at every knot (`gpu::knotted`); a
+        // fixed 1024 entries evenly spaced cut the corners of those features, and the default
+        // measured mean 2.3e-3, p99 5.5e-2 (28 dB against the converged reference at 460×250,
+        // where the CPU reached 54 dB). With 64 entries across the narrowest gap the largest were
+        // the default's, mean 1.6e-4 and p99 4.4e-3; knotted, the default measures mean 4e-7 and
+        // p99 1.2e-5. The largest now are MinIP's mean 1.6e-4 (one pixel whose minimum sits on a
+        // feature edge, 0.3 off) and the pre-integrated preset's p99 3.1e-3 (its own table, over
+        // 256 values). Allowed: mean 3e-4, p99 6e-3.
+        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 3e-4, 6e-3);
         count += 1;
     }
     assert!(count >= 15, "only {count} presets ran on the GPU");
@@ -806,7 +913,7 @@ fn every_slicing_variant_parses_and_validates() {
         match compose::slices_features(&p) {
             Ok(f) => {
                 for hw in [false, true] {
-                    let src = compose::slices_source(&f.clone().with("HW_FILTER", hw));
+                    let src = compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw));
                     assert!(!src.contains("@compute"), "the slicer's shader carries the ray marcher's entry point");
                     validate(&src);
                 }

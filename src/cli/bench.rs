@@ -169,7 +169,8 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let packed = !slices && crate::gpu::compose::Features::of(&p).is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
             let (lo, hi) = scene.value_range();
             let table = crate::gpu::ClassTable::of(&p, lo, hi);
-            let lut = format!("classification table of {} entries in a {} buffer", table.entries.len(), if !slices && crate::gpu::lut_uniform(&ctx, &table) { "uniform" } else { "storage" });
+            let layout = if table.two_d { format!("{} × {} bilinear", table.nv, table.ng) } else { format!("{} {} cells{}", if table.even { "even" } else { "knotted" }, table.nv, if table.separable { format!(" + {}", table.ng) } else { String::new() }) };
+            let lut = format!("classification table of {} entries ({layout}) in a {} buffer", table.entries.len(), if !slices && crate::gpu::lut_uniform(&ctx, &table) { "uniform" } else { "storage" });
             device = if packed {
                 let bits = crate::gpu::packed_values_bits(&scene, false);
                 format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}; {lut}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })

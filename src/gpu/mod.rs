@@ -340,69 +340,164 @@ pub const GRADIENT_ENTRIES: usize = 256;
 /// The most value entries of a 2D table (a 1D LUT may have more): 1024 × 256 entries are 4 MiB.
 pub const MAX_VALUE_ENTRIES_2D: usize = 1024;
 
-/// The most entries of a 1D table (1 MiB).
-pub const MAX_LUT_ENTRIES: usize = 65536;
-/// Entries a table gives the narrowest gap between two knots of the function it tabulates, at
-/// least. Linear interpolation of a table reproduces a piecewise-linear function except in the
-/// cells holding its knots, where it cuts the corner; the default preset's features are 0.01
-/// wide over a range of 2, and 1024 entries drew its view at 33 dB against the converged reference
-/// where the CPU reference, evaluating exactly, reached 42.5 dB (16384 entries: 42.0 dB).
-pub const ENTRIES_PER_GAP: f64 = 64.0;
+/// The most cells of a 1D table: [`knotted_len`] of them is 36 865 entries (576 KiB).
+pub const MAX_LUT_CELLS: usize = 16384;
 
-/// The entries a 1D table over [lo, hi] needs for a piecewise-linear function with knots at
-/// `knots`: at least `at_least`, and [`ENTRIES_PER_GAP`] across the narrowest gap between two
-/// distinct knots inside the range, at most [`MAX_LUT_ENTRIES`].
-pub fn table_entries(knots: impl Iterator<Item = f64>, lo: f64, hi: f64, at_least: usize) -> usize {
+/// Entries of a knotted table of `n` cells (the shader's `knotted`): the function at the
+/// n + 1 cell boundaries, at the knot inside each cell (or at its far boundary where none is),
+/// and the knots' positions in their cells, four to an entry.
+pub fn knotted_len(n: usize) -> usize {
+    2 * n + 1 + n.div_ceil(4)
+}
+
+/// The cells a 1D table over [lo, hi] needs for a piecewise-linear function with knots at
+/// `knots`: at least `at_least`, and enough that no cell holds two knots (cells no wider than the
+/// narrowest gap between two distinct knots inside the range), at most [`MAX_LUT_CELLS`].
+pub fn table_cells(knots: impl Iterator<Item = f64>, lo: f64, hi: f64, at_least: usize) -> usize {
     let mut k: Vec<f64> = knots.filter(|v| v.is_finite() && *v >= lo && *v <= hi).collect();
     k.sort_by(|a, b| a.total_cmp(b));
     let gap = k.windows(2).map(|w| w[1] - w[0]).filter(|g| *g > 0.0).fold(f64::INFINITY, f64::min);
-    // In f64 up to the cap: extreme ranges and gaps overflow any integer.
-    let needed = if gap.is_finite() && hi > lo { ((ENTRIES_PER_GAP * (hi - lo) / gap).ceil() + 1.0).min(MAX_LUT_ENTRIES as f64) as usize } else { 2 };
-    needed.max(at_least).clamp(2, MAX_LUT_ENTRIES)
+    // In f64 up to the cap: extreme ranges and gaps overflow any integer. One cell more than the
+    // quotient, so that rounding cannot put two knots a gap apart inside one cell.
+    let needed = if gap.is_finite() && hi > lo { ((hi - lo) / gap).ceil().min(MAX_LUT_CELLS as f64) as usize + 1 } else { 1 };
+    needed.max(at_least).clamp(1, MAX_LUT_CELLS)
+}
+
+/// A knot closer than this to a cell boundary (in cells) is taken to lie on it: the function is
+/// continuous, so the boundary's value differs from the knot's by the slope times at most this.
+const KNOT_ON_BOUNDARY: f64 = 1e-6;
+
+/// A piecewise-linear function (`eval` at any value, RGBA) over [lo, hi] as a knotted table of
+/// `n` cells ([`knotted_len`] entries): read as the shader's `knotted` does, linearly between a
+/// cell's boundaries and the knot inside it, the table reproduces the function exactly (to f32
+/// rounding) wherever each cell holds at most one of its knots ([`table_cells`]). Where a cell
+/// holds more (a table at [`MAX_LUT_CELLS`]), it keeps the knot farthest from the line between
+/// its boundaries. A function curved between its knots (colour interpolated in CIELAB) is read
+/// linearly between the table's points.
+pub fn knotted(eval: &dyn Fn(f64) -> [f32; 4], knots: &[f64], lo: f64, hi: f64, n: usize) -> Vec<[f32; 4]> {
+    let n = n.max(1);
+    let span = hi - lo;
+    let at = |c: usize| if c == n { hi } else { lo + span * c as f64 / n as f64 };
+    let bounds: Vec<[f32; 4]> = (0..=n).map(|c| eval(at(c))).collect();
+    // Per cell: the knot kept (its fraction of the cell, its value, its distance from the chord).
+    let mut inner: Vec<Option<(f64, [f32; 4], f32)>> = vec![None; n];
+    if span > 0.0 {
+        for &k in knots.iter().filter(|k| k.is_finite() && **k > lo && **k < hi) {
+            let t = (k - lo) / span * n as f64;
+            let c = (t.floor() as usize).min(n - 1);
+            let p = t - c as f64;
+            if p <= KNOT_ON_BOUNDARY || p >= 1.0 - KNOT_ON_BOUNDARY {
+                continue;
+            }
+            let v = eval(k);
+            let off = (0..4).map(|i| (v[i] - (bounds[c][i] + (bounds[c + 1][i] - bounds[c][i]) * p as f32)).abs()).fold(0.0, f32::max);
+            if inner[c].is_none_or(|(_, _, o)| off > o) {
+                inner[c] = Some((p, v, off));
+            }
+        }
+    }
+    let mut out = bounds.clone();
+    out.extend((0..n).map(|c| inner[c].map_or(bounds[c + 1], |(_, v, _)| v)));
+    let fractions: Vec<f32> = (0..n).map(|c| inner[c].map_or(1.0, |(p, _, _)| p as f32)).collect();
+    out.extend(fractions.chunks(4).map(|q| std::array::from_fn(|i| q.get(i).copied().unwrap_or(1.0))));
+    out
+}
+
+/// The fewest cells from `least` to `most` whose boundaries all of `knots` inside (lo, hi) lie on
+/// (to [`KNOT_ON_BOUNDARY`]), if any: a table of such cells is exact read evenly.
+pub fn aligned_cells(knots: &[f64], lo: f64, hi: f64, least: usize, most: usize) -> Option<usize> {
+    let inside: Vec<f64> = knots.iter().copied().filter(|k| k.is_finite() && *k > lo && *k < hi).map(|k| (k - lo) / (hi - lo)).collect();
+    (least.max(1)..=most).find(|&n| inside.iter().all(|x| {
+        let t = x * n as f64;
+        (t - t.round()).abs() <= KNOT_ON_BOUNDARY
+    }))
 }
 
 /// A frame's classification table as the shader's `classify` reads it: straight RGB and reference
-/// α at `nv` values over the scene's [lo, hi] (read linearly). A 2D transfer function adds
-/// `ng` normalised gradient magnitudes over [0, 1] (read bilinearly, value fastest). A 1D
-/// function with gradient-opacity modulation is `separable`: the `nv` entries are followed by
-/// `ng` entries of γ(|∇f|) in their α. For a plain 1D function `ng` is 1.
+/// α over the scene's [lo, hi]. A 1D function is a knotted table of `nv` cells ([`knotted`]); with
+/// gradient-opacity modulation it is `separable`, and a table of γ(|∇f|) over normalised |∇f| ∈
+/// [0, 1] in `ng` cells follows, in the α. Where every knot of both lies on a cell boundary
+/// ([`aligned_cells`]), each table is `even`: its n + 1 boundary values alone, read linearly
+/// (`LUT_EVEN` in shaders/raymarch.wgsl, two loads a read instead of three). A 2D function is `nv`
+/// values by `ng` gradient magnitudes (read bilinearly, value fastest). For a plain 1D function
+/// `ng` is 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassTable {
     pub entries: Vec<[f32; 4]>,
     pub nv: usize,
     pub ng: usize,
     pub separable: bool,
+    pub two_d: bool,
+    pub even: bool,
 }
 
 impl ClassTable {
-    /// The table of `p`'s transfer function over [lo, hi], with at least `quality.lut_size` value
-    /// entries and as many more as its knots need ([`table_entries`]). A gradient-opacity factor
-    /// is tabulated on its own, and the shader multiplies α(v)·γ(g) as the CPU reference does.
+    /// The table of `p`'s transfer function over [lo, hi]: a 1D function in at least
+    /// `quality.lut_size` cells and as many more as its knots need ([`table_cells`]), exact at
+    /// every knot, or in the fewest cells up to twice that number on whose boundaries all its
+    /// knots lie; a gradient-opacity factor is tabulated on its own, and the shader multiplies
+    /// α(v)·γ(g) as the CPU reference does. A 2D function in `quality.lut_size` values (at most
+    /// [`MAX_VALUE_ENTRIES_2D`]) by [`GRADIENT_ENTRIES`].
     pub fn of(p: &RenderParams, lo: f64, hi: f64) -> ClassTable {
         let t = &p.transfer;
         let n = p.quality.lut_size.max(2);
         if t.kind == TransferKind::TwoD {
             let nv = n.min(MAX_VALUE_ENTRIES_2D);
-            return ClassTable { entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES), nv, ng: GRADIENT_ENTRIES, separable: false };
+            return ClassTable { entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES), nv, ng: GRADIENT_ENTRIES, separable: false, two_d: true, even: false };
         }
         let tf = &t.one_d;
-        let nv = table_entries(tf.opacity.iter().map(|k| k.value).chain(tf.color.iter().map(|k| k.value)), lo, hi, n);
-        let mut entries = tf.bake(lo, hi, nv);
-        let Some(points) = &tf.gradient_opacity else { return ClassTable { entries, nv, ng: 1, separable: false } };
-        let ng = table_entries(points.iter().map(|k| k.value), 0.0, 1.0, GRADIENT_ENTRIES);
-        entries.extend((0..ng).map(|j| [0.0, 0.0, 0.0, tf.gradient_factor(j as f64 / (ng - 1) as f64) as f32]));
-        ClassTable { entries, nv, ng, separable: true }
+        let value = |v: f64| {
+            let (c, a) = tf.eval(v);
+            [c[0] as f32, c[1] as f32, c[2] as f32, a as f32]
+        };
+        let gamma = |g: f64| [0.0, 0.0, 0.0, tf.gradient_factor(g) as f32];
+        let vk: Vec<f64> = tf.opacity.iter().map(|k| k.value).chain(tf.color.iter().map(|k| k.value)).collect();
+        let gk: Vec<f64> = tf.gradient_opacity.iter().flatten().map(|k| k.value).collect();
+        let separable = tf.gradient_opacity.is_some();
+        // CIELAB colour is curved between knots: only its knotted table has a cell's knot.
+        let rgb = tf.color_space == crate::transfer::ColorSpace::Rgb;
+        let even_v = rgb.then(|| aligned_cells(&vk, lo, hi, n, (2 * n).min(MAX_LUT_CELLS))).flatten();
+        let even_g = if separable { aligned_cells(&gk, 0.0, 1.0, GRADIENT_ENTRIES, 2 * GRADIENT_ENTRIES) } else { Some(0) };
+        if let (Some(nv), Some(ng)) = (even_v, even_g) {
+            let mut entries: Vec<[f32; 4]> = (0..=nv).map(|c| value(if c == nv { hi } else { lo + (hi - lo) * c as f64 / nv as f64 })).collect();
+            if separable {
+                entries.extend((0..=ng).map(|c| gamma(c as f64 / ng as f64)));
+            }
+            return ClassTable { entries, nv, ng, separable, two_d: false, even: true };
+        }
+        let nv = table_cells(vk.iter().copied(), lo, hi, n);
+        let mut entries = knotted(&value, &vk, lo, hi, nv);
+        if !separable {
+            return ClassTable { entries, nv, ng: 0, separable, two_d: false, even: false };
+        }
+        let ng = table_cells(gk.iter().copied(), 0.0, 1.0, GRADIENT_ENTRIES);
+        entries.extend(knotted(&gamma, &gk, 0.0, 1.0, ng));
+        ClassTable { entries, nv, ng, separable, two_d: false, even: false }
     }
 
-    /// Per value entry, the largest opacity at any gradient magnitude: what [`occupancy`] needs
-    /// (a bilinear read never exceeds the largest of its four entries, nor a product of linear
-    /// reads the product of the largest).
+    /// The entries of a 1D table of `n` cells: [`knotted_len`], or n + 1 where `even`.
+    pub fn len_of(&self, n: usize) -> usize {
+        if self.even { n + 1 } else { knotted_len(n) }
+    }
+
+    /// Per value entry (a 1D table's cell boundaries), the largest opacity at any gradient
+    /// magnitude, and in a knotted table's entry c also that of the knot in cell c: what
+    /// [`occupancy`] needs, which reads a value's cell from its two boundary entries (a linear
+    /// piece never exceeds its ends, a bilinear read its four entries, nor a product of reads the
+    /// product of the largest).
     pub fn value_opacity(&self) -> Vec<[f32; 4]> {
-        if self.separable {
-            let top = self.entries[self.nv..].iter().map(|e| e[3]).fold(0.0, f32::max);
-            return self.entries[..self.nv].iter().map(|e| [0.0, 0.0, 0.0, (e[3] * top).min(1.0)]).collect();
+        if self.two_d {
+            return (0..self.nv).map(|i| [0.0, 0.0, 0.0, (0..self.ng).map(|j| self.entries[i + self.nv * j][3]).fold(0.0, f32::max)]).collect();
         }
-        (0..self.nv).map(|i| [0.0, 0.0, 0.0, (0..self.ng).map(|j| self.entries[i + self.nv * j][3]).fold(0.0, f32::max)]).collect()
+        let even = self.even;
+        let largest = |block: &[[f32; 4]], n: usize, c: usize| if c < n && !even { block[c][3].max(block[n + 1 + c][3]) } else { block[c][3] };
+        let top = if self.separable {
+            let g = &self.entries[self.len_of(self.nv)..];
+            (0..=self.ng).map(|c| largest(g, self.ng, c)).fold(0.0, f32::max)
+        } else {
+            1.0
+        };
+        (0..=self.nv).map(|c| [0.0, 0.0, 0.0, (largest(&self.entries, self.nv, c) * top).min(1.0)]).collect()
     }
 }
 
@@ -664,7 +759,7 @@ impl RayMarcher {
             Some((_, bits, _)) => f.with("PACKED", true).with("PACKED8", *bits == 8).with("PACKED16", *bits == 16),
             None => f,
         };
-        let f = f.with("LUT_UNIFORM", self.lut_uniform && lut_uniform(ctx, &table));
+        let f = f.with("LUT_UNIFORM", self.lut_uniform && lut_uniform(ctx, &table)).with("LUT_EVEN", table.even);
         let lut_buf = lut_buffer(ctx, &table, f.has("LUT_UNIFORM"));
         let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
         let path = f.has("MODEL_PATH");

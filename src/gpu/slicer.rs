@@ -177,6 +177,7 @@ impl Slicer {
         let blend = Blend::of(&f, p);
         let (lo, hi) = scene.value_range();
         let table = super::ClassTable::of(p, lo, hi);
+        let f = f.with("LUT_EVEN", table.even);
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let lut_buf = super::lut_buffer(ctx, &table, false);
