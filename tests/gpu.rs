@@ -893,6 +893,32 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
     assert!(count >= 15, "only {count} presets ran on the GPU");
 }
 
+/// The studio compiles the previews' shader variant while idle after a full frame (a software
+/// GPU compiles at the first dispatch: the first preview after start took 0.21–0.35 s with a cold
+/// shader cache, 20–50 ms warmed) by rendering the preview's parameters at a few pixels through
+/// the full frame's scene: that must build the very pipeline the previews then use, whatever
+/// their size and step.
+#[test]
+fn a_tiny_frame_of_the_previews_parameters_builds_the_previews_pipeline() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:shepp-logan:32");
+    let preset = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/default.json"))).unwrap().preset;
+    let mut rm = RayMarcher::new();
+    let mut scene = Scene::new(&v, 0, &preset.params, 64, 48);
+    rm.render(&ctx, &scene, &preset.params, 64, 48).unwrap();
+    assert_eq!(rm.pipelines_built(), 1);
+    let warm = volstudio::ui::preview_preset(&preset, preset.params.quality.step_voxels);
+    rm.render(&ctx, &scene, &warm.params, volstudio::ui::WARM_SIZE, volstudio::ui::WARM_SIZE).unwrap();
+    assert_eq!(rm.pipelines_built(), 2, "the preview's variant is the full frame's (jitter is on in the default)");
+    for (step, w, h) in [(1.0, 16, 12), (2.7, 23, 12), (4.0, 8, 8)] {
+        let p = volstudio::ui::preview_preset(&preset, step).params;
+        scene.set_camera_keeping_halos(&p.camera, w, h);
+        let img = rm.render(&ctx, &scene, &p, w, h).unwrap();
+        assert!(img.is_finite());
+        assert_eq!(rm.pipelines_built(), 2, "a preview at step {step}, {w} × {h} needed another pipeline");
+    }
+}
+
 #[test]
 fn large_images_render_in_tiles() {
     let Some(ctx) = device() else { return };

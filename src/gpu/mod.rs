@@ -735,6 +735,11 @@ impl RayMarcher {
         })
     }
 
+    /// The pipelines built so far, one per feature set rendered.
+    pub fn pipelines_built(&self) -> usize {
+        self.pipelines.len()
+    }
+
     /// Renders a prepared scene (tiled for large images) and reads the image back.
     pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
         self.render_progressive(ctx, scene, p, width, height, &mut |_, _| true)

@@ -1006,14 +1006,9 @@ impl StudioApp {
         // PREVIEW_TARGET (`next_preview_step`), no jitter; the full frame when it stops.
         let (rw, rh) = if self.interacting { ((w / 4).max(8), (h / 4).max(8)) } else { (w, h) };
         let preset = if self.interacting {
-            let mut p = self.preset.clone();
-            let (least, most) = preview_step_bounds(p.params.quality.step_voxels);
+            let (least, most) = preview_step_bounds(self.preset.params.quality.step_voxels);
             self.preview_step = self.preview_step.clamp(least, most);
-            p.params.quality.step_voxels = self.preview_step;
-            p.params.quality.jitter = false;
-            // Monte Carlo: a couple of samples per pixel; the full count when the camera stops.
-            p.params.optics.samples_per_pixel = p.params.optics.samples_per_pixel.min(2);
-            p
+            preview_preset(&self.preset, self.preview_step)
         } else {
             self.preset.clone()
         };
@@ -1211,6 +1206,18 @@ struct ViewRenderers {
 }
 
 impl ViewRenderers {
+    /// Renders `p` (a preview's parameters, [`preview_preset`]) at [`WARM_SIZE`]² with the ray
+    /// marcher through slot 0's scene, where that scene is of `volume`'s timestep `t`, and drops
+    /// the image: the pipeline of its feature set is then built and compiled, so the first
+    /// preview costs what the others do. The scene is not changed; the frame is a few
+    /// milliseconds where the variant is compiled already.
+    fn warm_preview(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams) {
+        let (Ok(ctx), Some((v, st, scene))) = (&self.gpu, &self.scenes[0]) else { return };
+        if Arc::ptr_eq(v, volume) && *st == t {
+            let _ = self.rm.render(ctx, scene, p, WARM_SIZE, WARM_SIZE);
+        }
+    }
+
     /// Renders `p` with the renderer asked for (the CPU reference where the GPU lacks a feature
     /// or is lost, saying why) and names the renderer used. `slot` keeps a prepared scene per
     /// setting: while only the camera or the image size changes, an orbit re-renders without
@@ -1295,6 +1302,19 @@ pub fn newest_until<T>(rx: &mpsc::Receiver<T>, is_wanted: impl Fn(&T) -> bool, t
     }
     newest_waiting(rx).or(latest)
 }
+
+/// A preview's preset: `preset` at `step` voxels, without jitter, and for Monte Carlo a couple
+/// of samples per pixel (the full count when the camera stops).
+pub fn preview_preset(preset: &Preset, step: f64) -> Preset {
+    let mut p = preset.clone();
+    p.params.quality.step_voxels = step;
+    p.params.quality.jitter = false;
+    p.params.optics.samples_per_pixel = p.params.optics.samples_per_pixel.min(2);
+    p
+}
+
+/// The side of the frame that [`ViewRenderers::warm_preview`] renders.
+pub const WARM_SIZE: usize = 8;
 
 /// What the window asked for while a preview rendered ([`after_preview`]).
 #[derive(Debug, PartialEq)]
@@ -1387,6 +1407,16 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
             return;
         }
         req.repaint.request_repaint();
+        // Idle after a full frame: the previews' shader variant (no jitter) is compiled now, not
+        // at the first preview of the next drag (a software GPU compiles a variant at its first
+        // dispatch: the first preview after start took 0.29 s at 229 × 121 against 20–50 ms).
+        if !req.preview && req.compare.is_none() && req.renderer == ViewRenderer::RayMarch {
+            match rx.try_recv() {
+                Ok(q) => next = Some(q),
+                Err(mpsc::TryRecvError::Empty) => r.warm_preview(&req.volume, req.timestep, &preview_preset(&req.preset, params.quality.step_voxels).params),
+                Err(mpsc::TryRecvError::Disconnected) => return,
+            }
+        }
     }
 }
 
