@@ -853,6 +853,10 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     assert_eq!(table_cells([0.0, 1.0, 2.0, 2.0, 9.0].into_iter(), 0.0, 2.0, 1024), 1024);
     assert_eq!(table_cells([0.0, 1e-300].into_iter(), 0.0, 1e300, 2), MAX_LUT_CELLS);
     assert_eq!(table_cells([f64::NAN, 0.5].into_iter(), 0.0, 1.0, 16), 16);
+    // The largest lut_size a preset may set is honoured.
+    let mut q = RenderParams::default();
+    q.quality.lut_size = MAX_LUT_CELLS;
+    assert_eq!(ClassTable::of(&q, 0.0, 1.0).nv, MAX_LUT_CELLS);
     // Past the cap a cell keeps the knot farthest from its chord, exact there.
     let mut q = RenderParams::default();
     q.transfer.one_d.opacity = vec![OpacityPoint { value: 0.5, opacity: 0.0 }, OpacityPoint { value: 0.5 + 1e-9, opacity: 0.01 }, OpacityPoint { value: 0.5 + 2e-9, opacity: 1.0 }];

@@ -340,8 +340,9 @@ pub const GRADIENT_ENTRIES: usize = 256;
 /// The most value entries of a 2D table (a 1D LUT may have more): 1024 × 256 entries are 4 MiB.
 pub const MAX_VALUE_ENTRIES_2D: usize = 1024;
 
-/// The most cells of a 1D table: [`knotted_len`] of them is 36 865 entries (576 KiB).
-pub const MAX_LUT_CELLS: usize = 16384;
+/// The most cells of a 1D table, the most `quality.lut_size` a preset may ask for:
+/// [`knotted_len`] of them is 147 457 entries (2.25 MiB, a storage buffer).
+pub const MAX_LUT_CELLS: usize = 65536;
 
 /// Entries of a knotted table of `n` cells (the shader's `knotted`): the function at the
 /// n + 1 cell boundaries, at the knot inside each cell (or at its far boundary where none is),
@@ -456,7 +457,7 @@ impl ClassTable {
         let separable = tf.gradient_opacity.is_some();
         // CIELAB colour is curved between knots: only its knotted table has a cell's knot.
         let rgb = tf.color_space == crate::transfer::ColorSpace::Rgb;
-        let even_v = rgb.then(|| aligned_cells(&vk, lo, hi, n, (2 * n).min(MAX_LUT_CELLS))).flatten();
+        let even_v = rgb.then(|| aligned_cells(&vk, lo, hi, n, n.saturating_mul(2).min(MAX_LUT_CELLS))).flatten();
         let even_g = if separable { aligned_cells(&gk, 0.0, 1.0, GRADIENT_ENTRIES, 2 * GRADIENT_ENTRIES) } else { Some(0) };
         if let (Some(nv), Some(ng)) = (even_v, even_g) {
             let mut entries: Vec<[f32; 4]> = (0..=nv).map(|c| value(if c == nv { hi } else { lo + (hi - lo) * c as f64 / nv as f64 })).collect();
