@@ -378,8 +378,7 @@ const KNOT_ON_BOUNDARY: f64 = 1e-6;
 pub fn knotted(eval: &dyn Fn(f64) -> [f32; 4], knots: &[f64], lo: f64, hi: f64, n: usize) -> Vec<[f32; 4]> {
     let n = n.max(1);
     let span = hi - lo;
-    let at = |c: usize| if c == n { hi } else { lo + span * c as f64 / n as f64 };
-    let bounds: Vec<[f32; 4]> = (0..=n).map(|c| eval(at(c))).collect();
+    let bounds = boundaries(eval, lo, hi, n);
     // Per cell: the knot kept (its fraction of the cell, its value, its distance from the chord).
     let mut inner: Vec<Option<(f64, [f32; 4], f32)>> = vec![None; n];
     if span > 0.0 {
@@ -402,6 +401,12 @@ pub fn knotted(eval: &dyn Fn(f64) -> [f32; 4], knots: &[f64], lo: f64, hi: f64, 
     let fractions: Vec<f32> = (0..n).map(|c| inner[c].map_or(1.0, |(p, _, _)| p as f32)).collect();
     out.extend(fractions.chunks(4).map(|q| std::array::from_fn(|i| q.get(i).copied().unwrap_or(1.0))));
     out
+}
+
+/// `eval` at the n + 1 boundaries of `n` cells over [lo, hi] (the last at hi itself): an even
+/// table, and the first part of a knotted one.
+fn boundaries(eval: &dyn Fn(f64) -> [f32; 4], lo: f64, hi: f64, n: usize) -> Vec<[f32; 4]> {
+    (0..=n).map(|c| eval(if c == n { hi } else { lo + (hi - lo) * c as f64 / n as f64 })).collect()
 }
 
 /// The fewest cells from `least` to `most` whose boundaries all of `knots` inside (lo, hi) lie on
@@ -460,9 +465,9 @@ impl ClassTable {
         let even_v = rgb.then(|| aligned_cells(&vk, lo, hi, n, n.saturating_mul(2).min(MAX_LUT_CELLS))).flatten();
         let even_g = if separable { aligned_cells(&gk, 0.0, 1.0, GRADIENT_ENTRIES, 2 * GRADIENT_ENTRIES) } else { Some(0) };
         if let (Some(nv), Some(ng)) = (even_v, even_g) {
-            let mut entries: Vec<[f32; 4]> = (0..=nv).map(|c| value(if c == nv { hi } else { lo + (hi - lo) * c as f64 / nv as f64 })).collect();
+            let mut entries = boundaries(&value, lo, hi, nv);
             if separable {
-                entries.extend((0..=ng).map(|c| gamma(c as f64 / ng as f64)));
+                entries.extend(boundaries(&gamma, 0.0, 1.0, ng));
             }
             return ClassTable { entries, nv, ng, separable, two_d: false, even: true };
         }
