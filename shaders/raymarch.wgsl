@@ -839,8 +839,17 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
 // Keep in sync with `gpu::BRICK`.
 const BRICK: f32 = 8.0;
 
+// The ray parameter of segment k's sample: the middle of the segment from t0 + (k + jitter)·ds to
+// the next one (the last one ends at the exit t1).
+fn segment_middle(k: u32, t0: f32, t1: f32, jitter: f32, ds: f32) -> f32 {
+    let t = t0 + (f32(k) + jitter) * ds;
+    return t + 0.5 * clamp(t1 - t, 0.0, ds);
+}
+
 // How many samples from sample i on (towards lower indices when `backward`) lie in the empty
-// brick that holds x, which contains i; 0 when that brick is occupied.
+// brick that holds x, sample i's position; 0 when that brick is occupied. Every sample but the
+// last lies at t0 + (k + jitter + ½)·ds; the last, at most that far, lies between the one before
+// it and that point, so it is in the brick (an interval along the ray) when both are.
 fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitter: f32, ds: f32, n: u32, backward: bool) -> u32 {
     let nb = vec3<i32>(ceil(u.dims_lut.xyz / BRICK));
     let b = clamp(vec3<i32>(floor(voxel_coords(x) / BRICK)), vec3<i32>(0), nb - vec3<i32>(1));
@@ -857,12 +866,12 @@ fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitt
     if (backward) {
         // Samples first..=i are inside, first being the first at or past the entry.
         let t_entry = max(max(min(ta.x, tb.x), min(ta.y, tb.y)), min(ta.z, tb.z));
-        let first = clamp(ceil((t_entry - t0) / ds - jitter), 0.0, f32(i));
+        let first = clamp(ceil((t_entry - t0) / ds - jitter - 0.5), 0.0, f32(i));
         return i + 1u - u32(first);
     }
     // Samples i..next are inside, next being the first at or past the exit.
     let t_exit = min(min(max(ta.x, tb.x), max(ta.y, tb.y)), max(ta.z, tb.z));
-    let next = clamp(ceil((t_exit - t0) / ds - jitter), f32(i + 1u), f32(n));
+    let next = clamp(ceil((t_exit - t0) / ds - jitter - 0.5), f32(i + 1u), f32(n));
     return u32(next) - i;
 }
 // #endif
@@ -1030,9 +1039,9 @@ fn march(gid: vec3<u32>) {
             }
 // #if BTF
             let si = n - 1u - j;
-            let skip = empty_samples(o, d, o + d * (t0 + (f32(si) + jitter) * ds), si, t0, jitter, ds, n, true);
+            let skip = empty_samples(o, d, o + d * segment_middle(si, t0, t1, jitter, ds), si, t0, jitter, ds, n, true);
 // #else
-            let skip = empty_samples(o, d, o + d * (t0 + (f32(j) + jitter) * ds), j, t0, jitter, ds, n, false);
+            let skip = empty_samples(o, d, o + d * segment_middle(j, t0, t1, jitter, ds), j, t0, jitter, ds, n, false);
 // #endif
             if (skip == 0u) {
                 break;
@@ -1050,13 +1059,15 @@ fn march(gid: vec3<u32>) {
         let i = j;
 // #endif
         j += 1u;
+        // Segment i from t to the next segment (or to the exit), by the midpoint rule as the CPU
+        // reference: its sample, shading and scattering at its middle.
         let t = t0 + (f32(i) + jitter) * ds;
-        let x = o + d * t;
-        let dv = clamp((t - t0) / max(len, 1e-30), 0.0, 1.0);
         let seg = clamp(t1 - t, 0.0, ds);
+        let tm = t + 0.5 * seg;
+        let x = o + d * tm;
+        let dv = clamp((tm - t0) / max(len, 1e-30), 0.0, 1.0);
 // #if PREINT
-        // The segment from this sample to the next (or to the exit).
-        var s = shade_segment(x, d, dv, seg * r_unit, value_at(x), value_at(x + d * seg));
+        var s = shade_segment(x, d, dv, seg * r_unit, value_at(o + d * t), value_at(o + d * (t + seg)));
 // #else
         var s = shade_sample(x, d, dv, seg * r_unit);
 // #endif

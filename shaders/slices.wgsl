@@ -62,10 +62,12 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     } else {
         d = normalize(x - u.eye.xyz);
     }
-    // Planes ds apart along forward are ds / cos θ apart along an oblique ray (`along`); the
-    // last slice before the exit covers only the rest of the ray, as the ray marcher's last sample.
+    // Planes ds apart along forward are ds / cos θ apart along an oblique ray (`along`). By the
+    // midpoint rule, as the ray marcher, a slice stands for the segment of the ray around it, half
+    // way to its neighbours; the first and last slices inside the box reach to its faces.
     let along = su.forward_ds.w / max(dot(d, u.forward.xyz), 1e-6);
-    var t = dot(x - o, d);
+    let tp = dot(x - o, d);
+    var t = tp;
 // #if JITTER
     // The ray marcher's per-pixel offset, as a fraction of this ray's slice spacing.
     let px = u32(i.clip.x + su.tile.x);
@@ -77,7 +79,11 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     let tt = intersect_box(o, d);
     let len = max(tt.y - tt.x, 1e-30);
     let dv = clamp((t - tt.x) / len, 0.0, 1.0);
-    let seg = clamp(tt.y - t, 0.0, along);
+    // Whether the planes before and after this one cut the ray inside the box (jitter moves the
+    // samples, not the planes).
+    let ta = select(t - 0.5 * along, tt.x, tp - along < tt.x);
+    let tb = select(t + 0.5 * along, tt.y, tp + along > tt.y);
+    let seg = max(min(tb, tt.y) - max(ta, tt.x), 0.0);
     let s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
 // #if MODEL_ABSORPTION
     return vec4<f32>(0.0, 0.0, 0.0, s.a);

@@ -136,7 +136,9 @@ fn preintegration_is_exact_on_the_thin_spike_at_every_step() {
 }
 
 #[test]
-fn the_renderers_riemann_sum_converges_at_first_order() {
+fn the_renderers_optical_integral_converges_at_second_order() {
+    // Each sample stands for the segment around it (the midpoint rule, SPEC §4.1: second order;
+    // a sample at the segment's start, as the renderers had before, measured order 1.0 here).
     // τ = 4s² + 1 per world unit, c = s along a ray of length 1 world unit… here the ray crosses
     // 2 world units while s runs over [0, 1], so τ per world unit is (4s² + 1)/2 and the exact
     // integral is SPEC's 0.42383405336518637 (with c = s, front at s = 0).
@@ -156,7 +158,7 @@ fn the_renderers_riemann_sum_converges_at_first_order() {
     };
     let (e1, e2) = (err(1.0, &mut p), err(0.25, &mut p));
     let order = (e1.abs() / e2.abs()).log2() / 2.0;
-    assert_close(order, 1.0, 0.15, &format!("Riemann order from errors {e1:e}, {e2:e}"));
+    assert_close(order, 2.0, 0.15, &format!("midpoint-rule order from errors {e1:e}, {e2:e}"));
 }
 
 #[test]
@@ -445,14 +447,15 @@ fn trade_marks_the_pareto_front_and_measures_convergence_orders() {
     mark_pareto(&mut rows);
     assert_eq!(rows.iter().map(|r| r.pareto).collect::<Vec<_>>(), vec![true, true, false, true]);
     assert_close(order(&[(2.0, 8.0), (1.0, 2.0), (0.5, 0.5)]), 2.0, 1e-12, "slope of a pure power law");
-    // On the benchmark scene the post-classified Riemann sum converges at first order (±0.15);
-    // 64³ at 32×32 is in the asymptotic range (coarser grids measure 0.83–0.88 over these steps).
+    // On the benchmark scene post-classified samples, each at the middle of its segment, converge
+    // at second order (±0.15; measured 1.90 over the five steps; at the segments' starts they
+    // converged at first order, 0.83–0.95).
     let v = open("synth:marschner-lobb-u8:64");
     let p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/bench-ml.json"))).unwrap().preset.params;
     let (rows, orders) = measure(&v, &p, 32, 32, false).unwrap();
     assert!(rows.iter().any(|r| r.pareto) && rows.iter().all(|r| r.rmse.is_finite()));
     let post = orders.iter().find(|(k, _)| k.starts_with("post")).unwrap().1;
-    assert_close(post, 1.0, 0.15, "post-classified step order");
+    assert_close(post, 2.0, 0.15, "post-classified step order");
     // Pre-integrated segments (exact between knots for linear data along the segment) converge
     // at second order once the step is fine (measured 2.09 over 1/2, 1/4, 1/8 voxel; 1.81 over
     // all five steps, the coarsest being pre-asymptotic).

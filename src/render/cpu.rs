@@ -297,8 +297,8 @@ impl Scene {
         let jitter = if p.quality.jitter { hash01(px as u64, py as u64, 0) } else { 0.0 };
         let len = t1 - t0;
         let n = (((len / self.ds) - jitter).floor().max(0.0) as usize + 1).min(MAX_SAMPLES_PER_RAY);
-        // Sample i at t0 + (i + jitter)·ds stands for the segment up to the next sample (the last
-        // one for what is left of the ray).
+        // Segment i runs from t0 + (i + jitter)·ds to the next (the last one over what is left of
+        // the ray). Projections and the isosurface search read the values at the segments' starts.
         let sample_t = |i: usize| t0 + (i as f64 + jitter) * self.ds;
         let seg_len = |i: usize| (t1 - sample_t(i)).clamp(0.0, self.ds);
         match p.optics.model {
@@ -340,12 +340,16 @@ impl Scene {
                 let mut prev_value = None;
                 for i in 0..n {
                     let t = sample_t(i);
-                    let x = add(o, scale(d, t));
-                    let dv = ((t - t0) / len.max(1e-300)).clamp(0.0, 1.0);
                     let seg = seg_len(i);
+                    // The optical integral by the midpoint rule (SPEC §4.1, second order in the
+                    // step; a sample at the segment's start is first order): a segment's sample,
+                    // shading and scattering are at its middle. Pre-integration reads the values
+                    // at both ends.
+                    let tm = t + 0.5 * seg;
+                    let x = add(o, scale(d, tm));
+                    let dv = ((tm - t0) / len.max(1e-300)).clamp(0.0, 1.0);
                     let s = if p.optics.classification == Classification::PreIntegrated {
-                        // Segment from this sample to the next (or to the exit).
-                        let vf = prev_value.unwrap_or_else(|| self.value(x));
+                        let vf = prev_value.unwrap_or_else(|| self.value(add(o, scale(d, t))));
                         let xb = add(o, scale(d, t + seg));
                         let vb = self.value(xb);
                         prev_value = Some(vb);
