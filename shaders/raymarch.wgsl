@@ -92,9 +92,29 @@ fn opaque(x: f32) -> f32 {
     return x + f32(opaque_zero);
 }
 
-// The number of lights, opaque to uniform inlining.
+// The number of lights, a constant of the variant where it shades or scatters (`LIGHTS_k`, see
+// `Features::of` in src/gpu/compose.rs). A loop to a count read from the uniforms, which must be
+// opaque to the compiler (above), ran on a CPU device (lavapipe) as a loop whose bound might
+// differ between lanes, reading each light's uniforms lane by lane: Blinn–Phong shading of one
+// light took a fifth of a shaded frame of bench-ml, and half of that went with the constant.
 fn light_count() -> u32 {
-    return u32(opaque(u.light_count.x));
+// #if LIGHTS_1
+    return 1u;
+// #else
+// #if LIGHTS_2
+    return 2u;
+// #else
+// #if LIGHTS_3
+    return 3u;
+// #else
+// #if LIGHTS_4
+    return 4u;
+// #else
+    return 0u;
+// #endif
+// #endif
+// #endif
+// #endif
 }
 
 // 0^0 := 1 and negative bases clamp to 0 (SPEC §0): WGSL's pow(0, 0) is undefined.

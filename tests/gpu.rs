@@ -117,6 +117,14 @@ fn variants() -> Vec<RenderParams> {
     out.push(p.clone());
     p.illustration.tone = true;
     out.push(p);
+    // Two, three and four lights, a headlight and world lights of other colours (the count is a
+    // constant of the variant).
+    for k in 2..=4 {
+        let mut p = RenderParams::default();
+        p.shading.model = ShadingModel::BlinnPhong;
+        p.shading.lights = (0..k).map(|i| Light { headlight: i == 0, direction: [[0.0, 0.0, 1.0], [1.0, 0.5, 0.2], [-0.3, 1.0, 0.4], [0.2, -0.6, -1.0]][i], color: [[1.0; 3], [1.0, 0.6, 0.3], [0.3, 0.6, 1.0], [0.5, 1.0, 0.5]][i], intensity: 0.6 }).collect();
+        out.push(p);
+    }
     // Multiple scattering, with a 1D and a 2D transfer function (compared statistically in
     // `multiple_scattering_on_the_gpu_…`).
     for kind in [TransferKind::OneD, TransferKind::TwoD] {

@@ -147,6 +147,14 @@ impl Features {
         if p.needs_gradients() && (integral || f.contains("MODEL_ISO")) {
             f.insert("GRADIENTS");
         }
+        // Where the lights shade or scatter, their count is a constant of the variant (the
+        // shader's `light_count`): a loop to a count from the uniforms cost half of Blinn–Phong's
+        // time on lavapipe. At most 4 (refused above).
+        if ["PHONG", "TONE", "GASEOUS", "SCATTER", "MODEL_ISO"].iter().any(|n| f.contains(n)) {
+            if let Some(&name) = ["LIGHTS_1", "LIGHTS_2", "LIGHTS_3", "LIGHTS_4"].get(p.shading.lights.len().wrapping_sub(1)) {
+                f.insert(name);
+            }
+        }
         Ok(Features(f))
     }
 
