@@ -1047,6 +1047,14 @@ fn march(gid: vec3<u32>) {
     var c = vec3<f32>(0.0);
     var trans = 1.0;
     var j = 0u;
+// #if PREINT
+    // The first segment's start (its end, back to front: the last segment ends at the exit).
+// #if BTF
+    var carried = value_at(o + d * t1);
+// #else
+    var carried = value_at(o + d * (t0 + jitter * ds));
+// #endif
+// #endif
     loop {
 // #if SKIP
         // Past the empty bricks first, in a loop of its own whose body is a brick lookup: on a
@@ -1087,7 +1095,19 @@ fn march(gid: vec3<u32>) {
         let x = o + d * tm;
         let dv = clamp((tm - t0) / max(len, 1e-30), 0.0, 1.0);
 // #if PREINT
-        var s = shade_segment(x, d, dv, seg * r_unit, value_at(o + d * t), value_at(o + d * (t + seg)));
+        // A segment's end is the next one's start, so each value is read once (as the CPU
+        // reference's `prev_value`): one read a segment beside the gradient's, not two (pre-integrated
+        // segments are never skipped: `skip_applies`).
+// #if BTF
+        let vb = carried;
+        let vf = value_at(o + d * t);
+        carried = vf;
+// #else
+        let vf = carried;
+        let vb = value_at(o + d * (t + seg));
+        carried = vb;
+// #endif
+        var s = shade_segment(x, d, dv, seg * r_unit, vf, vb);
 // #else
         var s = shade_sample(x, d, dv, seg * r_unit);
 // #endif
