@@ -11,7 +11,7 @@ coefficients and step) and, round after round, times VTK's mapper in this proces
     pip install vtk numpy            # VTK 9.7 wheels come with an EGL/OSMesa fallback: no display needed
     cargo build --release
     python3 benches/vtk_compare.py --rounds 5 --size 512x512
-    python3 benches/vtk_compare.py --rounds 5 --size 512x512 --shaded --ours-step 1
+    python3 benches/vtk_compare.py --rounds 5 --size 512x512 --shaded --ours-step 1.5
 
 Times: VTK's is the wall time of RenderWindow.Render() (its fixed-point ray caster renders on the
 CPU threads and draws the image); volstudio's the GPU time from timestamp queries and the frame
@@ -160,7 +160,7 @@ def main():
     ap.add_argument("--mapper", default="fixed", choices=["fixed", "gpu"], help="VTK's fixed-point CPU ray caster (its fastest here) or its GPU ray caster")
     ap.add_argument("--shaded", action="store_true", help="Blinn-Phong with the preset's coefficients, in both")
     ap.add_argument("--vtk-step", type=float, default=None, help="VTK's step in voxels (default: the preset's)")
-    ap.add_argument("--ours-step", type=float, default=2.5, help="volstudio's step in voxels")
+    ap.add_argument("--ours-step", type=float, default=4.0, help="volstudio's step in voxels (flat bench-ml measures 45.7 dB at 4 at 512x512; shaded, use 1.5: 40.7 dB)")
     ap.add_argument("--ours-termination", type=float, default=0.01, help="volstudio's early ray termination threshold")
     ap.add_argument("--set", action="append", default=[], help="more `volstudio bench --set` overrides")
     ap.add_argument("--volstudio", default=os.path.join("target", "release", "volstudio"))
