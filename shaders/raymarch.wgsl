@@ -852,6 +852,20 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
 }
 // #endif
 
+// #if MODEL_INTEGRAL
+// Segment k of the optical integral: its start (x) and length (y). It starts at t0 + (k + off)·ds
+// and reaches the next one's start or the exit t1. Jittered, off = jitter − 1, and segment 0 is
+// the part of the ray before the first jittered start, from t0 with its true length (SPEC §11.3:
+// without it the ray lost jitter·ds of its depth); unjittered, off = 0. As the CPU reference's.
+fn segment(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> vec2<f32> {
+    let a = t0 + (f32(k) + off) * ds;
+    if (a < t0) {
+        return vec2<f32>(t0, clamp(min(a + ds, t1) - t0, 0.0, ds));
+    }
+    return vec2<f32>(a, clamp(t1 - a, 0.0, ds));
+}
+// #endif
+
 // #if SKIP
 // Empty-space skipping: one word per BRICK³ voxels (x fastest), 0 where the transfer function gives no
 // opacity anywhere in the brick's value range, halo included (src/gpu/mod.rs builds it per frame).
@@ -859,18 +873,19 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
 // Keep in sync with `gpu::BRICK`.
 const BRICK: f32 = 8.0;
 
-// The ray parameter of segment k's sample: the middle of the segment from t0 + (k + jitter)·ds to
-// the next one (the last one ends at the exit t1).
-fn segment_middle(k: u32, t0: f32, t1: f32, jitter: f32, ds: f32) -> f32 {
-    let t = t0 + (f32(k) + jitter) * ds;
-    return t + 0.5 * clamp(t1 - t, 0.0, ds);
+// The ray parameter of segment k's sample, the segment's middle.
+fn segment_middle(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> f32 {
+    let s = segment(k, t0, t1, off, ds);
+    return s.x + 0.5 * s.y;
 }
 
 // How many samples from sample i on (towards lower indices when `backward`) lie in the empty
 // brick that holds x, sample i's position; 0 when that brick is occupied. Every sample but the
-// last lies at t0 + (k + jitter + ½)·ds; the last, at most that far, lies between the one before
-// it and that point, so it is in the brick (an interval along the ray) when both are.
-fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitter: f32, ds: f32, n: u32, backward: bool) -> u32 {
+// first and last (`segment`) lies at t0 + (k + off + ½)·ds; the last, at most that far, lies
+// between the one before it and that point, so it is in the brick (an interval along the ray)
+// when both are; a jittered ray's first lies at or past that point and before the second, and
+// is counted in only by its own lookup or when that point is in the brick too.
+fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, off: f32, ds: f32, n: u32, backward: bool) -> u32 {
     let nb = vec3<i32>(ceil(u.dims_lut.xyz / BRICK));
     let b = clamp(vec3<i32>(floor(voxel_coords(x) / BRICK)), vec3<i32>(0), nb - vec3<i32>(1));
     if (occupancy[b.x + nb.x * (b.y + nb.y * b.z)] != 0u) {
@@ -886,12 +901,12 @@ fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, jitt
     if (backward) {
         // Samples first..=i are inside, first being the first at or past the entry.
         let t_entry = max(max(min(ta.x, tb.x), min(ta.y, tb.y)), min(ta.z, tb.z));
-        let first = clamp(ceil((t_entry - t0) / ds - jitter - 0.5), 0.0, f32(i));
+        let first = clamp(ceil((t_entry - t0) / ds - off - 0.5), 0.0, f32(i));
         return i + 1u - u32(first);
     }
     // Samples i..next are inside, next being the first at or past the exit.
     let t_exit = min(min(max(ta.x, tb.x), max(ta.y, tb.y)), max(ta.z, tb.z));
-    let next = clamp(ceil((t_exit - t0) / ds - jitter - 0.5), f32(i + 1u), f32(n));
+    let next = clamp(ceil((t_exit - t0) / ds - off - 0.5), f32(i + 1u), f32(n));
     return u32(next) - i;
 }
 // #endif
@@ -1047,12 +1062,19 @@ fn march(gid: vec3<u32>) {
     var c = vec3<f32>(0.0);
     var trans = 1.0;
     var j = 0u;
+    // The segments (`segment`): one more than the samples of the other models when jittered.
+    var off = 0.0;
+    var ns = n;
+// #if JITTER
+    off = jitter - 1.0;
+    ns = n + 1u;
+// #endif
 // #if PREINT
-    // The first segment's start (its end, back to front: the last segment ends at the exit).
+    // The first segment's start, t0 (its end, back to front: the last segment ends at the exit).
 // #if BTF
     var carried = value_at(o + d * t1);
 // #else
-    var carried = value_at(o + d * (t0 + jitter * ds));
+    var carried = value_at(o + d * t0);
 // #endif
 // #endif
     loop {
@@ -1062,14 +1084,14 @@ fn march(gid: vec3<u32>) {
         // sample (as if both sides of the branch ran for every lane of a SIMD group), 5–10 % of
         // a frame. The samples skipped would each add exactly nothing.
         loop {
-            if (j >= n) {
+            if (j >= ns) {
                 break;
             }
 // #if BTF
-            let si = n - 1u - j;
-            let skip = empty_samples(o, d, o + d * segment_middle(si, t0, t1, jitter, ds), si, t0, jitter, ds, n, true);
+            let si = ns - 1u - j;
+            let skip = empty_samples(o, d, o + d * segment_middle(si, t0, t1, off, ds), si, t0, off, ds, ns, true);
 // #else
-            let skip = empty_samples(o, d, o + d * segment_middle(j, t0, t1, jitter, ds), j, t0, jitter, ds, n, false);
+            let skip = empty_samples(o, d, o + d * segment_middle(j, t0, t1, off, ds), j, t0, off, ds, ns, false);
 // #endif
             if (skip == 0u) {
                 break;
@@ -1077,20 +1099,21 @@ fn march(gid: vec3<u32>) {
             j += skip;
         }
 // #endif
-        if (j >= n) {
+        if (j >= ns) {
             break;
         }
 // #if BTF
         // Back to front over the same sample positions.
-        let i = n - 1u - j;
+        let i = ns - 1u - j;
 // #else
         let i = j;
 // #endif
         j += 1u;
-        // Segment i from t to the next segment (or to the exit), by the midpoint rule as the CPU
-        // reference: its sample, shading and scattering at its middle.
-        let t = t0 + (f32(i) + jitter) * ds;
-        let seg = clamp(t1 - t, 0.0, ds);
+        // Segment i from t, seg long, by the midpoint rule as the CPU reference: its sample,
+        // shading and scattering at its middle.
+        let sg = segment(i, t0, t1, off, ds);
+        let t = sg.x;
+        let seg = sg.y;
         let tm = t + 0.5 * seg;
         let x = o + d * tm;
         let dv = clamp((tm - t0) / max(len, 1e-30), 0.0, 1.0);

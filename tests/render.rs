@@ -42,13 +42,19 @@ fn constant_slab_gives_exp_minus_tau_d_in_every_pixel() {
     let tau = -(1.0f64 - alpha_ref).ln() / ds0;
     let want = (-tau * 2.0).exp();
     for step in [0.37, 0.5, 1.0, 3.0] {
-        p.quality.step_voxels = step;
-        let img = render(&v, 0, &p, 9, 9);
-        for px in &img.pixels {
-            // Exact up to rounding: the last partial step is corrected with its true length.
-            assert_close(px[0], want, 1e-9, &format!("T = exp(−τD) at step {step}"));
+        for jitter in [false, true] {
+            p.quality.step_voxels = step;
+            p.quality.jitter = jitter;
+            let img = render(&v, 0, &p, 9, 9);
+            for px in &img.pixels {
+                // Exact up to rounding: the last partial step is corrected with its true length,
+                // and a jittered ray's part before its first sample is a segment of its own
+                // (SPEC §11.3; it was lost: T off by 9e-3 at step 0.37, more at coarser steps).
+                assert_close(px[0], want, 1e-9, &format!("T = exp(−τD) at step {step}, jitter {jitter}"));
+            }
         }
     }
+    p.quality.jitter = false;
     // g = Cτ: I = I0 T + C (1 − T), exactly, for emission–absorption.
     p.optics.model = OpticalModel::EmissionAbsorption;
     p.background = [0.9; 3];

@@ -297,10 +297,10 @@ impl Scene {
         let jitter = if p.quality.jitter { hash01(px as u64, py as u64, 0) } else { 0.0 };
         let len = t1 - t0;
         let n = (((len / self.ds) - jitter).floor().max(0.0) as usize + 1).min(MAX_SAMPLES_PER_RAY);
-        // Segment i runs from t0 + (i + jitter)·ds to the next (the last one over what is left of
-        // the ray). Projections and the isosurface search read the values at the segments' starts.
+        // Sample i at t0 + (i + jitter)·ds, for the projections and the isosurface search; the
+        // optical integral's segments are below.
         let sample_t = |i: usize| t0 + (i as f64 + jitter) * self.ds;
-        let seg_len = |i: usize| (t1 - sample_t(i)).clamp(0.0, self.ds);
+        let seg_len_from = |a: f64| (t1 - a).clamp(0.0, self.ds);
         match p.optics.model {
             OpticalModel::Mip | OpticalModel::Minip | OpticalModel::Average => {
                 // Over the samples the transfer function makes visible (opacity > 0), so that air
@@ -338,9 +338,17 @@ impl Scene {
                 let btf = p.optics.compositing == Compositing::BackToFront;
                 let mut emission = [0.0; 3];
                 let mut prev_value = None;
-                for i in 0..n {
-                    let t = sample_t(i);
-                    let seg = seg_len(i);
+                // Segment k starts at t0 + (k + off)·ds and reaches the next one's start or the
+                // exit. Jittered, off = jitter − 1, and segment 0 is the part of the ray before
+                // the first jittered start, from t0 with its true length (SPEC §11.3: without it
+                // the ray lost jitter·ds of its depth, half a step on average); unjittered, off = 0.
+                let (off, segments) = if p.quality.jitter { (jitter - 1.0, n + 1) } else { (0.0, n) };
+                let segment = |k: usize| {
+                    let a = t0 + (k as f64 + off) * self.ds;
+                    if a < t0 { (t0, ((a + self.ds).min(t1) - t0).clamp(0.0, self.ds)) } else { (a, seg_len_from(a)) }
+                };
+                for i in 0..segments {
+                    let (t, seg) = segment(i);
                     // The optical integral by the midpoint rule (SPEC §4.1, second order in the
                     // step; a sample at the segment's start is first order): a segment's sample,
                     // shading and scattering are at its middle. Pre-integration reads the values
