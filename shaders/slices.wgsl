@@ -80,10 +80,17 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     let len = max(tt.y - tt.x, 1e-30);
     let dv = clamp((t - tt.x) / len, 0.0, 1.0);
     // Whether the planes before and after this one cut the ray inside the box (jitter moves the
-    // samples, not the planes).
-    let ta = select(t - 0.5 * along, tt.x, tp - along < tt.x);
-    let tb = select(t + 0.5 * along, tt.y, tp + along > tt.y);
-    let seg = max(min(tb, tt.y) - max(ta, tt.x), 0.0);
+    // samples, not the planes). A plane that cuts it within `eps` of a face stands for nothing and
+    // its neighbour reaches to the face instead: the rasteriser may or may not make a fragment of
+    // a point on the box's surface, and the fragments of one pixel must agree on who covers what
+    // (else half a segment was counted twice or lost).
+    let eps = 0.01 * along;
+    let ta = select(t - 0.5 * along, tt.x, tp - along < tt.x + eps);
+    let tb = select(t + 0.5 * along, tt.y, tp + along > tt.y - eps);
+    var seg = max(min(tb, tt.y) - max(ta, tt.x), 0.0);
+    if (tp < tt.x + eps || tp > tt.y - eps) {
+        seg = 0.0;
+    }
     let s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
 // #if MODEL_ABSORPTION
     return vec4<f32>(0.0, 0.0, 0.0, s.a);

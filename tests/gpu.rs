@@ -999,6 +999,63 @@ fn slicing_is_as_accurate_as_ray_marching() {
     assert!(count > 15);
 }
 
+/// Absorption through a constant medium: T = (1 − α)^(L/ds0) for a ray that crosses L of the box,
+/// whatever the step, exactly where a renderer's segments tile the ray, each counted once: a
+/// perspective view at an angle to the box, so that the rays' lengths and the slices' spacing
+/// along them vary, at three steps, with and without jitter, through the ray marcher and the
+/// slicer (whose slices each stand for the ray half way to their neighbours).
+#[test]
+fn a_constant_medium_absorbs_exactly_through_both_gpu_renderers_at_every_step() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:constant:9");
+    let (a, ds0) = (0.05, 0.1);
+    let mut p = RenderParams { background: [1.0; 3], ..Default::default() };
+    p.camera = Camera { azimuth_deg: 30.0, elevation_deg: 20.0, distance: 4.5, ..Default::default() };
+    p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint { value: 0.0, color: [0.3, 0.6, 0.9] }];
+    p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: a }];
+    p.transfer.one_d.opacity_unit_distance = ds0;
+    p.optics.model = OpticalModel::AbsorptionOnly;
+    let (w, h) = (40, 32);
+    let (mut rm, mut sl) = (RayMarcher::new(), volstudio::gpu::slicer::Slicer::new());
+    let mut inside = 0;
+    for step in [0.37, 1.0, 3.0] {
+        for jitter in [false, true] {
+            p.quality.step_voxels = step;
+            p.quality.jitter = jitter;
+            let scene = Scene::new(&v, 0, &p, w, h);
+            let marched = rm.render(&ctx, &scene, &p, w, h).unwrap();
+            let sliced = sl.render(&ctx, &scene, &p, w, h).unwrap();
+            let (mut worst_m, mut worst_s) = (0.0f64, 0.0f64);
+            for py in 0..h {
+                for px in 0..w {
+                    let (o, d) = scene.view().ray(px as f64, py as f64, w, h);
+                    let len = volstudio::render::camera::intersect_box(o, d, scene.half_extents()).map_or(0.0, |(t0, t1)| t1 - t0);
+                    inside += (len > 0.1) as usize;
+                    let want = (1.0 - a).powf(len / ds0);
+                    worst_m = worst_m.max((marched.pixels[px + w * py][0] - want).abs());
+                    // The slices are ds apart in depth, ds / cos θ along this ray: a ray that
+                    // crosses the box between two of them meets none (the proxy geometry's limit).
+                    let along = scene.step() / (0..3).map(|k| d[k] * scene.view().forward[k]).sum::<f64>();
+                    if len > 1.05 * along {
+                        worst_s = worst_s.max((sliced.pixels[px + w * py][0] - want).abs());
+                    }
+                }
+            }
+            // The ray marcher in f32: a product of up to ~100 factors (measured max 1.3e-6). The
+            // slicer blends into an Rgba16Float target, 2⁻¹¹ relative a blend over up to ~100
+            // slices (measured max 4.0e-3 at step 0.37, 1e-3 at 3). Half a segment lost or counted
+            // twice is 1–6e-2 here: the jittered ray marcher lost its part of the ray before the
+            // first jittered sample (measured 3e-3 at step 0.37, the slicer 1.5e-2 at the entry
+            // of every ray before its slices stood for the ray around them, 3.6e-2 and 1e-1
+            // where a plane cut the ray at the box's surface).
+            assert!(worst_m < 1e-5, "ray march, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_m:e}");
+            assert!(worst_s < 6e-3, "slices, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_s:e}");
+            eprintln!("constant medium, step {step}, jitter {jitter}: ray march max error {worst_m:.1e}, slices {worst_s:.1e}");
+        }
+    }
+    assert!(inside > 6 * w * h / 4, "too few rays cross the box: {inside}");
+}
+
 #[test]
 fn slicing_orders_agree_and_tiles_join() {
     let Some(ctx) = device() else { return };
