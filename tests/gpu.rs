@@ -1043,11 +1043,12 @@ fn a_constant_medium_absorbs_exactly_through_both_gpu_renderers_at_every_step() 
             }
             // The ray marcher in f32: a product of up to ~100 factors (measured max 1.3e-6). The
             // slicer blends into an Rgba16Float target, 2⁻¹¹ relative a blend over up to ~100
-            // slices (measured max 4.0e-3 at step 0.37, 1e-3 at 3). Half a segment lost or counted
-            // twice is 1–6e-2 here: the jittered ray marcher lost its part of the ray before the
-            // first jittered sample (measured 3e-3 at step 0.37, the slicer 1.5e-2 at the entry
-            // of every ray before its slices stood for the ray around them, 3.6e-2 and 1e-1
-            // where a plane cut the ray at the box's surface).
+            // slices (measured max 4.0e-3 at step 0.37, 1e-3 at 3). The faults this test found
+            // were larger: the jittered ray marcher lost its part of the ray before the first
+            // jittered sample (3e-3 at step 0.37, over the tolerance of 1e-5); the slicer lost up
+            // to a segment at every ray's entry before its slices stood for the ray around them
+            // (1.5e-2), and counted half a segment twice or not at all where a plane cut the ray
+            // at the box's surface (3.6e-2 and 1e-1).
             assert!(worst_m < 1e-5, "ray march, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_m:e}");
             assert!(worst_s < 6e-3, "slices, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_s:e}");
             eprintln!("constant medium, step {step}, jitter {jitter}: ray march max error {worst_m:.1e}, slices {worst_s:.1e}");

@@ -300,7 +300,6 @@ impl Scene {
         // Sample i at t0 + (i + jitter)·ds, for the projections and the isosurface search; the
         // optical integral's segments are below.
         let sample_t = |i: usize| t0 + (i as f64 + jitter) * self.ds;
-        let seg_len_from = |a: f64| (t1 - a).clamp(0.0, self.ds);
         match p.optics.model {
             OpticalModel::Mip | OpticalModel::Minip | OpticalModel::Average => {
                 // Over the samples the transfer function makes visible (opacity > 0), so that air
@@ -345,7 +344,7 @@ impl Scene {
                 let (off, segments) = if p.quality.jitter { (jitter - 1.0, n + 1) } else { (0.0, n) };
                 let segment = |k: usize| {
                     let a = t0 + (k as f64 + off) * self.ds;
-                    if a < t0 { (t0, ((a + self.ds).min(t1) - t0).clamp(0.0, self.ds)) } else { (a, seg_len_from(a)) }
+                    if a < t0 { (t0, ((a + self.ds).min(t1) - t0).clamp(0.0, self.ds)) } else { (a, (t1 - a).clamp(0.0, self.ds)) }
                 };
                 for i in 0..segments {
                     let (t, seg) = segment(i);
