@@ -867,9 +867,25 @@ fn segment(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> vec2<f32> {
 // #endif
 
 // #if SKIP
-// Empty-space skipping: one word per BRICK³ voxels (x fastest), 0 where the transfer function gives no
-// opacity anywhere in the brick's value range, halo included (src/gpu/mod.rs builds it per frame).
+// Empty-space skipping: one bit per BRICK³ voxels (brick k, x fastest, in bit k % 32 of word
+// k / 32), 0 where the transfer function gives no opacity anywhere in the brick's value range,
+// halo included (src/gpu/mod.rs, `occupancy_bits`, builds it per frame).
+// #if SKIP_UNIFORM
+// In a uniform buffer on a CPU device (`skip_uniform`): lavapipe loads from a storage buffer
+// lane by lane, and in a shaded frame of bench-ml that loop, one lookup a sample, was a tenth of
+// the time. Keep 4096 in sync with `SKIP_UNIFORM_WORDS` / 4.
+@group(0) @binding(8) var<uniform> occupancy: array<vec4<u32>, 4096>;
+
+fn occupancy_word(w: u32) -> u32 {
+    return occupancy[w / 4u][w % 4u];
+}
+// #else
 @group(0) @binding(8) var<storage, read> occupancy: array<u32>;
+
+fn occupancy_word(w: u32) -> u32 {
+    return occupancy[w];
+}
+// #endif
 // Keep in sync with `gpu::BRICK`.
 const BRICK: f32 = 8.0;
 
@@ -888,7 +904,8 @@ fn segment_middle(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> f32 {
 fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, off: f32, ds: f32, n: u32, backward: bool) -> u32 {
     let nb = vec3<i32>(ceil(u.dims_lut.xyz / BRICK));
     let b = clamp(vec3<i32>(floor(voxel_coords(x) / BRICK)), vec3<i32>(0), nb - vec3<i32>(1));
-    if (occupancy[b.x + nb.x * (b.y + nb.y * b.z)] != 0u) {
+    let k = u32(b.x + nb.x * (b.y + nb.y * b.z));
+    if (((occupancy_word(k / 32u) >> (k % 32u)) & 1u) != 0u) {
         return 0u;
     }
     // The brick's box in world units, and the ray parameters where it enters and leaves it (an

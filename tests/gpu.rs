@@ -165,7 +165,7 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
                     // a 1D table even or knotted, each in either buffer.
                     let lut_uniform = bits == 8 || (bits == 0 && hw);
                     let even = (hw != (bits == 8)) && (!f.has("TF2D") || f.has("TF_SEPARABLE"));
-                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16).with("LUT_UNIFORM", lut_uniform).with("LUT_EVEN", even));
+                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("SKIP_UNIFORM", skip && lut_uniform).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16).with("LUT_UNIFORM", lut_uniform).with("LUT_EVEN", even));
                 }
             }
         }
@@ -597,9 +597,17 @@ fn skipping_empty_bricks_changes_no_pixel() {
         volstudio::transfer::OpacityPoint { value: lo, opacity: 0.0 },
         volstudio::transfer::OpacityPoint { value: 1.0, opacity: peak },
     ];
-    // One with skipping, one without, each keeping its pipelines across the variants.
-    let mut marchers = [RayMarcher::new(), RayMarcher::new()];
+    // One with skipping, one without, and one skipping with the occupancy bits in a storage
+    // buffer (on a CPU device the first has them in a uniform buffer, `skip_uniform`), each
+    // keeping its pipelines across the variants.
+    let mut marchers = [RayMarcher::new(), RayMarcher::new(), RayMarcher::new()];
     marchers[1].skip_empty = false;
+    marchers[2].skip_uniform = false;
+    let cpu_device = ctx.adapter_info.device_type == wgpu::DeviceType::Cpu;
+    assert_eq!(volstudio::gpu::skip_uniform(&ctx, 125), cpu_device);
+    assert!(!volstudio::gpu::skip_uniform(&ctx, volstudio::gpu::SKIP_UNIFORM_WORDS * 32 + 1), "more bricks than the uniform buffer holds");
+    // Brick k's flag is bit k % 32 of word k / 32.
+    assert_eq!(volstudio::gpu::occupancy_bits(&[1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1]), vec![0x8000_0009, 1]);
     let mut count = 0;
     // The slab is faint, so that what lies behind it (in either direction) shows.
     for (v, opacity) in [(&tissue, ramp(0.8, 0.6)), (&slab, ramp(0.05, 0.05))] {
@@ -638,6 +646,8 @@ fn skipping_empty_bricks_changes_no_pixel() {
             // The same samples in the same order: equal up to the f32 rounding of a skipped
             // brick's exit parameter, which cannot move a sample that counts.
             assert!(e.max_abs < 1e-6, "{} variant {i}: skipping changed the image: {e:?}", v.name);
+            // The same bits from either buffer.
+            assert!(images[0].pixels.iter().flatten().zip(images[2].pixels.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits()), "{} variant {i}: the uniform buffer's occupancy changed pixels", v.name);
             assert!(images[0].pixels.iter().any(|q| (q[0] - 0.5).abs() > 0.02), "{} variant {i}: nothing but background", v.name);
             count += 1;
         }

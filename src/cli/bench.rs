@@ -148,6 +148,8 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let mut gpu_times = Vec::new();
     let t_first;
     let device;
+    // Where the ray marcher's occupancy bits go (`gpu::skip_uniform`).
+    let mut occupancy_buffer = "storage";
     let first_image;
     match a.renderer {
         Renderer::Gpu | Renderer::Slices => {
@@ -177,6 +179,10 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             } else {
                 format!("{name}; reconstruction: {filter}; values texture {format:?}; {lut}")
             };
+            let bricks: usize = scene.dims().iter().map(|d| d.div_ceil(crate::gpu::BRICK)).product();
+            if crate::gpu::skip_uniform(&ctx, bricks) {
+                occupancy_buffer = "uniform";
+            }
             let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h).map(|i| (i, None)) } else { rm.render(&ctx, scene, &params, w, h).map(|i| (i, rm.last_gpu_seconds)) };
             first_image = Some(draw(&scene)?.0);
             t_first = t0.elapsed().as_secs_f64();
@@ -227,7 +233,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             let table = crate::gpu::ClassTable::of(&preset.params, lo, hi);
             let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(&crate::gpu::skip_bricks(&scene), &table.value_opacity(), lo, hi));
             let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| crate::gpu::skip_applies(&f));
-            let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else { "skipped" };
+            let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else if a.renderer == Renderer::Gpu { &format!("skipped (one bit a brick in a {occupancy_buffer} buffer)") } else { "skipped" };
             println!("empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}", 100.0 * empty, crate::gpu::BRICK);
         }
         match gpu_med {

@@ -205,6 +205,8 @@ pub struct RayMarcher {
     pub skip_empty: bool,
     /// Whether the classification table goes in a uniform buffer where [`lut_uniform`] allows.
     pub lut_uniform: bool,
+    /// Whether the occupancy bits go in a uniform buffer where [`skip_uniform`] allows.
+    pub skip_uniform: bool,
     /// The GPU time of the last frame's compute passes from timestamp queries (all tiles
     /// together), where the device has TIMESTAMP_QUERY.
     pub last_gpu_seconds: Option<f64>,
@@ -570,6 +572,29 @@ pub fn skip_bricks(scene: &Scene) -> crate::volume::bricks::BrickGrid {
     crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), BRICK, 1)
 }
 
+/// [`occupancy`] as the shader reads it: brick k's flag is bit k % 32 of word k / 32.
+pub fn occupancy_bits(occupancy: &[u8]) -> Vec<u32> {
+    let mut words = vec![0u32; occupancy.len().div_ceil(32)];
+    for (k, &o) in occupancy.iter().enumerate() {
+        words[k / 32] |= u32::from(o != 0) << (k % 32);
+    }
+    words
+}
+
+/// Words of the occupancy bits in a uniform buffer (`SKIP_UNIFORM` in shaders/raymarch.wgsl):
+/// 64 KiB, 524 288 bricks (a volume of 512 × 512 × 1024 voxels).
+pub const SKIP_UNIFORM_WORDS: usize = 16384;
+
+/// Whether the occupancy bits of `bricks` bricks go in a uniform buffer: where they fit, on a CPU
+/// device (lavapipe), whose storage-buffer loads are a loop over the lanes (as for
+/// [`lut_uniform`]). On a GPU a uniform buffer read at an index that differs between lanes may be
+/// serialised, so the storage buffer stays.
+pub fn skip_uniform(ctx: &GpuContext, bricks: usize) -> bool {
+    ctx.adapter_info.device_type == wgpu::DeviceType::Cpu
+        && bricks <= SKIP_UNIFORM_WORDS * 32
+        && ctx.device.limits().max_uniform_buffer_binding_size as usize >= SKIP_UNIFORM_WORDS * 4
+}
+
 /// The fraction of [`occupancy`]'s bricks that are empty.
 pub fn empty_fraction(occupancy: &[u8]) -> f64 {
     occupancy.iter().filter(|&&o| o == 0).count() as f64 / occupancy.len().max(1) as f64
@@ -666,9 +691,10 @@ impl Volumes {
         self.packed.as_ref().map(|q| q.1.clone())
     }
 
-    /// The empty-space-skipping buffer (one word per brick) for this frame's transfer function, or `None` where too
-    /// few bricks are empty for skipping to pay.
-    pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]]) -> Option<wgpu::Buffer> {
+    /// The empty-space-skipping buffer for this frame's transfer function ([`occupancy_bits`]),
+    /// in a uniform buffer where `uniform` and [`skip_uniform`] allow, and whether it is, or `None`
+    /// where too few bricks are empty for skipping to pay.
+    pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]], uniform: bool) -> Option<(wgpu::Buffer, bool)> {
         if self.bricks.as_ref().map(|b| b.0) != Some(scene.id()) {
             self.bricks = Some((scene.id(), skip_bricks(scene)));
         }
@@ -678,8 +704,13 @@ impl Volumes {
         if empty_fraction(&occ) < SKIP_WORTHWHILE {
             return None;
         }
-        let words: Vec<u32> = occ.iter().map(|&o| o as u32).collect();
-        Some(ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("occupancy"), contents: bytemuck::cast_slice(&words), usage: wgpu::BufferUsages::STORAGE }))
+        let mut words = occupancy_bits(&occ);
+        let uniform = uniform && skip_uniform(ctx, occ.len());
+        if uniform {
+            words.resize(SKIP_UNIFORM_WORDS, 0);
+        }
+        let usage = if uniform { wgpu::BufferUsages::UNIFORM } else { wgpu::BufferUsages::STORAGE };
+        Some((ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("occupancy"), contents: bytemuck::cast_slice(&words), usage }), uniform))
     }
 }
 
@@ -694,7 +725,7 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true, lut_uniform: true, last_gpu_seconds: None }
+        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true, lut_uniform: true, skip_uniform: true, last_gpu_seconds: None }
     }
 
     /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
@@ -715,7 +746,8 @@ impl RayMarcher {
             let mut entries = shared_layout(f, compute, compute);
             entries.push(layout_entry(3, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: false }, has_dynamic_offset: false, min_binding_size: None }));
             if f.has("SKIP") {
-                entries.push(layout_entry(8, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None }));
+                let ty = if f.has("SKIP_UNIFORM") { wgpu::BufferBindingType::Uniform } else { wgpu::BufferBindingType::Storage { read_only: true } };
+                entries.push(layout_entry(8, compute, wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None }));
             }
             let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
             if f.has("PHASE") {
@@ -761,8 +793,8 @@ impl RayMarcher {
         let (lo, hi) = scene.value_range();
         let table = ClassTable::of(p, lo, hi);
         // Skipping empty bricks changes no sample that counts (see `skip_applies`).
-        let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &table.value_opacity())).flatten();
-        let f = f.with("SKIP", occupancy.is_some());
+        let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &table.value_opacity(), self.skip_uniform)).flatten();
+        let f = f.with("SKIP", occupancy.is_some()).with("SKIP_UNIFORM", occupancy.as_ref().is_some_and(|o| o.1));
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let packed = self.volumes.packed(ctx, scene, &f);
@@ -816,7 +848,7 @@ impl RayMarcher {
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
                 let mut entries = shared_bindings(&ubuf, &up.values, &lut_buf, up.grads.as_ref(), up.halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
                 entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
-                if let Some(o) = &occupancy {
+                if let Some((o, _)) = &occupancy {
                     entries.push(wgpu::BindGroupEntry { binding: 8, resource: o.as_entire_binding() });
                 }
                 if let Some(b) = &phase {
