@@ -179,7 +179,7 @@ def main():
         v = scene.frames(args.frames, args.turn)
         g, f, device = ours(args, volume)
         rows.append((v, g, f))
-        print(f"round {r + 1}: VTK {v:.4f} s, volstudio GPU {g:.4f} s, frame {f:.4f} s", file=sys.stderr)
+        print(f"round {r + 1}: VTK {v:.4f} s, volstudio GPU {g:.4f} s, frame {f:.4f} s, ratio {g / v:.3f} (GPU) {f / v:.3f} (frame)", file=sys.stderr)
     vt = [x[0] for x in rows]
     print(f"scene      {volume}, {args.preset}, {args.size}, {'shaded' if args.shaded else 'flat'}, {args.frames} frames turning {args.turn}° a round, {args.rounds} rounds interleaved")
     print(f"VTK        {vtk.vtkVersion.GetVTKVersion()} {'vtkFixedPointVolumeRayCastMapper' if args.mapper == 'fixed' else 'vtkGPUVolumeRayCastMapper'}, step {vtk_step} voxel")
@@ -190,6 +190,8 @@ def main():
     print(f"| VTK {args.mapper} | {span(vt)} | 1 |")
     print(f"| volstudio, GPU time | {span([x[1] for x in rows])} | {span([x[1] / x[0] for x in rows], '{:.2f}')} |")
     print(f"| volstudio, frame time | {span([x[2] for x in rows])} | {span([x[2] / x[0] for x in rows], '{:.2f}')} |")
+    print()
+    print(f"rounds within the goal (at most half VTK's time): {sum(x[1] <= 0.5 * x[0] for x in rows)} of {len(rows)} in GPU time, {sum(x[2] <= 0.5 * x[0] for x in rows)} of {len(rows)} in frame time")
 
 
 if __name__ == "__main__":
