@@ -179,7 +179,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             } else {
                 format!("{name}; reconstruction: {filter}; values texture {format:?}; {lut}")
             };
-            let bricks: usize = scene.dims().iter().map(|d| d.div_ceil(crate::gpu::BRICK)).product();
+            let bricks: usize = crate::volume::bricks::BrickGrid::bricks_per_axis(scene.dims(), crate::gpu::BRICK).iter().product();
             if crate::gpu::skip_uniform(&ctx, bricks) {
                 occupancy_buffer = "uniform";
             }

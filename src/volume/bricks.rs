@@ -19,10 +19,15 @@ pub struct BrickGrid {
 }
 
 impl BrickGrid {
+    /// Bricks per axis over a volume of `dims` voxels in bricks of `brick` (≥ 1) voxels.
+    pub fn bricks_per_axis(dims: [usize; 3], brick: usize) -> [usize; 3] {
+        dims.map(|d| d.div_ceil(brick.max(1)))
+    }
+
     /// Bricks of `brick` voxels (≥ 1) with a halo of `halo` voxels, for timestep `t`.
     pub fn build(vol: &Volume, t: usize, brick: usize, halo: usize) -> BrickGrid {
         let brick = brick.max(1);
-        let bricks = vol.dims.map(|d| d.div_ceil(brick));
+        let bricks = BrickGrid::bricks_per_axis(vol.dims, brick);
         let n = vol.voxel_count();
         let (scale, offset) = (vol.value_scale, vol.value_offset);
         let ranges = crate::with_samples!(&vol.data, v => ranges_of(&v[t * n..(t + 1) * n], vol.dims, brick, halo, |x| Some(x.to_f64() * scale + offset).filter(|y| y.is_finite())));
@@ -34,7 +39,7 @@ impl BrickGrid {
     /// renderer never skips what it would have drawn (or propagated as NaN).
     pub fn from_values(values: &[f32], dims: [usize; 3], brick: usize, halo: usize) -> BrickGrid {
         let brick = brick.max(1);
-        let bricks = dims.map(|d| d.div_ceil(brick));
+        let bricks = BrickGrid::bricks_per_axis(dims, brick);
         let ranges = ranges_of(values, dims, brick, halo, |x| Some(if x.is_finite() { x as f64 } else { f64::NAN }));
         let ranges = ranges.into_iter().map(|r| if r[0].is_nan() || r[1].is_nan() { [f32::NEG_INFINITY, f32::INFINITY] } else { r }).collect();
         BrickGrid { brick, halo, bricks, ranges }
