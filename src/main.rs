@@ -8,7 +8,12 @@ fn main() -> std::process::ExitCode {
     match volstudio::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         // A closed pipe (`volstudio spectrum … | head`) is the reader's choice, not an error.
-        Err(e) if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)) => {
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
             std::process::ExitCode::SUCCESS
         }
         Err(e) => {

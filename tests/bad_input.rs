@@ -30,8 +30,16 @@ fn nrrd(dir: &Path, name: &str, fields: &str, data: &[u8]) -> std::path::PathBuf
 #[test]
 fn truncated_files_name_the_file_and_the_size_field() {
     let d = tempfile::tempdir().unwrap();
-    let p = nrrd(d.path(), "t.nrrd", "type: ushort\ndimension: 3\nsizes: 4 3 2\nendian: little\nencoding: raw\n", &[0u8; 40]);
-    assert_mentions(&err(&p), &["t.nrrd", "`sizes`", "48 bytes", "only 40 bytes", "truncated"]);
+    let p = nrrd(
+        d.path(),
+        "t.nrrd",
+        "type: ushort\ndimension: 3\nsizes: 4 3 2\nendian: little\nencoding: raw\n",
+        &[0u8; 40],
+    );
+    assert_mentions(
+        &err(&p),
+        &["t.nrrd", "`sizes`", "48 bytes", "only 40 bytes", "truncated"],
+    );
     // A NIfTI shorter than its header.
     let p = d.path().join("short.nii");
     std::fs::write(&p, [0u8; 100]).unwrap();
@@ -43,7 +51,15 @@ fn a_header_that_lies_about_its_dims_is_caught() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("v.raw");
     std::fs::write(&p, [0u8; 1000]).unwrap();
-    let opt = LoadOptions { raw: Some(RawOptions { voxel_type: VoxelType::U16, dims: vec![10, 10, 10], endian: Endian::Little, spacing: None, skip: 0 }) };
+    let opt = LoadOptions {
+        raw: Some(RawOptions {
+            voxel_type: VoxelType::U16,
+            dims: vec![10, 10, 10],
+            endian: Endian::Little,
+            spacing: None,
+            skip: 0,
+        }),
+    };
     let e = load(p.to_str().unwrap(), &opt).unwrap_err().to_string();
     assert_mentions(&e, &["v.raw", "--dims", "2000 bytes", "1000 bytes"]);
     // A VTK file whose POINT_DATA disagrees with DIMENSIONS.
@@ -53,7 +69,11 @@ fn a_header_that_lies_about_its_dims_is_caught() {
     // A MetaImage with too little data for DimSize.
     std::fs::write(d.path().join("m.raw"), [1u8; 10]).unwrap();
     let p = d.path().join("m.mhd");
-    std::fs::write(&p, "NDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nElementDataFile = m.raw\n").unwrap();
+    std::fs::write(
+        &p,
+        "NDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nElementDataFile = m.raw\n",
+    )
+    .unwrap();
     assert_mentions(&err(&p), &["m.raw", "DimSize", "64 bytes", "10 bytes"]);
 }
 
@@ -61,15 +81,30 @@ fn a_header_that_lies_about_its_dims_is_caught() {
 fn headers_claiming_a_billion_voxels_fail_before_allocating() {
     let d = tempfile::tempdir().unwrap();
     let t = std::time::Instant::now();
-    let p = nrrd(d.path(), "big.nrrd", "type: uchar\ndimension: 3\nsizes: 1000 1000 1000\nencoding: raw\n", &[0u8; 16]);
+    let p = nrrd(
+        d.path(),
+        "big.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 1000 1000 1000\nencoding: raw\n",
+        &[0u8; 16],
+    );
     assert_mentions(&err(&p), &["big.nrrd", "1000000000 bytes", "only 16 bytes"]);
     // Compressed: 8·10⁹ bytes cannot come out of a few hundred compressed bytes.
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     gz.write_all(&[0u8; 4096]).unwrap();
-    let p = nrrd(d.path(), "bigz.nrrd", "type: uchar\ndimension: 3\nsizes: 2000 2000 2000\nencoding: gzip\n", &gz.finish().unwrap());
+    let p = nrrd(
+        d.path(),
+        "bigz.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 2000 2000 2000\nencoding: gzip\n",
+        &gz.finish().unwrap(),
+    );
     assert_mentions(&err(&p), &["bigz.nrrd", "cannot inflate"]);
     // Sizes whose product overflows.
-    let p = nrrd(d.path(), "ovf.nrrd", "type: double\ndimension: 3\nsizes: 4294967296 4294967296 4294967296\nencoding: raw\n", &[]);
+    let p = nrrd(
+        d.path(),
+        "ovf.nrrd",
+        "type: double\ndimension: 3\nsizes: 4294967296 4294967296 4294967296\nencoding: raw\n",
+        &[],
+    );
     assert_mentions(&err(&p), &["ovf.nrrd", "`sizes`"]);
     // A SLC and a VTK claiming 10⁹ voxels.
     let p = d.path().join("big.slc");
@@ -78,19 +113,36 @@ fn headers_claiming_a_billion_voxels_fail_before_allocating() {
     let p = d.path().join("big.vtk");
     std::fs::write(&p, "# vtk DataFile Version 3.0\nx\nBINARY\nDATASET STRUCTURED_POINTS\nDIMENSIONS 1000 1000 1000\nSCALARS s float\nLOOKUP_TABLE default\n").unwrap();
     assert_mentions(&err(&p), &["big.vtk", "DIMENSIONS", "4000000000 bytes"]);
-    assert!(t.elapsed().as_secs_f64() < 2.0, "refusals must be immediate, took {:?}", t.elapsed());
+    assert!(
+        t.elapsed().as_secs_f64() < 2.0,
+        "refusals must be immediate, took {:?}",
+        t.elapsed()
+    );
 }
 
 #[test]
 fn unknown_types_are_named() {
     let d = tempfile::tempdir().unwrap();
-    let p = nrrd(d.path(), "c.nrrd", "type: complex\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n", &[0u8; 8]);
+    let p = nrrd(
+        d.path(),
+        "c.nrrd",
+        "type: complex\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n",
+        &[0u8; 8],
+    );
     assert_mentions(&err(&p), &["c.nrrd", "`type`", "complex", "uint16"]);
     let p = d.path().join("c.mha");
-    std::fs::write(&p, "NDims = 3\nDimSize = 1 1 1\nElementType = MET_COMPLEX\nElementDataFile = LOCAL\n\0\0\0\0").unwrap();
+    std::fs::write(
+        &p,
+        "NDims = 3\nDimSize = 1 1 1\nElementType = MET_COMPLEX\nElementDataFile = LOCAL\n\0\0\0\0",
+    )
+    .unwrap();
     assert_mentions(&err(&p), &["c.mha", "ElementType", "MET_COMPLEX"]);
     let p = d.path().join("c.vtk");
-    std::fs::write(&p, "# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 1 1 1\nSCALARS s vtkIdType\n1\n").unwrap();
+    std::fs::write(
+        &p,
+        "# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 1 1 1\nSCALARS s vtkIdType\n1\n",
+    )
+    .unwrap();
     assert_mentions(&err(&p), &["c.vtk", "SCALARS type", "vtkIdType"]);
     let p = d.path().join("unknown.xyz");
     std::fs::write(&p, "hello").unwrap();
@@ -105,7 +157,12 @@ fn corrupted_gzip_streams_are_reported() {
     let mut bytes = gz.finish().unwrap();
     let mid = bytes.len() / 2;
     bytes[mid..].iter_mut().for_each(|b| *b ^= 0x5A);
-    let p = nrrd(d.path(), "bad.nrrd", "type: uchar\ndimension: 3\nsizes: 16 16 16\nencoding: gzip\n", &bytes);
+    let p = nrrd(
+        d.path(),
+        "bad.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 16 16 16\nencoding: gzip\n",
+        &bytes,
+    );
     assert_mentions(&err(&p), &["bad.nrrd", "corrupted"]);
     let p = d.path().join("bad.nii.gz");
     std::fs::write(&p, b"\x1f\x8b\x08\x00garbage-garbage-garbage").unwrap();
@@ -173,7 +230,11 @@ fn dicom_series_sorted_by_position_rescaled_to_hounsfield() {
     assert_eq!((v.dims, v.voxel_type()), ([4, 3, 3], VoxelType::I16));
     assert_eq!(v.spacing, [0.5, 0.5, 2.0]);
     assert_eq!(v.value_unit.as_deref(), Some("HU"));
-    assert_eq!(v.value(1, 2, 0, 0), 9.0 - 1024.0, "z = 0 slice (instance 3), pixel 9, intercept −1024");
+    assert_eq!(
+        v.value(1, 2, 0, 0),
+        9.0 - 1024.0,
+        "z = 0 slice (instance 3), pixel 9, intercept −1024"
+    );
     assert_eq!(v.value(1, 2, 2, 0), 209.0 - 1024.0);
     assert_eq!(v.stats.min, -1024.0);
 }
@@ -197,7 +258,15 @@ fn nan_voxels_are_counted_and_excluded_from_the_range() {
     let p = d.path().join("n.raw");
     let vals = [1.0f32, f32::NAN, 3.0, f32::INFINITY, -2.0, f32::NAN, 0.5, 7.0];
     std::fs::write(&p, vals.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
-    let opt = LoadOptions { raw: Some(RawOptions { voxel_type: VoxelType::F32, dims: vec![2, 2, 2], endian: Endian::Little, spacing: None, skip: 0 }) };
+    let opt = LoadOptions {
+        raw: Some(RawOptions {
+            voxel_type: VoxelType::F32,
+            dims: vec![2, 2, 2],
+            endian: Endian::Little,
+            spacing: None,
+            skip: 0,
+        }),
+    };
     let v = load(p.to_str().unwrap(), &opt).unwrap();
     assert_eq!((v.stats.nan_count, v.stats.inf_count), (2, 1));
     assert_eq!((v.stats.min, v.stats.max), (-2.0, 7.0));
@@ -270,15 +339,26 @@ fn dicom_multi_frame_with_per_frame_positions() {
     }
     seq_end(&mut o);
     // Frame k holds the value 10·(k+1) in all 4 pixels.
-    let px: Vec<u8> = [10u16, 20, 30].iter().flat_map(|&v| std::iter::repeat_n(v, 4)).flat_map(|v| v.to_le_bytes()).collect();
+    let px: Vec<u8> = [10u16, 20, 30]
+        .iter()
+        .flat_map(|&v| std::iter::repeat_n(v, 4))
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
     el(&mut o, 0x7FE0, 0x0010, b"OW", &px);
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("mf.dcm");
     std::fs::write(&p, o).unwrap();
     let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
     assert_eq!((v.dims, v.voxel_type()), ([2, 2, 3], VoxelType::U16));
-    assert_eq!(v.spacing, [0.7, 0.7, 2.0], "in-plane from the shared group, z from the frame positions");
+    assert_eq!(
+        v.spacing,
+        [0.7, 0.7, 2.0],
+        "in-plane from the shared group, z from the frame positions"
+    );
     // Sorted by position: z = 0 (frame 1), 2 (frame 2), 4 (frame 0).
-    assert_eq!([v.value(0, 0, 0, 0), v.value(1, 1, 1, 0), v.value(0, 1, 2, 0)], [20.0, 30.0, 10.0]);
+    assert_eq!(
+        [v.value(0, 0, 0, 0), v.value(1, 1, 1, 0), v.value(0, 1, 2, 0)],
+        [20.0, 30.0, 10.0]
+    );
     assert_eq!(v.value_unit, None, "MR values have no unit");
 }

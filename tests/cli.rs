@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn volstudio(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_volstudio")).args(args).output().expect("run volstudio")
+    Command::new(env!("CARGO_BIN_EXE_volstudio"))
+        .args(args)
+        .output()
+        .expect("run volstudio")
 }
 
 #[test]
@@ -35,7 +38,19 @@ fn raw_flags_read_headerless_data() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("v.bin");
     std::fs::write(&p, (0u16..24).flat_map(|x| x.to_be_bytes()).collect::<Vec<u8>>()).unwrap();
-    let out = volstudio(&["info", p.to_str().unwrap(), "--raw", "u16", "--dims", "4,3,2", "--endian", "big", "--spacing", "1,2,3", "--json"]);
+    let out = volstudio(&[
+        "info",
+        p.to_str().unwrap(),
+        "--raw",
+        "u16",
+        "--dims",
+        "4,3,2",
+        "--endian",
+        "big",
+        "--spacing",
+        "1,2,3",
+        "--json",
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!((j["max"].as_f64(), j["voxel_type"].as_str()), (Some(23.0), Some("u16")));
@@ -46,11 +61,18 @@ fn raw_flags_read_headerless_data() {
 fn errors_exit_with_status_2_and_name_the_file() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("broken.nrrd");
-    std::fs::write(&p, "NRRD0004\ntype: float\ndimension: 3\nsizes: 10 10 10\nendian: little\nencoding: raw\n\n1234").unwrap();
+    std::fs::write(
+        &p,
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 10 10 10\nendian: little\nencoding: raw\n\n1234",
+    )
+    .unwrap();
     let out = volstudio(&["info", p.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(e.contains("broken.nrrd") && e.contains("sizes") && e.contains("truncated"), "{e}");
+    assert!(
+        e.contains("broken.nrrd") && e.contains("sizes") && e.contains("truncated"),
+        "{e}"
+    );
     let out = volstudio(&["info", "x.raw", "--raw", "q7", "--dims", "1,1,1"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown voxel type"));
@@ -61,13 +83,32 @@ fn spectrum_json_and_csv() {
     let out = volstudio(&["spectrum", "synth:sphere:17", "--isovalues", "12", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["isovalues", "area", "volume_below", "volume_above", "gradient_integral", "components"] {
+    for key in [
+        "isovalues",
+        "area",
+        "volume_below",
+        "volume_above",
+        "gradient_integral",
+        "components",
+    ] {
         assert_eq!(j[key].as_array().map(|a| a.len()), Some(12), "{key}");
     }
-    let out = volstudio(&["spectrum", "synth:sphere:17", "-k", "4", "--range", "0.2:0.8", "--csv", "--no-components"]);
+    let out = volstudio(&[
+        "spectrum",
+        "synth:sphere:17",
+        "-k",
+        "4",
+        "--range",
+        "0.2:0.8",
+        "--csv",
+        "--no-components",
+    ]);
     let s = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = s.lines().collect();
-    assert_eq!(lines[0], "isovalue,area,volume_below,volume_above,gradient_integral,components");
+    assert_eq!(
+        lines[0],
+        "isovalue,area,volume_below,volume_above,gradient_integral,components"
+    );
     assert_eq!(lines.len(), 5);
     assert!(lines[1].starts_with("0.2,"), "{}", lines[1]);
     let out = volstudio(&["spectrum", "synth:sphere:17", "--range", "3:1"]);
@@ -79,7 +120,14 @@ fn spectrum_json_and_csv() {
 fn render_uses_the_gpu_by_default_and_says_when_it_falls_back() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("r.png");
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--size", "8x8"]);
+    let o = volstudio(&[
+        "render",
+        "synth:sphere:8",
+        "--out",
+        out.to_str().unwrap(),
+        "--size",
+        "8x8",
+    ]);
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{err}");
     // With a GPU adapter (always under CI): the ray marcher. Without one: the reference, with a note.
@@ -89,10 +137,24 @@ fn render_uses_the_gpu_by_default_and_says_when_it_falls_back() {
         assert!(err.contains("with Cpu") && err.contains("no GPU adapter"), "{err}");
     }
     // A preset the GPU cannot render: the reference draws it, and the note names the feature.
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--size", "8x8", "--set", "transfer.kind=\"two-d\"", "--set", "optics.classification=\"pre-integrated\""]);
+    let o = volstudio(&[
+        "render",
+        "synth:sphere:8",
+        "--out",
+        out.to_str().unwrap(),
+        "--size",
+        "8x8",
+        "--set",
+        "transfer.kind=\"two-d\"",
+        "--set",
+        "optics.classification=\"pre-integrated\"",
+    ]);
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("note: rendering with the CPU reference") && err.contains("with Cpu"), "{err}");
+    assert!(
+        err.contains("note: rendering with the CPU reference") && err.contains("with Cpu"),
+        "{err}"
+    );
     assert!(image::open(&out).is_ok());
 }
 
@@ -101,36 +163,108 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("r.png");
     let preset = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
-    let o = volstudio(&["render", "synth:shepp-logan:24", "--preset", preset, "--out", out.to_str().unwrap(), "--size", "20x10", "--set", "background=[0.5,0,0]"]);
+    let o = volstudio(&[
+        "render",
+        "synth:shepp-logan:24",
+        "--preset",
+        preset,
+        "--out",
+        out.to_str().unwrap(),
+        "--size",
+        "20x10",
+        "--set",
+        "background=[0.5,0,0]",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let img = image::open(&out).unwrap().to_rgba8();
     assert_eq!((img.width(), img.height()), (20, 10));
     assert_eq!(img.get_pixel(0, 0).0, [128, 0, 0, 255], "the background set with --set");
     let text = volstudio::render::image::png_text(&out).unwrap();
-    let json = &text.iter().find(|(k, _)| k == volstudio::render::image::PNG_PRESET_KEY).unwrap().1;
+    let json = &text
+        .iter()
+        .find(|(k, _)| k == volstudio::render::image::PNG_PRESET_KEY)
+        .unwrap()
+        .1;
     let p = volstudio::preset::Preset::from_json(json, "png").unwrap().preset;
     assert_eq!(p.params.background, [0.5, 0.0, 0.0]);
     assert_eq!(p.name, "optics-mip");
-    assert!(text.iter().any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == "synth:shepp-logan:24"));
+    assert!(text
+        .iter()
+        .any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == "synth:shepp-logan:24"));
     // Without VOLUME, the volume the preset names.
-    let o = volstudio(&["render", "--preset", preset, "--out", out.to_str().unwrap(), "--size", "8x8"]);
+    let o = volstudio(&[
+        "render",
+        "--preset",
+        preset,
+        "--out",
+        out.to_str().unwrap(),
+        "--size",
+        "8x8",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let named = volstudio::preset::Preset::load(std::path::Path::new(preset)).unwrap().preset.volume.unwrap();
-    let said = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let named = volstudio::preset::Preset::load(std::path::Path::new(preset))
+        .unwrap()
+        .preset
+        .volume
+        .unwrap();
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(said.contains(&format!("rendered {named} ")), "{said}");
     let text = volstudio::render::image::png_text(&out).unwrap();
-    assert!(text.iter().any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == &named), "{text:?}");
+    assert!(
+        text.iter()
+            .any(|(k, v)| k == volstudio::render::image::PNG_VOLUME_KEY && v == &named),
+        "{text:?}"
+    );
     // An unknown path is refused with status 2; so is an unavailable renderer.
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--set", "optics.colour=1"]);
+    let o = volstudio(&[
+        "render",
+        "synth:sphere:8",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "optics.colour=1",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("optics.colour"));
     let mip = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
-    let o = volstudio(&["render", "synth:sphere:8", "--preset", mip, "--out", out.to_str().unwrap(), "--renderer", "slices"]);
+    let o = volstudio(&[
+        "render",
+        "synth:sphere:8",
+        "--preset",
+        mip,
+        "--out",
+        out.to_str().unwrap(),
+        "--renderer",
+        "slices",
+    ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("slicing renderer"), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = volstudio(&["render", "synth:sphere:8", "--out", out.to_str().unwrap(), "--renderer", "gpu", "--set", "transfer.kind=\"two-d\"", "--set", "optics.classification=\"pre-integrated\""]);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("slicing renderer"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = volstudio(&[
+        "render",
+        "synth:sphere:8",
+        "--out",
+        out.to_str().unwrap(),
+        "--renderer",
+        "gpu",
+        "--set",
+        "transfer.kind=\"two-d\"",
+        "--set",
+        "optics.classification=\"pre-integrated\"",
+    ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("does not support pre-integration with a 2D transfer function"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("does not support pre-integration with a 2D transfer function"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]
@@ -141,7 +275,10 @@ fn preset_default_and_schema() {
     assert_eq!(p.preset.version, 1);
     let o = volstudio(&["preset", "--schema"]);
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(s["properties"]["optics"].is_object() || s.to_string().contains("\"optics\""), "{s}");
+    assert!(
+        s["properties"]["optics"].is_object() || s.to_string().contains("\"optics\""),
+        "{s}"
+    );
 }
 
 #[test]
@@ -150,9 +287,15 @@ fn bench_explain_lists_what_a_preset_computes() {
     let o = volstudio(&["bench", "--preset", p, "--explain"]);
     assert!(o.status.success());
     let s = String::from_utf8_lossy(&o.stdout);
-    assert!(s.contains("needed by shading, boundary enhancement, silhouettes, halos"), "{s}");
+    assert!(
+        s.contains("needed by shading, boundary enhancement, silhouettes, halos"),
+        "{s}"
+    );
     assert!(s.contains("halo field: computed per view"));
     let p = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
     let s = String::from_utf8_lossy(&volstudio(&["bench", "--preset", p, "--explain"]).stdout).to_string();
-    assert!(s.contains("gradients: not computed") && s.contains("halo field: not computed"), "{s}");
+    assert!(
+        s.contains("gradients: not computed") && s.contains("halo field: not computed"),
+        "{s}"
+    );
 }

@@ -12,7 +12,10 @@ pub fn data_dir() -> Option<PathBuf> {
     } else if std::env::var_os("CI").is_some() {
         panic!("CI is set but the real-data folder {} is missing", d.display());
     } else {
-        eprintln!("SKIPPED (no {}): this test needs the real volumes of shared/data", d.display());
+        eprintln!(
+            "SKIPPED (no {}): this test needs the real volumes of shared/data",
+            d.display()
+        );
         None
     }
 }

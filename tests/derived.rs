@@ -22,7 +22,11 @@ fn f32_volume(dims: [usize; 3], spacing: [f64; 3], mut f: impl FnMut(f64, f64, f
     v
 }
 
-const METHODS: [GradientMethod; 3] = [GradientMethod::CentralDifference, GradientMethod::Sobel, GradientMethod::BSpline];
+const METHODS: [GradientMethod; 3] = [
+    GradientMethod::CentralDifference,
+    GradientMethod::Sobel,
+    GradientMethod::BSpline,
+];
 
 #[test]
 fn every_gradient_estimator_is_exact_on_linear_fields_including_borders_and_anisotropy() {
@@ -95,7 +99,16 @@ fn sobel_equals_the_mean_of_the_eight_trilinear_cell_gradients() {
         for y in 1..5 {
             for x in 1..5 {
                 let mut m = [0.0; 3];
-                for (a, b, c) in [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1)] {
+                for (a, b, c) in [
+                    (0, 0, 0),
+                    (1, 0, 0),
+                    (0, 1, 0),
+                    (1, 1, 0),
+                    (0, 0, 1),
+                    (1, 0, 1),
+                    (0, 1, 1),
+                    (1, 1, 1),
+                ] {
                     let g = cell(x - 1 + a, y - 1 + b, z - 1 + c);
                     (0..3).for_each(|k| m[k] += g[k] / 8.0);
                 }
@@ -111,7 +124,10 @@ fn marschner_lobb_angular_errors_match_spec_regression_values() {
     // SPEC §8.4: on ML at 41³, interior points (2-voxel border excluded), angular error against the
     // analytic gradient: CD mean 22.64°, RMS 26.98°; Sobel mean 26.69°, RMS 30.99°.
     let v = open("synth:marschner-lobb:41");
-    for (m, mean_want, rms_want) in [(GradientMethod::CentralDifference, 22.64, 26.98), (GradientMethod::Sobel, 26.69, 30.99)] {
+    for (m, mean_want, rms_want) in [
+        (GradientMethod::CentralDifference, 22.64, 26.98),
+        (GradientMethod::Sobel, 26.69, 30.99),
+    ] {
         let g = gradient::compute(&v, 0, m);
         let (mut s, mut s2, mut n) = (0.0, 0.0, 0.0);
         for z in 2..39 {
@@ -177,7 +193,11 @@ fn brick_grid_ranges_include_the_halo() {
     let v = f32_volume([32, 16, 16], [1.0; 3], |x, _, _| x);
     let b = BrickGrid::build(&v, 0, 16, 1);
     assert_eq!(b.bricks, [2, 1, 1]);
-    assert_eq!(b.ranges, vec![[0.0, 16.0], [15.0, 31.0]], "one voxel of halo on each side");
+    assert_eq!(
+        b.ranges,
+        vec![[0.0, 16.0], [15.0, 31.0]],
+        "one voxel of halo on each side"
+    );
     let empty = b.empty_mask(|lo, hi| hi >= 20.0 && lo <= 40.0);
     assert_eq!(empty, vec![true, false]);
 }
@@ -190,13 +210,31 @@ fn step_line(v: &[f32]) -> Volume {
 fn bilateral_matches_spec_oracles() {
     // SPEC §9.4: 1D step [0,0,0,1,1,1], σ_d = 1, R = 1.
     let v = step_line(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
-    let sharp = filter::bilateral(&v, 0, Bilateral { sigma_spatial: 1.0, sigma_range: 0.1, radius: 1 }).unwrap();
+    let sharp = filter::bilateral(
+        &v,
+        0,
+        Bilateral {
+            sigma_spatial: 1.0,
+            sigma_range: 0.1,
+            radius: 1,
+        },
+    )
+    .unwrap();
     let want = [0.0, 0.0, 7.3e-23, 1.0, 1.0, 1.0];
     for (i, w) in want.iter().enumerate() {
         assert_close(sharp.value(i, 0, 0, 0), *w, 1e-7, "σ_r = 0.1");
     }
     assert!(sharp.value(2, 0, 0, 0) > 0.0 && sharp.value(2, 0, 0, 0) < 1e-21);
-    let blur = filter::bilateral(&v, 0, Bilateral { sigma_spatial: 1.0, sigma_range: f64::INFINITY, radius: 1 }).unwrap();
+    let blur = filter::bilateral(
+        &v,
+        0,
+        Bilateral {
+            sigma_spatial: 1.0,
+            sigma_range: f64::INFINITY,
+            radius: 1,
+        },
+    )
+    .unwrap();
     for (i, w) in [0.0, 0.0, 0.2740686, 0.7259314, 1.0, 1.0].iter().enumerate() {
         assert_close(blur.value(i, 0, 0, 0), *w, 1e-6, "σ_r = ∞");
     }
@@ -204,7 +242,20 @@ fn bilateral_matches_spec_oracles() {
     let c = open("synth:constant:8");
     let out = filter::bilateral(&c, 0, Bilateral::default()).unwrap();
     assert!((0..out.data.len()).all(|i| out.data.get_f64(i) == 1.0));
-    for bad in [Bilateral { sigma_spatial: 0.0, ..Default::default() }, Bilateral { sigma_range: f64::NAN, ..Default::default() }, Bilateral { radius: 0, ..Default::default() }] {
+    for bad in [
+        Bilateral {
+            sigma_spatial: 0.0,
+            ..Default::default()
+        },
+        Bilateral {
+            sigma_range: f64::NAN,
+            ..Default::default()
+        },
+        Bilateral {
+            radius: 0,
+            ..Default::default()
+        },
+    ] {
         let e = filter::bilateral(&c, 0, bad).unwrap_err().to_string();
         assert!(e.contains("sigma") || e.contains("radius"), "{e}");
     }
@@ -226,7 +277,12 @@ fn mlca_reproduces_the_27_tap_kernel_and_keeps_linear_fields() {
                 } else {
                     0.0
                 };
-                assert_close(out.value(x, y, z, 0), want, 1e-5, &format!("MLCA delta response at ({x},{y},{z})"));
+                assert_close(
+                    out.value(x, y, z, 0),
+                    want,
+                    1e-5,
+                    &format!("MLCA delta response at ({x},{y},{z})"),
+                );
             }
         }
     }
@@ -245,7 +301,9 @@ fn downsampling_keeps_the_box_and_linear_fields_and_averages_away_detail_finer_t
     // and orientation stay, and a linear field is reproduced at every sample away from the ends
     // (the tent is symmetric), where the mirrored ends bias it by at most one new spacing's ramp.
     let dims = [41, 3, 61];
-    let raw: Vec<u16> = (0..dims[0] * dims[1] * dims[2]).map(|i| (i % dims[0] + 2 * (i / (dims[0] * dims[1]))) as u16).collect();
+    let raw: Vec<u16> = (0..dims[0] * dims[1] * dims[2])
+        .map(|i| (i % dims[0] + 2 * (i / (dims[0] * dims[1]))) as u16)
+        .collect();
     let mut v = Volume::new("ramp", dims, 1, VoxelData::U16(raw));
     v.spacing = [0.5, 1.0, 0.25];
     v.origin = [-3.0, 1.0, 2.0];
@@ -258,22 +316,45 @@ fn downsampling_keeps_the_box_and_linear_fields_and_averages_away_detail_finer_t
     for a in 0..3 {
         assert_close(d.extent()[a], v.extent()[a], 1e-12, "the world box is kept");
     }
-    assert!(d.notes.last().is_some_and(|n| n.contains("41 × 3 × 61") && n.contains("11 × 3 × 16")), "{:?}", d.notes);
+    assert!(
+        d.notes
+            .last()
+            .is_some_and(|n| n.contains("41 × 3 × 61") && n.contains("11 × 3 × 16")),
+        "{:?}",
+        d.notes
+    );
     for z in 1..15 {
         for x in 1..10 {
             let (sx, sz) = (x as f64 * 4.0, z as f64 * 4.0);
-            assert_close(d.value(x, 1, z, 0), 2.0 * (sx + 2.0 * sz) - 10.0, 1e-3, "a linear field at an interior sample");
+            assert_close(
+                d.value(x, 1, z, 0),
+                2.0 * (sx + 2.0 * sz) - 10.0,
+                1e-3,
+                "a linear field at an interior sample",
+            );
         }
     }
     // Alternating ±1 along x, the finest detail the source holds, shrunk 2:1: the tent's taps
     // (¼, ½, ¼) cancel it exactly, where point sampling would keep ±1 (aliasing).
-    let alt = f32_volume([9, 1, 1], [1.0; 3], |x, _, _| if (x as usize) % 2 == 0 { 1.0 } else { -1.0 });
+    let alt = f32_volume(
+        [9, 1, 1],
+        [1.0; 3],
+        |x, _, _| if (x as usize) % 2 == 0 { 1.0 } else { -1.0 },
+    );
     let d = downsampled(&alt, 0, [5, 1, 1]);
     for x in 1..4 {
         assert_close(d.value(x, 0, 0, 0), 0.0, 1e-6, "alternating detail averaged away");
     }
     // NaN samples stay out of a mean; a window of NaN alone is NaN.
-    let holes = f32_volume([9, 1, 1], [1.0; 3], |x, _, _| if x >= 6.0 { f64::NAN } else if x == 3.0 { f64::NAN } else { 5.0 });
+    let holes = f32_volume([9, 1, 1], [1.0; 3], |x, _, _| {
+        if x >= 6.0 {
+            f64::NAN
+        } else if x == 3.0 {
+            f64::NAN
+        } else {
+            5.0
+        }
+    });
     let d = downsampled(&holes, 0, [5, 1, 1]);
     assert_close(d.value(1, 0, 0, 0), 5.0, 1e-6, "a NaN neighbour is left out");
     assert_eq!(d.value(2, 0, 0, 0), 5.0);

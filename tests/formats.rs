@@ -24,7 +24,12 @@ fn assert_field(v: &Volume) {
     for z in 0..2 {
         for y in 0..3 {
             for x in 0..4 {
-                assert_eq!(v.value(x, y, z, 0), (x + 10 * y + 100 * z) as f64, "{} voxel ({x},{y},{z})", v.name);
+                assert_eq!(
+                    v.value(x, y, z, 0),
+                    (x + 10 * y + 100 * z) as f64,
+                    "{} voxel ({x},{y},{z})",
+                    v.name
+                );
             }
         }
     }
@@ -64,10 +69,23 @@ fn nrrd_attached_raw_gzip_ascii_big_endian_lps() {
         )
     };
     let cases: Vec<(&str, Vec<u8>)> = vec![
-        ("raw.nrrd", [hdr("raw", "little").into_bytes(), le_bytes(&field())].concat()),
+        (
+            "raw.nrrd",
+            [hdr("raw", "little").into_bytes(), le_bytes(&field())].concat(),
+        ),
         ("be.nrrd", [hdr("raw", "big").into_bytes(), be_bytes(&field())].concat()),
-        ("gz.nrrd", [hdr("gzip", "little").into_bytes(), gzip(&le_bytes(&field()))].concat()),
-        ("ascii.nrrd", [hdr("ascii", "little").into_bytes(), field().iter().map(|x| format!("{x} ")).collect::<String>().into_bytes()].concat()),
+        (
+            "gz.nrrd",
+            [hdr("gzip", "little").into_bytes(), gzip(&le_bytes(&field()))].concat(),
+        ),
+        (
+            "ascii.nrrd",
+            [
+                hdr("ascii", "little").into_bytes(),
+                field().iter().map(|x| format!("{x} ")).collect::<String>().into_bytes(),
+            ]
+            .concat(),
+        ),
     ];
     for (name, bytes) in cases {
         let p = dir.path().join(name);
@@ -103,7 +121,11 @@ fn metaimage_local_mha_and_big_endian_mhd() {
     assert_eq!(v.spacing, [1.0, 2.0, 3.0]);
     std::fs::write(dir.path().join("b.raw"), be_bytes(&field())).unwrap();
     let p = dir.path().join("b.mhd");
-    std::fs::write(&p, "NDims = 3\nDimSize = 4 3 2\nElementType = MET_USHORT\nElementByteOrderMSB = True\nElementDataFile = b.raw\n").unwrap();
+    std::fs::write(
+        &p,
+        "NDims = 3\nDimSize = 4 3 2\nElementType = MET_USHORT\nElementByteOrderMSB = True\nElementDataFile = b.raw\n",
+    )
+    .unwrap();
     assert_field(&open(&p));
     // zlib-compressed LOCAL data.
     let p = dir.path().join("z.mha");
@@ -113,11 +135,25 @@ fn metaimage_local_mha_and_big_endian_mhd() {
 }
 
 /// A NIfTI-1 header with the fields volstudio reads.
-fn nifti_header(big: bool, datatype: i16, bitpix: i16, slope: f32, inter: f32, magic: &[u8; 4], vox_offset: f32) -> Vec<u8> {
+fn nifti_header(
+    big: bool,
+    datatype: i16,
+    bitpix: i16,
+    slope: f32,
+    inter: f32,
+    magic: &[u8; 4],
+    vox_offset: f32,
+) -> Vec<u8> {
     let mut h = vec![0u8; 348];
-    let put16 = |h: &mut Vec<u8>, o: usize, v: i16| h[o..o + 2].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
-    let put32 = |h: &mut Vec<u8>, o: usize, v: i32| h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
-    let putf = |h: &mut Vec<u8>, o: usize, v: f32| h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    let put16 = |h: &mut Vec<u8>, o: usize, v: i16| {
+        h[o..o + 2].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() })
+    };
+    let put32 = |h: &mut Vec<u8>, o: usize, v: i32| {
+        h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() })
+    };
+    let putf = |h: &mut Vec<u8>, o: usize, v: f32| {
+        h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() })
+    };
     put32(&mut h, 0, 348);
     for (i, d) in [3i16, 4, 3, 2, 1, 1, 1, 1].iter().enumerate() {
         put16(&mut h, 40 + 2 * i, *d);
@@ -131,7 +167,7 @@ fn nifti_header(big: bool, datatype: i16, bitpix: i16, slope: f32, inter: f32, m
     putf(&mut h, 112, slope);
     putf(&mut h, 116, inter);
     h[123] = 2; // mm
-    // qform: a 180° rotation about z (quatern d = 1): i → -x (left), j → -y (posterior).
+                // qform: a 180° rotation about z (quatern d = 1): i → -x (left), j → -y (posterior).
     put16(&mut h, 252, 1);
     putf(&mut h, 264, 1.0);
     h[344..348].copy_from_slice(magic);
@@ -144,18 +180,35 @@ fn nifti_big_endian_with_rescale_qform_and_hdr_img_pair() {
     // Raw i16 samples r = x + 10y + 100z; data units 2r − 5.
     let raw: Vec<u8> = field().iter().flat_map(|&x| (x as i16).to_be_bytes()).collect();
     let p = dir.path().join("be.nii");
-    std::fs::write(&p, [nifti_header(true, 4, 16, 2.0, -5.0, b"n+1\0", 352.0), vec![0; 4], raw].concat()).unwrap();
+    std::fs::write(
+        &p,
+        [nifti_header(true, 4, 16, 2.0, -5.0, b"n+1\0", 352.0), vec![0; 4], raw].concat(),
+    )
+    .unwrap();
     let v = open(&p);
     assert_eq!(v.voxel_type(), VoxelType::I16, "samples stay i16");
     assert_eq!(v.value(3, 2, 1, 0), 2.0 * 123.0 - 5.0, "scl_slope 2, scl_inter -5");
     assert_eq!((v.stats.min, v.stats.max), (-5.0, 2.0 * 123.0 - 5.0));
     assert_eq!(v.spacing, [0.5, 0.5, 0.5]);
-    assert!(v.axes[0][0] < -0.999 && v.axes[1][1] < -0.999 && v.axes[2][2] > 0.999, "{:?}", v.axes);
+    assert!(
+        v.axes[0][0] < -0.999 && v.axes[1][1] < -0.999 && v.axes[2][2] > 0.999,
+        "{:?}",
+        v.axes
+    );
     // The same as a .hdr/.img pair (little endian, no rescale), and gzipped.
-    std::fs::write(dir.path().join("pair.hdr"), nifti_header(false, 512, 16, 0.0, 0.0, b"ni1\0", 0.0)).unwrap();
+    std::fs::write(
+        dir.path().join("pair.hdr"),
+        nifti_header(false, 512, 16, 0.0, 0.0, b"ni1\0", 0.0),
+    )
+    .unwrap();
     std::fs::write(dir.path().join("pair.img"), le_bytes(&field())).unwrap();
     assert_field(&open(&dir.path().join("pair.hdr")));
-    let gz = [nifti_header(false, 512, 16, 1.0, 0.0, b"n+1\0", 352.0), vec![0; 4], le_bytes(&field())].concat();
+    let gz = [
+        nifti_header(false, 512, 16, 1.0, 0.0, b"n+1\0", 352.0),
+        vec![0; 4],
+        le_bytes(&field()),
+    ]
+    .concat();
     std::fs::write(dir.path().join("v.nii.gz"), gzip(&gz)).unwrap();
     assert_field(&open(&dir.path().join("v.nii.gz")));
 }
@@ -185,11 +238,19 @@ fn vti_ascii_binary_and_appended_raw() {
     };
     let tail = "</DataArray>\n</PointData>\n</Piece>\n</ImageData>\n";
     // ASCII.
-    let ascii = format!("{}{}{tail}</VTKFile>\n", head("", "format=\"ascii\""), field().iter().map(|x| format!("{x} ")).collect::<String>());
+    let ascii = format!(
+        "{}{}{tail}</VTKFile>\n",
+        head("", "format=\"ascii\""),
+        field().iter().map(|x| format!("{x} ")).collect::<String>()
+    );
     // Uncompressed base64: [UInt64 byte count][bytes] encoded together.
     let mut raw = (b.len() as u64).to_le_bytes().to_vec();
     raw.extend(&b);
-    let bin = format!("{}{}{tail}</VTKFile>\n", head("", "format=\"binary\""), base64::engine::general_purpose::STANDARD.encode(&raw));
+    let bin = format!(
+        "{}{}{tail}</VTKFile>\n",
+        head("", "format=\"binary\""),
+        base64::engine::general_purpose::STANDARD.encode(&raw)
+    );
     // Compressed appended raw: [nblocks, blocksize, last, csize][zlib block].
     let z = zlib(&b);
     let mut app = Vec::new();
@@ -197,10 +258,22 @@ fn vti_ascii_binary_and_appended_raw() {
         app.extend(x.to_le_bytes());
     }
     app.extend(&z);
-    let mut appended = format!("{}{tail}<AppendedData encoding=\"raw\">\n_", head(" compressor=\"vtkZLibDataCompressor\"", "format=\"appended\" offset=\"0\"/")).replace("/></DataArray>", "/>").into_bytes();
+    let mut appended = format!(
+        "{}{tail}<AppendedData encoding=\"raw\">\n_",
+        head(
+            " compressor=\"vtkZLibDataCompressor\"",
+            "format=\"appended\" offset=\"0\"/"
+        )
+    )
+    .replace("/></DataArray>", "/>")
+    .into_bytes();
     appended.extend(&app);
     appended.extend(b"\n</AppendedData>\n</VTKFile>\n");
-    for (name, bytes) in [("a.vti", ascii.into_bytes()), ("b.vti", bin.into_bytes()), ("c.vti", appended)] {
+    for (name, bytes) in [
+        ("a.vti", ascii.into_bytes()),
+        ("b.vti", bin.into_bytes()),
+        ("c.vti", appended),
+    ] {
         let p = dir.path().join(name);
         std::fs::write(&p, bytes).unwrap();
         assert_field(&open(&p));
@@ -219,7 +292,11 @@ fn png_stack_16_bit_sorted_numerically() {
     let v = open(dir.path());
     assert_eq!(v.voxel_type(), VoxelType::U16);
     assert_field(&v);
-    let g = load(dir.path().join("slice_*.png").to_str().unwrap(), &LoadOptions::default()).unwrap();
+    let g = load(
+        dir.path().join("slice_*.png").to_str().unwrap(),
+        &LoadOptions::default(),
+    )
+    .unwrap();
     assert_eq!(g.data, v.data);
 }
 
@@ -230,7 +307,15 @@ fn raw_4d_file_with_skip() {
     let p = dir.path().join("v.bin");
     let f = field();
     std::fs::write(&p, [vec![0xAB; 7], le_bytes(&f), le_bytes(&f)].concat()).unwrap();
-    let opt = LoadOptions { raw: Some(RawOptions { voxel_type: VoxelType::U16, dims: vec![4, 3, 2, 2], endian: Endian::Little, spacing: None, skip: 7 }) };
+    let opt = LoadOptions {
+        raw: Some(RawOptions {
+            voxel_type: VoxelType::U16,
+            dims: vec![4, 3, 2, 2],
+            endian: Endian::Little,
+            spacing: None,
+            skip: 7,
+        }),
+    };
     let v = load(p.to_str().unwrap(), &opt).unwrap();
     assert_eq!(v.timesteps, 2);
     assert_field(&v);
@@ -256,7 +341,11 @@ fn reorienting_to_ras_flips_and_permutes_axes() {
             for i in 0..4 {
                 let world = [2.0 * j as f64, -3.0 * k as f64, -(i as f64)];
                 let idx = [0, 1, 2].map(|a| ((world[a] - r.origin[a]) / r.spacing[a]).round() as usize);
-                assert_eq!(r.value(idx[0], idx[1], idx[2], 0), v.value(i, j, k, 0), "voxel ({i},{j},{k})");
+                assert_eq!(
+                    r.value(idx[0], idx[1], idx[2], 0),
+                    v.value(i, j, k, 0),
+                    "voxel ({i},{j},{k})"
+                );
             }
         }
     }

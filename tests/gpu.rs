@@ -13,7 +13,8 @@ use volstudio::render::params::*;
 use volstudio::volume::{load, LoadOptions, Volume};
 
 fn validate(src: &str) -> naga::Module {
-    let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("WGSL parse error: {}", e.emit_to_string(src)));
+    let module =
+        naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("WGSL parse error: {}", e.emit_to_string(src)));
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
         .validate(&module)
         .unwrap_or_else(|e| panic!("WGSL validation error: {e:?}"));
@@ -24,8 +25,20 @@ fn validate(src: &str) -> naga::Module {
 /// together.
 fn variants() -> Vec<RenderParams> {
     let mut out = Vec::new();
-    for model in [OpticalModel::EmissionAbsorption, OpticalModel::AbsorptionOnly, OpticalModel::EmissionOnly, OpticalModel::Mip, OpticalModel::Minip, OpticalModel::Average, OpticalModel::Isosurface] {
-        for class in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted] {
+    for model in [
+        OpticalModel::EmissionAbsorption,
+        OpticalModel::AbsorptionOnly,
+        OpticalModel::EmissionOnly,
+        OpticalModel::Mip,
+        OpticalModel::Minip,
+        OpticalModel::Average,
+        OpticalModel::Isosurface,
+    ] {
+        for class in [
+            Classification::PostClassified,
+            Classification::PreSeparate,
+            Classification::PreOpacityWeighted,
+        ] {
             let mut p = RenderParams::default();
             p.optics.model = model;
             p.optics.classification = class;
@@ -49,7 +62,11 @@ fn variants() -> Vec<RenderParams> {
     // Single scattering with and without shadow rays, each classification, and Henyey–Greenstein
     // and a mixture for the phase table.
     for model in [OpticalModel::SingleScattering, OpticalModel::SingleScatteringShadows] {
-        for class in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted] {
+        for class in [
+            Classification::PostClassified,
+            Classification::PreSeparate,
+            Classification::PreOpacityWeighted,
+        ] {
             let mut p = RenderParams::default();
             p.optics.model = model;
             p.optics.classification = class;
@@ -63,14 +80,25 @@ fn variants() -> Vec<RenderParams> {
     out.push(p.clone());
     p.optics.phase = volstudio::optics::phase::Phase::Mixture {
         terms: vec![
-            volstudio::optics::phase::WeightedPhase { weight: 1.0, phase: volstudio::optics::phase::Phase::Rayleigh },
-            volstudio::optics::phase::WeightedPhase { weight: 2.0, phase: volstudio::optics::phase::Phase::HenyeyGreenstein { g: -0.4 } },
+            volstudio::optics::phase::WeightedPhase {
+                weight: 1.0,
+                phase: volstudio::optics::phase::Phase::Rayleigh,
+            },
+            volstudio::optics::phase::WeightedPhase {
+                weight: 2.0,
+                phase: volstudio::optics::phase::Phase::HenyeyGreenstein { g: -0.4 },
+            },
         ],
     };
     p.optics.compositing = Compositing::BackToFront;
     out.push(p);
     // Pre-integration for each integral model, with shading and an opacity-modulating term.
-    for model in [OpticalModel::EmissionAbsorption, OpticalModel::AbsorptionOnly, OpticalModel::EmissionOnly, OpticalModel::SingleScattering] {
+    for model in [
+        OpticalModel::EmissionAbsorption,
+        OpticalModel::AbsorptionOnly,
+        OpticalModel::EmissionOnly,
+        OpticalModel::SingleScattering,
+    ] {
         let mut p = RenderParams::default();
         p.optics.model = model;
         p.optics.classification = Classification::PreIntegrated;
@@ -84,7 +112,11 @@ fn variants() -> Vec<RenderParams> {
     out.push(p);
     // 2D transfer functions (widgets set by the image test) in each classification order, and
     // gradient-opacity modulation of a 1D one.
-    for class in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted] {
+    for class in [
+        Classification::PostClassified,
+        Classification::PreSeparate,
+        Classification::PreOpacityWeighted,
+    ] {
         let mut p = RenderParams::default();
         p.transfer.kind = TransferKind::TwoD;
         p.optics.classification = class;
@@ -122,7 +154,14 @@ fn variants() -> Vec<RenderParams> {
     for k in 2..=4 {
         let mut p = RenderParams::default();
         p.shading.model = ShadingModel::BlinnPhong;
-        p.shading.lights = (0..k).map(|i| Light { headlight: i == 0, direction: [[0.0, 0.0, 1.0], [1.0, 0.5, 0.2], [-0.3, 1.0, 0.4], [0.2, -0.6, -1.0]][i], color: [[1.0; 3], [1.0, 0.6, 0.3], [0.3, 0.6, 1.0], [0.5, 1.0, 0.5]][i], intensity: 0.6 }).collect();
+        p.shading.lights = (0..k)
+            .map(|i| Light {
+                headlight: i == 0,
+                direction: [[0.0, 0.0, 1.0], [1.0, 0.5, 0.2], [-0.3, 1.0, 0.4], [0.2, -0.6, -1.0]][i],
+                color: [[1.0; 3], [1.0, 0.6, 0.3], [0.3, 0.6, 1.0], [0.5, 1.0, 0.5]][i],
+                intensity: 0.6,
+            })
+            .collect();
         out.push(p);
     }
     // Multiple scattering, with a 1D and a 2D transfer function (compared statistically in
@@ -155,8 +194,16 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
     let mut seen = std::collections::BTreeSet::new();
     for p in &vs {
         let f = Features::of(p).unwrap();
-        let skips = if volstudio::gpu::skip_applies(&f) { vec![false, true] } else { vec![false] };
-        let packs: &[u32] = if f.has("TRICUBIC") || f.has("CLASS_PRE") { &[0] } else { &[0, 8, 16, 32] };
+        let skips = if volstudio::gpu::skip_applies(&f) {
+            vec![false, true]
+        } else {
+            vec![false]
+        };
+        let packs: &[u32] = if f.has("TRICUBIC") || f.has("CLASS_PRE") {
+            &[0]
+        } else {
+            &[0, 8, 16, 32]
+        };
         for hw in [false, true] {
             for &skip in &skips {
                 for &bits in packs {
@@ -165,7 +212,17 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
                     // a 1D table even or knotted, each in either buffer.
                     let lut_uniform = bits == 8 || (bits == 0 && hw);
                     let even = (hw != (bits == 8)) && (!f.has("TF2D") || f.has("TF_SEPARABLE"));
-                    seen.insert(f.clone().with("HW_FILTER", hw).with("SKIP", skip).with("SKIP_UNIFORM", skip && lut_uniform).with("PACKED", bits > 0).with("PACKED8", bits == 8).with("PACKED16", bits == 16).with("LUT_UNIFORM", lut_uniform).with("LUT_EVEN", even));
+                    seen.insert(
+                        f.clone()
+                            .with("HW_FILTER", hw)
+                            .with("SKIP", skip)
+                            .with("SKIP_UNIFORM", skip && lut_uniform)
+                            .with("PACKED", bits > 0)
+                            .with("PACKED8", bits == 8)
+                            .with("PACKED16", bits == 16)
+                            .with("LUT_UNIFORM", lut_uniform)
+                            .with("LUT_EVEN", even),
+                    );
                 }
             }
         }
@@ -180,7 +237,8 @@ fn every_composed_shader_variant_parses_and_validates() {
         validate(&compose::raymarch_source(f));
     }
     // Every feature name in the shader is exercised by some variant.
-    let used: std::collections::BTreeSet<String> = seen.iter().flat_map(|f| f.0.iter().map(|s| s.to_string())).collect();
+    let used: std::collections::BTreeSet<String> =
+        seen.iter().flat_map(|f| f.0.iter().map(|s| s.to_string())).collect();
     for name in compose::feature_names() {
         if name != "CLASS_PRE" || used.contains("CLASS_PRE") {
             assert!(used.contains(&name), "no variant enables {name}");
@@ -210,11 +268,17 @@ fn uniform_decided_conditions(module: &naga::Module) -> Vec<String> {
     const CONST: L = L { d: true, r: false };
     const UNIFORM: L = L { d: true, r: true };
     fn join(a: L, b: L) -> L {
-        L { d: a.d && b.d, r: a.r || b.r }
+        L {
+            d: a.d && b.d,
+            r: a.r || b.r,
+        }
     }
     // What one of several call sites contributes to an argument.
     fn either(a: L, b: L) -> L {
-        L { d: a.d || b.d, r: a.r || b.r }
+        L {
+            d: a.d || b.d,
+            r: a.r || b.r,
+        }
     }
 
     fn walk(block: &Block, visit: &mut dyn FnMut(&S)) {
@@ -285,9 +349,15 @@ fn uniform_decided_conditions(module: &naga::Module) -> Vec<String> {
             E::Unary { expr, .. } | E::As { expr, .. } => q(*expr),
             E::Relational { argument, .. } => q(*argument),
             E::Binary { left, right, .. } => all(&mut q, &[*left, *right]),
-            E::Select { condition, accept, reject } => all(&mut q, &[*condition, *accept, *reject]),
+            E::Select {
+                condition,
+                accept,
+                reject,
+            } => all(&mut q, &[*condition, *accept, *reject]),
             E::Compose { components, .. } => all(&mut q, components),
-            E::Math { arg, arg1, arg2, arg3, .. } => {
+            E::Math {
+                arg, arg1, arg2, arg3, ..
+            } => {
                 let xs: Vec<Ex> = [Some(*arg), *arg1, *arg2, *arg3].into_iter().flatten().collect();
                 all(&mut q, &xs)
             }
@@ -307,7 +377,11 @@ fn uniform_decided_conditions(module: &naga::Module) -> Vec<String> {
         let mut calls = HashMap::new();
         let mut stores = Vec::new();
         walk(&f.body, &mut |st| match st {
-            S::Call { function, arguments, result: Some(r) } => {
+            S::Call {
+                function,
+                arguments,
+                result: Some(r),
+            } => {
                 calls.insert(*r, (*function, arguments.clone()));
             }
             S::Store { pointer, value } => stores.push((*pointer, *value)),
@@ -317,8 +391,16 @@ fn uniform_decided_conditions(module: &naga::Module) -> Vec<String> {
         let mut fu = Fun { f, args, locals, calls };
         loop {
             let mut memo = HashMap::new();
-            let lv: Vec<L> = f.expressions.iter().map(|(h, _)| level(cx, &fu, &mut memo, h)).collect();
-            let mut next: HashMap<Handle<naga::LocalVariable>, L> = f.local_variables.iter().map(|(h, v)| (h, join(fu.locals[&h], v.init.map_or(CONST, |i| lv[i.index()])))).collect();
+            let lv: Vec<L> = f
+                .expressions
+                .iter()
+                .map(|(h, _)| level(cx, &fu, &mut memo, h))
+                .collect();
+            let mut next: HashMap<Handle<naga::LocalVariable>, L> = f
+                .local_variables
+                .iter()
+                .map(|(h, v)| (h, join(fu.locals[&h], v.init.map_or(CONST, |i| lv[i.index()]))))
+                .collect();
             for &(pointer, value) in &stores {
                 if let Var::Local(l) = root(f, pointer) {
                     let e = next.get_mut(&l).unwrap();
@@ -332,21 +414,42 @@ fn uniform_decided_conditions(module: &naga::Module) -> Vec<String> {
         }
     }
 
-    let mut args: HashMap<Handle<Function>, Vec<L>> = module.functions.iter().map(|(h, f)| (h, vec![NO; f.arguments.len()])).collect();
+    let mut args: HashMap<Handle<Function>, Vec<L>> = module
+        .functions
+        .iter()
+        .map(|(h, f)| (h, vec![NO; f.arguments.len()]))
+        .collect();
     let mut private: HashMap<Handle<naga::GlobalVariable>, L> = HashMap::new();
     let mut returns: HashMap<Handle<Function>, L> = HashMap::new();
     let mut reports = Vec::new();
     for round in 0..64 {
         assert!(round < 63, "the analysis did not settle");
-        let cx = Ctx { module, private: &private, returns: &returns };
+        let cx = Ctx {
+            module,
+            private: &private,
+            returns: &returns,
+        };
         let (mut new_args, mut new_private, mut new_returns) = (args.clone(), HashMap::new(), HashMap::new());
         reports.clear();
-        let mut every: Vec<(String, &Function, Vec<L>, Option<Handle<Function>>)> = module.functions.iter().map(|(h, f)| (f.name.clone().unwrap_or_default(), f, args[&h].clone(), Some(h))).collect();
-        every.extend(module.entry_points.iter().map(|ep| (ep.name.clone(), &ep.function, vec![NO; ep.function.arguments.len()], None)));
+        let mut every: Vec<(String, &Function, Vec<L>, Option<Handle<Function>>)> = module
+            .functions
+            .iter()
+            .map(|(h, f)| (f.name.clone().unwrap_or_default(), f, args[&h].clone(), Some(h)))
+            .collect();
+        every.extend(module.entry_points.iter().map(|ep| {
+            (
+                ep.name.clone(),
+                &ep.function,
+                vec![NO; ep.function.arguments.len()],
+                None,
+            )
+        }));
         for (name, f, a, handle) in every {
             let lv = levels(&cx, f, &a);
             walk(&f.body, &mut |st| match st {
-                S::Call { function, arguments, .. } => {
+                S::Call {
+                    function, arguments, ..
+                } => {
                     for (i, x) in arguments.iter().enumerate() {
                         let e = &mut new_args.get_mut(function).unwrap()[i];
                         *e = either(*e, lv[x.index()]);
@@ -358,9 +461,15 @@ fn uniform_decided_conditions(module: &naga::Module) -> Vec<String> {
                         *e = join(*e, lv[value.index()]);
                     }
                 }
-                S::If { condition, .. } if lv[condition.index()] == UNIFORM => reports.push(format!("{name}: if {:?}", f.expressions[*condition])),
-                S::Switch { selector, .. } if lv[selector.index()] == UNIFORM => reports.push(format!("{name}: switch {:?}", f.expressions[*selector])),
-                S::Loop { break_if: Some(c), .. } if lv[c.index()] == UNIFORM => reports.push(format!("{name}: break if {:?}", f.expressions[*c])),
+                S::If { condition, .. } if lv[condition.index()] == UNIFORM => {
+                    reports.push(format!("{name}: if {:?}", f.expressions[*condition]))
+                }
+                S::Switch { selector, .. } if lv[selector.index()] == UNIFORM => {
+                    reports.push(format!("{name}: switch {:?}", f.expressions[*selector]))
+                }
+                S::Loop { break_if: Some(c), .. } if lv[c.index()] == UNIFORM => {
+                    reports.push(format!("{name}: break if {:?}", f.expressions[*c]))
+                }
                 _ => {}
             });
             // What a call gives whose arguments the uniforms decide.
@@ -402,13 +511,23 @@ fn no_branch_of_any_shader_variant_is_decided_by_the_uniforms_alone() {
             o[g.x] = s;
         }";
     let found = uniform_decided_conditions(&validate(probe));
-    assert_eq!(found.iter().filter(|r| r.starts_with("main: if")).count(), 2, "{found:#?}");
+    assert_eq!(
+        found.iter().filter(|r| r.starts_with("main: if")).count(),
+        2,
+        "{found:#?}"
+    );
     assert_eq!(found.iter().filter(|r| r.starts_with("f: if")).count(), 1, "{found:#?}");
-    let mut shaders: Vec<(String, String)> = raymarch_feature_sets().iter().map(|f| (format!("{:?}", f.0), compose::raymarch_source(f))).collect();
+    let mut shaders: Vec<(String, String)> = raymarch_feature_sets()
+        .iter()
+        .map(|f| (format!("{:?}", f.0), compose::raymarch_source(f)))
+        .collect();
     for p in variants() {
         if let Ok(f) = compose::slices_features(&p) {
             for hw in [false, true] {
-                shaders.push((format!("slices {:?}", f.0), compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw))));
+                shaders.push((
+                    format!("slices {:?}", f.0),
+                    compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw)),
+                ));
             }
         }
     }
@@ -419,19 +538,48 @@ fn no_branch_of_any_shader_variant_is_decided_by_the_uniforms_alone() {
             bad.push(format!("{name}:\n  {}", found.join("\n  ")));
         }
     }
-    assert!(bad.is_empty(), "{} of {} shaders branch on the uniforms alone (lavapipe recompiles them every dispatch):\n{}", bad.len(), shaders.len(), bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "{} of {} shaders branch on the uniforms alone (lavapipe recompiles them every dispatch):\n{}",
+        bad.len(),
+        shaders.len(),
+        bad.join("\n")
+    );
 }
 
 #[test]
 fn uniform_mirror_matches_nagas_layout() {
     let f = Features::of(&RenderParams::default()).unwrap();
     let module = validate(&compose::raymarch_source(&f));
-    let ty = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Uniforms")).map(|(_, t)| t).expect("struct Uniforms");
-    let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("Uniforms is not a struct") };
-    assert_eq!(*span as usize, std::mem::size_of::<Uniforms>(), "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl");
+    let ty = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("Uniforms"))
+        .map(|(_, t)| t)
+        .expect("struct Uniforms");
+    let naga::TypeInner::Struct { members, span } = &ty.inner else {
+        panic!("Uniforms is not a struct")
+    };
+    assert_eq!(
+        *span as usize,
+        std::mem::size_of::<Uniforms>(),
+        "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl"
+    );
     assert_eq!(members.len(), 29);
-    assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("lights")).map(|m| m.offset), Some(14 * 16));
-    assert_eq!(members.iter().find(|m| m.name.as_deref() == Some("rows")).map(|m| m.offset as usize), Some(std::mem::offset_of!(Uniforms, rows)));
+    assert_eq!(
+        members
+            .iter()
+            .find(|m| m.name.as_deref() == Some("lights"))
+            .map(|m| m.offset),
+        Some(14 * 16)
+    );
+    assert_eq!(
+        members
+            .iter()
+            .find(|m| m.name.as_deref() == Some("rows"))
+            .map(|m| m.offset as usize),
+        Some(std::mem::offset_of!(Uniforms, rows))
+    );
 }
 
 /// The ray marcher marches its rows of 8 × 8 tiles in the order r ↦ (r · stride) mod rows: every
@@ -454,12 +602,25 @@ fn the_workgroup_rows_march_every_row_once_with_each_share_spread_over_the_image
             let n = (rows / threads) as usize;
             for share in order.chunks(n).take(threads as usize) {
                 let top = share.iter().filter(|&&r| (r as f64) < rows as f64 / 2.0).count() as f64 / share.len() as f64;
-                let allowed = if rows < 32 { 0.17 } else if threads == 2 { 0.13 } else { 0.17 };
-                assert!((top - 0.5).abs() <= allowed, "{rows} rows, stride {s}, {threads} threads: a share {:.0} % in the top half", top * 100.0);
+                let allowed = if rows < 32 {
+                    0.17
+                } else if threads == 2 {
+                    0.13
+                } else {
+                    0.17
+                };
+                assert!(
+                    (top - 0.5).abs() <= allowed,
+                    "{rows} rows, stride {s}, {threads} threads: a share {:.0} % in the top half",
+                    top * 100.0
+                );
             }
         }
         order.sort_unstable();
-        assert!(order.iter().enumerate().all(|(i, &r)| r == i as u32), "{rows} rows, stride {s}: not every row once");
+        assert!(
+            order.iter().enumerate().all(|(i, &r)| r == i as u32),
+            "{rows} rows, stride {s}: not every row once"
+        );
     }
 }
 
@@ -471,9 +632,13 @@ fn a_feature_that_is_off_contains_none_of_its_code() {
         (|p: &mut RenderParams| p.illustration.boundary = true, "u.boundary.y"),
         (|p: &mut RenderParams| p.illustration.halos = true, "halo_at("),
         (|p: &mut RenderParams| p.illustration.tone = true, "u.tone.z"),
-        (|p: &mut RenderParams| p.shading.model = ShadingModel::BlinnPhong, "c = blinn_phong(c, n, v)"),
+        (
+            |p: &mut RenderParams| p.shading.model = ShadingModel::BlinnPhong,
+            "c = blinn_phong(c, n, v)",
+        ),
         (|p: &mut RenderParams| p.quality.jitter = true, "pcg_hash(u32(px)"),
-    ] as [(fn(&mut RenderParams), &str); 5] {
+    ] as [(fn(&mut RenderParams), &str); 5]
+    {
         let mut p = base.clone();
         set(&mut p);
         let on = compose::raymarch_source(&Features::of(&p).unwrap());
@@ -492,7 +657,10 @@ fn a_feature_that_is_off_contains_none_of_its_code() {
 fn device() -> Option<GpuContext> {
     match GpuContext::new() {
         Ok(c) => {
-            eprintln!("GPU tests on {} ({:?})", c.adapter_info.name, c.adapter_info.device_type);
+            eprintln!(
+                "GPU tests on {} ({:?})",
+                c.adapter_info.name, c.adapter_info.device_type
+            );
             Some(c)
         }
         Err(e) if std::env::var_os("CI").is_some() => panic!("CI is set but there is no GPU adapter: {e}"),
@@ -510,10 +678,17 @@ fn the_texture_filter_is_used_only_where_exact_and_matches_the_shaders_own() {
     let forced = std::env::var("VOLSTUDIO_FILTER").is_ok_and(|v| v.eq_ignore_ascii_case("manual"));
     if filterable {
         let e = volstudio::gpu::filter_error(&ctx).unwrap();
-        eprintln!("texture filter error on {}: {e:.2e} (exact below {:.0e})", ctx.adapter_info.name, volstudio::gpu::FILTER_EXACT);
+        eprintln!(
+            "texture filter error on {}: {e:.2e} (exact below {:.0e})",
+            ctx.adapter_info.name,
+            volstudio::gpu::FILTER_EXACT
+        );
         assert_eq!(ctx.exact_filtering, !forced && e < volstudio::gpu::FILTER_EXACT);
     } else {
-        assert!(!ctx.exact_filtering, "no float32 filtering, yet the texture filter is in use");
+        assert!(
+            !ctx.exact_filtering,
+            "no float32 filtering, yet the texture filter is in use"
+        );
     }
     if !ctx.exact_filtering {
         eprintln!("SKIPPED the comparison: this device reconstructs in the shader only");
@@ -533,12 +708,21 @@ fn the_texture_filter_is_used_only_where_exact_and_matches_the_shaders_own() {
         ctx.exact_filtering = exact;
         let mut rm = RayMarcher::new();
         let mut sl = volstudio::gpu::slicer::Slicer::new();
-        images.push((rm.render(&ctx, &scene, &p, 48, 40).unwrap(), sl.render(&ctx, &scene, &p, 48, 40).unwrap()));
+        images.push((
+            rm.render(&ctx, &scene, &p, 48, 40).unwrap(),
+            sl.render(&ctx, &scene, &p, 48, 40).unwrap(),
+        ));
     }
-    for (a, b, what) in [(&images[0].0, &images[1].0, "ray march"), (&images[0].1, &images[1].1, "slices")] {
+    for (a, b, what) in [
+        (&images[0].0, &images[1].0, "ray march"),
+        (&images[0].1, &images[1].1, "slices"),
+    ] {
         let e = compare(a, b);
         // f32 rounding of the texture coordinates and of the weights, over ~100 samples.
-        assert!(e.mean_abs < 1e-5 && e.max_abs < 1e-3, "{what}: texture filter vs shader filter {e:?}");
+        assert!(
+            e.mean_abs < 1e-5 && e.max_abs < 1e-3,
+            "{what}: texture filter vs shader filter {e:?}"
+        );
         assert!(a.pixels.iter().any(|q| q[0] > 0.05), "{what}: the image is not blank");
     }
 }
@@ -564,19 +748,39 @@ fn the_classification_table_in_a_uniform_buffer_changes_no_pixel() {
         let (lo, hi) = scene.value_range();
         let table = volstudio::gpu::ClassTable::of(&p, lo, hi);
         let used = volstudio::gpu::lut_uniform(&ctx, &table);
-        assert_eq!(used, ctx.adapter_info.device_type == wgpu::DeviceType::Cpu && table.entries.len() <= volstudio::gpu::LUT_UNIFORM_ENTRIES, "{} entries", table.entries.len());
+        assert_eq!(
+            used,
+            ctx.adapter_info.device_type == wgpu::DeviceType::Cpu
+                && table.entries.len() <= volstudio::gpu::LUT_UNIFORM_ENTRIES,
+            "{} entries",
+            table.entries.len()
+        );
         uniform += used as usize;
         let a = on.render(&ctx, &scene, &p, 24, 20).unwrap();
         let b = off.render(&ctx, &scene, &p, 24, 20).unwrap();
-        assert!(a.pixels.iter().flatten().zip(b.pixels.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan())), "{:?}: the uniform buffer's table changed pixels", f.0);
+        assert!(
+            a.pixels
+                .iter()
+                .flatten()
+                .zip(b.pixels.iter().flatten())
+                .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan())),
+            "{:?}: the uniform buffer's table changed pixels",
+            f.0
+        );
     }
     if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
-        assert!(uniform > 30, "only {uniform} variants put the table in the uniform buffer");
+        assert!(
+            uniform > 30,
+            "only {uniform} variants put the table in the uniform buffer"
+        );
     }
     // A table of more entries than fit stays in the storage buffer.
     let mut p = RenderParams::default();
     p.quality.lut_size = volstudio::gpu::LUT_UNIFORM_ENTRIES + 1;
-    assert!(!volstudio::gpu::lut_uniform(&ctx, &volstudio::gpu::ClassTable::of(&p, 0.0, 1.0)));
+    assert!(!volstudio::gpu::lut_uniform(
+        &ctx,
+        &volstudio::gpu::ClassTable::of(&p, 0.0, 1.0)
+    ));
 }
 
 #[test]
@@ -589,14 +793,33 @@ fn skipping_empty_bricks_changes_no_pixel() {
     // each pixel as it was (the same samples are taken, less those that add exactly nothing).
     let tissue = open("synth:tissue-bone:40");
     let n = 32;
-    let slab: Vec<f32> = (0..n * n * n).map(|i| if (9..=22).contains(&(i % n)) && (5..=26).contains(&(i / n % n)) { 1.0 } else { 0.0 }).collect();
+    let slab: Vec<f32> = (0..n * n * n)
+        .map(|i| {
+            if (9..=22).contains(&(i % n)) && (5..=26).contains(&(i / n % n)) {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
     let mut slab = Volume::new("slab", [n; 3], 1, volstudio::volume::VoxelData::F32(slab));
     slab.update_stats();
-    let ramp = |lo: f64, peak: f64| vec![
-        volstudio::transfer::OpacityPoint { value: 0.0, opacity: 0.0 },
-        volstudio::transfer::OpacityPoint { value: lo, opacity: 0.0 },
-        volstudio::transfer::OpacityPoint { value: 1.0, opacity: peak },
-    ];
+    let ramp = |lo: f64, peak: f64| {
+        vec![
+            volstudio::transfer::OpacityPoint {
+                value: 0.0,
+                opacity: 0.0,
+            },
+            volstudio::transfer::OpacityPoint {
+                value: lo,
+                opacity: 0.0,
+            },
+            volstudio::transfer::OpacityPoint {
+                value: 1.0,
+                opacity: peak,
+            },
+        ]
+    };
     // One with skipping, one without, and one skipping with the occupancy bits in a storage
     // buffer (on a CPU device the first has them in a uniform buffer, `skip_uniform`), each
     // keeping its pipelines across the variants.
@@ -605,9 +828,17 @@ fn skipping_empty_bricks_changes_no_pixel() {
     marchers[2].skip_uniform = false;
     let cpu_device = ctx.adapter_info.device_type == wgpu::DeviceType::Cpu;
     assert_eq!(volstudio::gpu::skip_uniform(&ctx, 125), cpu_device);
-    assert!(!volstudio::gpu::skip_uniform(&ctx, volstudio::gpu::SKIP_UNIFORM_WORDS * 32 + 1), "more bricks than the uniform buffer holds");
+    assert!(
+        !volstudio::gpu::skip_uniform(&ctx, volstudio::gpu::SKIP_UNIFORM_WORDS * 32 + 1),
+        "more bricks than the uniform buffer holds"
+    );
     // Brick k's flag is bit k % 32 of word k / 32.
-    assert_eq!(volstudio::gpu::occupancy_bits(&[1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1]), vec![0x8000_0009, 1]);
+    assert_eq!(
+        volstudio::gpu::occupancy_bits(&[
+            1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1
+        ]),
+        vec![0x8000_0009, 1]
+    );
     let mut count = 0;
     // The slab is faint, so that what lies behind it (in either direction) shows.
     for (v, opacity) in [(&tissue, ramp(0.8, 0.6)), (&slab, ramp(0.05, 0.05))] {
@@ -622,14 +853,41 @@ fn skipping_empty_bricks_changes_no_pixel() {
             }
             p.transfer.one_d.opacity = opacity.clone();
             if p.transfer.one_d.gradient_opacity.is_some() {
-                p.transfer.one_d.gradient_opacity = Some(vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: 0.5 }, volstudio::transfer::OpacityPoint { value: 0.5, opacity: 1.0 }]);
+                p.transfer.one_d.gradient_opacity = Some(vec![
+                    volstudio::transfer::OpacityPoint {
+                        value: 0.0,
+                        opacity: 0.5,
+                    },
+                    volstudio::transfer::OpacityPoint {
+                        value: 0.5,
+                        opacity: 1.0,
+                    },
+                ]);
             }
             // A 2D function with the same empty range: a box and a triangle over the top values.
             use volstudio::transfer::{Widget, WidgetShape};
             let lo = opacity[1].value;
             p.transfer.two_d.widgets = vec![
-                Widget { shape: WidgetShape::Box { value_min: lo, value_max: 1.0, gradient_min: 0.0, gradient_max: 1.0 }, color: [0.9, 0.4, 0.2], opacity: opacity[2].opacity * 0.5 },
-                Widget { shape: WidgetShape::Triangle { value: 1.0, half_width: 1.0 - lo, gradient_min: 0.0, gradient_max: 0.5 }, color: [0.2, 0.5, 1.0], opacity: opacity[2].opacity },
+                Widget {
+                    shape: WidgetShape::Box {
+                        value_min: lo,
+                        value_max: 1.0,
+                        gradient_min: 0.0,
+                        gradient_max: 1.0,
+                    },
+                    color: [0.9, 0.4, 0.2],
+                    opacity: opacity[2].opacity * 0.5,
+                },
+                Widget {
+                    shape: WidgetShape::Triangle {
+                        value: 1.0,
+                        half_width: 1.0 - lo,
+                        gradient_min: 0.0,
+                        gradient_max: 0.5,
+                    },
+                    color: [0.2, 0.5, 1.0],
+                    opacity: opacity[2].opacity,
+                },
             ];
             p.camera.distance = 4.0;
             // All round, so that rays cross the slab's faces both ways along each axis.
@@ -641,14 +899,34 @@ fn skipping_empty_bricks_changes_no_pixel() {
                 p.camera.projection = Projection::Orthographic;
             }
             let scene = Scene::new(v, 0, &p, 40, 36);
-            let images: Vec<_> = marchers.iter_mut().map(|rm| rm.render(&ctx, &scene, &p, 40, 36).unwrap()).collect();
+            let images: Vec<_> = marchers
+                .iter_mut()
+                .map(|rm| rm.render(&ctx, &scene, &p, 40, 36).unwrap())
+                .collect();
             let e = compare(&images[0], &images[1]);
             // The same samples in the same order: equal up to the f32 rounding of a skipped
             // brick's exit parameter, which cannot move a sample that counts.
-            assert!(e.max_abs < 1e-6, "{} variant {i}: skipping changed the image: {e:?}", v.name);
+            assert!(
+                e.max_abs < 1e-6,
+                "{} variant {i}: skipping changed the image: {e:?}",
+                v.name
+            );
             // The same bits from either buffer.
-            assert!(images[0].pixels.iter().flatten().zip(images[2].pixels.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits()), "{} variant {i}: the uniform buffer's occupancy changed pixels", v.name);
-            assert!(images[0].pixels.iter().any(|q| (q[0] - 0.5).abs() > 0.02), "{} variant {i}: nothing but background", v.name);
+            assert!(
+                images[0]
+                    .pixels
+                    .iter()
+                    .flatten()
+                    .zip(images[2].pixels.iter().flatten())
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{} variant {i}: the uniform buffer's occupancy changed pixels",
+                v.name
+            );
+            assert!(
+                images[0].pixels.iter().any(|q| (q[0] - 0.5).abs() > 0.02),
+                "{} variant {i}: nothing but background",
+                v.name
+            );
             count += 1;
         }
     }
@@ -670,21 +948,56 @@ fn check(ctx: &GpuContext, rm: &mut RayMarcher, v: &Volume, p: &RenderParams, na
 
 /// Asserts a GPU image within `mean_tol` and `p99_tol` of the reference; on failure writes both
 /// and their difference (×10) under target/gpu-test-failures.
-fn assert_images_close(gpu: &volstudio::render::Image, cpu: &volstudio::render::Image, name: &str, mean_tol: f64, p99_tol: f64) {
+fn assert_images_close(
+    gpu: &volstudio::render::Image,
+    cpu: &volstudio::render::Image,
+    name: &str,
+    mean_tol: f64,
+    p99_tol: f64,
+) {
     let (w, h) = (gpu.width, gpu.height);
     assert!(gpu.is_finite(), "{name}: NaN on the GPU");
     let first = cpu.pixels[0];
-    assert!(cpu.pixels.iter().any(|q| (0..3).any(|k| (q[k] - first[k]).abs() > 1e-3)), "{name}: the reference image is empty");
+    assert!(
+        cpu.pixels
+            .iter()
+            .any(|q| (0..3).any(|k| (q[k] - first[k]).abs() > 1e-3)),
+        "{name}: the reference image is empty"
+    );
     let e = compare(&gpu, &cpu);
-    eprintln!("{name}: mean |Δ| {:.2e}, p99 {:.2e}, max {:.2e}", e.mean_abs, e.p99, e.max_abs);
+    eprintln!(
+        "{name}: mean |Δ| {:.2e}, p99 {:.2e}, max {:.2e}",
+        e.mean_abs, e.p99, e.max_abs
+    );
     if e.mean_abs > mean_tol || e.p99 > p99_tol {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/gpu-test-failures");
         std::fs::create_dir_all(&dir).ok();
-        let diff = volstudio::render::Image { width: w, height: h, pixels: gpu.pixels.iter().zip(&cpu.pixels).map(|(a, b)| [(a[0] - b[0]).abs() * 10.0, (a[1] - b[1]).abs() * 10.0, (a[2] - b[2]).abs() * 10.0, 1.0]).collect() };
+        let diff = volstudio::render::Image {
+            width: w,
+            height: h,
+            pixels: gpu
+                .pixels
+                .iter()
+                .zip(&cpu.pixels)
+                .map(|(a, b)| {
+                    [
+                        (a[0] - b[0]).abs() * 10.0,
+                        (a[1] - b[1]).abs() * 10.0,
+                        (a[2] - b[2]).abs() * 10.0,
+                        1.0,
+                    ]
+                })
+                .collect(),
+        };
         for (img, suffix) in [(gpu, "gpu"), (cpu, "cpu"), (&diff, "diff-x10")] {
             img.save_png(&dir.join(format!("{name}-{suffix}.png")), &[]).ok();
         }
-        panic!("{name}: GPU vs CPU mean |Δ| {:.5} (≤ {mean_tol}), p99 {:.5} (≤ {p99_tol}); images in {}", e.mean_abs, e.p99, dir.display());
+        panic!(
+            "{name}: GPU vs CPU mean |Δ| {:.5} (≤ {mean_tol}), p99 {:.5} (≤ {p99_tol}); images in {}",
+            e.mean_abs,
+            e.p99,
+            dir.display()
+        );
     }
 }
 
@@ -704,10 +1017,25 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
     let v = open("synth:tissue-bone:24");
     let smooth = |p: &mut RenderParams| {
         p.transfer.one_d.color = vec![
-            volstudio::transfer::ColorPoint { value: 0.0, color: [0.2, 0.3, 0.9] },
-            volstudio::transfer::ColorPoint { value: 1.0, color: [1.0, 0.8, 0.5] },
+            volstudio::transfer::ColorPoint {
+                value: 0.0,
+                color: [0.2, 0.3, 0.9],
+            },
+            volstudio::transfer::ColorPoint {
+                value: 1.0,
+                color: [1.0, 0.8, 0.5],
+            },
         ];
-        p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: 0.0 }, volstudio::transfer::OpacityPoint { value: 1.0, opacity: 0.3 }];
+        p.transfer.one_d.opacity = vec![
+            volstudio::transfer::OpacityPoint {
+                value: 0.0,
+                opacity: 0.0,
+            },
+            volstudio::transfer::OpacityPoint {
+                value: 1.0,
+                opacity: 0.3,
+            },
+        ];
     };
     for (i, mut p) in variants().into_iter().enumerate() {
         if p.optics.model == OpticalModel::MultipleScattering {
@@ -716,15 +1044,51 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
         smooth(&mut p);
         if p.transfer.one_d.gradient_opacity.is_some() {
             // Opacity rising with |∇f| (knots off the table's entries).
-            p.transfer.one_d.gradient_opacity = Some(vec![volstudio::transfer::OpacityPoint { value: 0.03, opacity: 0.2 }, volstudio::transfer::OpacityPoint { value: 0.61, opacity: 1.3 }]);
+            p.transfer.one_d.gradient_opacity = Some(vec![
+                volstudio::transfer::OpacityPoint {
+                    value: 0.03,
+                    opacity: 0.2,
+                },
+                volstudio::transfer::OpacityPoint {
+                    value: 0.61,
+                    opacity: 1.3,
+                },
+            ]);
         }
         if p.transfer.kind == TransferKind::TwoD {
             // Smooth widgets: Gaussians, and a triangle (piecewise linear) over a wide range.
             use volstudio::transfer::{Widget, WidgetShape};
             p.transfer.two_d.widgets = vec![
-                Widget { shape: WidgetShape::Gaussian { value: 0.35, gradient: 0.3, sigma_value: 0.15, sigma_gradient: 0.25 }, color: [0.9, 0.4, 0.2], opacity: 0.25 },
-                Widget { shape: WidgetShape::Gaussian { value: 0.8, gradient: 0.1, sigma_value: 0.2, sigma_gradient: 0.4 }, color: [0.2, 0.5, 1.0], opacity: 0.2 },
-                Widget { shape: WidgetShape::Triangle { value: 0.6, half_width: 0.5, gradient_min: 0.0, gradient_max: 1.0 }, color: [0.3, 0.9, 0.3], opacity: 0.15 },
+                Widget {
+                    shape: WidgetShape::Gaussian {
+                        value: 0.35,
+                        gradient: 0.3,
+                        sigma_value: 0.15,
+                        sigma_gradient: 0.25,
+                    },
+                    color: [0.9, 0.4, 0.2],
+                    opacity: 0.25,
+                },
+                Widget {
+                    shape: WidgetShape::Gaussian {
+                        value: 0.8,
+                        gradient: 0.1,
+                        sigma_value: 0.2,
+                        sigma_gradient: 0.4,
+                    },
+                    color: [0.2, 0.5, 1.0],
+                    opacity: 0.2,
+                },
+                Widget {
+                    shape: WidgetShape::Triangle {
+                        value: 0.6,
+                        half_width: 0.5,
+                        gradient_min: 0.0,
+                        gradient_max: 1.0,
+                    },
+                    color: [0.3, 0.9, 0.3],
+                    opacity: 0.15,
+                },
             ];
         }
         p.camera.distance = 5.0;
@@ -737,10 +1101,21 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
             // (emission–absorption); emission only adds every segment's error unattenuated: mean
             // 1.5e-5, p99 3e-4. Allowed: mean 5e-5, p99 1e-3 (a table of entries at the grid
             // values instead of the cells' midpoints gives p99 7e-3).
-            check(&ctx, &mut rm, &v, &p, &format!("variant-{i}-{:?}-preintegrated", p.optics.model), 5e-5, 1e-3);
+            check(
+                &ctx,
+                &mut rm,
+                &v,
+                &p,
+                &format!("variant-{i}-{:?}-preintegrated", p.optics.model),
+                5e-5,
+                1e-3,
+            );
             continue;
         }
-        let name = format!("variant-{i}-{:?}-{:?}-{:?}-{:?}", p.optics.model, p.optics.classification, p.quality.reconstruction, p.shading.model);
+        let name = format!(
+            "variant-{i}-{:?}-{:?}-{:?}-{:?}",
+            p.optics.model, p.optics.classification, p.quality.reconstruction, p.shading.model
+        );
         check(&ctx, &mut rm, &v, &p, &name, MEAN, P99);
     }
 }
@@ -754,11 +1129,17 @@ fn read_table(t: &volstudio::gpu::ClassTable, base: usize, n: usize, x: f64) -> 
     let c = (x.floor() as usize).min(n - 1);
     let f = x - c as f64;
     if t.even {
-        return std::array::from_fn(|i| e[base + c][i] as f64 + (e[base + c + 1][i] as f64 - e[base + c][i] as f64) * f);
+        return std::array::from_fn(|i| {
+            e[base + c][i] as f64 + (e[base + c + 1][i] as f64 - e[base + c][i] as f64) * f
+        });
     }
     let p = e[base + 2 * n + 1 + c / 4][c % 4] as f64;
     let knot = base + n + 1 + c;
-    let (a, b, s) = if f < p { (base + c, knot, f / p) } else { (knot, base + c + 1, (f - p) / (1.0 - p).max(1e-6)) };
+    let (a, b, s) = if f < p {
+        (base + c, knot, f / p)
+    } else {
+        (knot, base + c + 1, (f - p) / (1.0 - p).max(1e-6))
+    };
     let s = s.clamp(0.0, 1.0);
     std::array::from_fn(|i| e[a][i] as f64 + (e[b][i] as f64 - e[a][i] as f64) * s)
 }
@@ -766,8 +1147,16 @@ fn read_table(t: &volstudio::gpu::ClassTable, base: usize, n: usize, x: f64) -> 
 /// The largest difference between a 1D table's read and the transfer function over [lo, hi]:
 /// at 20 001 even values, at every knot and a hair either side of it.
 fn table_error(t: &volstudio::gpu::ClassTable, tf: &volstudio::transfer::TransferFunction1D, lo: f64, hi: f64) -> f64 {
-    let knots = tf.opacity.iter().map(|k| k.value).chain(tf.color.iter().map(|k| k.value));
-    let xs: Vec<f64> = (0..=20000).map(|i| lo + (hi - lo) * i as f64 / 20000.0).chain(knots.flat_map(|k| [k - 1e-9, k, k + 1e-9])).filter(|v| *v >= lo && *v <= hi).collect();
+    let knots = tf
+        .opacity
+        .iter()
+        .map(|k| k.value)
+        .chain(tf.color.iter().map(|k| k.value));
+    let xs: Vec<f64> = (0..=20000)
+        .map(|i| lo + (hi - lo) * i as f64 / 20000.0)
+        .chain(knots.flat_map(|k| [k - 1e-9, k, k + 1e-9]))
+        .filter(|v| *v >= lo && *v <= hi)
+        .collect();
     let mut worst = 0.0f64;
     for v in xs {
         let got = read_table(t, 0, t.nv, (v - lo) / (hi - lo));
@@ -788,11 +1177,22 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     // that gap, measured 45.9 dB on the 256³ phantom). Its knots are multiples of 0.005 and its
     // gradient-opacity knots of 1/255, so 1200 and 510 cells put them all on cell boundaries: the
     // even table reads the function to f32 rounding everywhere, and fits the uniform buffer.
-    let p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/default.json"))).unwrap().preset.params;
+    let p = Preset::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/presets/default.json"
+    )))
+    .unwrap()
+    .preset
+    .params;
     let tf = &p.transfer.one_d;
     let (lo, hi) = (0.0, 2.0);
     let t = ClassTable::of(&p, lo, hi);
-    assert!(t.separable && t.even && t.nv == 1200 && t.ng == 510, "{} + {} cells", t.nv, t.ng);
+    assert!(
+        t.separable && t.even && t.nv == 1200 && t.ng == 510,
+        "{} + {} cells",
+        t.nv,
+        t.ng
+    );
     assert_eq!(t.entries.len(), t.nv + 1 + t.ng + 1);
     assert!(t.entries.len() <= LUT_UNIFORM_ENTRIES, "{} entries", t.entries.len());
     let e = table_error(&t, tf, lo, hi);
@@ -802,10 +1202,16 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     let x = (1.03 - lo) / (hi - lo) * (even.len() - 1) as f64;
     let i = x.floor() as usize;
     let read = even[i][3] as f64 + (even[i + 1][3] as f64 - even[i][3] as f64) * (x - i as f64);
-    assert!((read - tf.eval(1.03).1).abs() > 1e-3, "an even table read {read} at 1.03");
+    assert!(
+        (read - tf.eval(1.03).1).abs() > 1e-3,
+        "an even table read {read} at 1.03"
+    );
     // γ(|∇f|), in the α of the second table, at its knots and between.
     let base = t.len_of(t.nv);
-    for g in (0..=1000).map(|i| i as f64 / 1000.0).chain([10.0 / 255.0, 31.0 / 255.0]) {
+    for g in (0..=1000)
+        .map(|i| i as f64 / 1000.0)
+        .chain([10.0 / 255.0, 31.0 / 255.0])
+    {
         let got = read_table(&t, base, t.ng, g)[3];
         assert!((got - tf.gradient_factor(g)).abs() < 1e-6, "γ({g}) = {got}");
     }
@@ -817,7 +1223,11 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
         let v = lo + (hi - lo) * i as f64 / 200_000.0;
         let c = (((v - lo) / (hi - lo) * t.nv as f64).floor() as usize).min(t.nv - 1);
         let a = tf.eval(v).1;
-        assert!(a <= vo[c][3].max(vo[c + 1][3]) as f64 + 1e-6, "α({v}) = {a} over cell {c}'s {:?}", (vo[c][3], vo[c + 1][3]));
+        assert!(
+            a <= vo[c][3].max(vo[c + 1][3]) as f64 + 1e-6,
+            "α({v}) = {a} over cell {c}'s {:?}",
+            (vo[c][3], vo[c + 1][3])
+        );
     }
     // Knots anywhere (a user's dragged points): random values, steps one cell wide, knots on the
     // cells' boundaries and outside the range; RGB and α both exact.
@@ -828,7 +1238,9 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     };
     for case in 0..40 {
         let (lo, hi) = (-1000.0 + 10.0 * case as f64, 3071.0);
-        let mut values: Vec<f64> = (0..3 + case % 9).map(|_| lo - 100.0 + (hi - lo + 200.0) * rnd()).collect();
+        let mut values: Vec<f64> = (0..3 + case % 9)
+            .map(|_| lo - 100.0 + (hi - lo + 200.0) * rnd())
+            .collect();
         if case % 4 == 0 {
             let w = values[0];
             values.push(w + (hi - lo) / 1024.0); // exactly one cell of the preset's size apart
@@ -836,10 +1248,30 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
         }
         values.sort_by(f64::total_cmp);
         let mut q = RenderParams::default();
-        q.transfer.one_d.opacity = values.iter().map(|&v| OpacityPoint { value: v, opacity: rnd() }).collect();
-        q.transfer.one_d.color = values.iter().rev().step_by(2).map(|&v| ColorPoint { value: v + 1.5, color: [rnd(), rnd(), rnd()] }).rev().collect();
+        q.transfer.one_d.opacity = values
+            .iter()
+            .map(|&v| OpacityPoint {
+                value: v,
+                opacity: rnd(),
+            })
+            .collect();
+        q.transfer.one_d.color = values
+            .iter()
+            .rev()
+            .step_by(2)
+            .map(|&v| ColorPoint {
+                value: v + 1.5,
+                color: [rnd(), rnd(), rnd()],
+            })
+            .rev()
+            .collect();
         let t = ClassTable::of(&q, lo, hi);
-        assert!(!t.even && t.entries.len() == knotted_len(t.nv), "case {case}: {} cells, even: {}", t.nv, t.even);
+        assert!(
+            !t.even && t.entries.len() == knotted_len(t.nv),
+            "case {case}: {} cells, even: {}",
+            t.nv,
+            t.even
+        );
         let e = table_error(&t, &q.transfer.one_d, lo, hi);
         assert!(e < 1e-5, "case {case}: off by {e} with knots {values:?}");
         // The same knots moved onto boundaries of 1024 cells: an even table.
@@ -856,18 +1288,33 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
         let e = table_error(&t, &q.transfer.one_d, lo, hi);
         assert!(e < 1e-5, "case {case}, even: off by {e}");
     }
-    assert_eq!(aligned_cells(&[0.5, 0.985, 1.035, 1.7, 2.0, -1.0], 0.0, 2.0, 1024, 2048), Some(1200));
+    assert_eq!(
+        aligned_cells(&[0.5, 0.985, 1.035, 1.7, 2.0, -1.0], 0.0, 2.0, 1024, 2048),
+        Some(1200)
+    );
     assert_eq!(aligned_cells(&[0.5, 0.9851], 0.0, 2.0, 1024, 2048), None);
     // CIELAB colour is curved between knots: read linearly between 1024 cells it is still close.
     let mut q = RenderParams::default();
     q.transfer.one_d.color_space = ColorSpace::Lab;
-    q.transfer.one_d.color = vec![ColorPoint { value: 0.0, color: [0.0, 0.0, 1.0] }, ColorPoint { value: 1.0, color: [1.0, 1.0, 0.0] }];
+    q.transfer.one_d.color = vec![
+        ColorPoint {
+            value: 0.0,
+            color: [0.0, 0.0, 1.0],
+        },
+        ColorPoint {
+            value: 1.0,
+            color: [1.0, 1.0, 0.0],
+        },
+    ];
     let e = table_error(&ClassTable::of(&q, 0.0, 1.0), &q.transfer.one_d, 0.0, 1.0);
     assert!(e < 1e-4, "CIELAB read off by {e}");
     // Cells: at least the preset's, no cell two knots; extreme ranges and gaps capped, never
     // overflowing; knots outside the range or repeated, and NaN, do not count.
     // (2 / 0.005 is 400 and a little in f64, and one cell more.)
-    assert_eq!(table_cells([0.5, 1.02, 1.03, 1.035, 1.7].into_iter(), 0.0, 2.0, 16), 402);
+    assert_eq!(
+        table_cells([0.5, 1.02, 1.03, 1.035, 1.7].into_iter(), 0.0, 2.0, 16),
+        402
+    );
     assert_eq!(table_cells([0.0, 1.0, 2.0, 2.0, 9.0].into_iter(), 0.0, 2.0, 1024), 1024);
     assert_eq!(table_cells([0.0, 1e-300].into_iter(), 0.0, 1e300, 2), MAX_LUT_CELLS);
     assert_eq!(table_cells([f64::NAN, 0.5].into_iter(), 0.0, 1.0, 16), 16);
@@ -877,11 +1324,30 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     assert_eq!(ClassTable::of(&q, 0.0, 1.0).nv, MAX_LUT_CELLS);
     // Past the cap a cell keeps the knot farthest from its chord, exact there.
     let mut q = RenderParams::default();
-    q.transfer.one_d.opacity = vec![OpacityPoint { value: 0.5, opacity: 0.0 }, OpacityPoint { value: 0.5 + 1e-9, opacity: 0.01 }, OpacityPoint { value: 0.5 + 2e-9, opacity: 1.0 }];
+    q.transfer.one_d.opacity = vec![
+        OpacityPoint {
+            value: 0.5,
+            opacity: 0.0,
+        },
+        OpacityPoint {
+            value: 0.5 + 1e-9,
+            opacity: 0.01,
+        },
+        OpacityPoint {
+            value: 0.5 + 2e-9,
+            opacity: 1.0,
+        },
+    ];
     let t = ClassTable::of(&q, 0.0, 1.0);
     assert_eq!(t.nv, MAX_LUT_CELLS);
     let at = |v: f64| read_table(&t, 0, t.nv, v)[3];
-    assert!(at(0.5 + 2e-9) > 0.999 && at(0.5) < 1e-3 && at(0.25) == 0.0 && at(0.75) == 1.0, "{} {} {}", at(0.5), at(0.5 + 2e-9), at(0.75));
+    assert!(
+        at(0.5 + 2e-9) > 0.999 && at(0.5) < 1e-3 && at(0.25) == 0.0 && at(0.75) == 1.0,
+        "{} {} {}",
+        at(0.5),
+        at(0.5 + 2e-9),
+        at(0.75)
+    );
 }
 
 #[test]
@@ -898,7 +1364,9 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
         if Features::of(&p.params).is_err() || p.params.optics.model == OpticalModel::MultipleScattering {
             continue;
         }
-        let Some(spec) = p.volume.as_deref().and_then(|s| s.strip_prefix("synth:")) else { continue };
+        let Some(spec) = p.volume.as_deref().and_then(|s| s.strip_prefix("synth:")) else {
+            continue;
+        };
         let v = open(&format!("synth:{}:32", spec.split(':').next().unwrap()));
         // Presets use sharp transfer functions (Shepp–Logan's features 0.01 wide over a range of 2;
         // thin skull ramps). The GPU's knotted table is exact at every knot (`gpu::knotted`); a
@@ -909,7 +1377,15 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
         // p99 1.2e-5. The largest now are MinIP's mean 1.6e-4 (one pixel whose minimum sits on a
         // feature edge, 0.3 off) and the pre-integrated preset's p99 3.1e-3 (its own table, over
         // 256 values). Allowed: mean 3e-4, p99 6e-3.
-        check(&ctx, &mut rm, &v, &p.params, f.file_stem().unwrap().to_str().unwrap(), 3e-4, 6e-3);
+        check(
+            &ctx,
+            &mut rm,
+            &v,
+            &p.params,
+            f.file_stem().unwrap().to_str().unwrap(),
+            3e-4,
+            6e-3,
+        );
         count += 1;
     }
     assert!(count >= 15, "only {count} presets ran on the GPU");
@@ -924,20 +1400,40 @@ fn gpu_matches_the_cpu_reference_on_every_preset_it_supports() {
 fn a_tiny_frame_of_the_previews_parameters_builds_the_previews_pipeline() {
     let Some(ctx) = device() else { return };
     let v = open("synth:shepp-logan:32");
-    let preset = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/default.json"))).unwrap().preset;
+    let preset = Preset::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/presets/default.json"
+    )))
+    .unwrap()
+    .preset;
     let mut rm = RayMarcher::new();
     let mut scene = Scene::new(&v, 0, &preset.params, 64, 48);
     rm.render(&ctx, &scene, &preset.params, 64, 48).unwrap();
     assert_eq!(rm.pipelines_built(), 1);
     let warm = volstudio::ui::preview_preset(&preset, preset.params.quality.step_voxels);
-    rm.render(&ctx, &scene, &warm.params, volstudio::ui::WARM_SIZE, volstudio::ui::WARM_SIZE).unwrap();
-    assert_eq!(rm.pipelines_built(), 2, "the preview's variant is the full frame's (jitter is on in the default)");
+    rm.render(
+        &ctx,
+        &scene,
+        &warm.params,
+        volstudio::ui::WARM_SIZE,
+        volstudio::ui::WARM_SIZE,
+    )
+    .unwrap();
+    assert_eq!(
+        rm.pipelines_built(),
+        2,
+        "the preview's variant is the full frame's (jitter is on in the default)"
+    );
     for (step, w, h) in [(1.0, 16, 12), (2.7, 23, 12), (4.0, 8, 8)] {
         let p = volstudio::ui::preview_preset(&preset, step).params;
         scene.set_camera_keeping_halos(&p.camera, w, h);
         let img = rm.render(&ctx, &scene, &p, w, h).unwrap();
         assert!(img.is_finite());
-        assert_eq!(rm.pipelines_built(), 2, "a preview at step {step}, {w} × {h} needed another pipeline");
+        assert_eq!(
+            rm.pipelines_built(),
+            2,
+            "a preview at step {step}, {w} × {h} needed another pipeline"
+        );
     }
 }
 
@@ -962,12 +1458,18 @@ fn every_slicing_variant_parses_and_validates() {
             Ok(f) => {
                 for hw in [false, true] {
                     let src = compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw));
-                    assert!(!src.contains("@compute"), "the slicer's shader carries the ray marcher's entry point");
+                    assert!(
+                        !src.contains("@compute"),
+                        "the slicer's shader carries the ray marcher's entry point"
+                    );
                     validate(&src);
                 }
                 count += 1;
             }
-            Err(e) => assert!(e.to_string().contains("slicing renderer"), "refused without naming the renderer: {e}"),
+            Err(e) => assert!(
+                e.to_string().contains("slicing renderer"),
+                "refused without naming the renderer: {e}"
+            ),
         }
     }
     assert!(count > 15, "only {count} slicing variants");
@@ -1001,9 +1503,22 @@ fn slicing_is_as_accurate_as_ray_marching() {
         let sliced = sl.render(&ctx, &scene, &p, w, h).unwrap();
         assert!(sliced.is_finite(), "variant {i}: NaN from the slicer");
         let (em, es) = (compare(&marched, &reference), compare(&sliced, &reference));
-        eprintln!("slicing variant {i} {:?} {:?}: ray march mean {:.2e} p99 {:.2e}; slices mean {:.2e} p99 {:.2e}", p.optics.model, p.optics.compositing, em.mean_abs, em.p99, es.mean_abs, es.p99);
-        assert!(es.mean_abs <= 2.0 * em.mean_abs + 5e-4, "variant {i}: slices mean error {:.2e} vs ray march {:.2e}", es.mean_abs, em.mean_abs);
-        assert!(es.p99 <= 2.0 * em.p99 + 5e-3, "variant {i}: slices p99 {:.2e} vs ray march {:.2e}", es.p99, em.p99);
+        eprintln!(
+            "slicing variant {i} {:?} {:?}: ray march mean {:.2e} p99 {:.2e}; slices mean {:.2e} p99 {:.2e}",
+            p.optics.model, p.optics.compositing, em.mean_abs, em.p99, es.mean_abs, es.p99
+        );
+        assert!(
+            es.mean_abs <= 2.0 * em.mean_abs + 5e-4,
+            "variant {i}: slices mean error {:.2e} vs ray march {:.2e}",
+            es.mean_abs,
+            em.mean_abs
+        );
+        assert!(
+            es.p99 <= 2.0 * em.p99 + 5e-3,
+            "variant {i}: slices p99 {:.2e} vs ray march {:.2e}",
+            es.p99,
+            em.p99
+        );
         count += 1;
     }
     assert!(count > 15);
@@ -1019,9 +1534,20 @@ fn a_constant_medium_absorbs_exactly_through_both_gpu_renderers_at_every_step() 
     let Some(ctx) = device() else { return };
     let v = open("synth:constant:9");
     let (a, ds0) = (0.05, 0.1);
-    let mut p = RenderParams { background: [1.0; 3], ..Default::default() };
-    p.camera = Camera { azimuth_deg: 30.0, elevation_deg: 20.0, distance: 4.5, ..Default::default() };
-    p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint { value: 0.0, color: [0.3, 0.6, 0.9] }];
+    let mut p = RenderParams {
+        background: [1.0; 3],
+        ..Default::default()
+    };
+    p.camera = Camera {
+        azimuth_deg: 30.0,
+        elevation_deg: 20.0,
+        distance: 4.5,
+        ..Default::default()
+    };
+    p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint {
+        value: 0.0,
+        color: [0.3, 0.6, 0.9],
+    }];
     p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: a }];
     p.transfer.one_d.opacity_unit_distance = ds0;
     p.optics.model = OpticalModel::AbsorptionOnly;
@@ -1039,7 +1565,8 @@ fn a_constant_medium_absorbs_exactly_through_both_gpu_renderers_at_every_step() 
             for py in 0..h {
                 for px in 0..w {
                     let (o, d) = scene.view().ray(px as f64, py as f64, w, h);
-                    let len = volstudio::render::camera::intersect_box(o, d, scene.half_extents()).map_or(0.0, |(t0, t1)| t1 - t0);
+                    let len = volstudio::render::camera::intersect_box(o, d, scene.half_extents())
+                        .map_or(0.0, |(t0, t1)| t1 - t0);
                     inside += (len > 0.1) as usize;
                     let want = (1.0 - a).powf(len / ds0);
                     worst_m = worst_m.max((marched.pixels[px + w * py][0] - want).abs());
@@ -1059,8 +1586,14 @@ fn a_constant_medium_absorbs_exactly_through_both_gpu_renderers_at_every_step() 
             // to a segment at every ray's entry before its slices stood for the ray around them
             // (1.5e-2), and counted half a segment twice or not at all where a plane cut the ray
             // at the box's surface (3.6e-2 and 1e-1).
-            assert!(worst_m < 1e-5, "ray march, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_m:e}");
-            assert!(worst_s < 6e-3, "slices, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_s:e}");
+            assert!(
+                worst_m < 1e-5,
+                "ray march, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_m:e}"
+            );
+            assert!(
+                worst_s < 6e-3,
+                "slices, step {step}, jitter {jitter}: max |T − (1 − α)^(L/ds0)| = {worst_s:e}"
+            );
             eprintln!("constant medium, step {step}, jitter {jitter}: ray march max error {worst_m:.1e}, slices {worst_s:.1e}");
         }
     }
@@ -1085,7 +1618,10 @@ fn slicing_orders_agree_and_tiles_join() {
     // relative per blend, accumulated differently over the ~80 slices of a ray (measured: max
     // 5e-3, mean 1e-5).
     let e = compare(&ftb, &btf);
-    assert!(e.max_abs < 1.5e-2 && e.mean_abs < 1e-4, "front-to-back vs back-to-front slicing: {e:?}");
+    assert!(
+        e.max_abs < 1.5e-2 && e.mean_abs < 1e-4,
+        "front-to-back vs back-to-front slicing: {e:?}"
+    );
     // Tiles join: the tiled image equals the ray marcher's within the sampling difference.
     let marched = RayMarcher::new().render(&ctx, &scene, &p, w, h).unwrap();
     let e = compare(&btf, &marched);
@@ -1095,7 +1631,10 @@ fn slicing_orders_agree_and_tiles_join() {
     for y in 0..h {
         for x in [seam - 1, seam] {
             let (a, b) = (btf.pixels[x + w * y], marched.pixels[x + w * y]);
-            assert!((0..3).all(|k| (a[k] - b[k]).abs() < 0.1), "seam pixel ({x},{y}): {a:?} vs {b:?}");
+            assert!(
+                (0..3).all(|k| (a[k] - b[k]).abs() < 0.1),
+                "seam pixel ({x},{y}): {a:?} vs {b:?}"
+            );
         }
     }
 }
@@ -1120,18 +1659,31 @@ fn a_feature_off_composes_the_shader_of_a_build_without_it() {
         set(&mut p, false);
         let f = Features::of(&p).unwrap();
         let stripped = compose::strip_feature(compose::RAYMARCH_WGSL, name);
-        assert!(!stripped.contains(&format!("#if {name}")), "{label}: still in the stripped source");
-        assert_eq!(compose::raymarch_source(&f), compose::raymarch_source_without(&f, name), "{label}: off ≠ built without");
+        assert!(
+            !stripped.contains(&format!("#if {name}")),
+            "{label}: still in the stripped source"
+        );
+        assert_eq!(
+            compose::raymarch_source(&f),
+            compose::raymarch_source_without(&f, name),
+            "{label}: off ≠ built without"
+        );
         set(&mut p, true);
         let on = Features::of(&p).unwrap();
-        assert_ne!(compose::raymarch_source(&on), compose::raymarch_source_without(&on, name), "{label}: on must differ from without");
+        assert_ne!(
+            compose::raymarch_source(&on),
+            compose::raymarch_source_without(&on, name),
+            "{label}: on must differ from without"
+        );
         validate(&compose::raymarch_source_without(&on, name));
     }
 }
 
 /// The tissue-and-bone phantom as i16 codes with a CT-like rescale (slope 0.5, intercept −1024).
 fn ct_like_i16(tb: &Volume) -> Volume {
-    let codes: Vec<i16> = (0..tb.voxel_count()).map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16).collect();
+    let codes: Vec<i16> = (0..tb.voxel_count())
+        .map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16)
+        .collect();
     let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
     ct.spacing = tb.spacing;
     ct.value_scale = 0.5;
@@ -1156,19 +1708,60 @@ fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image()
     for exact in [false, hw] {
         ctx.exact_filtering = exact;
         for (v, bits) in [(&ml, 8), (&ct, 16)] {
-            let narrow = if bits == 8 { wgpu::TextureFormat::R8Unorm } else { wgpu::TextureFormat::R16Unorm };
+            let narrow = if bits == 8 {
+                wgpu::TextureFormat::R8Unorm
+            } else {
+                wgpu::TextureFormat::R16Unorm
+            };
             let available = bits == 8 || ctx.norm16;
-            let filter_ok = !exact || if bits == 8 { ctx.exact_unorm.0 } else { ctx.exact_unorm.1 };
-            let want = if available && filter_ok { narrow } else { wgpu::TextureFormat::R32Float };
-            for p in [RenderParams::default(), { let mut p = RenderParams::default(); p.shading.model = ShadingModel::BlinnPhong; p.optics.classification = Classification::PreOpacityWeighted; p }] {
+            let filter_ok = !exact
+                || if bits == 8 {
+                    ctx.exact_unorm.0
+                } else {
+                    ctx.exact_unorm.1
+                };
+            let want = if available && filter_ok {
+                narrow
+            } else {
+                wgpu::TextureFormat::R32Float
+            };
+            for p in [RenderParams::default(), {
+                let mut p = RenderParams::default();
+                p.shading.model = ShadingModel::BlinnPhong;
+                p.optics.classification = Classification::PreOpacityWeighted;
+                p
+            }] {
                 let (lo, hi) = (v.stats.min, v.stats.max);
                 let mut p = p;
                 // A smooth ramp over the data range, in data units.
-                p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: lo, opacity: 0.0 }, volstudio::transfer::OpacityPoint { value: hi, opacity: 0.4 }];
-                p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint { value: lo, color: [0.1, 0.2, 0.9] }, volstudio::transfer::ColorPoint { value: hi, color: [1.0, 0.9, 0.3] }];
+                p.transfer.one_d.opacity = vec![
+                    volstudio::transfer::OpacityPoint {
+                        value: lo,
+                        opacity: 0.0,
+                    },
+                    volstudio::transfer::OpacityPoint {
+                        value: hi,
+                        opacity: 0.4,
+                    },
+                ];
+                p.transfer.one_d.color = vec![
+                    volstudio::transfer::ColorPoint {
+                        value: lo,
+                        color: [0.1, 0.2, 0.9],
+                    },
+                    volstudio::transfer::ColorPoint {
+                        value: hi,
+                        color: [1.0, 0.9, 0.3],
+                    },
+                ];
                 p.camera.distance = 5.0;
                 let scene = Scene::new(v, 0, &p, 40, 32);
-                assert_eq!(volstudio::gpu::values_format(&ctx, &scene, false), want, "{} (texture filter {exact})", v.name);
+                assert_eq!(
+                    volstudio::gpu::values_format(&ctx, &scene, false),
+                    want,
+                    "{} (texture filter {exact})",
+                    v.name
+                );
                 native_seen += usize::from(want == narrow);
                 let mut native = RayMarcher::new();
                 let mut wide = RayMarcher::new();
@@ -1178,15 +1771,32 @@ fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image()
                 let e = compare(&a, &b);
                 // The texel is code/255 (or /65535) in f32, mapped back to data units: rounding
                 // of 1e-7 relative, far below a LUT entry.
-                assert!(e.mean_abs < 1e-6 && e.max_abs < 1e-4, "{} {:?} (texture filter {exact}): native vs f32 upload {e:?}", v.name, p.optics.classification);
-                assert!(a.pixels.iter().any(|q| q[0] > 0.05), "{}: the image is not blank", v.name);
+                assert!(
+                    e.mean_abs < 1e-6 && e.max_abs < 1e-4,
+                    "{} {:?} (texture filter {exact}): native vs f32 upload {e:?}",
+                    v.name,
+                    p.optics.classification
+                );
+                assert!(
+                    a.pixels.iter().any(|q| q[0] > 0.05),
+                    "{}: the image is not blank",
+                    v.name
+                );
                 // And both match the CPU reference.
                 let cpu = cpu_render(v, 0, &p, 40, 32);
-                assert!(compare(&a, &cpu).mean_abs < 2e-5, "{}: vs CPU {:?}", v.name, compare(&a, &cpu));
+                assert!(
+                    compare(&a, &cpu).mean_abs < 2e-5,
+                    "{}: vs CPU {:?}",
+                    v.name,
+                    compare(&a, &cpu)
+                );
             }
         }
     }
-    assert!(native_seen >= 2, "8-bit samples always have a narrow path with the shader's filter");
+    assert!(
+        native_seen >= 2,
+        "8-bit samples always have a narrow path with the shader's filter"
+    );
 }
 
 #[test]
@@ -1202,7 +1812,12 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
     thin.update_stats();
     // A single image, one voxel thick: a slab one spacing deep (it had no box at all).
     let flat_codes: Vec<u8> = (0..24 * 20).map(|i| ((i * 29) % 239) as u8).collect();
-    let mut flat = Volume::new("single image u8", [24, 20, 1], 1, volstudio::volume::VoxelData::U8(flat_codes));
+    let mut flat = Volume::new(
+        "single image u8",
+        [24, 20, 1],
+        1,
+        volstudio::volume::VoxelData::U8(flat_codes),
+    );
     flat.update_stats();
     let mut widths_seen = std::collections::BTreeSet::new();
     for (v, bits) in [(&ml, 8), (&ct, 16), (&tb, 32), (&thin, 8), (&flat, 8)] {
@@ -1211,8 +1826,26 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
         // Transparent a little above the minimum: at the minimum itself, where air lies, f32 and
         // f64 rounding would decide which samples a projection counts.
         let start = lo + 0.05 * (hi - lo);
-        base.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: start, opacity: 0.0 }, volstudio::transfer::OpacityPoint { value: hi, opacity: 0.6 }];
-        base.transfer.one_d.color = vec![volstudio::transfer::ColorPoint { value: lo, color: [0.1, 0.2, 0.9] }, volstudio::transfer::ColorPoint { value: hi, color: [1.0, 0.9, 0.3] }];
+        base.transfer.one_d.opacity = vec![
+            volstudio::transfer::OpacityPoint {
+                value: start,
+                opacity: 0.0,
+            },
+            volstudio::transfer::OpacityPoint {
+                value: hi,
+                opacity: 0.6,
+            },
+        ];
+        base.transfer.one_d.color = vec![
+            volstudio::transfer::ColorPoint {
+                value: lo,
+                color: [0.1, 0.2, 0.9],
+            },
+            volstudio::transfer::ColorPoint {
+                value: hi,
+                color: [1.0, 0.9, 0.3],
+            },
+        ];
         base.camera.distance = 4.0;
         base.camera.elevation_deg = 35.0;
         base.camera.azimuth_deg = 40.0;
@@ -1235,7 +1868,12 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
             let mut images = Vec::new();
             for use_ in [PackedUse::Never, PackedUse::Always] {
                 ctx.packed_values = use_;
-                assert_eq!(volstudio::gpu::packed_applies(&ctx, &scene, &f, false), use_ == PackedUse::Always, "{}", v.name);
+                assert_eq!(
+                    volstudio::gpu::packed_applies(&ctx, &scene, &f, false),
+                    use_ == PackedUse::Always,
+                    "{}",
+                    v.name
+                );
                 images.push(RayMarcher::new().render(&ctx, &scene, p, 40, 32).unwrap());
             }
             widths_seen.insert(bits);
@@ -1243,17 +1881,35 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
             // Both interpolate the same samples in f32 (the buffer the integer codes, mapped
             // afterwards): rounding of 1e-7 relative, far below a LUT entry; the isosurface's
             // bisection may settle one f32 step apart.
-            assert!(e.mean_abs < 2e-6 && e.max_abs < 2e-3, "{} {:?}: packed buffer vs texture {e:?}", v.name, p.optics.model);
-            assert!(images[1].pixels.iter().any(|q| q[0].max(q[1]).max(q[2]) > 0.05), "{} {:?}: the image is not blank", v.name, p.optics.model);
+            assert!(
+                e.mean_abs < 2e-6 && e.max_abs < 2e-3,
+                "{} {:?}: packed buffer vs texture {e:?}",
+                v.name,
+                p.optics.model
+            );
+            assert!(
+                images[1].pixels.iter().any(|q| q[0].max(q[1]).max(q[2]) > 0.05),
+                "{} {:?}: the image is not blank",
+                v.name,
+                p.optics.model
+            );
             let cpu = cpu_render(v, 0, p, 40, 32);
             let c = compare(&images[1], &cpu);
-            assert!(c.mean_abs < 1e-4, "{} {:?} {:?}: packed buffer vs CPU {c:?}", v.name, p.optics.model, p.optics.classification);
+            assert!(
+                c.mean_abs < 1e-4,
+                "{} {:?} {:?}: packed buffer vs CPU {c:?}",
+                v.name,
+                p.optics.model,
+                p.optics.classification
+            );
         }
     }
     assert_eq!(widths_seen.len(), 3);
     // By default a CPU device packs 8-bit volumes only (where it measured faster); hardware never.
     let fresh = GpuContext::new().unwrap();
-    let forced = std::env::var("VOLSTUDIO_FILTER").unwrap_or_default().to_ascii_lowercase();
+    let forced = std::env::var("VOLSTUDIO_FILTER")
+        .unwrap_or_default()
+        .to_ascii_lowercase();
     let want = match forced.as_str() {
         "packed" => PackedUse::Always,
         "texture" | "manual" => PackedUse::Never,
@@ -1275,7 +1931,10 @@ fn timestamp_queries_time_the_ray_marcher_where_the_device_has_them() {
     let wall = t.elapsed().as_secs_f64();
     match rm.last_gpu_seconds {
         Some(g) => assert!(g > 0.0 && g <= wall, "GPU time {g} s within the frame's {wall} s"),
-        None => assert!(!ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY), "the device has timestamp queries, yet no GPU time"),
+        None => assert!(
+            !ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY),
+            "the device has timestamp queries, yet no GPU time"
+        ),
     }
 }
 
@@ -1284,13 +1943,27 @@ fn a_volume_over_the_3d_texture_limit_is_refused_by_name_not_a_panic() {
     let Some(ctx) = device() else { return };
     let limit = ctx.device.limits().max_texture_dimension_3d as usize;
     let n = 2 * 2 * (limit + 1);
-    let mut v = Volume::new("tall", [2, 2, limit + 1], 1, volstudio::volume::VoxelData::F32((0..n).map(|i| (i % 7) as f32).collect()));
+    let mut v = Volume::new(
+        "tall",
+        [2, 2, limit + 1],
+        1,
+        volstudio::volume::VoxelData::F32((0..n).map(|i| (i % 7) as f32).collect()),
+    );
     v.update_stats();
     let p = RenderParams::default();
     let scene = Scene::new(&v, 0, &p, 8, 8);
-    let e = RayMarcher::new().render(&ctx, &scene, &p, 8, 8).unwrap_err().to_string();
-    assert!(e.contains(&format!("at most {limit}")) && e.contains(&format!("{}", limit + 1)), "{e}");
-    let e = volstudio::gpu::slicer::Slicer::new().render(&ctx, &scene, &p, 8, 8).unwrap_err().to_string();
+    let e = RayMarcher::new()
+        .render(&ctx, &scene, &p, 8, 8)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(&format!("at most {limit}")) && e.contains(&format!("{}", limit + 1)),
+        "{e}"
+    );
+    let e = volstudio::gpu::slicer::Slicer::new()
+        .render(&ctx, &scene, &p, 8, 8)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains(&format!("at most {limit}")), "{e}");
 }
 
@@ -1307,7 +1980,9 @@ fn a_volume_over_the_3d_texture_limit_is_drawn_downsampled_with_a_notice_close_t
         for y in 0..dims[1] {
             for x in 0..dims[0] {
                 let r = ((x as f64 - 5.5).powi(2) + (y as f64 - 5.5).powi(2)).sqrt() / 5.5;
-                data.push(((0.5 + 0.4 * (4.0 * std::f64::consts::PI * z as f64 * h).sin()) * (1.0 - r).max(0.0)) as f32);
+                data.push(
+                    ((0.5 + 0.4 * (4.0 * std::f64::consts::PI * z as f64 * h).sin()) * (1.0 - r).max(0.0)) as f32,
+                );
             }
         }
     }
@@ -1320,7 +1995,12 @@ fn a_volume_over_the_3d_texture_limit_is_drawn_downsampled_with_a_notice_close_t
     p.camera.elevation_deg = 0.0;
     let (gpu, notice) = volstudio::gpu::render(&v, 0, &p, 48, 48).unwrap();
     let notice = notice.expect("a notice of the downsampling");
-    assert!(notice.contains(&format!("limit of {limit}")) && notice.contains(&format!("{}", limit + 300)) && notice.contains(&format!("12 × 12 × {limit}")), "{notice}");
+    assert!(
+        notice.contains(&format!("limit of {limit}"))
+            && notice.contains(&format!("{}", limit + 300))
+            && notice.contains(&format!("12 × 12 × {limit}")),
+        "{notice}"
+    );
     let cpu = cpu_render(&v, 0, &p, 48, 48);
     // The tent prefilter lowers a sinusoid of k periods over n samples by about
     // (π k / n)² / 3 of its amplitude at a spacing n/limit larger: a few 1e-5 of a level here;
@@ -1336,7 +2016,10 @@ fn worst_block_z(a: &volstudio::render::Image, b: &volstudio::render::Image, blo
     for by in (0..a.height).step_by(block) {
         for bx in (0..a.width).step_by(block) {
             for c in 0..3 {
-                let d: Vec<f64> = (by..(by + block).min(a.height)).flat_map(|y| (bx..(bx + block).min(a.width)).map(move |x| (x, y))).map(|(x, y)| a.pixels[x + a.width * y][c] - b.pixels[x + a.width * y][c]).collect();
+                let d: Vec<f64> = (by..(by + block).min(a.height))
+                    .flat_map(|y| (bx..(bx + block).min(a.width)).map(move |x| (x, y)))
+                    .map(|(x, y)| a.pixels[x + a.width * y][c] - b.pixels[x + a.width * y][c])
+                    .collect();
                 let n = d.len() as f64;
                 let mean = d.iter().sum::<f64>() / n;
                 let var = d.iter().map(|q| (q - mean) * (q - mean)).sum::<f64>() / (n - 1.0);
@@ -1358,7 +2041,13 @@ fn multiple_scattering_on_the_gpu_agrees_with_the_reference_within_its_monte_car
     // errors of that block's own spread (the images are deterministic, so this cannot flake; a
     // biased estimator — a wrong albedo, phase draw, majorant or bounce count — moves whole
     // regions by many standard errors).
-    let base = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json"))).unwrap().preset.params;
+    let base = Preset::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/presets/optics-multiple-scattering.json"
+    )))
+    .unwrap()
+    .preset
+    .params;
     let v = open("synth:torus:32");
     let mut cases = Vec::new();
     cases.push(("preset", base.clone()));
@@ -1380,11 +2069,20 @@ fn multiple_scattering_on_the_gpu_agrees_with_the_reference_within_its_monte_car
         assert!(gpu.is_finite(), "{name}: NaN on the GPU");
         let z = worst_block_z(&gpu, &cpu, 4);
         let e = compare(&gpu, &cpu);
-        eprintln!("{name}: worst block {z:.2} standard errors; mean |Δ| {:.3e}, p99 {:.3e}", e.mean_abs, e.p99);
-        assert!(z < 5.0, "{name}: GPU vs CPU multiple scattering differ by {z:.1} standard errors in a block ({e:?})");
+        eprintln!(
+            "{name}: worst block {z:.2} standard errors; mean |Δ| {:.3e}, p99 {:.3e}",
+            e.mean_abs, e.p99
+        );
+        assert!(
+            z < 5.0,
+            "{name}: GPU vs CPU multiple scattering differ by {z:.1} standard errors in a block ({e:?})"
+        );
         assert!(cpu.pixels.iter().any(|q| q[0] > 0.05), "{name}: the torus is drawn");
         if p.transparent_background {
-            assert!(gpu.pixels.iter().any(|q| q[3] > 0.2 && q[3] < 0.999) && gpu.pixels[0][3] == 0.0, "{name}: coverage as alpha");
+            assert!(
+                gpu.pixels.iter().any(|q| q[3] > 0.2 && q[3] < 0.999) && gpu.pixels[0][3] == 0.0,
+                "{name}: coverage as alpha"
+            );
         }
     }
 }
@@ -1392,9 +2090,18 @@ fn multiple_scattering_on_the_gpu_agrees_with_the_reference_within_its_monte_car
 #[test]
 fn multiple_scattering_accumulates_in_passes_and_stops_when_asked() {
     let Some(ctx) = device() else { return };
-    let mut p = Preset::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json"))).unwrap().preset.params;
+    let mut p = Preset::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/presets/optics-multiple-scattering.json"
+    )))
+    .unwrap()
+    .preset
+    .params;
     p.optics.samples_per_pixel = 11;
-    assert_eq!(volstudio::gpu::path_passes(11), vec![(0, 1), (1, 1), (2, 2), (4, 4), (8, 3)]);
+    assert_eq!(
+        volstudio::gpu::path_passes(11),
+        vec![(0, 1), (1, 1), (2, 2), (4, 4), (8, 3)]
+    );
     let v = open("synth:torus:24");
     let scene = Scene::new(&v, 0, &p, 24, 24);
     let mut rm = RayMarcher::new();
@@ -1435,23 +2142,87 @@ fn multiple_scattering_accumulates_in_passes_and_stops_when_asked() {
 
 /// Draws `display` over a `w`×`h` target of `format` cleared to `under` (in the target's own
 /// encoding) and reads it back.
-fn draw_display(ctx: &GpuContext, display: &volstudio::gpu::display::ImageDisplay, format: wgpu::TextureFormat, w: u32, h: u32, under: f64) -> Vec<u8> {
-    let target = ctx.device.create_texture(&wgpu::TextureDescriptor { label: None, size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D2, format, usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC, view_formats: &[] });
+fn draw_display(
+    ctx: &GpuContext,
+    display: &volstudio::gpu::display::ImageDisplay,
+    format: wgpu::TextureFormat,
+    w: u32,
+    h: u32,
+    under: f64,
+) -> Vec<u8> {
+    let target = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
     let view = target.create_view(&Default::default());
     let row = (4 * w).div_ceil(256) * 256;
-    let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor { label: None, size: (row * h) as u64, usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ, mapped_at_creation: false });
+    let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: (row * h) as u64,
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        mapped_at_creation: false,
+    });
     let mut e = ctx.device.create_command_encoder(&Default::default());
     {
-        let clear = wgpu::Color { r: under, g: under, b: under, a: 1.0 };
-        let mut pass = e.begin_render_pass(&wgpu::RenderPassDescriptor { label: None, color_attachments: &[Some(wgpu::RenderPassColorAttachment { view: &view, resolve_target: None, depth_slice: None, ops: wgpu::Operations { load: wgpu::LoadOp::Clear(clear), store: wgpu::StoreOp::Store } })], ..Default::default() });
+        let clear = wgpu::Color {
+            r: under,
+            g: under,
+            b: under,
+            a: 1.0,
+        };
+        let mut pass = e.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &view,
+                resolve_target: None,
+                depth_slice: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(clear),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            ..Default::default()
+        });
         display.draw(&mut pass);
     }
-    e.copy_texture_to_buffer(wgpu::TexelCopyTextureInfo { texture: &target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All }, wgpu::TexelCopyBufferInfo { buffer: &buffer, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } }, wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 });
+    e.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: &target,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: Some(h),
+            },
+        },
+        wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+    );
     ctx.queue.submit([e.finish()]);
     buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     ctx.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
     let data = buffer.slice(..).get_mapped_range().expect("the mapped readback");
-    (0..h as usize).flat_map(|y| data[y * row as usize..y * row as usize + 4 * w as usize].to_vec()).collect()
+    (0..h as usize)
+        .flat_map(|y| data[y * row as usize..y * row as usize + 4 * w as usize].to_vec())
+        .collect()
 }
 
 /// The studio's viewport on the window is drawn by a pipeline of its own (`gpu::display`, on
@@ -1464,22 +2235,48 @@ fn the_viewport_display_shows_the_image_as_egui_did() {
     validate(volstudio::gpu::display::DISPLAY_WGSL);
     // Opaque colours, partial coverage and a transparent background.
     let (w, h) = (37usize, 23usize);
-    let mut img = volstudio::render::Image { width: w, height: h, pixels: vec![[0.0; 4]; w * h] };
+    let mut img = volstudio::render::Image {
+        width: w,
+        height: h,
+        pixels: vec![[0.0; 4]; w * h],
+    };
     for (i, p) in img.pixels.iter_mut().enumerate() {
         let (x, y) = ((i % w) as f64 / w as f64, (i / w) as f64 / h as f64);
-        let a = if i % 3 == 0 { 1.0 } else if i % 3 == 1 { 0.5 * x } else { 0.0 };
+        let a = if i % 3 == 0 {
+            1.0
+        } else if i % 3 == 1 {
+            0.5 * x
+        } else {
+            0.0
+        };
         *p = [a * x, a * y, a * (1.0 - x), a];
     }
     let rgba = premultiplied_rgba8(&img);
-    let egui_texels: Vec<u8> = eframe::egui::ColorImage::from_rgba_unmultiplied([w, h], &img.to_rgba8()).pixels.iter().flat_map(|c| c.to_array()).collect();
+    let egui_texels: Vec<u8> = eframe::egui::ColorImage::from_rgba_unmultiplied([w, h], &img.to_rgba8())
+        .pixels
+        .iter()
+        .flat_map(|c| c.to_array())
+        .collect();
     assert_eq!(rgba, egui_texels, "the texels of egui's own texture");
     let Some(ctx) = device() else { return };
     let mut display = ImageDisplay::new(&ctx.device, wgpu::TextureFormat::Rgba8Unorm);
-    assert!(draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 8, 8, 0.25).chunks(4).all(|p| p == [64, 64, 64, 255]), "nothing before an image");
+    assert!(
+        draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 8, 8, 0.25)
+            .chunks(4)
+            .all(|p| p == [64, 64, 64, 255]),
+        "nothing before an image"
+    );
     display.upload(&ctx.device, &ctx.queue, 7, w as u32, h as u32, &rgba);
     assert_eq!(display.serial(), Some(7));
     // At its own size: premultiplied over the grey beneath, to within rounding (1 of 255).
-    let shown = draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, w as u32, h as u32, 0.25);
+    let shown = draw_display(
+        &ctx,
+        &display,
+        wgpu::TextureFormat::Rgba8Unorm,
+        w as u32,
+        h as u32,
+        0.25,
+    );
     let mut worst = 0i32;
     for (s, t) in shown.chunks(4).zip(rgba.chunks(4)) {
         let a = t[3] as f64 / 255.0;
@@ -1490,20 +2287,47 @@ fn the_viewport_display_shows_the_image_as_egui_did() {
     }
     assert!(worst <= 1, "the image at its own size differs by {worst} of 255");
     // A preview scaled 4×: bilinear, so between two texels' values and nowhere a block edge.
-    let opaque: Vec<u8> = (0..w * h).flat_map(|i| [((i % w) * 255 / (w - 1)) as u8, 0, 0, 255]).collect();
+    let opaque: Vec<u8> = (0..w * h)
+        .flat_map(|i| [((i % w) * 255 / (w - 1)) as u8, 0, 0, 255])
+        .collect();
     display.upload(&ctx.device, &ctx.queue, 8, w as u32, h as u32, &opaque);
-    let big = draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 4 * w as u32, 4 * h as u32, 0.0);
+    let big = draw_display(
+        &ctx,
+        &display,
+        wgpu::TextureFormat::Rgba8Unorm,
+        4 * w as u32,
+        4 * h as u32,
+        0.0,
+    );
     let reds: Vec<i32> = big[..16 * w].chunks(4).map(|p| p[0] as i32).collect();
-    assert!(reds.windows(2).all(|d| d[1] >= d[0] && d[1] - d[0] <= 4), "a smooth ramp, not steps of 7: {reds:?}");
+    assert!(
+        reds.windows(2).all(|d| d[1] >= d[0] && d[1] - d[0] <= 4),
+        "a smooth ramp, not steps of 7: {reds:?}"
+    );
     // The same serial again is not uploaded again (the window repaints without new images).
     display.upload(&ctx.device, &ctx.queue, 8, w as u32, h as u32, &rgba);
-    assert_eq!(draw_display(&ctx, &display, wgpu::TextureFormat::Rgba8Unorm, 4 * w as u32, 4 * h as u32, 0.0), big);
+    assert_eq!(
+        draw_display(
+            &ctx,
+            &display,
+            wgpu::TextureFormat::Rgba8Unorm,
+            4 * w as u32,
+            4 * h as u32,
+            0.0
+        ),
+        big
+    );
     // An sRGB framebuffer (where a window offers no other): decoded in the shader and encoded on
     // store, an opaque image comes back as it went in, to within rounding.
     let srgb = wgpu::TextureFormat::Rgba8UnormSrgb;
     let mut display = ImageDisplay::new(&ctx.device, srgb);
     display.upload(&ctx.device, &ctx.queue, 1, w as u32, h as u32, &opaque);
     let shown = draw_display(&ctx, &display, srgb, w as u32, h as u32, 0.0);
-    let worst = shown.iter().zip(&opaque).map(|(a, b)| (*a as i32 - *b as i32).abs()).max().unwrap();
+    let worst = shown
+        .iter()
+        .zip(&opaque)
+        .map(|(a, b)| (*a as i32 - *b as i32).abs())
+        .max()
+        .unwrap();
     assert!(worst <= 1, "on an sRGB framebuffer the image differs by {worst} of 255");
 }

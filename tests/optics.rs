@@ -25,7 +25,10 @@ fn front_to_back_equals_back_to_front_and_over_is_associative() {
         .collect();
     let f = composite_front_to_back(&samples);
     let b = composite_back_to_front(&samples);
-    assert!((f.c[0] - b.c[0]).abs() <= 5e-16 && (f.a - b.a).abs() <= 5e-16, "{f:?} vs {b:?}");
+    assert!(
+        (f.c[0] - b.c[0]).abs() <= 5e-16 && (f.a - b.a).abs() <= 5e-16,
+        "{f:?} vs {b:?}"
+    );
     // Constant straight colour telescopes: Σ C αᵢ Πⱼ<ᵢ(1 − αⱼ) = C (1 − Π(1 − αᵢ)).
     let t: f64 = samples.iter().map(|x| 1.0 - x.a).product();
     assert_close(f.c[0], 0.7 * (1.0 - t), 1e-15, "telescoping");
@@ -47,9 +50,19 @@ fn wittenbrink_worked_example() {
     };
     for (ow, c12, c123) in [(false, 0.25, 0.75), (true, 0.5, 1.0)] {
         let s: Vec<Rgba> = [0.0, 0.5, 1.0].iter().map(|&t| at(t, ow)).collect();
-        assert_close(composite_front_to_back(&s[..2]).c[0], c12, 1e-15, &format!("C12 (opacity-weighted {ow})"));
+        assert_close(
+            composite_front_to_back(&s[..2]).c[0],
+            c12,
+            1e-15,
+            &format!("C12 (opacity-weighted {ow})"),
+        );
         assert_close(composite_front_to_back(&s[..2]).a, 0.5, 1e-15, "α12");
-        assert_close(composite_front_to_back(&s).c[0], c123, 1e-15, &format!("C123 (opacity-weighted {ow})"));
+        assert_close(
+            composite_front_to_back(&s).c[0],
+            c123,
+            1e-15,
+            &format!("C123 (opacity-weighted {ow})"),
+        );
     }
     // Changing the colour of the α = 0 voxel changes nothing with opacity weighting…
     let ow = blend_preclassified(&[(0.5, [0.9, 0.1, 0.3], 0.0), (0.5, [1.0; 3], 1.0)], true);
@@ -68,7 +81,13 @@ fn opacity_correction_values_and_precision() {
     assert_close(opacity_correct(1e-9, 1e-3), 1e-12, 1e-18, "tiny α");
     assert_eq!(opacity_correct(1.0, 0.0), 0.0, "zero-length step, even at α = 1");
     assert_eq!(opacity_correct(1.0, 0.3), 1.0);
-    for (a, r) in [(f64::NAN, 1.0), (2.0, 1.0), (-1.0, 1.0), (0.5, f64::INFINITY), (0.5, -3.0)] {
+    for (a, r) in [
+        (f64::NAN, 1.0),
+        (2.0, 1.0),
+        (-1.0, 1.0),
+        (0.5, f64::INFINITY),
+        (0.5, -3.0),
+    ] {
         let x = opacity_correct(a, r);
         assert!(x.is_finite() && (0.0..=1.0).contains(&x), "α {a}, r {r} → {x}");
     }
@@ -79,16 +98,41 @@ fn opacity_correction_values_and_precision() {
 #[test]
 fn max_closed_forms() {
     // SPEC §3.4.
-    assert_close(transmittance_linear(1.0, 1.0, 1.0), 0.3678794412, 1e-10, "constant τ = 1");
-    assert_close(transmittance_linear(0.0, 2.0, 1.0), 0.3678794412, 1e-10, "linear τ 0 → 2");
-    assert_close(emission_absorption_constant(0.9, 1.0, 0.4, 1.0), 0.5839397206, 1e-10, "g = Cτ, τ = 1");
-    assert_close(emission_absorption_constant(1.0, 1e-12, 2.0, 1.0), 3.0, 1e-9, "constant g = 2, τ → 0");
+    assert_close(
+        transmittance_linear(1.0, 1.0, 1.0),
+        0.3678794412,
+        1e-10,
+        "constant τ = 1",
+    );
+    assert_close(
+        transmittance_linear(0.0, 2.0, 1.0),
+        0.3678794412,
+        1e-10,
+        "linear τ 0 → 2",
+    );
+    assert_close(
+        emission_absorption_constant(0.9, 1.0, 0.4, 1.0),
+        0.5839397206,
+        1e-10,
+        "g = Cτ, τ = 1",
+    );
+    assert_close(
+        emission_absorption_constant(1.0, 1e-12, 2.0, 1.0),
+        3.0,
+        1e-9,
+        "constant g = 2, τ → 0",
+    );
     assert_close(phi(0.0), 1.0, 0.0, "φ(0)");
     // g = Cτ with τ(s) = 1 + 3 sin²(5s): I = I0 T + C(1 − T) = 0.4378263115 (ODE solution).
     let tau = |s: f64| 1.0 + 3.0 * (5.0 * s).sin().powi(2);
     let n = 200_000;
     let big_t = (-(0..n).map(|i| tau((i as f64 + 0.5) / n as f64)).sum::<f64>() / n as f64).exp();
-    assert_close(0.9 * big_t + 0.4 * (1.0 - big_t), 0.4378263115, 1e-9, "varying τ, g = Cτ");
+    assert_close(
+        0.9 * big_t + 0.4 * (1.0 - big_t),
+        0.4378263115,
+        1e-9,
+        "varying τ, g = Cτ",
+    );
     let ri = ray_integral(tau, |_| 0.4, 1.0, 4000, Quadrature::Midpoint);
     assert_close(ri + 0.9 * big_t, 0.4378263115, 1e-6, "the same by compositing");
 }
@@ -100,9 +144,18 @@ fn quadrature_convergence_orders() {
     let (tau, c) = (|s: f64| 4.0 * s * s + 1.0, |s: f64| s);
     let err = |q, n| ray_integral(tau, c, 1.0, n, q) - exact;
     assert_close(err(Quadrature::LeftRiemann, 8), -5.722e-2, 1e-5, "left Riemann, N = 8");
-    assert_close(err(Quadrature::LeftRiemann, 256), -1.775e-3, 1e-6, "left Riemann, N = 256");
+    assert_close(
+        err(Quadrature::LeftRiemann, 256),
+        -1.775e-3,
+        1e-6,
+        "left Riemann, N = 256",
+    );
     assert_close(err(Quadrature::Trapezoid, 256), -2.065e-7, 1e-9, "trapezoid, N = 256");
-    for (q, order) in [(Quadrature::LeftRiemann, 1.0), (Quadrature::Midpoint, 2.0), (Quadrature::Trapezoid, 2.0)] {
+    for (q, order) in [
+        (Quadrature::LeftRiemann, 1.0),
+        (Quadrature::Midpoint, 2.0),
+        (Quadrature::Trapezoid, 2.0),
+    ] {
         let slope = (err(q, 32).abs() / err(q, 256).abs()).log2() / 3.0;
         assert_close(slope, order, 0.15, &format!("{q:?} order"));
     }
@@ -112,7 +165,16 @@ fn quadrature_convergence_orders() {
 fn preintegration_tables_incremental_equals_brute_force() {
     let mut s = 99u64;
     for _ in 0..3 {
-        let lut: Vec<[f32; 4]> = (0..48).map(|_| [rnd(&mut s) as f32, rnd(&mut s) as f32, rnd(&mut s) as f32, (rnd(&mut s) * 0.99) as f32]).collect();
+        let lut: Vec<[f32; 4]> = (0..48)
+            .map(|_| {
+                [
+                    rnd(&mut s) as f32,
+                    rnd(&mut s) as f32,
+                    rnd(&mut s) as f32,
+                    (rnd(&mut s) * 0.99) as f32,
+                ]
+            })
+            .collect();
         let r = 0.7;
         let a = PreIntegrationTable::incremental(&lut, r);
         let b = PreIntegrationTable::brute_force(&lut, r);
@@ -127,16 +189,31 @@ fn preintegration_tables_incremental_equals_brute_force() {
             assert_close(a.entries[i + 48 * i][3], want, 1e-12, "diagonal α");
         }
         // Opacity is symmetric in (s_f, s_b); colour is not.
-        assert_close(a.entries[3 + 48 * 20][3], a.entries[20 + 48 * 3][3], 1e-9, "α symmetric");
+        assert_close(
+            a.entries[3 + 48 * 20][3],
+            a.entries[20 + 48 * 3][3],
+            1e-9,
+            "α symmetric",
+        );
     }
     // Runs of entries that are opaque but not quite: each removal from a window divides by
     // 1 − α (here ~1e-3), and successive ones multiply the rounding error, until a rebuild; a
     // CT-like ramp to α = 0.6 over a long segment (r = 8) gave errors of 0.2 in rendered pixels.
-    let lut: Vec<[f32; 4]> = (0..256).map(|i| { let a = if i < 13 { 0.0 } else { 0.6 * (i - 13) as f32 / 242.0 }; [0.1 + 0.9 * i as f32 / 255.0, 0.5, 0.9 - 0.8 * i as f32 / 255.0, a] }).collect();
+    let lut: Vec<[f32; 4]> = (0..256)
+        .map(|i| {
+            let a = if i < 13 { 0.0 } else { 0.6 * (i - 13) as f32 / 242.0 };
+            [0.1 + 0.9 * i as f32 / 255.0, 0.5, 0.9 - 0.8 * i as f32 / 255.0, a]
+        })
+        .collect();
     for r in [2.0, 8.0, 30.0] {
         let a = PreIntegrationTable::incremental(&lut, r);
         let b = PreIntegrationTable::brute_force(&lut, r);
-        let worst = a.entries.iter().zip(&b.entries).map(|(x, y)| (0..4).map(|k| (x[k] - y[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
+        let worst = a
+            .entries
+            .iter()
+            .zip(&b.entries)
+            .map(|(x, y)| (0..4).map(|k| (x[k] - y[k]).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
         assert!(worst < 1e-9, "r = {r}: incremental vs brute force, worst {worst:e}");
     }
     // Nearly opaque entries take the direct path instead of dividing by 1 − α.
@@ -149,10 +226,14 @@ fn preintegration_tables_incremental_equals_brute_force() {
 fn sphere_average(p: &Phase) -> f64 {
     let n = 200_000;
     let h = std::f64::consts::PI / n as f64;
-    (0..n).map(|i| {
-        let th = (i as f64 + 0.5) * h;
-        4.0 * std::f64::consts::PI * p.p(th.cos()) * th.sin()
-    }).sum::<f64>() * h * 0.5
+    (0..n)
+        .map(|i| {
+            let th = (i as f64 + 0.5) * h;
+            4.0 * std::f64::consts::PI * p.p(th.cos()) * th.sin()
+        })
+        .sum::<f64>()
+        * h
+        * 0.5
 }
 
 #[test]
@@ -167,8 +248,21 @@ fn phase_functions_integrate_to_one_with_spec_values() {
         Phase::HenyeyGreenstein { g: 0.9 },
         Phase::HenyeyGreenstein { g: -0.9 },
         Phase::LambertSphere,
-        Phase::Tabulated { values: vec![3.0, 2.0, 1.0, 0.5, 0.2] },
-        Phase::Mixture { terms: vec![volstudio::optics::phase::WeightedPhase { weight: 2.0, phase: Phase::Rayleigh }, volstudio::optics::phase::WeightedPhase { weight: 1.0, phase: Phase::HenyeyGreenstein { g: 0.6 } }] },
+        Phase::Tabulated {
+            values: vec![3.0, 2.0, 1.0, 0.5, 0.2],
+        },
+        Phase::Mixture {
+            terms: vec![
+                volstudio::optics::phase::WeightedPhase {
+                    weight: 2.0,
+                    phase: Phase::Rayleigh,
+                },
+                volstudio::optics::phase::WeightedPhase {
+                    weight: 1.0,
+                    phase: Phase::HenyeyGreenstein { g: 0.6 },
+                },
+            ],
+        },
     ];
     for p in &all {
         assert_close(sphere_average(p), 1.0, 1e-6, &format!("{p:?}"));
@@ -176,13 +270,24 @@ fn phase_functions_integrate_to_one_with_spec_values() {
     // HG g = 0.99 is peaked: integrate more finely near θ = 0.
     let hg99 = Phase::HenyeyGreenstein { g: 0.99 };
     let n = 2_000_000;
-    let avg: f64 = (0..n).map(|i| {
-        let x = -1.0 + 2.0 * (i as f64 + 0.5) / n as f64;
-        hg99.p(x)
-    }).sum::<f64>() * 2.0 / n as f64 * 2.0 * PI;
+    let avg: f64 = (0..n)
+        .map(|i| {
+            let x = -1.0 + 2.0 * (i as f64 + 0.5) / n as f64;
+            hg99.p(x)
+        })
+        .sum::<f64>()
+        * 2.0
+        / n as f64
+        * 2.0
+        * PI;
     assert_close(avg, 1.0, 1e-4, "HG 0.99");
     assert_close(Phase::HenyeyGreenstein { g: 0.5 }.p(1.0), 0.4774648293, 1e-9, "HG p(0)");
-    assert_close(Phase::HenyeyGreenstein { g: 0.5 }.p(-1.0), 0.0176838826, 1e-9, "HG p(π)");
+    assert_close(
+        Phase::HenyeyGreenstein { g: 0.5 }.p(-1.0),
+        0.0176838826,
+        1e-9,
+        "HG p(π)",
+    );
     assert_close(Phase::Rayleigh.p(1.0), 0.1193662073, 1e-9, "Rayleigh p(0)");
     assert_close(Phase::Rayleigh.p(0.0), 0.0596831037, 1e-9, "Rayleigh p(π/2)");
     // Lambert sphere: maximal at back-scattering (θ = π), (8/3)/(4π).
@@ -192,17 +297,26 @@ fn phase_functions_integrate_to_one_with_spec_values() {
     for g in [0.3, 0.8, -0.5] {
         let p = Phase::HenyeyGreenstein { g };
         let n = 100_000;
-        let mean: f64 = (0..n).map(|i| {
-            let x = -1.0 + 2.0 * (i as f64 + 0.5) / n as f64;
-            x * p.p(x)
-        }).sum::<f64>() * 2.0 / n as f64 * 2.0 * PI;
+        let mean: f64 = (0..n)
+            .map(|i| {
+                let x = -1.0 + 2.0 * (i as f64 + 0.5) / n as f64;
+                x * p.p(x)
+            })
+            .sum::<f64>()
+            * 2.0
+            / n as f64
+            * 2.0
+            * PI;
         assert_close(mean, g, 1e-4, "HG mean cosine");
         let sampled: f64 = (0..n).map(|i| p.sample_cos((i as f64 + 0.5) / n as f64)).sum::<f64>() / n as f64;
         assert_close(sampled, g, 1e-3, "HG sampled mean cosine");
     }
     // Tabulated sampling has the same mean as its density.
     let r = Phase::Rayleigh;
-    let sampled: f64 = (0..20000).map(|i| r.sample_cos((i as f64 + 0.5) / 20000.0)).sum::<f64>() / 20000.0;
+    let sampled: f64 = (0..20000)
+        .map(|i| r.sample_cos((i as f64 + 0.5) / 20000.0))
+        .sum::<f64>()
+        / 20000.0;
     assert_close(sampled, 0.0, 2e-3, "Rayleigh mean cosine 0");
     // |g| → 1 stays finite (clamped).
     assert!(Phase::HenyeyGreenstein { g: 1.0 }.p(1.0).is_finite());
@@ -228,7 +342,12 @@ fn illustration_terms_match_spec_values_and_identities() {
     assert_close(il::silhouette_factor(0.9, 50.0, 0.25, 0.0), 50.9, 1e-12, "n ⟂ V");
     assert_close(il::silhouette_factor(0.9, 50.0, 0.25, 1.0), 0.9, 1e-12, "n ∥ V");
     assert_close(il::silhouette_factor(0.9, 50.0, 0.0, 1.0), 50.9, 1e-12, "k_se = 0");
-    assert_close(il::silhouette_factor(0.9, 50.0, 0.25, 1.0 + 1e-12), 0.9, 1e-12, "|n·V| > 1 by rounding");
+    assert_close(
+        il::silhouette_factor(0.9, 50.0, 0.25, 1.0 + 1e-12),
+        0.9,
+        1e-12,
+        "|n·V| > 1 by rounding",
+    );
     let c = il::distance_blend([1.0, 0.5, 0.0], [0.0, 0.0, 1.0], 1.0, 0.5, 0.25);
     assert_eq!(c, [0.5, 0.25, 0.5], "d = 0.25, k_ds 1, k_de 0.5 → half way");
     let l = [0.0, 0.0, 1.0];
@@ -238,15 +357,29 @@ fn illustration_terms_match_spec_values_and_identities() {
     assert_eq!(t([1.0, 0.0, 0.0]), [0.15, 0.15, 0.15], "n ⟂ L: the mean");
     // Halo: one neighbour at distance 1, gradient pointing at P_i, ⟂ V, |∇f(P_i)| = 0 → 1.
     for (hpe, hse) in [(1.0, 2.0), (0.3, 7.0), (0.0, 0.0)] {
-        let h = il::halo(il::halo_neighbour([1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], hpe, hse), 0.0);
+        let h = il::halo(
+            il::halo_neighbour([1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], hpe, hse),
+            0.0,
+        );
         assert_close(h, 1.0, 1e-12, "halo oracle");
     }
-    assert_eq!(il::halo_neighbour([1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1.0, 1.0), 0.0, "pointing away");
-    assert_eq!(il::halo_neighbour([1.0, 0.0, 0.0], [0.0; 3], [0.0, 0.0, 1.0], 1.0, 1.0), 0.0, "never the sample itself");
+    assert_eq!(
+        il::halo_neighbour([1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1.0, 1.0),
+        0.0,
+        "pointing away"
+    );
+    assert_eq!(
+        il::halo_neighbour([1.0, 0.0, 0.0], [0.0; 3], [0.0, 0.0, 1.0], 1.0, 1.0),
+        0.0,
+        "never the sample itself"
+    );
     // Identities: boundary (1, 0), silhouette (1, 0), distance k_ds 0, HSV 0/0.
     assert_eq!(il::boundary_factor(1.0, 0.0, 2.0, 0.37), 1.0);
     assert_eq!(il::silhouette_factor(1.0, 0.0, 0.25, 0.2), 1.0);
-    assert_eq!(il::distance_blend([0.2, 0.4, 0.6], [1.0; 3], 0.0, 0.5, 0.8), [0.2, 0.4, 0.6]);
+    assert_eq!(
+        il::distance_blend([0.2, 0.4, 0.6], [1.0; 3], 0.0, 0.5, 0.8),
+        [0.2, 0.4, 0.6]
+    );
     let c = [0.2, 0.4, 0.6];
     let h = il::boundary_hsv(c, 0.8, 0.0, 0.0, 1.0);
     (0..3).for_each(|k| assert_close(h[k], c[k], 1e-12, "HSV identity"));

@@ -12,7 +12,10 @@ fn coord(i: usize, n: usize) -> f64 {
 fn sphere_radial2_and_constant_match_their_formulas_at_every_sample() {
     let n = 17;
     for (name, f) in [
-        ("sphere", &(|x: f64, y: f64, z: f64| (x * x + y * y + z * z).sqrt()) as &dyn Fn(f64, f64, f64) -> f64),
+        (
+            "sphere",
+            &(|x: f64, y: f64, z: f64| (x * x + y * y + z * z).sqrt()) as &dyn Fn(f64, f64, f64) -> f64,
+        ),
         ("radial2", &|x, y, z| x * x + y * y + z * z),
         ("constant", &|_, _, _| 1.0),
     ] {
@@ -61,7 +64,10 @@ fn shepp_logan_mass_equals_the_sum_of_its_ellipsoids() {
     let v = open(&format!("synth:shepp-logan:{n}"));
     // ∫ f dV = Σ ρ · (4/3)π abc; the antialiased edges are symmetric, so the sampled integral
     // converges at second order. At h = 1/64 the error is well under 0.5 %.
-    let exact: f64 = SHEPP_LOGAN.iter().map(|(_, ax, _, rho)| rho * 4.0 / 3.0 * std::f64::consts::PI * ax[0] * ax[1] * ax[2]).sum();
+    let exact: f64 = SHEPP_LOGAN
+        .iter()
+        .map(|(_, ax, _, rho)| rho * 4.0 / 3.0 * std::f64::consts::PI * ax[0] * ax[1] * ax[2])
+        .sum();
     let h = v.spacing[0];
     let sampled: f64 = crate::common::sum(&v) * h * h * h;
     assert_close(sampled, exact, 0.005 * exact, "mass");
@@ -69,7 +75,11 @@ fn shepp_logan_mass_equals_the_sum_of_its_ellipsoids() {
     assert_close(v.value(64, 64, 64, 0), 1.02, 1e-6, "centre");
     assert_eq!(v.value(0, 0, 0, 0), 0.0);
     assert_close(v.stats.max, 2.0, 1e-6, "max");
-    assert_eq!(open("synth:shepp-logan").dims, [256; 3], "the studio's default volume is 256³");
+    assert_eq!(
+        open("synth:shepp-logan").dims,
+        [256; 3],
+        "the studio's default volume is 256³"
+    );
 }
 
 #[test]
@@ -78,11 +88,16 @@ fn torus_and_tissue_bone_are_antialiased_indicators() {
     assert_close(t.value(32 + 19, 32, 32, 0), 1.0, 1e-6, "inside the tube (x ≈ 0.6)");
     assert_eq!(t.value(32, 32, 32, 0), 0.0, "the hole");
     // Across the tube surface the value falls through (0, 1) over about one voxel each side.
-    let partial = (0..65).filter(|&i| {
-        let x = t.value(i, 32, 32, 0);
-        x > 0.0 && x < 1.0
-    }).count();
-    assert!((2..=8).contains(&partial), "{partial} partial voxels along a line through 4 surfaces");
+    let partial = (0..65)
+        .filter(|&i| {
+            let x = t.value(i, 32, 32, 0);
+            x > 0.0 && x < 1.0
+        })
+        .count();
+    assert!(
+        (2..=8).contains(&partial),
+        "{partial} partial voxels along a line through 4 surfaces"
+    );
     let b = open("synth:tissue-bone:65");
     assert_close(b.value(32, 32, 32, 0), 1.0, 1e-6, "bone core");
     assert_close(b.value(32 + 19, 32, 32, 0), 0.3, 1e-6, "tissue at r ≈ 0.6");
@@ -92,7 +107,10 @@ fn torus_and_tissue_bone_are_antialiased_indicators() {
 #[test]
 fn unknown_phantoms_and_sizes_are_refused() {
     let e = synth::from_spec("teapot").unwrap_err().to_string();
-    assert!(e.contains("synth:teapot") && e.contains("NAME") && e.contains("shepp-logan"), "{e}");
+    assert!(
+        e.contains("synth:teapot") && e.contains("NAME") && e.contains("shepp-logan"),
+        "{e}"
+    );
     let e = synth::from_spec("sphere:1").unwrap_err().to_string();
     assert!(e.contains("`N`") && e.contains("2 to 1024"), "{e}");
     assert!(synth::from_spec("sphere:100000").is_err());

@@ -3,15 +3,19 @@
 
 use crate::common::{assert_close, need_data, open};
 use std::sync::Arc;
+use volstudio::spectrum::decomposition::CELL_TETS;
 use volstudio::spectrum::job::{SpectrumCache, SpectrumJob};
 use volstudio::spectrum::tet::{cdf_density, sort4, triangle};
-use volstudio::spectrum::decomposition::CELL_TETS;
 use volstudio::spectrum::topology::contour_tree;
 use volstudio::spectrum::{compute, Control, SpectrumError, SpectrumParams};
 use volstudio::volume::{Volume, VoxelData};
 
 fn params(k: usize, range: Option<(f64, f64)>, components: bool) -> SpectrumParams {
-    SpectrumParams { isovalues: k, range, components }
+    SpectrumParams {
+        isovalues: k,
+        range,
+        components,
+    }
 }
 
 fn grid(dims: [usize; 3], spacing: [f64; 3], f: impl Fn(f64, f64, f64) -> f64) -> Volume {
@@ -64,7 +68,13 @@ fn section_area(p: [[f64; 3]; 4], f: [f64; 4], w: f64) -> f64 {
         }
     }
     let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-    let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
     let norm = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
     match pts.len() {
         3 => 0.5 * norm(cross(sub(pts[1], pts[0]), sub(pts[2], pts[0]))),
@@ -81,7 +91,8 @@ fn section_area(p: [[f64; 3]; 4], f: [f64; 4], w: f64) -> f64 {
                 let (da, db) = (sub(*a, c), sub(*b, c));
                 dot(da, v).atan2(dot(da, u)).total_cmp(&dot(db, v).atan2(dot(db, u)))
             });
-            0.5 * norm(cross(sub(pts[1], pts[0]), sub(pts[2], pts[0]))) + 0.5 * norm(cross(sub(pts[2], pts[0]), sub(pts[3], pts[0])))
+            0.5 * norm(cross(sub(pts[1], pts[0]), sub(pts[2], pts[0])))
+                + 0.5 * norm(cross(sub(pts[2], pts[0]), sub(pts[3], pts[0])))
         }
         _ => 0.0,
     }
@@ -99,13 +110,17 @@ fn random_tetrahedra_match_geometric_cross_sections() {
         let f: [f64; 4] = std::array::from_fn(|_| rnd() * 4.0 - 1.0);
         // Volume and gradient of the linear interpolant.
         let e = [0, 1, 2].map(|i| [p[i + 1][0] - p[0][0], p[i + 1][1] - p[0][1], p[i + 1][2] - p[0][2]]);
-        let det = e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0]) + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0]);
+        let det = e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0])
+            + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0]);
         if det.abs() < 1e-3 {
             continue;
         }
         // ∇f solves E ∇f = Δf (rows of E are the edge vectors); Cramer's rule.
         let df = [f[1] - f[0], f[2] - f[0], f[3] - f[0]];
-        let det3 = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        let det3 = |m: [[f64; 3]; 3]| {
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        };
         let g = [0, 1, 2].map(|k| {
             let mut m = e;
             (0..3).for_each(|i| m[i][k] = df[i]);
@@ -118,20 +133,34 @@ fn random_tetrahedra_match_geometric_cross_sections() {
             let w = sv[0] + (sv[3] - sv[0]) * q as f64 / 8.0 + 1e-7;
             let (_, m) = cdf_density(sv, w);
             let a = section_area(p, f, w);
-            assert_close(gm * vol * m, a, 1e-9 * (1.0 + a), "B-spline area vs clipped cross-section");
+            assert_close(
+                gm * vol * m,
+                a,
+                1e-9 * (1.0 + a),
+                "B-spline area vs clipped cross-section",
+            );
         }
     }
 }
 
 #[test]
 fn degenerate_knots_give_a_monotone_cdf_and_a_unit_integral_density() {
-    for v in [[0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0], [0.0, 1e-12, 1.0, 1.0 + 1e-12], [0.0, 0.5, 0.5 + 1e-15, 1.0]] {
+    for v in [
+        [0.0, 0.0, 1.0, 1.0],
+        [0.0, 1.0, 1.0, 1.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [0.0, 1e-12, 1.0, 1.0 + 1e-12],
+        [0.0, 0.5, 0.5 + 1e-15, 1.0],
+    ] {
         let n = 20000;
         let (mut prev, mut integral) = (0.0, 0.0);
         for i in 0..n {
             let w = (i as f64 + 0.5) / n as f64;
             let (f, m) = cdf_density(v, w);
-            assert!(f.is_finite() && m.is_finite() && m >= 0.0 && (0.0..=1.0).contains(&f), "{v:?} at {w}: {f} {m}");
+            assert!(
+                f.is_finite() && m.is_finite() && m >= 0.0 && (0.0..=1.0).contains(&f),
+                "{v:?} at {w}: {f} {m}"
+            );
             assert!(f >= prev - 1e-12, "{v:?}: F not monotone at {w}");
             prev = f;
             integral += m / n as f64;
@@ -182,7 +211,11 @@ fn wide_tetrahedra_use_the_polynomial_path_and_agree_with_direct_evaluation() {
     for i in 0..5 {
         let j = i * 1000;
         assert_close(fine.isovalues[j], coarse.isovalues[i], 1e-12, "isovalue grid");
-        for (a, b, what) in [(fine.area[j], coarse.area[i], "A"), (fine.volume_below[j], coarse.volume_below[i], "V"), (fine.gradient_integral[j], coarse.gradient_integral[i], "G")] {
+        for (a, b, what) in [
+            (fine.area[j], coarse.area[i], "A"),
+            (fine.volume_below[j], coarse.volume_below[i], "V"),
+            (fine.gradient_integral[j], coarse.gradient_integral[i], "G"),
+        ] {
             assert_close(a, b, 1e-7 * (1.0 + b.abs()), what);
         }
     }
@@ -218,18 +251,39 @@ fn every_isovalue_equals_a_sum_over_all_tetrahedra() {
                 for x in 0..dims[0] - 1 {
                     let corner = |b: usize| [x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1)];
                     for (ti, t) in CELL_TETS[(x + y + z) & 1].iter().enumerate() {
-                        let p: Vec<[f64; 3]> = t.iter().map(|&b| corner(b)).map(|c| [c[0] as f64 * h[0], c[1] as f64 * h[1], c[2] as f64 * h[2]]).collect();
+                        let p: Vec<[f64; 3]> = t
+                            .iter()
+                            .map(|&b| corner(b))
+                            .map(|c| [c[0] as f64 * h[0], c[1] as f64 * h[1], c[2] as f64 * h[2]])
+                            .collect();
                         let f: Vec<f64> = t.iter().map(|&b| value(corner(b))).collect();
-                        let e: Vec<[f64; 3]> = (1..4).map(|i| [p[i][0] - p[0][0], p[i][1] - p[0][1], p[i][2] - p[0][2]]).collect();
+                        let e: Vec<[f64; 3]> = (1..4)
+                            .map(|i| [p[i][0] - p[0][0], p[i][1] - p[0][1], p[i][2] - p[0][2]])
+                            .collect();
                         let df = [f[1] - f[0], f[2] - f[0], f[3] - f[0]];
                         // Cramer's rule for E g = df.
-                        let det3 = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+                        let det3 = |m: [[f64; 3]; 3]| {
+                            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+                        };
                         let m = [e[0], e[1], e[2]];
                         let det = det3(m);
-                        let grad: Vec<f64> = (0..3).map(|c| det3(std::array::from_fn(|r| std::array::from_fn(|q| if q == c { df[r] } else { m[r][q] }))) / det).collect();
+                        let grad: Vec<f64> = (0..3)
+                            .map(|c| {
+                                det3(std::array::from_fn(|r| {
+                                    std::array::from_fn(|q| if q == c { df[r] } else { m[r][q] })
+                                })) / det
+                            })
+                            .collect();
                         let gm = grad.iter().map(|x| x * x).sum::<f64>().sqrt();
                         let vol = det.abs() / 6.0;
-                        assert_close(vol, h[0] * h[1] * h[2] / if ti == 4 { 3.0 } else { 6.0 }, 1e-12, "tetrahedron volume");
+                        assert_close(
+                            vol,
+                            h[0] * h[1] * h[2] / if ti == 4 { 3.0 } else { 6.0 },
+                            1e-12,
+                            "tetrahedron volume",
+                        );
                         let sv = sort4([f[0], f[1], f[2], f[3]]);
                         for i in 0..k {
                             let (cf, dm) = cdf_density(sv, s.isovalues[i]);
@@ -243,9 +297,19 @@ fn every_isovalue_equals_a_sum_over_all_tetrahedra() {
         }
         for i in 0..k {
             let tol = |x: f64| 1e-9 * (1.0 + x.abs());
-            assert_close(s.volume_below[i], vb[i], tol(vb[i]), &format!("K={k}: V at {}", s.isovalues[i]));
+            assert_close(
+                s.volume_below[i],
+                vb[i],
+                tol(vb[i]),
+                &format!("K={k}: V at {}", s.isovalues[i]),
+            );
             assert_close(s.area[i], a[i], tol(a[i]), &format!("K={k}: A at {}", s.isovalues[i]));
-            assert_close(s.gradient_integral[i], g[i], tol(g[i]), &format!("K={k}: G at {}", s.isovalues[i]));
+            assert_close(
+                s.gradient_integral[i],
+                g[i],
+                tol(g[i]),
+                &format!("K={k}: G at {}", s.isovalues[i]),
+            );
         }
     }
 }
@@ -259,13 +323,20 @@ fn sphere_distance_field_converges_at_second_order() {
         let v = open(&format!("synth:sphere:{n}"));
         let s = compute(&v, 0, &params(1, Some((w, w)), false), &Control::default()).unwrap();
         let pi = std::f64::consts::PI;
-        let (ea, ev, eg) = ((s.area[0] - 4.0 * pi * w * w).abs() / (4.0 * pi * w * w), (s.volume_below[0] - 4.0 / 3.0 * pi * w.powi(3)).abs() / (4.0 / 3.0 * pi * w.powi(3)), (s.gradient_integral[0] - s.area[0]).abs() / s.area[0]);
+        let (ea, ev, eg) = (
+            (s.area[0] - 4.0 * pi * w * w).abs() / (4.0 * pi * w * w),
+            (s.volume_below[0] - 4.0 / 3.0 * pi * w.powi(3)).abs() / (4.0 / 3.0 * pi * w.powi(3)),
+            (s.gradient_integral[0] - s.area[0]).abs() / s.area[0],
+        );
         errs.push((ea, ev, eg));
     }
     for k in 0..2 {
         let ratio_a = errs[k].0 / errs[k + 1].0;
         let ratio_v = errs[k].1 / errs[k + 1].1;
-        assert!(ratio_a > 3.0 && ratio_v > 3.0, "errors should fall about 4× per halving of h: {errs:?}");
+        assert!(
+            ratio_a > 3.0 && ratio_v > 3.0,
+            "errors should fall about 4× per halving of h: {errs:?}"
+        );
     }
     assert!(errs[2].0 < 0.01 && errs[2].1 < 0.01 && errs[2].2 < 0.01, "{errs:?}");
 }
@@ -281,7 +352,12 @@ fn radial2_equals_marching_tetrahedra_and_converges_at_second_order() {
         let v = open(&format!("synth:radial2:{}", n + 1));
         let s = compute(&v, 0, &params(1, Some((0.5, 0.5)), false), &Control::default()).unwrap();
         let mt = marching_tetrahedra_area(&v, 0.5);
-        assert_close(s.area[0], mt, 1e-10 * mt, &format!("A(0.5) vs marching tetrahedra on {n} cells"));
+        assert_close(
+            s.area[0],
+            mt,
+            1e-10 * mt,
+            &format!("A(0.5) vs marching tetrahedra on {n} cells"),
+        );
         errs.push(1.0 - s.area[0] / (2.0 * std::f64::consts::PI));
     }
     assert!(errs.iter().all(|&e| e > 0.0), "biased low: {errs:?}");
@@ -293,8 +369,18 @@ fn radial2_equals_marching_tetrahedra_and_converges_at_second_order() {
     let s = compute(&v, 0, &params(1, Some((0.25, 0.25)), false), &Control::default()).unwrap();
     let (w, pi) = (0.25f64, std::f64::consts::PI);
     assert_close(s.area[0], 4.0 * pi * w, 0.01 * 4.0 * pi * w, "A = 4πw");
-    assert_close(s.volume_below[0], 4.0 / 3.0 * pi * w.powf(1.5), 0.01 * 4.0 / 3.0 * pi * w.powf(1.5), "V = (4/3)π w^{3/2}");
-    assert_close(s.gradient_integral[0], 8.0 * pi * w.powf(1.5), 0.01 * 8.0 * pi * w.powf(1.5), "G = 8π w^{3/2}");
+    assert_close(
+        s.volume_below[0],
+        4.0 / 3.0 * pi * w.powf(1.5),
+        0.01 * 4.0 / 3.0 * pi * w.powf(1.5),
+        "V = (4/3)π w^{3/2}",
+    );
+    assert_close(
+        s.gradient_integral[0],
+        8.0 * pi * w.powf(1.5),
+        0.01 * 8.0 * pi * w.powf(1.5),
+        "G = 8π w^{3/2}",
+    );
 }
 
 #[test]
@@ -316,7 +402,11 @@ fn coarea_identities_hold() {
                     // ∇f of the tetrahedron by Cramer's rule on its edge vectors, and its volume.
                     let e = [1, 2, 3].map(|i| [0, 1, 2].map(|k| pos(t[i])[k] - pos(t[0])[k]));
                     let df = [1, 2, 3].map(|i| c(t[i]) - c(t[0]));
-                    let det3 = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+                    let det3 = |m: [[f64; 3]; 3]| {
+                        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+                    };
                     let det = det3(e);
                     let g = [0, 1, 2].map(|k| {
                         let mut m = e;
@@ -332,7 +422,12 @@ fn coarea_identities_hold() {
     }
     assert_close(trap(&s.area), ga, 1e-4 * ga, "∫A dw = ∫|∇f| dV");
     assert_close(trap(&s.gradient_integral), gg, 1e-4 * gg, "∫G dw = ∫|∇f|² dV");
-    assert_close(s.volume_below[k - 1], 8.0, 1e-9, "V(max) = |Ω| (a sum of 24 576 tetrahedra)");
+    assert_close(
+        s.volume_below[k - 1],
+        8.0,
+        1e-9,
+        "V(max) = |Ω| (a sum of 24 576 tetrahedra)",
+    );
     assert_close(s.volume_below[0], 0.0, 1e-9, "V(min) = 0");
 }
 
@@ -344,7 +439,13 @@ fn marching_tetrahedra_area(v: &Volume, w: f64) -> f64 {
     for z in 0..nz - 1 {
         for y in 0..ny - 1 {
             for x in 0..nx - 1 {
-                let corner = |b: usize| [(b & 1) as f64 * h[0], ((b >> 1) & 1) as f64 * h[1], ((b >> 2) & 1) as f64 * h[2]];
+                let corner = |b: usize| {
+                    [
+                        (b & 1) as f64 * h[0],
+                        ((b >> 1) & 1) as f64 * h[1],
+                        ((b >> 2) & 1) as f64 * h[2],
+                    ]
+                };
                 let val = |b: usize| v.value(x + (b & 1), y + ((b >> 1) & 1), z + ((b >> 2) & 1), 0);
                 for ids in &CELL_TETS[(x + y + z) % 2] {
                     total += section_area(ids.map(corner), ids.map(val), w);
@@ -392,14 +493,34 @@ fn components_count_separate_and_merged_surfaces() {
         }
     }
     let v = Volume::new("two spheres", [n; 3], 1, VoxelData::F64(d));
-    let s = compute(&v, 0, &SpectrumParams { isovalues: 3, range: Some((0.2, 0.55)), components: true }, &Control::default()).unwrap();
+    let s = compute(
+        &v,
+        0,
+        &SpectrumParams {
+            isovalues: 3,
+            range: Some((0.2, 0.55)),
+            components: true,
+        },
+        &Control::default(),
+    )
+    .unwrap();
     let comps = s.components.unwrap();
     assert_eq!(comps[0], 2, "w = 0.2: two spheres");
     assert_eq!(comps[2], 1, "w = 0.55: merged");
     // One sphere |x| in the box: one surface until it leaves through the faces; past √2 only the
     // eight corners remain.
     let v = open("synth:sphere:33");
-    let s = compute(&v, 0, &SpectrumParams { isovalues: 3, range: Some((0.5, 1.55)), components: true }, &Control::default()).unwrap();
+    let s = compute(
+        &v,
+        0,
+        &SpectrumParams {
+            isovalues: 3,
+            range: Some((0.5, 1.55)),
+            components: true,
+        },
+        &Control::default(),
+    )
+    .unwrap();
     assert_eq!(s.components.unwrap(), vec![1, 1, 8]);
 }
 
@@ -409,10 +530,14 @@ fn components_from_tree(values: &[f64], dims: [usize; 3], isovalues: &[f64]) -> 
     let arcs = contour_tree(values, dims, &Control::default()).unwrap();
     isovalues
         .iter()
-        .map(|&w| arcs.iter().filter(|&&(a, b)| {
-            let (fa, fb) = (values[a as usize], values[b as usize]);
-            fa.min(fb) < w && w <= fa.max(fb)
-        }).count() as u64)
+        .map(|&w| {
+            arcs.iter()
+                .filter(|&&(a, b)| {
+                    let (fa, fb) = (values[a as usize], values[b as usize]);
+                    fa.min(fb) < w && w <= fa.max(fb)
+                })
+                .count() as u64
+        })
         .collect()
 }
 
@@ -448,10 +573,16 @@ fn components_agree_with_the_explicit_contour_tree_on_noise() {
     cases.push(v);
     for v in &cases {
         let s = compute(v, 0, &params(97, None, true), &Control::default()).unwrap();
-        let values: Vec<f64> = (0..n).map(|i| v.data.get_f64(i) * v.value_scale + v.value_offset).collect();
+        let values: Vec<f64> = (0..n)
+            .map(|i| v.data.get_f64(i) * v.value_scale + v.value_offset)
+            .collect();
         let want = components_from_tree(&values, dims, &s.isovalues);
         assert_eq!(s.components.as_ref().unwrap(), &want, "{}", v.name);
-        assert!(want.iter().max().unwrap() > &10, "{}: noise has many components", v.name);
+        assert!(
+            want.iter().max().unwrap() > &10,
+            "{}: noise has many components",
+            v.name
+        );
     }
 }
 
@@ -464,8 +595,18 @@ fn small_integer_samples_give_the_same_spectrum_as_their_float_values() {
     let i16s: Vec<i16> = (0..n).map(|i| ((i * 7919) % 65536) as i16).collect();
     let u8s: Vec<u8> = (0..n).map(|i| ((i * 31) % 256) as u8).collect();
     let cases = [
-        (VoxelData::I16(i16s.clone()), i16s.iter().map(|&x| x as f64).collect::<Vec<_>>(), -2.5, 100.0),
-        (VoxelData::U8(u8s.clone()), u8s.iter().map(|&x| x as f64).collect(), 0.75, -3.0),
+        (
+            VoxelData::I16(i16s.clone()),
+            i16s.iter().map(|&x| x as f64).collect::<Vec<_>>(),
+            -2.5,
+            100.0,
+        ),
+        (
+            VoxelData::U8(u8s.clone()),
+            u8s.iter().map(|&x| x as f64).collect(),
+            0.75,
+            -3.0,
+        ),
     ];
     for (data, f, scale, offset) in cases {
         let mut a = Volume::new("ints", dims, 1, data);
@@ -474,7 +615,9 @@ fn small_integer_samples_give_the_same_spectrum_as_their_float_values() {
             (v.value_scale, v.value_offset) = (scale, offset);
             v.update_stats();
         }
-        let (sa, sb) = [&a, &b].map(|v| compute(v, 0, &params(300, None, false), &Control::default()).unwrap()).into();
+        let (sa, sb) = [&a, &b]
+            .map(|v| compute(v, 0, &params(300, None, false), &Control::default()).unwrap())
+            .into();
         assert_eq!(sa.area, sb.area);
         assert_eq!(sa.volume_below, sb.volume_below);
         assert_eq!(sa.gradient_integral, sb.gradient_integral);
@@ -492,7 +635,12 @@ fn nan_cells_constant_and_thin_volumes() {
     let s = compute(&v, 0, &params(7, None, true), &Control::default()).unwrap();
     assert_eq!(s.skipped_cells, 1);
     assert_close(s.total_volume, 26.0, 1e-12, "27 cells less the one with a NaN corner");
-    assert!(s.area.iter().chain(&s.volume_below).chain(&s.gradient_integral).all(|x| x.is_finite()));
+    assert!(s
+        .area
+        .iter()
+        .chain(&s.volume_below)
+        .chain(&s.gradient_integral)
+        .all(|x| x.is_finite()));
     let c = open("synth:constant:8");
     let s = compute(&c, 0, &params(4, None, true), &Control::default()).unwrap();
     assert!(s.area.iter().all(|&a| a == 0.0));
@@ -538,4 +686,3 @@ fn background_job_reports_progress_cancels_and_caches() {
     job.cancel();
     assert_eq!(job.wait().unwrap_err(), SpectrumError::Cancelled);
 }
-

@@ -9,7 +9,9 @@ use volstudio::ui::{RenderMode, StudioApp};
 
 fn harness(mode: RenderMode) -> Harness<'static, StudioApp> {
     let app = StudioApp::with_defaults(mode);
-    Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app)
+    Harness::builder()
+        .with_size([1280.0, 800.0])
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app)
 }
 
 #[test]
@@ -19,13 +21,21 @@ fn switching_on_boundary_enhancement_and_moving_its_slider_changes_the_preset() 
     assert!(!h.state().preset.params.illustration.boundary);
     h.get_by_label("Boundary enhancement").click();
     h.run();
-    assert!(h.state().preset.params.illustration.boundary, "the checkbox switches the technique on");
+    assert!(
+        h.state().preset.params.illustration.boundary,
+        "the checkbox switches the technique on"
+    );
     let before = h.state().preset.params.illustration.k_gs;
-    h.get_by_role_and_label(egui::accesskit::Role::Slider, "k_gs · gradient scale").focus();
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "k_gs · gradient scale")
+        .focus();
     h.run();
     h.key_press(egui::Key::ArrowRight);
     h.run();
-    assert!(h.state().preset.params.illustration.k_gs > before, "the slider moved k_gs ({before} → {})", h.state().preset.params.illustration.k_gs);
+    assert!(
+        h.state().preset.params.illustration.k_gs > before,
+        "the slider moved k_gs ({before} → {})",
+        h.state().preset.params.illustration.k_gs
+    );
 }
 
 #[test]
@@ -40,9 +50,16 @@ fn clicking_the_transfer_function_editor_adds_an_opacity_point() {
     h.drag_at(at);
     h.drop_at(at);
     h.run();
-    assert_eq!(h.state().preset.params.transfer.one_d.opacity.len(), n + 1, "one new opacity point");
+    assert_eq!(
+        h.state().preset.params.transfer.one_d.opacity.len(),
+        n + 1,
+        "one new opacity point"
+    );
     let tf = &h.state().preset.params.transfer.one_d;
-    assert!(tf.opacity.windows(2).all(|w| w[0].value <= w[1].value), "points stay sorted");
+    assert!(
+        tf.opacity.windows(2).all(|w| w[0].value <= w[1].value),
+        "points stay sorted"
+    );
 }
 
 #[test]
@@ -82,12 +99,19 @@ fn save_and_load_a_preset() {
     assert!(!h.state().preset.params.illustration.silhouette);
     h.get_by_label("Load preset").click();
     h.run();
-    assert!(h.state().preset.params.illustration.silhouette, "the saved preset is back");
+    assert!(
+        h.state().preset.params.illustration.silhouette,
+        "the saved preset is back"
+    );
     // A broken preset shows an error and keeps the current work.
     std::fs::write(&path, "{ not json").unwrap();
     h.get_by_label("Load preset").click();
     h.run();
-    assert!(h.state().error.as_deref().unwrap_or("").contains("mine.json"), "{:?}", h.state().error);
+    assert!(
+        h.state().error.as_deref().unwrap_or("").contains("mine.json"),
+        "{:?}",
+        h.state().error
+    );
     assert!(h.state().preset.params.illustration.silhouette);
 }
 
@@ -114,8 +138,16 @@ fn run_until(h: &mut Harness<'static, StudioApp>, done: impl Fn(&StudioApp) -> b
 #[test]
 fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     let v = volstudio::volume::synth::from_spec("sphere:24").unwrap();
-    let app = StudioApp::new(v, "synth:sphere:24", volstudio::preset::studio_default(), "p.json", RenderMode::Off);
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    let app = StudioApp::new(
+        v,
+        "synth:sphere:24",
+        volstudio::preset::studio_default(),
+        "p.json",
+        RenderMode::Off,
+    );
+    let mut h = Harness::builder()
+        .with_size([1280.0, 800.0])
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
     h.run();
     h.get_by_label("Contour spectrum").click();
     h.run();
@@ -124,9 +156,16 @@ fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     let s = h.state().spectrum.clone().expect("the spectrum finished");
     assert_eq!(s.isovalues.len(), 256);
     // The geometry shows first; the component counts follow in a second background stage.
-    run_until(&mut h, |app| app.spectrum.as_ref().is_some_and(|s| s.components.is_some()));
+    run_until(&mut h, |app| {
+        app.spectrum.as_ref().is_some_and(|s| s.components.is_some())
+    });
     h.run();
-    let comps = h.state().spectrum.as_ref().and_then(|s| s.components.clone()).expect("components counted");
+    let comps = h
+        .state()
+        .spectrum
+        .as_ref()
+        .and_then(|s| s.components.clone())
+        .expect("components counted");
     // |x| on the box: one sphere inside, then eight corner pieces once w passes the faces.
     assert_eq!(comps[128], 1);
     assert_eq!(*comps.iter().max().unwrap(), 8);
@@ -144,7 +183,10 @@ fn clicking_the_contour_spectrum_places_a_feature_at_that_isovalue() {
     let peak = after.iter().find(|q| q.opacity == 0.6).expect("the tent's peak");
     let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
     assert!(peak.value > lo && peak.value < hi);
-    assert!(after.iter().any(|q| q.opacity == 0.0 && q.value < peak.value) && after.iter().any(|q| q.opacity == 0.0 && q.value > peak.value));
+    assert!(
+        after.iter().any(|q| q.opacity == 0.0 && q.value < peak.value)
+            && after.iter().any(|q| q.opacity == 0.0 && q.value > peak.value)
+    );
     assert!(h.state().status.contains("isovalue"));
 }
 
@@ -168,7 +210,11 @@ fn a_camera_drag_is_one_undo_step() {
     assert!(after.azimuth_deg != before.azimuth_deg, "the drag orbits the camera");
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert_eq!(h.state().preset.params.camera, before, "one Ctrl+Z undoes the whole drag");
+    assert_eq!(
+        h.state().preset.params.camera,
+        before,
+        "one Ctrl+Z undoes the whole drag"
+    );
     h.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
     h.run();
     assert_eq!(h.state().preset.params.camera, after, "and one redo brings it back");
@@ -180,16 +226,28 @@ fn a_camera_drag_is_one_undo_step() {
 fn a_wheel_zoom_previews_while_it_turns_and_is_one_undo_step() {
     use volstudio::ui::WHEEL_SETTLE;
     let app = StudioApp::with_defaults(RenderMode::Off);
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).with_step_dt(0.05).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    let mut h = Harness::builder()
+        .with_size([1280.0, 800.0])
+        .with_step_dt(0.05)
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
     h.run();
     let before = h.state().preset.params.camera.distance;
     h.hover_at(egui::pos2(800.0, 300.0));
     h.step();
     assert!(!h.state().interacting());
     for notch in 0..3 {
-        h.event(egui::Event::MouseWheel { unit: egui::MouseWheelUnit::Line, delta: egui::vec2(0.0, 1.0), phase: egui::TouchPhase::Move, source: egui::MouseWheelSource::Wheel, modifiers: egui::Modifiers::NONE });
+        h.event(egui::Event::MouseWheel {
+            unit: egui::MouseWheelUnit::Line,
+            delta: egui::vec2(0.0, 1.0),
+            phase: egui::TouchPhase::Move,
+            source: egui::MouseWheelSource::Wheel,
+            modifiers: egui::Modifiers::NONE,
+        });
         h.step();
-        assert!(h.state().interacting(), "notch {notch}: the view previews while the wheel turns");
+        assert!(
+            h.state().interacting(),
+            "notch {notch}: the view previews while the wheel turns"
+        );
     }
     // 1 s of frames at 50 ms: the smooth scroll runs out, then the zoom settles.
     for _ in 0..20 {
@@ -202,7 +260,11 @@ fn a_wheel_zoom_previews_while_it_turns_and_is_one_undo_step() {
     assert!(zoomed < before, "the wheel zooms in: {before} → {zoomed}");
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert_eq!(h.state().preset.params.camera.distance, before, "one Ctrl+Z undoes the whole zoom");
+    assert_eq!(
+        h.state().preset.params.camera.distance,
+        before,
+        "one Ctrl+Z undoes the whole zoom"
+    );
 }
 
 #[test]
@@ -210,7 +272,8 @@ fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() 
     use volstudio::render::params::QualityLevel;
     let mut h = harness(RenderMode::Synchronous);
     h.run();
-    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "quality level").click();
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "quality level")
+        .click();
     h.run();
     h.get_by_label("high (≥ 48 dB)").click();
     h.run();
@@ -226,7 +289,11 @@ fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() 
     assert_eq!(h.state().preset.params.quality.level, None);
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert_eq!(h.state().preset.params.quality.level, Some(QualityLevel::High), "undo restores knobs and level together");
+    assert_eq!(
+        h.state().preset.params.quality.level,
+        Some(QualityLevel::High),
+        "undo restores knobs and level together"
+    );
 }
 
 /// A file dropped onto the window, as egui-winit hands it over.
@@ -243,7 +310,9 @@ impl egui::DroppedFile for Dropped {
 }
 
 fn drop_file(h: &mut Harness<'static, StudioApp>, path: &std::path::Path) {
-    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(path.to_path_buf())));
+    h.input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(path.to_path_buf())));
     h.run();
 }
 
@@ -258,7 +327,11 @@ fn dropping_a_preset_or_a_screenshot_restores_it() {
     let json = d.path().join("toned.json");
     p.save(&json).unwrap();
     drop_file(&mut h, &json);
-    assert!(h.state().preset.params.illustration.tone, "the dropped preset is loaded: {:?}", h.state().error);
+    assert!(
+        h.state().preset.params.illustration.tone,
+        "the dropped preset is loaded: {:?}",
+        h.state().error
+    );
     // A screenshot carries its preset: change the look, save a screenshot, change it back, drop.
     h.state_mut().preset.params.illustration.halos = true;
     h.run();
@@ -267,28 +340,48 @@ fn dropping_a_preset_or_a_screenshot_restores_it() {
     h.state_mut().preset.params.illustration.halos = false;
     h.run();
     drop_file(&mut h, &png);
-    assert!(h.state().preset.params.illustration.halos, "the screenshot's preset is back: {:?}", h.state().error);
+    assert!(
+        h.state().preset.params.illustration.halos,
+        "the screenshot's preset is back: {:?}",
+        h.state().error
+    );
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert!(!h.state().preset.params.illustration.halos, "and a drop is one undo step");
+    assert!(
+        !h.state().preset.params.illustration.halos,
+        "and a drop is one undo step"
+    );
     // A PNG without a preset, and a broken file, are errors that name the file; the work stays.
     let plain = d.path().join("plain.png");
     image::RgbaImage::new(2, 2).save(&plain).unwrap();
     drop_file(&mut h, &plain);
-    assert!(h.state().error.as_deref().unwrap_or("").contains("plain.png"), "{:?}", h.state().error);
+    assert!(
+        h.state().error.as_deref().unwrap_or("").contains("plain.png"),
+        "{:?}",
+        h.state().error
+    );
     assert!(h.state().preset.params.illustration.tone);
     let bad = d.path().join("broken.nrrd");
     std::fs::write(&bad, "NRRD0004\ntype: float\n").unwrap();
     drop_file(&mut h, &bad);
-    assert!(h.state().error.as_deref().unwrap_or("").contains("broken.nrrd"), "{:?}", h.state().error);
-    assert_eq!(h.state().volume_spec, "synth:shepp-logan:128", "the current volume stays");
+    assert!(
+        h.state().error.as_deref().unwrap_or("").contains("broken.nrrd"),
+        "{:?}",
+        h.state().error
+    );
+    assert_eq!(
+        h.state().volume_spec,
+        "synth:shepp-logan:128",
+        "the current volume stays"
+    );
 }
 
 #[test]
 fn choosing_a_colormap_sets_the_colour_points_over_the_data_range() {
     let mut h = harness(RenderMode::Off);
     h.run();
-    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "colormap").click();
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "colormap")
+        .click();
     h.run();
     h.get_by_label("viridis").click();
     h.run();
@@ -307,14 +400,20 @@ fn recent_files_and_the_last_session_are_remembered() {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("config/volstudio/state.json");
     let app = StudioApp::with_defaults(RenderMode::Off).with_memory(path.clone(), Memory::default());
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    let mut h = Harness::builder()
+        .with_size([1280.0, 800.0])
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
     h.run();
     h.state_mut().open_volume("synth:sphere:8");
     h.state_mut().open_volume("synth:torus:8");
     h.run();
     let (m, note) = Memory::load(&path);
     assert!(note.is_none());
-    assert_eq!(m.recent_volumes, vec!["synth:torus:8".to_string(), "synth:sphere:8".to_string()], "most recent first");
+    assert_eq!(
+        m.recent_volumes,
+        vec!["synth:torus:8".to_string(), "synth:sphere:8".to_string()],
+        "most recent first"
+    );
     // The Recent volumes menu reopens one.
     h.get_by_label("Recent volumes").click();
     h.run();
@@ -326,10 +425,15 @@ fn recent_files_and_the_last_session_are_remembered() {
     h.run();
     h.state_mut().persist();
     let (m, _) = Memory::load(&path);
-    let back = volstudio::preset::Preset::from_value(m.preset.unwrap(), "memory").unwrap().preset;
+    let back = volstudio::preset::Preset::from_value(m.preset.unwrap(), "memory")
+        .unwrap()
+        .preset;
     assert_eq!(back.params.illustration.k_gs, 7.25);
     assert_eq!(m.volume.as_deref(), Some("synth:sphere:8"));
-    assert!(std::fs::read_dir(path.parent().unwrap()).unwrap().count() == 1, "no temporary file left");
+    assert!(
+        std::fs::read_dir(path.parent().unwrap()).unwrap().count() == 1,
+        "no temporary file left"
+    );
     // A broken memory file is a fresh start with a note, never an error.
     std::fs::write(&path, "{ broken").unwrap();
     let (m, note) = Memory::load(&path);
@@ -349,16 +453,24 @@ fn the_phase_function_and_the_lights_are_editable() {
     use volstudio::optics::phase::Phase;
     let mut h = harness(RenderMode::Off);
     h.run();
-    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "phase function").click();
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "phase function")
+        .click();
     h.run();
     h.get_by_label("Henyey–Greenstein").click();
     h.run();
-    assert!(matches!(h.state().preset.params.optics.phase, Phase::HenyeyGreenstein { .. }), "{:?}", h.state().preset.params.optics.phase);
-    h.get_by_role_and_label(egui::accesskit::Role::Slider, "g · anisotropy").focus();
+    assert!(
+        matches!(h.state().preset.params.optics.phase, Phase::HenyeyGreenstein { .. }),
+        "{:?}",
+        h.state().preset.params.optics.phase
+    );
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "g · anisotropy")
+        .focus();
     h.run();
     h.key_press(egui::Key::ArrowRight);
     h.run();
-    let Phase::HenyeyGreenstein { g } = h.state().preset.params.optics.phase else { panic!() };
+    let Phase::HenyeyGreenstein { g } = h.state().preset.params.optics.phase else {
+        panic!()
+    };
     assert!(g > 0.5, "the slider moves g ({g})");
     let n = h.state().preset.params.shading.lights.len();
     h.get_by_label("Shading").click();
@@ -388,7 +500,9 @@ fn copy_the_preset_as_json_and_paste_it_back() {
     let copied = copied.expect("the preset went to the clipboard");
     h.run();
     assert!(h.state().status.contains("clipboard"), "{}", h.state().status);
-    let shared = volstudio::preset::Preset::from_json(&copied, "clipboard").unwrap().preset;
+    let shared = volstudio::preset::Preset::from_json(&copied, "clipboard")
+        .unwrap()
+        .preset;
     assert_eq!(shared, h.state().preset, "the clipboard holds this preset");
     // Change the look, then paste (Ctrl+V outside a text field): the copied preset is back, as
     // one undo step.
@@ -396,10 +510,17 @@ fn copy_the_preset_as_json_and_paste_it_back() {
     h.run();
     h.event(egui::Event::Paste(copied.clone()));
     h.run();
-    assert!(h.state().preset.params.illustration.silhouette, "pasted: {:?}", h.state().error);
+    assert!(
+        h.state().preset.params.illustration.silhouette,
+        "pasted: {:?}",
+        h.state().error
+    );
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert!(!h.state().preset.params.illustration.silhouette, "a paste is one undo step");
+    assert!(
+        !h.state().preset.params.illustration.silhouette,
+        "a paste is one undo step"
+    );
     // Something else on the clipboard is refused, naming the clipboard and the field; the work stays.
     let bad = copied.replace("\"silhouette\": true", "\"silhouette\": 7");
     h.event(egui::Event::Paste(bad));
@@ -421,17 +542,29 @@ fn screenshots_at_any_size_with_a_transparent_background() {
     // The corner is background: fully transparent; the phantom in the middle is not.
     assert_eq!(img.get_pixel(0, 0)[3], 0, "transparent background");
     assert!(img.get_pixel(12, 8)[3] > 0);
-    assert!(!h.state().preset.params.transparent_background, "the export leaves the preset as it was");
+    assert!(
+        !h.state().preset.params.transparent_background,
+        "the export leaves the preset as it was"
+    );
     // Absurd sizes are refused by name; nothing is written.
     let big = d.path().join("big.png");
     h.state_mut().screenshot(big.to_str().unwrap(), 100_000, 10, false);
-    assert!(h.state().error.as_deref().unwrap_or("").contains("100000×10"), "{:?}", h.state().error);
+    assert!(
+        h.state().error.as_deref().unwrap_or("").contains("100000×10"),
+        "{:?}",
+        h.state().error
+    );
     assert!(!big.exists());
 }
 
 /// The screen position of data value `v` at opacity `a` in the opacity editor as drawn last frame.
 fn tf_pos(h: &Harness<'static, StudioApp>, v: f64, a: f64) -> egui::Pos2 {
-    h.state().tf_editor.plot.as_ref().expect("the editor was drawn").position_from_point(&egui_plot::PlotPoint::new(v, a))
+    h.state()
+        .tf_editor
+        .plot
+        .as_ref()
+        .expect("the editor was drawn")
+        .position_from_point(&egui_plot::PlotPoint::new(v, a))
 }
 
 #[test]
@@ -451,15 +584,31 @@ fn drag_opacity_points_draw_the_curve_and_edit_colour_stops() {
     h.run();
     let tf = h.state().preset.params.transfer.one_d.clone();
     assert_eq!(tf.opacity.len(), tf0.opacity.len(), "a drag moves, it does not add");
-    assert!((tf.opacity[2].opacity - 0.9).abs() < 0.05, "moved to 0.9: {:?}", tf.opacity[2]);
+    assert!(
+        (tf.opacity[2].opacity - 0.9).abs() < 0.05,
+        "moved to 0.9: {:?}",
+        tf.opacity[2]
+    );
     assert_eq!(h.state().tf_editor.opacity, Some(2));
     // Delete removes the selected point.
     h.key_press(egui::Key::Delete);
     h.run();
-    assert_eq!(h.state().preset.params.transfer.one_d.opacity.len(), tf0.opacity.len() - 1);
+    assert_eq!(
+        h.state().preset.params.transfer.one_d.opacity.len(),
+        tf0.opacity.len() - 1
+    );
     // Shift+drag draws: the points the stroke passes over give way to the drawn ones.
     let (a, b) = (lo + 0.2 * (hi - lo), lo + 0.45 * (hi - lo));
-    let inside_before = h.state().preset.params.transfer.one_d.opacity.iter().filter(|q| q.value > a && q.value < b).count();
+    let inside_before = h
+        .state()
+        .preset
+        .params
+        .transfer
+        .one_d
+        .opacity
+        .iter()
+        .filter(|q| q.value > a && q.value < b)
+        .count();
     h.event(egui::Event::ModifiersChanged(egui::Modifiers::SHIFT));
     h.drag_at(tf_pos(&h, a, 0.3));
     h.run();
@@ -472,14 +621,27 @@ fn drag_opacity_points_draw_the_curve_and_edit_colour_stops() {
     h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
     h.run();
     let tf = h.state().preset.params.transfer.one_d.clone();
-    let drawn: Vec<_> = tf.opacity.iter().filter(|q| q.value > a - 0.02 * (hi - lo) && q.value <= b + 0.02 * (hi - lo)).collect();
-    assert!(drawn.len() >= 3 && drawn.iter().all(|q| (q.opacity - 0.3).abs() < 0.05), "drawn at 0.3 (there were {inside_before} points): {drawn:?}");
-    assert!(tf.opacity.windows(2).all(|w| w[0].value <= w[1].value), "points stay sorted");
+    let drawn: Vec<_> = tf
+        .opacity
+        .iter()
+        .filter(|q| q.value > a - 0.02 * (hi - lo) && q.value <= b + 0.02 * (hi - lo))
+        .collect();
+    assert!(
+        drawn.len() >= 3 && drawn.iter().all(|q| (q.opacity - 0.3).abs() < 0.05),
+        "drawn at 0.3 (there were {inside_before} points): {drawn:?}"
+    );
+    assert!(
+        tf.opacity.windows(2).all(|w| w[0].value <= w[1].value),
+        "points stay sorted"
+    );
     // The colour strip: a click adds a stop with the colour the function had there, selected.
     let strip = h.state().tf_editor.strip.expect("the strip was drawn");
     let n = tf.color.len();
     let v = lo + 0.3 * (hi - lo);
-    assert!(tf.color.iter().all(|c| (c.value - v).abs() > 0.05 * (hi - lo)), "no stop there yet");
+    assert!(
+        tf.color.iter().all(|c| (c.value - v).abs() > 0.05 * (hi - lo)),
+        "no stop there yet"
+    );
     let want = tf.eval(v).0;
     let at = egui::pos2(tf_pos(&h, v, 0.0).x, strip.center().y);
     h.hover_at(at);
@@ -491,7 +653,11 @@ fn drag_opacity_points_draw_the_curve_and_edit_colour_stops() {
     assert_eq!(tf.color.len(), n + 1, "a colour stop was added");
     let i = h.state().tf_editor.color.expect("and selected");
     assert!((tf.color[i].value - v).abs() < 0.01 * (hi - lo));
-    assert!(tf.color[i].color.iter().zip(want).all(|(c, w)| (c - w).abs() < 0.05), "{:?} vs {want:?}", tf.color[i].color);
+    assert!(
+        tf.color[i].color.iter().zip(want).all(|(c, w)| (c - w).abs() < 0.05),
+        "{:?} vs {want:?}",
+        tf.color[i].color
+    );
     // Drag it along the strip, then right-click it away.
     let to = egui::pos2(tf_pos(&h, lo + 0.35 * (hi - lo), 0.0).x, strip.center().y);
     h.drag_at(at);
@@ -504,10 +670,24 @@ fn drag_opacity_points_draw_the_curve_and_edit_colour_stops() {
     assert!(moved > v, "the stop moved right: {moved} vs {v}");
     h.hover_at(to);
     h.run();
-    h.event(egui::Event::PointerButton { pos: to, button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
-    h.event(egui::Event::PointerButton { pos: to, button: egui::PointerButton::Secondary, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.event(egui::Event::PointerButton {
+        pos: to,
+        button: egui::PointerButton::Secondary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.event(egui::Event::PointerButton {
+        pos: to,
+        button: egui::PointerButton::Secondary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
     h.run();
-    assert_eq!(h.state().preset.params.transfer.one_d.color.len(), n, "right-click removed the stop");
+    assert_eq!(
+        h.state().preset.params.transfer.one_d.color.len(),
+        n,
+        "right-click removed the stop"
+    );
 }
 
 #[test]
@@ -525,8 +705,13 @@ fn a_file_dialogs_choice_opens_loads_or_saves() {
     h.state_mut().preset.params.illustration.tone = false;
     h.state_mut().finish_dialog(Dialog::LoadPreset, Some(saved));
     h.run();
-    assert!(h.state().preset.params.illustration.tone, "loaded: {:?}", h.state().error);
-    h.state_mut().finish_dialog(Dialog::OpenVolume, Some("synth:sphere:16".into()));
+    assert!(
+        h.state().preset.params.illustration.tone,
+        "loaded: {:?}",
+        h.state().error
+    );
+    h.state_mut()
+        .finish_dialog(Dialog::OpenVolume, Some("synth:sphere:16".into()));
     assert_eq!(h.state().volume.dims, [16; 3]);
     h.state_mut().finish_dialog(Dialog::OpenVolume, None);
     assert!(h.state().status.contains("no file chosen"));
@@ -535,7 +720,12 @@ fn a_file_dialogs_choice_opens_loads_or_saves() {
 
 /// The screen position of (value, normalised gradient) in the 2D editor as drawn last frame.
 fn tf2d_pos(h: &Harness<'static, StudioApp>, v: f64, g: f64) -> egui::Pos2 {
-    h.state().tf2d_editor.plot.as_ref().expect("the 2D editor was drawn").position_from_point(&egui_plot::PlotPoint::new(v, g))
+    h.state()
+        .tf2d_editor
+        .plot
+        .as_ref()
+        .expect("the 2D editor was drawn")
+        .position_from_point(&egui_plot::PlotPoint::new(v, g))
 }
 
 fn drag_from_to(h: &mut Harness<'static, StudioApp>, from: egui::Pos2, to: egui::Pos2) {
@@ -555,8 +745,16 @@ fn drag_from_to(h: &mut Harness<'static, StudioApp>, from: egui::Pos2, to: egui:
 fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
     use volstudio::transfer::WidgetShape;
     let v = volstudio::volume::synth::from_spec("sphere:32").unwrap();
-    let app = StudioApp::new(v, "synth:sphere:32", volstudio::preset::studio_default(), "p.json", RenderMode::Off);
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    let app = StudioApp::new(
+        v,
+        "synth:sphere:32",
+        volstudio::preset::studio_default(),
+        "p.json",
+        RenderMode::Off,
+    );
+    let mut h = Harness::builder()
+        .with_size([1280.0, 800.0])
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
     h.run();
     h.get_by_label("2D editor (value × gradient)").click();
     h.run();
@@ -564,7 +762,10 @@ fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
     run_until(&mut h, |app| app.tf2d_editor.histogram.is_some());
     let hist = h.state().tf2d_editor.histogram.clone().expect("the 2D histogram").1;
     assert_eq!(hist.counts.iter().sum::<u64>(), 32 * 32 * 32, "every voxel binned");
-    assert_eq!(h.state().preset.params.transfer.kind, volstudio::render::params::TransferKind::OneD);
+    assert_eq!(
+        h.state().preset.params.transfer.kind,
+        volstudio::render::params::TransferKind::OneD
+    );
     let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
     let span = hi - lo;
     // A click with the Gaussian tool adds one there, selected, and switches the 2D function on.
@@ -578,16 +779,39 @@ fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
     h.drop_at(at);
     h.run();
     let t = h.state().preset.params.transfer.clone();
-    assert_eq!(t.kind, volstudio::render::params::TransferKind::TwoD, "adding a widget renders with it");
+    assert_eq!(
+        t.kind,
+        volstudio::render::params::TransferKind::TwoD,
+        "adding a widget renders with it"
+    );
     assert_eq!(t.two_d.widgets.len(), 1);
     assert_eq!(h.state().tf2d_editor.selected, Some(0));
-    let WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } = t.two_d.widgets[0].shape else { panic!("a Gaussian: {:?}", t.two_d.widgets[0]) };
-    assert!((value - v0).abs() < 0.01 * span && (gradient - g0).abs() < 0.02, "at the click: {value} {gradient}");
+    let WidgetShape::Gaussian {
+        value,
+        gradient,
+        sigma_value,
+        sigma_gradient,
+    } = t.two_d.widgets[0].shape
+    else {
+        panic!("a Gaussian: {:?}", t.two_d.widgets[0])
+    };
+    assert!(
+        (value - v0).abs() < 0.01 * span && (gradient - g0).abs() < 0.02,
+        "at the click: {value} {gradient}"
+    );
     // Drag its value-σ handle outwards: σ grows to the pointer.
     let from = tf2d_pos(&h, value + sigma_value, gradient);
     let to = tf2d_pos(&h, value + 2.5 * sigma_value, gradient);
     drag_from_to(&mut h, from, to);
-    let WidgetShape::Gaussian { value: v1, sigma_value: s1, sigma_gradient: sg1, .. } = h.state().preset.params.transfer.two_d.widgets[0].shape else { panic!() };
+    let WidgetShape::Gaussian {
+        value: v1,
+        sigma_value: s1,
+        sigma_gradient: sg1,
+        ..
+    } = h.state().preset.params.transfer.two_d.widgets[0].shape
+    else {
+        panic!()
+    };
     assert!((s1 - 2.5 * sigma_value).abs() < 0.02 * span, "σ {sigma_value} → {s1}");
     assert_eq!(v1, value, "resizing does not move it");
     assert_eq!(sg1, sigma_gradient);
@@ -596,8 +820,19 @@ fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
     let from = tf2d_pos(&h, value - 0.5 * s1, gradient);
     let to = tf2d_pos(&h, value - 0.5 * s1 + 0.1 * span, gradient - 0.2);
     drag_from_to(&mut h, from, to);
-    let WidgetShape::Gaussian { value: v2, gradient: g2, sigma_value: s2, .. } = h.state().preset.params.transfer.two_d.widgets[0].shape else { panic!() };
-    assert!((v2 - (value + 0.1 * span)).abs() < 0.01 * span && (g2 - (gradient - 0.2)).abs() < 0.02, "moved to {v2} {g2}");
+    let WidgetShape::Gaussian {
+        value: v2,
+        gradient: g2,
+        sigma_value: s2,
+        ..
+    } = h.state().preset.params.transfer.two_d.widgets[0].shape
+    else {
+        panic!()
+    };
+    assert!(
+        (v2 - (value + 0.1 * span)).abs() < 0.01 * span && (g2 - (gradient - 0.2)).abs() < 0.02,
+        "moved to {v2} {g2}"
+    );
     assert_eq!(s2, s1, "moving does not resize");
     // A box elsewhere; its corner handle resizes it.
     h.get_by_label("box").click();
@@ -609,33 +844,80 @@ fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
     h.drop_at(at);
     h.run();
     assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 2);
-    let WidgetShape::Box { value_max, gradient_max, .. } = h.state().preset.params.transfer.two_d.widgets[1].shape else { panic!() };
-    let (from, to) = (tf2d_pos(&h, value_max, gradient_max), tf2d_pos(&h, value_max + 0.05 * span, 0.6));
+    let WidgetShape::Box {
+        value_max,
+        gradient_max,
+        ..
+    } = h.state().preset.params.transfer.two_d.widgets[1].shape
+    else {
+        panic!()
+    };
+    let (from, to) = (
+        tf2d_pos(&h, value_max, gradient_max),
+        tf2d_pos(&h, value_max + 0.05 * span, 0.6),
+    );
     drag_from_to(&mut h, from, to);
-    let WidgetShape::Box { value_max: vm, gradient_max: gm, .. } = h.state().preset.params.transfer.two_d.widgets[1].shape else { panic!() };
-    assert!((vm - (value_max + 0.05 * span)).abs() < 0.01 * span && (gm - 0.6).abs() < 0.02, "corner to {vm} {gm}");
+    let WidgetShape::Box {
+        value_max: vm,
+        gradient_max: gm,
+        ..
+    } = h.state().preset.params.transfer.two_d.widgets[1].shape
+    else {
+        panic!()
+    };
+    assert!(
+        (vm - (value_max + 0.05 * span)).abs() < 0.01 * span && (gm - 0.6).abs() < 0.02,
+        "corner to {vm} {gm}"
+    );
     // The selected widget's opacity is a field in the header.
     assert!(h.query_by_label("opacity").is_some());
     // Right-click removes the widget under the pointer; undo brings it back.
     let at = tf2d_pos(&h, v2, g2);
     h.hover_at(at);
     h.run();
-    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
-    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Secondary, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.event(egui::Event::PointerButton {
+        pos: at,
+        button: egui::PointerButton::Secondary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.event(egui::Event::PointerButton {
+        pos: at,
+        button: egui::PointerButton::Secondary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
     h.run();
-    assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 1, "right-click removed the Gaussian");
-    assert!(matches!(h.state().preset.params.transfer.two_d.widgets[0].shape, WidgetShape::Box { .. }));
+    assert_eq!(
+        h.state().preset.params.transfer.two_d.widgets.len(),
+        1,
+        "right-click removed the Gaussian"
+    );
+    assert!(matches!(
+        h.state().preset.params.transfer.two_d.widgets[0].shape,
+        WidgetShape::Box { .. }
+    ));
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 2, "undo restores it");
+    assert_eq!(
+        h.state().preset.params.transfer.two_d.widgets.len(),
+        2,
+        "undo restores it"
+    );
     // With the 2D function on, a click on the contour spectrum places a triangle widget.
     h.state_mut().place_feature(lo + 0.5 * span, 0.6);
     let w = h.state().preset.params.transfer.two_d.widgets.last().unwrap().clone();
-    assert!(matches!(w.shape, WidgetShape::Triangle { value, .. } if (value - (lo + 0.5 * span)).abs() < 1e-9), "{w:?}");
+    assert!(
+        matches!(w.shape, WidgetShape::Triangle { value, .. } if (value - (lo + 0.5 * span)).abs() < 1e-9),
+        "{w:?}"
+    );
     // Switching the 2D function off keeps the widgets.
     h.get_by_label("render with the 2D function").click();
     h.run();
-    assert_eq!(h.state().preset.params.transfer.kind, volstudio::render::params::TransferKind::OneD);
+    assert_eq!(
+        h.state().preset.params.transfer.kind,
+        volstudio::render::params::TransferKind::OneD
+    );
     assert_eq!(h.state().preset.params.transfer.two_d.widgets.len(), 3);
 }
 
@@ -643,46 +925,89 @@ fn the_2d_editor_adds_moves_resizes_and_removes_widgets() {
 fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
     let user = tempfile::tempdir().unwrap();
     let v = volstudio::volume::synth::from_spec("sphere:24").unwrap();
-    let mut app = StudioApp::new(v, "synth:sphere:24", volstudio::preset::studio_default(), "p.json", RenderMode::Off);
+    let mut app = StudioApp::new(
+        v,
+        "synth:sphere:24",
+        volstudio::preset::studio_default(),
+        "p.json",
+        RenderMode::Off,
+    );
     app.browser.user_dir = Some(user.path().join("presets"));
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    let mut h = Harness::builder()
+        .with_size([1280.0, 800.0])
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
     h.run();
     h.get_by_label("Preset browser").click();
     h.run();
     let shipped = h.state().browser.entries.iter().filter(|e| !e.user).count();
     assert!(shipped >= 20, "the shipped presets are listed: {shipped}");
-    assert!(h.state().browser.entries.iter().all(|e| e.preset.is_ok()), "every shipped preset loads");
+    assert!(
+        h.state().browser.entries.iter().all(|e| e.preset.is_ok()),
+        "every shipped preset loads"
+    );
     // Thumbnails arrive in the background, one per preset.
     run_until(&mut h, |app| app.browser.thumbnails >= 2);
-    assert!(h.state().browser.thumbnails >= 2, "thumbnails rendered: {}", h.state().browser.thumbnails);
+    assert!(
+        h.state().browser.thumbnails >= 2,
+        "thumbnails rendered: {}",
+        h.state().browser.thumbnails
+    );
     // Clicking a preset's name (in the first row, in view) loads it, as one undo step.
     h.get_by_label("ct-bone").click();
     h.run();
     assert_eq!(h.state().preset.name, "ct-bone", "{:?}", h.state().error);
-    let want = volstudio::preset::Preset::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/ct-bone.json")).unwrap().preset;
+    let want =
+        volstudio::preset::Preset::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/ct-bone.json"))
+            .unwrap()
+            .preset;
     assert_eq!(h.state().preset.params, want.params);
     // Save the current preset into the user's folder: it appears under "Mine".
-    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "save the current preset to my presets as").focus();
+    h.get_by_role_and_label(
+        egui::accesskit::Role::TextInput,
+        "save the current preset to my presets as",
+    )
+    .focus();
     h.run();
-    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "save the current preset to my presets as").type_text("my look");
+    h.get_by_role_and_label(
+        egui::accesskit::Role::TextInput,
+        "save the current preset to my presets as",
+    )
+    .type_text("my look");
     h.run();
     h.get_by_label("Save to my presets").click();
     h.run();
     let saved = user.path().join("presets/my look.json");
     assert!(saved.exists(), "{:?} / {:?}", h.state().error, h.state().status);
     assert!(h.state().browser.entries.iter().any(|e| e.user && e.path == saved));
-    assert_eq!(volstudio::preset::Preset::load(&saved).unwrap().preset.params, h.state().preset.params);
+    assert_eq!(
+        volstudio::preset::Preset::load(&saved).unwrap().preset.params,
+        h.state().preset.params
+    );
     // A broken file in the folder is listed as not loading, naming why; the rest still work.
-    std::fs::write(user.path().join("presets/broken.json"), "{ \"version\": 1, \"camera\": 3 }").unwrap();
+    std::fs::write(
+        user.path().join("presets/broken.json"),
+        "{ \"version\": 1, \"camera\": 3 }",
+    )
+    .unwrap();
     h.get_by_label("Rescan").click();
     h.run();
-    let broken = h.state().browser.entries.iter().find(|e| e.path.ends_with("broken.json")).expect("listed");
+    let broken = h
+        .state()
+        .browser
+        .entries
+        .iter()
+        .find(|e| e.path.ends_with("broken.json"))
+        .expect("listed");
     let err = broken.preset.as_ref().unwrap_err();
     assert!(err.contains("broken.json") && err.contains("camera"), "{err}");
     assert!(h.query_by_label("does not load").is_some());
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert_eq!(h.state().preset.name, volstudio::preset::studio_default().name, "undo returns to the preset before the load");
+    assert_eq!(
+        h.state().preset.name,
+        volstudio::preset::studio_default().name,
+        "undo returns to the preset before the load"
+    );
 }
 
 #[test]
@@ -693,7 +1018,10 @@ fn the_difference_view_shows_a_minus_b_for_a_second_setting_or_a_snapshot() {
     // where the two interpolation orders differ.
     let mut preset = volstudio::preset::studio_default();
     preset.params.transfer.one_d.gradient_opacity = None;
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), StudioApp::new(v, "synth:tissue-bone:24", preset, "p.json", RenderMode::Synchronous));
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(
+        |ui, app: &mut StudioApp| app.ui_contents(ui),
+        StudioApp::new(v, "synth:tissue-bone:24", preset, "p.json", RenderMode::Synchronous),
+    );
     h.run();
     h.get_by_label("Difference view").click();
     h.run();
@@ -713,7 +1041,10 @@ fn the_difference_view_shows_a_minus_b_for_a_second_setting_or_a_snapshot() {
     let (w, hh) = (shown.width, shown.height);
     let a = volstudio::render::cpu::render(&app.volume, 0, &app.preset.params, w, hh);
     let b = volstudio::render::cpu::render(&app.volume, 0, &app.difference.b_of(&app.preset).params, w, hh);
-    assert_eq!(app.difference.b_of(&app.preset).params.optics.classification, Classification::PreOpacityWeighted);
+    assert_eq!(
+        app.difference.b_of(&app.preset).params.optics.classification,
+        Classification::PreOpacityWeighted
+    );
     let want = volstudio::ui::difference::difference_image(&a, &b, app.difference.gain).0;
     assert_eq!(shown.pixels, want.pixels);
     assert!(app.renderer_name.contains("|A − B|"), "{}", app.renderer_name);
@@ -723,11 +1054,21 @@ fn the_difference_view_shows_a_minus_b_for_a_second_setting_or_a_snapshot() {
     h.run();
     let e = h.state().difference.stats.clone().unwrap();
     assert_eq!(e.max_abs, 0.0, "A against its own snapshot");
-    assert!(h.state().last_image.as_ref().unwrap().pixels.iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0));
+    assert!(h
+        .state()
+        .last_image
+        .as_ref()
+        .unwrap()
+        .pixels
+        .iter()
+        .all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0));
     h.get_by_label("opacity correction 1 − (1 − α)^(ds/ds0)").click();
     h.run();
     h.run();
-    assert!(h.state().difference.stats.as_ref().unwrap().max_abs > 0.0, "the edit shows in the difference");
+    assert!(
+        h.state().difference.stats.as_ref().unwrap().max_abs > 0.0,
+        "the edit shows in the difference"
+    );
     // Off: the plain view again.
     h.get_by_label("show |A − B| (A: the current settings)").click();
     h.run();
@@ -744,17 +1085,31 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
         let r = 3.0 + 2.0 * t as f64;
         for i in 0..n * n * n {
             let (x, y, z) = ((i % n) as f64 - 7.5, (i / n % n) as f64 - 7.5, (i / n / n) as f64 - 7.5);
-            data.push(if (x * x + y * y + z * z).sqrt() < r { 1.0f32 } else { 0.0 });
+            data.push(if (x * x + y * y + z * z).sqrt() < r {
+                1.0f32
+            } else {
+                0.0
+            });
         }
     }
     let mut v = volstudio::volume::Volume::new("growing", [n; 3], 3, volstudio::volume::VoxelData::F32(data));
     v.update_stats();
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), StudioApp::new(v, "growing", volstudio::preset::studio_default(), "p.json", RenderMode::Synchronous));
+    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(
+        |ui, app: &mut StudioApp| app.ui_contents(ui),
+        StudioApp::new(
+            v,
+            "growing",
+            volstudio::preset::studio_default(),
+            "p.json",
+            RenderMode::Synchronous,
+        ),
+    );
     h.run();
     h.run();
     let first = h.state().last_image.clone().unwrap();
     // The slider steps to timestep 1: the view shows that timestep, as the reference draws it.
-    h.get_by_role_and_label(egui::accesskit::Role::Slider, "timestep of 3").focus();
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "timestep of 3")
+        .focus();
     h.run();
     h.key_press(egui::Key::ArrowRight);
     h.run();
@@ -762,7 +1117,13 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
     assert_eq!(h.state().timestep, 1);
     let shown = h.state().last_image.clone().unwrap();
     assert_ne!(shown.pixels, first.pixels, "another timestep, another image");
-    let want = volstudio::render::cpu::render(&h.state().volume, 1, &h.state().preset.params, shown.width, shown.height);
+    let want = volstudio::render::cpu::render(
+        &h.state().volume,
+        1,
+        &h.state().preset.params,
+        shown.width,
+        shown.height,
+    );
     assert_eq!(shown.pixels, want.pixels);
     assert!(!h.state().can_undo(), "moving in time is not an edit of the preset");
     // The editor's histogram and the contour spectrum are of the timestep shown (the ball has
@@ -773,7 +1134,8 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
     assert_ne!(hist(1), hist(0));
     h.get_by_label("Contour spectrum").click();
     step_until(&mut h, |a| a.spectrum.as_ref().is_some_and(|s| s.components.is_some()));
-    let geometry = |t| volstudio::spectrum::compute(&vol, t, &StudioApp::spectrum_params(), &Default::default()).unwrap();
+    let geometry =
+        |t| volstudio::spectrum::compute(&vol, t, &StudioApp::spectrum_params(), &Default::default()).unwrap();
     let shown = h.state().spectrum.clone().expect("the spectrum of timestep 1");
     assert_eq!(shown.area, geometry(1).area);
     assert_ne!(geometry(1).area, geometry(0).area);
@@ -804,17 +1166,26 @@ fn opening_a_volume_runs_in_the_background_and_can_be_cancelled() {
     let mut app = StudioApp::with_defaults(RenderMode::Off);
     app.async_loading = true;
     // (Steps, not runs: the spinner repaints while a volume opens.)
-    let mut h = Harness::builder().with_size([1280.0, 800.0]).build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
+    let mut h = Harness::builder()
+        .with_size([1280.0, 800.0])
+        .build_ui_state(|ui, app: &mut StudioApp| app.ui_contents(ui), app);
     h.step();
     // Opened on a worker: the window shows it is opening, then the volume is in place.
     h.state_mut().open_volume("synth:sphere:48");
     assert_eq!(h.state().loading(), Some("synth:sphere:48"));
     h.step();
-    assert!(h.query_by_label("Cancel opening").is_some(), "a Cancel button while it opens");
+    assert!(
+        h.query_by_label("Cancel opening").is_some(),
+        "a Cancel button while it opens"
+    );
     step_until(&mut h, |app| app.loading().is_none());
     assert_eq!(h.state().volume_spec, "synth:sphere:48");
     assert_eq!(h.state().volume.dims, [48; 3]);
-    assert_eq!(h.state().histogram.counts.iter().sum::<u64>(), 48 * 48 * 48, "its histogram came with it");
+    assert_eq!(
+        h.state().histogram.counts.iter().sum::<u64>(),
+        48 * 48 * 48,
+        "its histogram came with it"
+    );
     // Cancel: the current volume stays, whatever the reader does afterwards.
     h.state_mut().open_volume("synth:marschner-lobb:64");
     h.step();
@@ -830,7 +1201,14 @@ fn opening_a_volume_runs_in_the_background_and_can_be_cancelled() {
     // A file that does not open: the error names it, and the volume stays.
     h.state_mut().open_volume("/nonexistent/scan.nrrd");
     step_until(&mut h, |app| app.loading().is_none());
-    assert!(h.state().error.as_deref().is_some_and(|e| e.contains("/nonexistent/scan.nrrd")), "{:?}", h.state().error);
+    assert!(
+        h.state()
+            .error
+            .as_deref()
+            .is_some_and(|e| e.contains("/nonexistent/scan.nrrd")),
+        "{:?}",
+        h.state().error
+    );
     assert_eq!(h.state().volume_spec, "synth:sphere:48");
 }
 
@@ -853,31 +1231,92 @@ fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
     h.get_by_label("Gradient-opacity modulation").click();
     h.run();
     // The default preset suppresses boundaries; switched off, then on again (γ = 1).
-    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_ref().map(|g| g.len()), Some(3), "on in the default");
+    assert_eq!(
+        h.state()
+            .preset
+            .params
+            .transfer
+            .one_d
+            .gradient_opacity
+            .as_ref()
+            .map(|g| g.len()),
+        Some(3),
+        "on in the default"
+    );
     h.get_by_label("modulate opacity by |grad f|").click();
     h.run();
     assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off");
     h.get_by_label("modulate opacity by |grad f|").click();
     h.run();
-    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_deref(), Some(&[OpacityPoint { value: 0.0, opacity: 1.0 }, OpacityPoint { value: 1.0, opacity: 1.0 }][..]), "on: γ = 1, the image as before");
+    assert_eq!(
+        h.state().preset.params.transfer.one_d.gradient_opacity.as_deref(),
+        Some(
+            &[
+                OpacityPoint {
+                    value: 0.0,
+                    opacity: 1.0
+                },
+                OpacityPoint {
+                    value: 1.0,
+                    opacity: 1.0
+                }
+            ][..]
+        ),
+        "on: γ = 1, the image as before"
+    );
     h.get_by_label("suppress boundaries").click();
     h.run();
     h.run();
     let g = h.state().preset.params.transfer.one_d.gradient_opacity.clone().unwrap();
-    assert_eq!(g.iter().map(|q| (q.value, q.opacity)).collect::<Vec<_>>(), vec![(0.0, 1.0), (10.0 / 255.0, 1.0), (31.0 / 255.0, 0.0)]);
+    assert_eq!(
+        g.iter().map(|q| (q.value, q.opacity)).collect::<Vec<_>>(),
+        vec![(0.0, 1.0), (10.0 / 255.0, 1.0), (31.0 / 255.0, 0.0)]
+    );
     // The view renders it (as the reference does), and each step is one undo.
     let shown = h.state().last_image.clone().unwrap();
-    let want = volstudio::render::cpu::render(&h.state().volume, 0, &h.state().preset.params, shown.width, shown.height);
+    let want = volstudio::render::cpu::render(
+        &h.state().volume,
+        0,
+        &h.state().preset.params,
+        shown.width,
+        shown.height,
+    );
     assert_eq!(shown.pixels, want.pixels);
     h.get_by_label("add point").click();
     h.run();
-    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_ref().unwrap().len(), 4);
+    assert_eq!(
+        h.state()
+            .preset
+            .params
+            .transfer
+            .one_d
+            .gradient_opacity
+            .as_ref()
+            .unwrap()
+            .len(),
+        4
+    );
     h.get_by_label("Undo").click();
     h.run();
-    assert_eq!(h.state().preset.params.transfer.one_d.gradient_opacity.as_ref().unwrap().len(), 3, "undo removes the point");
+    assert_eq!(
+        h.state()
+            .preset
+            .params
+            .transfer
+            .one_d
+            .gradient_opacity
+            .as_ref()
+            .unwrap()
+            .len(),
+        3,
+        "undo removes the point"
+    );
     h.get_by_label("modulate opacity by |grad f|").click();
     h.run();
-    assert!(h.state().preset.params.transfer.one_d.gradient_opacity.is_none(), "off again");
+    assert!(
+        h.state().preset.params.transfer.one_d.gradient_opacity.is_none(),
+        "off again"
+    );
 }
 
 /// While the camera moves the window waits for the preview of the view it just asked for: an
@@ -897,12 +1336,32 @@ fn the_window_waits_for_the_newest_preview_not_the_one_before_it() {
         tx.send(3).unwrap();
     });
     let t = Instant::now();
-    assert_eq!(newest_until(&rx, |&g| g >= 2, Duration::from_secs(5)), Some(2), "the older one does not end the wait");
-    assert!(t.elapsed() >= Duration::from_millis(50), "returned after {:?}, before the wanted one was sent", t.elapsed());
+    assert_eq!(
+        newest_until(&rx, |&g| g >= 2, Duration::from_secs(5)),
+        Some(2),
+        "the older one does not end the wait"
+    );
+    assert!(
+        t.elapsed() >= Duration::from_millis(50),
+        "returned after {:?}, before the wanted one was sent",
+        t.elapsed()
+    );
     let t = Instant::now();
-    assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::from_millis(30)), None, "nothing came within the bound");
-    assert!(t.elapsed() < Duration::from_millis(300), "the bound holds: {:?}", t.elapsed());
-    assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::ZERO), None, "no wait: only what is waiting");
+    assert_eq!(
+        newest_until(&rx, |&g| g >= 3, Duration::from_millis(30)),
+        None,
+        "nothing came within the bound"
+    );
+    assert!(
+        t.elapsed() < Duration::from_millis(300),
+        "the bound holds: {:?}",
+        t.elapsed()
+    );
+    assert_eq!(
+        newest_until(&rx, |&g| g >= 3, Duration::ZERO),
+        None,
+        "no wait: only what is waiting"
+    );
     sender.join().unwrap();
     assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::ZERO), Some(3));
 }
@@ -921,10 +1380,18 @@ fn a_preview_overtaken_by_the_full_frame_is_dropped_and_one_overtaken_by_a_previ
     assert_eq!(after_preview(&rx, is_preview), Next::Nothing);
     tx.send((2, true)).unwrap();
     tx.send((3, false)).unwrap();
-    assert_eq!(after_preview(&rx, is_preview), Next::FullFrame((3, false)), "the camera stopped");
+    assert_eq!(
+        after_preview(&rx, is_preview),
+        Next::FullFrame((3, false)),
+        "the camera stopped"
+    );
     tx.send((4, false)).unwrap();
     tx.send((5, true)).unwrap();
-    assert_eq!(after_preview(&rx, is_preview), Next::Preview((5, true)), "moving again: the newest is a preview");
+    assert_eq!(
+        after_preview(&rx, is_preview),
+        Next::Preview((5, true)),
+        "moving again: the newest is a preview"
+    );
     assert_eq!(after_preview(&rx, is_preview), Next::Nothing, "nothing left waiting");
 }
 
@@ -935,10 +1402,17 @@ fn a_preview_overtaken_by_the_full_frame_is_dropped_and_one_overtaken_by_a_previ
 /// its time suggests.
 #[test]
 fn the_preview_step_adapts_to_the_previews_time_within_its_bounds() {
-    use volstudio::ui::{next_preview_step, preview_step_after_full_frame, preview_step_bounds, MAX_PREVIEW_STEP, PREVIEW_FRACTION, PREVIEW_TARGET};
+    use volstudio::ui::{
+        next_preview_step, preview_step_after_full_frame, preview_step_bounds, MAX_PREVIEW_STEP, PREVIEW_FRACTION,
+        PREVIEW_TARGET,
+    };
     assert_eq!(preview_step_bounds(0.5), (1.0, MAX_PREVIEW_STEP));
     assert_eq!(preview_step_bounds(2.0), (2.0, MAX_PREVIEW_STEP));
-    assert_eq!(preview_step_bounds(6.0), (6.0, 6.0), "a preset coarser than the cap keeps its step");
+    assert_eq!(
+        preview_step_bounds(6.0),
+        (6.0, 6.0),
+        "a preset coarser than the cap keeps its step"
+    );
     assert_eq!(preview_step_bounds(f64::NAN), (1.0, MAX_PREVIEW_STEP));
     // A scene whose preview takes 10 ms plus 100 ms per voxel of step⁻¹ (110 ms at 1 voxel):
     // the target is met at 100 / (40 − 10) = 3.33 voxels.
@@ -950,8 +1424,15 @@ fn the_preview_step_adapts_to_the_previews_time_within_its_bounds() {
         step = next_preview_step(step, cost(step), least, most);
         steps.push(step);
     }
-    assert!(steps.windows(2).all(|w| w[1] >= w[0] - 1e-12), "it approaches from below without overshooting back: {steps:?}");
-    assert!((cost(step) - PREVIEW_TARGET).abs() < 0.002, "after 12 previews {:.1} ms at {step:.2} voxels", cost(step) * 1e3);
+    assert!(
+        steps.windows(2).all(|w| w[1] >= w[0] - 1e-12),
+        "it approaches from below without overshooting back: {steps:?}"
+    );
+    assert!(
+        (cost(step) - PREVIEW_TARGET).abs() < 0.002,
+        "after 12 previews {:.1} ms at {step:.2} voxels",
+        cost(step) * 1e3
+    );
     // A cheap scene stays at the finest step; one that cannot meet the target stops at the cap.
     assert_eq!(next_preview_step(1.0, 0.005, least, most), least);
     assert_eq!(next_preview_step(most, 1.0, least, most), most);
@@ -963,11 +1444,28 @@ fn the_preview_step_adapts_to_the_previews_time_within_its_bounds() {
     // A full frame raises the step to where a preview, PREVIEW_FRACTION of it, meets the target.
     let full = 0.45;
     let seeded = preview_step_after_full_frame(1.0, 1.0, full, least, most);
-    assert!((seeded * PREVIEW_TARGET - full * PREVIEW_FRACTION).abs() < 1e-12, "{seeded}");
-    assert!(seeded > 2.0 && seeded < most, "0.45 s at 1 voxel: a first preview at {seeded:.2} voxels");
-    assert_eq!(preview_step_after_full_frame(3.5, 1.0, full, least, most), 3.5, "never lowered");
-    assert_eq!(preview_step_after_full_frame(1.0, 1.0, 0.05, least, most), 1.0, "a fast frame leaves it");
+    assert!(
+        (seeded * PREVIEW_TARGET - full * PREVIEW_FRACTION).abs() < 1e-12,
+        "{seeded}"
+    );
+    assert!(
+        seeded > 2.0 && seeded < most,
+        "0.45 s at 1 voxel: a first preview at {seeded:.2} voxels"
+    );
+    assert_eq!(
+        preview_step_after_full_frame(3.5, 1.0, full, least, most),
+        3.5,
+        "never lowered"
+    );
+    assert_eq!(
+        preview_step_after_full_frame(1.0, 1.0, 0.05, least, most),
+        1.0,
+        "a fast frame leaves it"
+    );
     assert_eq!(preview_step_after_full_frame(1.0, 1.0, 30.0, least, most), most);
     assert_eq!(preview_step_after_full_frame(2.0, 1.0, f64::NAN, least, most), 2.0);
-    assert_eq!(preview_step_after_full_frame(f64::NAN, 1.0, f64::NAN, least, most), least);
+    assert_eq!(
+        preview_step_after_full_frame(f64::NAN, 1.0, f64::NAN, least, most),
+        least
+    );
 }

@@ -48,20 +48,34 @@ pub struct BenchArgs {
 fn feature_cost(a: &BenchArgs, vol: &crate::volume::Volume, base: &RenderParams) -> anyhow::Result<()> {
     let (w, h) = a.size;
     let ctx = crate::gpu::GpuContext::new()?;
-    println!("feature cost on {} ({:?}), {} at {w}×{h}, medians of {} frames each, in rotating order", ctx.adapter_info.name, ctx.adapter_info.device_type, vol.name, 3 * a.frames.max(1));
+    println!(
+        "feature cost on {} ({:?}), {} at {w}×{h}, medians of {} frames each, in rotating order",
+        ctx.adapter_info.name,
+        ctx.adapter_info.device_type,
+        vol.name,
+        3 * a.frames.max(1)
+    );
     println!("| feature | off | built without it | off / without | on | on / off | identical shader |");
     println!("|---|---|---|---|---|---|---|");
     for (name, label, set) in crate::gpu::compose::switchable() {
         let (mut off, mut on) = (base.clone(), base.clone());
         set(&mut off, false);
         set(&mut on, true);
-        let (Ok(f_off), Ok(_)) = (crate::gpu::compose::Features::of(&off), crate::gpu::compose::Features::of(&on)) else {
+        let (Ok(f_off), Ok(_)) = (
+            crate::gpu::compose::Features::of(&off),
+            crate::gpu::compose::Features::of(&on),
+        ) else {
             println!("| {label} | (the preset does not run on the GPU) | | | | | |");
             continue;
         };
-        let identical = crate::gpu::compose::raymarch_source(&f_off) == crate::gpu::compose::raymarch_source_without(&f_off, name);
+        let identical =
+            crate::gpu::compose::raymarch_source(&f_off) == crate::gpu::compose::raymarch_source_without(&f_off, name);
         // One renderer per configuration, so that each keeps its own uploaded volume.
-        let (mut rm, mut rm_on, mut without) = (crate::gpu::RayMarcher::new(), crate::gpu::RayMarcher::new(), crate::gpu::RayMarcher::without_feature(name));
+        let (mut rm, mut rm_on, mut without) = (
+            crate::gpu::RayMarcher::new(),
+            crate::gpu::RayMarcher::new(),
+            crate::gpu::RayMarcher::without_feature(name),
+        );
         let (s_off, s_on) = (Scene::new(vol, 0, &off, w, h), Scene::new(vol, 0, &on, w, h));
         // Warm: uploads and pipelines.
         rm.render(&ctx, &s_off, &off, w, h)?;
@@ -83,14 +97,23 @@ fn feature_cost(a: &BenchArgs, vol: &crate::volume::Volume, base: &RenderParams)
         }
         let [mut t_off, mut t_without, mut t_on] = times;
         let (m_off, m_without, m_on) = (median(&mut t_off), median(&mut t_without), median(&mut t_on));
-        println!("| {label} | {m_off:.4} s | {m_without:.4} s | {:.3} | {m_on:.4} s | {:.2} | {} |", m_off / m_without, m_on / m_off, if identical { "yes" } else { "NO" });
+        println!(
+            "| {label} | {m_off:.4} s | {m_without:.4} s | {:.3} | {m_on:.4} s | {:.2} | {} |",
+            m_off / m_without,
+            m_on / m_off,
+            if identical { "yes" } else { "NO" }
+        );
     }
     Ok(())
 }
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
-    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
 }
 
 /// What a frame computes and why.
@@ -102,7 +125,14 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
         if p.shading.model != crate::render::params::ShadingModel::None {
             why.push("shading");
         }
-        for (on, n) in [(il.boundary, "boundary enhancement"), (il.silhouette, "silhouettes"), (il.oriented_fading, "oriented fading"), (il.boundary_color, "boundary colour"), (il.halos, "halos"), (il.tone, "tone shading")] {
+        for (on, n) in [
+            (il.boundary, "boundary enhancement"),
+            (il.silhouette, "silhouettes"),
+            (il.oriented_fading, "oriented fading"),
+            (il.boundary_color, "boundary colour"),
+            (il.halos, "halos"),
+            (il.tone, "tone shading"),
+        ] {
             if on {
                 why.push(n);
             }
@@ -116,14 +146,31 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
         if p.optics.model == crate::render::params::OpticalModel::Isosurface {
             why.push("isosurface normals");
         }
-        out.push(format!("gradients ({:?}): needed by {}", p.quality.gradient, why.join(", ")));
+        out.push(format!(
+            "gradients ({:?}): needed by {}",
+            p.quality.gradient,
+            why.join(", ")
+        ));
     } else {
         out.push("gradients: not computed (no enabled term needs them)".into());
     }
-    out.push(if il.halos { "halo field: computed per view (halos on)".into() } else { "halo field: not computed (halos off)".into() });
-    out.push(if p.optics.classification == crate::render::params::Classification::PreIntegrated { "pre-integration: segments integrated between transfer-function knots".into() } else { "pre-integration: off".into() });
+    out.push(if il.halos {
+        "halo field: computed per view (halos on)".into()
+    } else {
+        "halo field: not computed (halos off)".into()
+    });
+    out.push(
+        if p.optics.classification == crate::render::params::Classification::PreIntegrated {
+            "pre-integration: segments integrated between transfer-function knots".into()
+        } else {
+            "pre-integration: off".into()
+        },
+    );
     match crate::gpu::compose::Features::of(p) {
-        Ok(f) => out.push(format!("GPU shader variant: {}", f.0.iter().cloned().collect::<Vec<_>>().join(" "))),
+        Ok(f) => out.push(format!(
+            "GPU shader variant: {}",
+            f.0.iter().cloned().collect::<Vec<_>>().join(" ")
+        )),
         Err(e) => out.push(format!("GPU: {e}")),
     }
     out
@@ -161,29 +208,69 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
             }
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new()?;
-            let filter = if ctx.exact_filtering { "texture units' trilinear filter (exact on this device)" } else { "trilinear in the shader (8 loads)" };
-            let name = format!("{} ({:?}){}", ctx.adapter_info.name, ctx.adapter_info.device_type, if slices { ", texture slicing" } else { "" });
+            let filter = if ctx.exact_filtering {
+                "texture units' trilinear filter (exact on this device)"
+            } else {
+                "trilinear in the shader (8 loads)"
+            };
+            let name = format!(
+                "{} ({:?}){}",
+                ctx.adapter_info.name,
+                ctx.adapter_info.device_type,
+                if slices { ", texture slicing" } else { "" }
+            );
             let (mut rm, mut sl) = (crate::gpu::RayMarcher::new(), crate::gpu::slicer::Slicer::new());
             rm.skip_empty = !a.no_skip;
             let params = p.clone();
             let mut scene = Scene::new(&vol, 0, &params, w, h);
             let format = crate::gpu::values_format(&ctx, &scene, false);
-            let packed = !slices && crate::gpu::compose::Features::of(&p).is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
+            let packed = !slices
+                && crate::gpu::compose::Features::of(&p)
+                    .is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
             let (lo, hi) = scene.value_range();
             let table = crate::gpu::ClassTable::of(&p, lo, hi);
-            let layout = if table.two_d { format!("{} × {} bilinear", table.nv, table.ng) } else { format!("{} {} cells{}", if table.even { "even" } else { "knotted" }, table.nv, if table.separable { format!(" + {}", table.ng) } else { String::new() }) };
-            let lut = format!("classification table of {} entries ({layout}) in a {} buffer", table.entries.len(), if !slices && crate::gpu::lut_uniform(&ctx, &table) { "uniform" } else { "storage" });
+            let layout = if table.two_d {
+                format!("{} × {} bilinear", table.nv, table.ng)
+            } else {
+                format!(
+                    "{} {} cells{}",
+                    if table.even { "even" } else { "knotted" },
+                    table.nv,
+                    if table.separable {
+                        format!(" + {}", table.ng)
+                    } else {
+                        String::new()
+                    }
+                )
+            };
+            let lut = format!(
+                "classification table of {} entries ({layout}) in a {} buffer",
+                table.entries.len(),
+                if !slices && crate::gpu::lut_uniform(&ctx, &table) {
+                    "uniform"
+                } else {
+                    "storage"
+                }
+            );
             device = if packed {
                 let bits = crate::gpu::packed_values_bits(&scene, false);
                 format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}; {lut}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })
             } else {
                 format!("{name}; reconstruction: {filter}; values texture {format:?}; {lut}")
             };
-            let bricks: usize = crate::volume::bricks::BrickGrid::bricks_per_axis(scene.dims(), crate::gpu::BRICK).iter().product();
+            let bricks: usize = crate::volume::bricks::BrickGrid::bricks_per_axis(scene.dims(), crate::gpu::BRICK)
+                .iter()
+                .product();
             if crate::gpu::skip_uniform(&ctx, bricks) {
                 occupancy_buffer = "uniform";
             }
-            let mut draw = |scene: &Scene| if slices { sl.render(&ctx, scene, &params, w, h).map(|i| (i, None)) } else { rm.render(&ctx, scene, &params, w, h).map(|i| (i, rm.last_gpu_seconds)) };
+            let mut draw = |scene: &Scene| {
+                if slices {
+                    sl.render(&ctx, scene, &params, w, h).map(|i| (i, None))
+                } else {
+                    rm.render(&ctx, scene, &params, w, h).map(|i| (i, rm.last_gpu_seconds))
+                }
+            };
             first_image = Some(draw(&scene)?.0);
             t_first = t0.elapsed().as_secs_f64();
             for _ in 0..a.frames {
@@ -217,24 +304,54 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let samples = (w * h) as f64 * diag / scene.step();
     // The first frame (the preset's own view) against the converged reference of that view.
     let accuracy = match (a.accuracy, &first_image) {
-        (true, Some(img)) => Some(crate::render::image::compare(img, &crate::render::cpu::render(&vol, 0, &preset.params.converged(), w, h))),
+        (true, Some(img)) => Some(crate::render::image::compare(
+            img,
+            &crate::render::cpu::render(&vol, 0, &preset.params.converged(), w, h),
+        )),
         _ => None,
     };
     if a.json {
-        println!("{}", serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "median_gpu_s": gpu_med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med, "psnr_db": accuracy.as_ref().map(|e| e.psnr), "rmse": accuracy.as_ref().map(|e| e.rmse)}));
+        println!(
+            "{}",
+            serde_json::json!({"device": device, "renderer": format!("{:?}", a.renderer).to_lowercase(), "width": w, "height": h, "frames": a.frames, "first_frame_s": t_first, "median_frame_s": med, "median_gpu_s": gpu_med, "fps": 1.0 / med, "samples_per_s_upper_bound": samples / med, "psnr_db": accuracy.as_ref().map(|e| e.psnr), "rmse": accuracy.as_ref().map(|e| e.rmse)})
+        );
     } else {
         println!("device         {device}");
         println!("scene          {} with {} at {w}×{h}", vol.name, preset.name);
         println!("first frame    {t_first:.3} s (device, upload, pipeline, halo/gradient preparation)");
-        println!("frame (median) {med:.4} s over {} frames turning {}° each ({:.1} fps)", a.frames, a.turn, 1.0 / med);
+        println!(
+            "frame (median) {med:.4} s over {} frames turning {}° each ({:.1} fps)",
+            a.frames,
+            a.turn,
+            1.0 / med
+        );
         println!("samples/s      ≤ {:.3e}", samples / med);
         if a.renderer == Renderer::Gpu {
             let (lo, hi) = scene.value_range();
             let table = crate::gpu::ClassTable::of(&preset.params, lo, hi);
-            let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(&crate::gpu::skip_bricks(&scene), &table.value_opacity(), lo, hi));
+            let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(
+                &crate::gpu::skip_bricks(&scene),
+                &table.value_opacity(),
+                lo,
+                hi,
+            ));
             let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| crate::gpu::skip_applies(&f));
-            let what = if a.no_skip { "not skipped (--no-skip)" } else if !applies { "not skipped (only the emission–absorption family without halos skips)" } else if empty < crate::gpu::SKIP_WORTHWHILE { "not skipped (too few)" } else if a.renderer == Renderer::Gpu { &format!("skipped (one bit a brick in a {occupancy_buffer} buffer)") } else { "skipped" };
-            println!("empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}", 100.0 * empty, crate::gpu::BRICK);
+            let what = if a.no_skip {
+                "not skipped (--no-skip)"
+            } else if !applies {
+                "not skipped (only the emission–absorption family without halos skips)"
+            } else if empty < crate::gpu::SKIP_WORTHWHILE {
+                "not skipped (too few)"
+            } else if a.renderer == Renderer::Gpu {
+                &format!("skipped (one bit a brick in a {occupancy_buffer} buffer)")
+            } else {
+                "skipped"
+            };
+            println!(
+                "empty space    {:.0} % of the {}³-voxel bricks carry no opacity: {what}",
+                100.0 * empty,
+                crate::gpu::BRICK
+            );
         }
         match gpu_med {
             Some(g) => println!("GPU time       {g:.4} s median per frame from timestamp queries (compute passes only; the frame time above adds upload of uniforms, readback and waiting)"),

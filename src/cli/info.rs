@@ -28,7 +28,10 @@ pub fn orientation_code(v: &Volume) -> String {
     v.axes
         .iter()
         .map(|d| {
-            let (w, c) = (0..3).map(|w| (w, d[w])).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).unwrap_or((0, 1.0));
+            let (w, c) = (0..3)
+                .map(|w| (w, d[w]))
+                .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                .unwrap_or((0, 1.0));
             match (w, c >= 0.0) {
                 (0, true) => 'R',
                 (0, false) => 'L',
@@ -72,7 +75,11 @@ fn num(x: f64) -> String {
     }
     let digits = (6 - 1 - x.abs().log10().floor() as i32).clamp(0, 12) as usize;
     let s = format!("{x:.digits$}");
-    if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
 }
 
 fn human_bytes(b: usize) -> String {
@@ -93,12 +100,32 @@ pub fn info_text(v: &Volume) -> String {
     let mut row = |k: &str, val: String| s.push_str(&format!("{k:<12}{val}\n"));
     row("volume", v.name.clone());
     row("dims", format!("{} × {} × {}", v.dims[0], v.dims[1], v.dims[2]));
-    row("timesteps", match v.time_step_s {
-        Some(dt) if v.timesteps > 1 => format!("{} (every {} s)", v.timesteps, num(dt)),
-        _ => v.timesteps.to_string(),
-    });
-    row("spacing", format!("{} × {} × {}{unit}", num(v.spacing[0]), num(v.spacing[1]), num(v.spacing[2])));
-    row("orientation", format!("{} (origin {}, {}, {})", orientation_code(v), num(v.origin[0]), num(v.origin[1]), num(v.origin[2])));
+    row(
+        "timesteps",
+        match v.time_step_s {
+            Some(dt) if v.timesteps > 1 => format!("{} (every {} s)", v.timesteps, num(dt)),
+            _ => v.timesteps.to_string(),
+        },
+    );
+    row(
+        "spacing",
+        format!(
+            "{} × {} × {}{unit}",
+            num(v.spacing[0]),
+            num(v.spacing[1]),
+            num(v.spacing[2])
+        ),
+    );
+    row(
+        "orientation",
+        format!(
+            "{} (origin {}, {}, {})",
+            orientation_code(v),
+            num(v.origin[0]),
+            num(v.origin[1]),
+            num(v.origin[2])
+        ),
+    );
     let rescale = if v.value_scale != 1.0 || v.value_offset != 0.0 {
         format!(" (raw × {} + {})", v.value_scale, v.value_offset)
     } else {

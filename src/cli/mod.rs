@@ -67,7 +67,8 @@ pub struct VolumeArgs {
 }
 
 fn parse_type(s: &str) -> Result<VoxelType, String> {
-    VoxelType::parse(s).ok_or_else(|| format!("unknown voxel type {s:?}: expected one of u8, i8, u16, i16, u32, i32, f32, f64"))
+    VoxelType::parse(s)
+        .ok_or_else(|| format!("unknown voxel type {s:?}: expected one of u8, i8, u16, i16, u32, i32, f32, f64"))
 }
 
 fn parse_endian(s: &str) -> Result<Endian, String> {
@@ -96,7 +97,13 @@ impl VolumeArgs {
                     [x, y, z] => Some([*x, *y, *z]),
                     s => anyhow::bail!("--spacing needs three numbers X,Y,Z, found {s:?}"),
                 };
-                Some(RawOptions { voxel_type, dims: self.dims.clone(), endian: self.endian, spacing, skip: self.skip })
+                Some(RawOptions {
+                    voxel_type,
+                    dims: self.dims.clone(),
+                    endian: self.endian,
+                    spacing,
+                    skip: self.skip,
+                })
             }
         };
         Ok(LoadOptions { raw })
@@ -104,7 +111,10 @@ impl VolumeArgs {
 
     /// The volume to load: VOLUME, else the one `preset` names, else the Shepp–Logan phantom.
     pub fn spec(&self, preset: Option<&crate::preset::Preset>) -> String {
-        self.volume.clone().or_else(|| preset.and_then(|p| p.volume.clone())).unwrap_or_else(|| "synth:shepp-logan".into())
+        self.volume
+            .clone()
+            .or_else(|| preset.and_then(|p| p.volume.clone()))
+            .unwrap_or_else(|| "synth:shepp-logan".into())
     }
 
     /// Loads the volume ([`VolumeArgs::spec`]).
@@ -135,18 +145,34 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 (None, Some(p)) => crate::preset::Preset::load(p).ok().and_then(|l| l.preset.volume),
                 _ => None,
             };
-            let mut spec = cli.volume.clone().or_else(|| if restore { memory.volume.clone() } else { named.clone() }).unwrap_or_else(|| DEFAULT.into());
+            let mut spec = cli
+                .volume
+                .clone()
+                .or_else(|| if restore { memory.volume.clone() } else { named.clone() })
+                .unwrap_or_else(|| DEFAULT.into());
             let volume = match crate::volume::load(&spec, &Default::default()) {
                 Ok(v) => v,
                 Err(e) if (restore || named.is_some()) && spec != DEFAULT => {
-                    let whose = if restore { "the last session's volume" } else { "the preset's volume" };
+                    let whose = if restore {
+                        "the last session's volume"
+                    } else {
+                        "the preset's volume"
+                    };
                     note = Some(format!("{whose} did not open ({e}); showing the default phantom"));
                     spec = DEFAULT.into();
                     crate::volume::load(&spec, &Default::default())?
                 }
                 Err(e) => return Err(e.into()),
             };
-            let last = if restore { memory.preset.clone().and_then(|v| crate::preset::Preset::from_value(v, "the last session").ok()).map(|l| l.preset) } else { None };
+            let last = if restore {
+                memory
+                    .preset
+                    .clone()
+                    .and_then(|v| crate::preset::Preset::from_value(v, "the last session").ok())
+                    .map(|l| l.preset)
+            } else {
+                None
+            };
             let (preset, path) = match (&cli.preset, last) {
                 (Some(p), _) => (crate::preset::Preset::load(p)?.preset, p.display().to_string()),
                 (None, Some(p)) => (p, "last-session.json".into()),

@@ -43,8 +43,13 @@ pub struct RenderArgs {
 }
 
 pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH, found {s:?}"))?;
-    let (w, h): (usize, usize) = (w.trim().parse().map_err(|_| format!("bad width in {s:?}"))?, h.trim().parse().map_err(|_| format!("bad height in {s:?}"))?);
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WxH, found {s:?}"))?;
+    let (w, h): (usize, usize) = (
+        w.trim().parse().map_err(|_| format!("bad width in {s:?}"))?,
+        h.trim().parse().map_err(|_| format!("bad height in {s:?}"))?,
+    );
     if !(1..=16384).contains(&w) || !(1..=16384).contains(&h) {
         return Err(format!("width and height must be 1 to 16384, found {w}x{h}"));
     }
@@ -64,7 +69,9 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
         None => (crate::preset::studio_default(), "(default preset)".to_string()),
     };
     for s in sets {
-        let (k, v) = s.split_once('=').with_context(|| format!("--set {s:?}: expected PATH=JSON"))?;
+        let (k, v) = s
+            .split_once('=')
+            .with_context(|| format!("--set {s:?}: expected PATH=JSON"))?;
         preset = preset.set(k.trim(), v.trim(), &origin)?;
     }
     Ok(preset)
@@ -80,7 +87,12 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     }
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     if a.timestep >= vol.timesteps {
-        anyhow::bail!("--timestep {}: {} has {} timesteps", a.timestep, vol.name, vol.timesteps);
+        anyhow::bail!(
+            "--timestep {}: {} has {} timesteps",
+            a.timestep,
+            vol.name,
+            vol.timesteps
+        );
     }
     let (w, h) = a.size;
     let t0 = std::time::Instant::now();
@@ -91,21 +103,45 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
         img
     };
     let (img, used) = match a.renderer {
-        Some(Renderer::Gpu) => (noted(crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?), Renderer::Gpu),
-        Some(Renderer::Slices) => (noted(crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?), Renderer::Slices),
-        Some(Renderer::Cpu) => (crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h), Renderer::Cpu),
+        Some(Renderer::Gpu) => (
+            noted(crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?),
+            Renderer::Gpu,
+        ),
+        Some(Renderer::Slices) => (
+            noted(crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?),
+            Renderer::Slices,
+        ),
+        Some(Renderer::Cpu) => (
+            crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
+            Renderer::Cpu,
+        ),
         None => match crate::gpu::render(&vol, a.timestep, &preset.params, w, h) {
             Ok(r) => (noted(r), Renderer::Gpu),
             Err(e) => {
                 eprintln!("note: rendering with the CPU reference: {e}");
-                (crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h), Renderer::Cpu)
+                (
+                    crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
+                    Renderer::Cpu,
+                )
             }
         },
     };
     let secs = t0.elapsed().as_secs_f64();
-    img.save_png(&a.out, &[(PNG_PRESET_KEY, &preset.to_json()), (PNG_VOLUME_KEY, &a.volume.spec(Some(&preset)))])
-        .with_context(|| format!("writing {}", a.out.display()))?;
-    eprintln!("rendered {} with {:?} ({}) at {w}x{h} in {secs:.2} s → {}", vol.name, used, preset.name, a.out.display());
+    img.save_png(
+        &a.out,
+        &[
+            (PNG_PRESET_KEY, &preset.to_json()),
+            (PNG_VOLUME_KEY, &a.volume.spec(Some(&preset))),
+        ],
+    )
+    .with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!(
+        "rendered {} with {:?} ({}) at {w}x{h} in {secs:.2} s → {}",
+        vol.name,
+        used,
+        preset.name,
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -133,7 +169,12 @@ pub fn run_preset(a: &PresetArgs) -> anyhow::Result<()> {
         for w in &l.warnings {
             println!("warning: unknown field `{w}` ignored");
         }
-        println!("{}: valid preset {:?} (version {})", p.display(), l.preset.name, l.preset.version);
+        println!(
+            "{}: valid preset {:?} (version {})",
+            p.display(),
+            l.preset.name,
+            l.preset.version
+        );
     }
     Ok(())
 }

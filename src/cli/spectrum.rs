@@ -30,7 +30,9 @@ pub struct SpectrumArgs {
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s.split_once(':').ok_or_else(|| format!("expected LO:HI, found {s:?}"))?;
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("expected LO:HI, found {s:?}"))?;
     let lo: f64 = a.trim().parse().map_err(|_| format!("LO of {s:?} is not a number"))?;
     let hi: f64 = b.trim().parse().map_err(|_| format!("HI of {s:?} is not a number"))?;
     if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
@@ -41,7 +43,11 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
 
 pub fn run(a: &SpectrumArgs) -> anyhow::Result<()> {
     let v = a.volume.load(None)?;
-    let p = SpectrumParams { isovalues: a.isovalues, range: a.range, components: !a.no_components };
+    let p = SpectrumParams {
+        isovalues: a.isovalues,
+        range: a.range,
+        components: !a.no_components,
+    };
     let t0 = std::time::Instant::now();
     let s = compute(&v, a.timestep, &p, &Control::default())?;
     let secs = t0.elapsed().as_secs_f64();
@@ -50,18 +56,53 @@ pub fn run(a: &SpectrumArgs) -> anyhow::Result<()> {
     if a.json {
         writeln!(out, "{}", serde_json::to_string(&s)?)?;
     } else if a.csv {
-        writeln!(out, "isovalue,area,volume_below,volume_above,gradient_integral,components")?;
+        writeln!(
+            out,
+            "isovalue,area,volume_below,volume_above,gradient_integral,components"
+        )?;
         for i in 0..s.isovalues.len() {
-            writeln!(out, "{},{},{},{},{},{}", s.isovalues[i], s.area[i], s.volume_below[i], s.volume_above[i], s.gradient_integral[i], comps(i))?;
+            writeln!(
+                out,
+                "{},{},{},{},{},{}",
+                s.isovalues[i],
+                s.area[i],
+                s.volume_below[i],
+                s.volume_above[i],
+                s.gradient_integral[i],
+                comps(i)
+            )?;
         }
     } else {
-        writeln!(out, "contour spectrum of {} (timestep {}), {} isovalues in {secs:.3} s", v.name, a.timestep, s.isovalues.len())?;
-        writeln!(out, "{:>14} {:>14} {:>14} {:>14} {:>14} {:>10}", "isovalue", "area", "volume below", "volume above", "gradient int.", "components")?;
+        writeln!(
+            out,
+            "contour spectrum of {} (timestep {}), {} isovalues in {secs:.3} s",
+            v.name,
+            a.timestep,
+            s.isovalues.len()
+        )?;
+        writeln!(
+            out,
+            "{:>14} {:>14} {:>14} {:>14} {:>14} {:>10}",
+            "isovalue", "area", "volume below", "volume above", "gradient int.", "components"
+        )?;
         for i in 0..s.isovalues.len() {
-            writeln!(out, "{:>14.6} {:>14.6} {:>14.6} {:>14.6} {:>14.6} {:>10}", s.isovalues[i], s.area[i], s.volume_below[i], s.volume_above[i], s.gradient_integral[i], comps(i))?;
+            writeln!(
+                out,
+                "{:>14.6} {:>14.6} {:>14.6} {:>14.6} {:>14.6} {:>10}",
+                s.isovalues[i],
+                s.area[i],
+                s.volume_below[i],
+                s.volume_above[i],
+                s.gradient_integral[i],
+                comps(i)
+            )?;
         }
         if s.skipped_cells > 0 {
-            writeln!(out, "note: {} cells with NaN or infinite corners were left out", s.skipped_cells)?;
+            writeln!(
+                out,
+                "note: {} cells with NaN or infinite corners were left out",
+                s.skipped_cells
+            )?;
         }
     }
     out.flush()?;

@@ -58,29 +58,47 @@ pub struct Row {
 
 /// Mean CIE76 ΔE between two images' display colours (clamped to [0, 1]).
 pub fn delta_e(a: &Image, b: &Image) -> f64 {
-    let lab = |p: &[f64; 4]| crate::transfer::rgb_to_lab([p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0), p[2].clamp(0.0, 1.0)]);
-    let s: f64 = a.pixels.iter().zip(&b.pixels).map(|(x, y)| {
-        let (p, q) = (lab(x), lab(y));
-        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-    }).sum();
+    let lab =
+        |p: &[f64; 4]| crate::transfer::rgb_to_lab([p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0), p[2].clamp(0.0, 1.0)]);
+    let s: f64 = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(x, y)| {
+            let (p, q) = (lab(x), lab(y));
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .sum();
     s / a.pixels.len().max(1) as f64
 }
 
 /// Marks the rows no other row beats in both time and RMSE.
 pub fn mark_pareto(rows: &mut [Row]) {
     for i in 0..rows.len() {
-        rows[i].pareto = !(0..rows.len()).any(|j| j != i && rows[j].seconds <= rows[i].seconds && rows[j].rmse <= rows[i].rmse && (rows[j].seconds < rows[i].seconds || rows[j].rmse < rows[i].rmse));
+        rows[i].pareto = !(0..rows.len()).any(|j| {
+            j != i
+                && rows[j].seconds <= rows[i].seconds
+                && rows[j].rmse <= rows[i].rmse
+                && (rows[j].seconds < rows[i].seconds || rows[j].rmse < rows[i].rmse)
+        });
     }
 }
 
 /// Least-squares slope of log(error) against log(step).
 pub fn order(points: &[(f64, f64)]) -> f64 {
-    let pts: Vec<(f64, f64)> = points.iter().filter(|(s, e)| *s > 0.0 && *e > 0.0).map(|(s, e)| (s.ln(), e.ln())).collect();
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(s, e)| *s > 0.0 && *e > 0.0)
+        .map(|(s, e)| (s.ln(), e.ln()))
+        .collect();
     let n = pts.len() as f64;
     if n < 2.0 {
         return f64::NAN;
     }
-    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     sxy / sxx
@@ -89,7 +107,13 @@ pub fn order(points: &[(f64, f64)]) -> f64 {
 pub const STEPS: [f64; 5] = [2.0, 1.0, 0.5, 0.25, 0.125];
 
 /// Measures the trade for a volume and preset.
-pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: usize, gpu: bool) -> anyhow::Result<(Vec<Row>, Vec<(String, f64)>)> {
+pub fn measure(
+    vol: &crate::volume::Volume,
+    base: &RenderParams,
+    w: usize,
+    h: usize,
+    gpu: bool,
+) -> anyhow::Result<(Vec<Row>, Vec<(String, f64)>)> {
     let reference = crate::render::cpu::render(vol, 0, &base.converged(), w, h);
     let mut rows = Vec::new();
     let run = |label: String, p: &RenderParams, rows: &mut Vec<Row>| -> anyhow::Result<()> {
@@ -97,11 +121,24 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
         let img = crate::render::cpu::render(vol, 0, p, w, h);
         let seconds = t.elapsed().as_secs_f64();
         let e = compare(&img, &reference);
-        rows.push(Row { label, renderer: "cpu".into(), step_voxels: p.quality.step_voxels, seconds, rmse: e.rmse, max_abs: e.max_abs, psnr: e.psnr, delta_e: delta_e(&img, &reference), pareto: false });
+        rows.push(Row {
+            label,
+            renderer: "cpu".into(),
+            step_voxels: p.quality.step_voxels,
+            seconds,
+            rmse: e.rmse,
+            max_abs: e.max_abs,
+            psnr: e.psnr,
+            delta_e: delta_e(&img, &reference),
+            pareto: false,
+        });
         Ok(())
     };
     let mut orders = Vec::new();
-    for (class, name) in [(Classification::PostClassified, "post-classified"), (Classification::PreIntegrated, "pre-integrated")] {
+    for (class, name) in [
+        (Classification::PostClassified, "post-classified"),
+        (Classification::PreIntegrated, "pre-integrated"),
+    ] {
         let mut pts = Vec::new();
         for s in STEPS {
             let mut p = base.clone();
@@ -113,16 +150,40 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
         }
         orders.push((format!("{name} step sweep"), order(&pts)));
         // The asymptotic order, from the three finest steps (the coarsest are pre-asymptotic).
-        orders.push((format!("{name} step sweep, finest three steps"), order(&pts[pts.len() - 3..])));
+        orders.push((
+            format!("{name} step sweep, finest three steps"),
+            order(&pts[pts.len() - 3..]),
+        ));
     }
     let knobs: Vec<(String, Box<dyn Fn(&mut RenderParams)>)> = vec![
-        ("opacity correction off".into(), Box::new(|p: &mut RenderParams| p.optics.opacity_correction = false)),
-        ("tricubic B-spline".into(), Box::new(|p: &mut RenderParams| p.quality.reconstruction = Reconstruction::TricubicBSpline)),
-        ("Catmull–Rom".into(), Box::new(|p: &mut RenderParams| p.quality.reconstruction = Reconstruction::CatmullRom)),
-        ("Sobel gradients".into(), Box::new(|p: &mut RenderParams| p.quality.gradient = GradientMethod::Sobel)),
-        ("B-spline gradients".into(), Box::new(|p: &mut RenderParams| p.quality.gradient = GradientMethod::BSpline)),
-        ("jitter on".into(), Box::new(|p: &mut RenderParams| p.quality.jitter = true)),
-        ("jitter off".into(), Box::new(|p: &mut RenderParams| p.quality.jitter = false)),
+        (
+            "opacity correction off".into(),
+            Box::new(|p: &mut RenderParams| p.optics.opacity_correction = false),
+        ),
+        (
+            "tricubic B-spline".into(),
+            Box::new(|p: &mut RenderParams| p.quality.reconstruction = Reconstruction::TricubicBSpline),
+        ),
+        (
+            "Catmull–Rom".into(),
+            Box::new(|p: &mut RenderParams| p.quality.reconstruction = Reconstruction::CatmullRom),
+        ),
+        (
+            "Sobel gradients".into(),
+            Box::new(|p: &mut RenderParams| p.quality.gradient = GradientMethod::Sobel),
+        ),
+        (
+            "B-spline gradients".into(),
+            Box::new(|p: &mut RenderParams| p.quality.gradient = GradientMethod::BSpline),
+        ),
+        (
+            "jitter on".into(),
+            Box::new(|p: &mut RenderParams| p.quality.jitter = true),
+        ),
+        (
+            "jitter off".into(),
+            Box::new(|p: &mut RenderParams| p.quality.jitter = false),
+        ),
     ];
     for (label, f) in &knobs {
         let mut p = base.clone();
@@ -134,7 +195,15 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
         if let Some(target) = level.target_psnr() {
             let mut p = base.clone();
             level.apply(&mut p);
-            run(format!("level {} (target ≥ {target:.0} dB), step {}", level.name(), p.quality.step_voxels), &p, &mut rows)?;
+            run(
+                format!(
+                    "level {} (target ≥ {target:.0} dB), step {}",
+                    level.name(),
+                    p.quality.step_voxels
+                ),
+                &p,
+                &mut rows,
+            )?;
         }
     }
     if gpu && crate::gpu::compose::Features::of(base).is_ok() {
@@ -146,15 +215,26 @@ pub fn measure(vol: &crate::volume::Volume, base: &RenderParams, w: usize, h: us
             let mut p = base.clone();
             p.quality.step_voxels = s;
             let scene = crate::render::cpu::Scene::new(vol, 0, &p, w, h);
-            let mut time = |label: &str, f: &mut dyn FnMut() -> Result<Image, crate::gpu::GpuError>| -> anyhow::Result<()> {
-                f()?; // warm: upload and pipeline
-                let t = std::time::Instant::now();
-                let img = f()?;
-                let seconds = t.elapsed().as_secs_f64();
-                let e = compare(&img, &reference);
-                rows.push(Row { label: format!("{label}, step {s}"), renderer: format!("gpu ({})", ctx.adapter_info.name), step_voxels: s, seconds, rmse: e.rmse, max_abs: e.max_abs, psnr: e.psnr, delta_e: delta_e(&img, &reference), pareto: false });
-                Ok(())
-            };
+            let mut time =
+                |label: &str, f: &mut dyn FnMut() -> Result<Image, crate::gpu::GpuError>| -> anyhow::Result<()> {
+                    f()?; // warm: upload and pipeline
+                    let t = std::time::Instant::now();
+                    let img = f()?;
+                    let seconds = t.elapsed().as_secs_f64();
+                    let e = compare(&img, &reference);
+                    rows.push(Row {
+                        label: format!("{label}, step {s}"),
+                        renderer: format!("gpu ({})", ctx.adapter_info.name),
+                        step_voxels: s,
+                        seconds,
+                        rmse: e.rmse,
+                        max_abs: e.max_abs,
+                        psnr: e.psnr,
+                        delta_e: delta_e(&img, &reference),
+                        pareto: false,
+                    });
+                    Ok(())
+                };
             time("GPU ray march", &mut || rm.render(&ctx, &scene, &p, w, h))?;
             if slices {
                 time("GPU slices", &mut || sl.render(&ctx, &scene, &p, w, h))?;
@@ -174,20 +254,49 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
     let (w, h) = a.size;
     let (rows, orders) = measure(&vol, &preset.params, w, h, a.gpu)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({"volume": vol.name, "preset": preset.name, "width": w, "height": h, "rows": rows, "orders": orders.iter().map(|(k, v)| serde_json::json!({"sweep": k, "order": v})).collect::<Vec<_>>()}))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({"volume": vol.name, "preset": preset.name, "width": w, "height": h, "rows": rows, "orders": orders.iter().map(|(k, v)| serde_json::json!({"sweep": k, "order": v})).collect::<Vec<_>>()})
+            )?
+        );
     } else {
-        println!("speed/accuracy of {} on {} at {w}×{h}, against the converged CPU reference", preset.name, vol.name);
+        println!(
+            "speed/accuracy of {} on {} at {w}×{h}, against the converged CPU reference",
+            preset.name, vol.name
+        );
         println!("| configuration | renderer | time/frame | RMSE | max abs | PSNR (dB) | ΔE | Pareto |");
         println!("|---|---|---|---|---|---|---|---|");
         for r in &rows {
-            println!("| {} | {} | {:.4} s | {:.2e} | {:.2e} | {:.1} | {:.3} | {} |", r.label, r.renderer, r.seconds, r.rmse, r.max_abs, r.psnr, r.delta_e, if r.pareto { "★" } else { "" });
+            println!(
+                "| {} | {} | {:.4} s | {:.2e} | {:.2e} | {:.1} | {:.3} | {} |",
+                r.label,
+                r.renderer,
+                r.seconds,
+                r.rmse,
+                r.max_abs,
+                r.psnr,
+                r.delta_e,
+                if r.pareto { "★" } else { "" }
+            );
         }
         for (k, o) in &orders {
             println!("measured order of the {k}: {o:.2}");
         }
         for level in QualityLevel::ALL {
-            let (Some(target), Some(r)) = (level.target_psnr(), rows.iter().find(|r| r.label.starts_with(&format!("level {} ", level.name())))) else { continue };
-            println!("quality level {}: {:.1} dB against a target of {target:.0} dB ({})", level.name(), r.psnr, if r.psnr >= target { "met" } else { "missed" });
+            let (Some(target), Some(r)) = (
+                level.target_psnr(),
+                rows.iter()
+                    .find(|r| r.label.starts_with(&format!("level {} ", level.name()))),
+            ) else {
+                continue;
+            };
+            println!(
+                "quality level {}: {:.1} dB against a target of {target:.0} dB ({})",
+                level.name(),
+                r.psnr,
+                if r.psnr >= target { "met" } else { "missed" }
+            );
         }
     }
     if let Some(path) = &a.plot {
@@ -198,7 +307,11 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
 
 fn stress(a: &TradeArgs, n: usize) -> anyhow::Result<()> {
     let t = std::time::Instant::now();
-    let ctx = if a.gpu { Some(crate::gpu::GpuContext::new()?) } else { None };
+    let ctx = if a.gpu {
+        Some(crate::gpu::GpuContext::new()?)
+    } else {
+        None
+    };
     let mut rm = crate::gpu::RayMarcher::new();
     let report = crate::render::stress::run(a.seed, n, 6, ctx.as_ref().map(|c| (c, &mut rm)));
     if a.json {
@@ -229,13 +342,27 @@ fn stress(a: &TradeArgs, n: usize) -> anyhow::Result<()> {
 /// joined; grid lines every decade.
 pub fn plot(rows: &[Row], path: &std::path::Path) -> anyhow::Result<()> {
     let (w, h, m) = (640usize, 480usize, 40.0f64);
-    let pts: Vec<(f64, f64, bool)> = rows.iter().filter(|r| r.seconds > 0.0 && r.rmse > 0.0).map(|r| (r.seconds.log10(), r.rmse.log10(), r.pareto)).collect();
+    let pts: Vec<(f64, f64, bool)> = rows
+        .iter()
+        .filter(|r| r.seconds > 0.0 && r.rmse > 0.0)
+        .map(|r| (r.seconds.log10(), r.rmse.log10(), r.pareto))
+        .collect();
     anyhow::ensure!(!pts.is_empty(), "nothing to plot");
-    let (x0, x1) = (pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).floor(), pts.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max).ceil());
-    let (y0, y1) = (pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min).floor(), pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max).ceil());
+    let (x0, x1) = (
+        pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).floor(),
+        pts.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max).ceil(),
+    );
+    let (y0, y1) = (
+        pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min).floor(),
+        pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max).ceil(),
+    );
     let sx = |x: f64| m + (x - x0) / (x1 - x0).max(1e-9) * (w as f64 - 2.0 * m);
     let sy = |y: f64| h as f64 - m - (y - y0) / (y1 - y0).max(1e-9) * (h as f64 - 2.0 * m);
-    let mut img = Image { width: w, height: h, pixels: vec![[1.0, 1.0, 1.0, 1.0]; w * h] };
+    let mut img = Image {
+        width: w,
+        height: h,
+        pixels: vec![[1.0, 1.0, 1.0, 1.0]; w * h],
+    };
     let mut put = |x: f64, y: f64, c: [f64; 3]| {
         let (xi, yi) = (x.round() as isize, y.round() as isize);
         if xi >= 0 && yi >= 0 && (xi as usize) < w && (yi as usize) < h {
@@ -288,7 +415,11 @@ pub fn plot(rows: &[Row], path: &std::path::Path) -> anyhow::Result<()> {
     for win in front.windows(2) {
         for k in 0..=200 {
             let t = k as f64 / 200.0;
-            put(sx(win[0].0 + (win[1].0 - win[0].0) * t), sy(win[0].1 + (win[1].1 - win[0].1) * t), [0.9, 0.5, 0.5]);
+            put(
+                sx(win[0].0 + (win[1].0 - win[0].0) * t),
+                sy(win[0].1 + (win[1].1 - win[0].1) * t),
+                [0.9, 0.5, 0.5],
+            );
         }
     }
     for p in &pts {
@@ -301,7 +432,13 @@ pub fn plot(rows: &[Row], path: &std::path::Path) -> anyhow::Result<()> {
             }
         }
     }
-    img.save_png(path, &[("volstudio-plot", "log10 RMSE (up) against log10 seconds per frame (right); red: Pareto front; grid: decades")])?;
+    img.save_png(
+        path,
+        &[(
+            "volstudio-plot",
+            "log10 RMSE (up) against log10 seconds per frame (right); red: Pareto front; grid: decades",
+        )],
+    )?;
     Ok(())
 }
 

@@ -23,7 +23,11 @@ impl Features {
     /// The feature set of a frame.
     pub fn of(p: &RenderParams) -> Result<Features, Unsupported> {
         let mut f = BTreeSet::new();
-        let no = |what: &str| Err(Unsupported(format!("the GPU ray marcher does not support {what} yet; use --renderer cpu")));
+        let no = |what: &str| {
+            Err(Unsupported(format!(
+                "the GPU ray marcher does not support {what} yet; use --renderer cpu"
+            )))
+        };
         match p.optics.model {
             OpticalModel::EmissionAbsorption => {
                 f.insert("MODEL_INTEGRAL");
@@ -87,7 +91,9 @@ impl Features {
         let two_d = p.transfer.kind == TransferKind::TwoD || p.transfer.one_d.gradient_opacity.is_some();
         if two_d {
             if f.contains("PREINT") {
-                return no("pre-integration with a 2D transfer function or gradient-opacity modulation (its table is 1D)");
+                return no(
+                    "pre-integration with a 2D transfer function or gradient-opacity modulation (its table is 1D)",
+                );
             }
             f.insert("TF2D");
             if p.transfer.kind == TransferKind::OneD {
@@ -115,7 +121,15 @@ impl Features {
         }
         if integral {
             let il = &p.illustration;
-            for (on, name) in [(il.boundary, "BOUNDARY"), (il.silhouette, "SILHOUETTE"), (il.oriented_fading, "FADING"), (il.boundary_color, "BCOLOR"), (il.distance_color, "DISTANCE"), (il.halos, "HALOS"), (il.tone, "TONE")] {
+            for (on, name) in [
+                (il.boundary, "BOUNDARY"),
+                (il.silhouette, "SILHOUETTE"),
+                (il.oriented_fading, "FADING"),
+                (il.boundary_color, "BCOLOR"),
+                (il.distance_color, "DISTANCE"),
+                (il.halos, "HALOS"),
+                (il.tone, "TONE"),
+            ] {
                 if on {
                     f.insert(name);
                 }
@@ -150,8 +164,13 @@ impl Features {
         // Where the lights shade or scatter, their count is a constant of the variant (the
         // shader's `light_count`): a loop to a count from the uniforms cost half of Blinn–Phong's
         // time on lavapipe. At most 4 (refused above).
-        if ["PHONG", "TONE", "GASEOUS", "SCATTER", "MODEL_ISO"].iter().any(|n| f.contains(n)) {
-            if let Some(&name) = ["LIGHTS_1", "LIGHTS_2", "LIGHTS_3", "LIGHTS_4"].get(p.shading.lights.len().wrapping_sub(1)) {
+        if ["PHONG", "TONE", "GASEOUS", "SCATTER", "MODEL_ISO"]
+            .iter()
+            .any(|n| f.contains(n))
+        {
+            if let Some(&name) =
+                ["LIGHTS_1", "LIGHTS_2", "LIGHTS_3", "LIGHTS_4"].get(p.shading.lights.len().wrapping_sub(1))
+            {
                 f.insert(name);
             }
         }
@@ -202,7 +221,8 @@ pub fn preprocess(src: &str, enabled: &dyn Fn(&str) -> bool) -> Result<String, S
 
 /// The WGSL of the ray marcher for a feature set.
 pub fn raymarch_source(f: &Features) -> String {
-    preprocess(RAYMARCH_WGSL, &|name| name == "RAYMARCH" || f.has(name)).expect("shaders/raymarch.wgsl has balanced #if blocks")
+    preprocess(RAYMARCH_WGSL, &|name| name == "RAYMARCH" || f.has(name))
+        .expect("shaders/raymarch.wgsl has balanced #if blocks")
 }
 
 /// `src` with feature `name`'s code deleted: its `// #if name` blocks removed (their `#else`
@@ -243,7 +263,8 @@ pub fn strip_feature(src: &str, name: &str) -> String {
 
 /// The ray marcher's WGSL for `f` from a source without feature `name` ([`strip_feature`]).
 pub fn raymarch_source_without(f: &Features, name: &str) -> String {
-    preprocess(&strip_feature(RAYMARCH_WGSL, name), &|n| n == "RAYMARCH" || f.has(n)).expect("shaders/raymarch.wgsl has balanced #if blocks")
+    preprocess(&strip_feature(RAYMARCH_WGSL, name), &|n| n == "RAYMARCH" || f.has(n))
+        .expect("shaders/raymarch.wgsl has balanced #if blocks")
 }
 
 /// The WGSL of the texture-slicing renderer for a feature set: the ray marcher's classification
@@ -269,14 +290,21 @@ pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
         return Err(Unsupported("the slicing renderer classifies each slice on its own; it does not support pre-integrated classification (use --renderer gpu or cpu)".into()));
     }
     if f.has("GASEOUS") {
-        return Err(Unsupported("the slicing renderer does not support Blinn's gaseous shading (use --renderer gpu or cpu)".into()));
+        return Err(Unsupported(
+            "the slicing renderer does not support Blinn's gaseous shading (use --renderer gpu or cpu)".into(),
+        ));
     }
     Ok(f)
 }
 
 /// Every feature name the shader tests.
 pub fn feature_names() -> Vec<String> {
-    let mut v: Vec<String> = RAYMARCH_WGSL.lines().chain(SLICES_WGSL.lines()).filter(|l| l.trim() != "// #if RAYMARCH").filter_map(|l| l.trim().strip_prefix("// #if ").map(|s| s.trim().to_string())).collect();
+    let mut v: Vec<String> = RAYMARCH_WGSL
+        .lines()
+        .chain(SLICES_WGSL.lines())
+        .filter(|l| l.trim() != "// #if RAYMARCH")
+        .filter_map(|l| l.trim().strip_prefix("// #if ").map(|s| s.trim().to_string()))
+        .collect();
     v.sort();
     v.dedup();
     v
@@ -290,11 +318,21 @@ pub fn switchable() -> Vec<(&'static str, &'static str, fn(&mut RenderParams, bo
         ("SILHOUETTE", "silhouettes", |p, on| p.illustration.silhouette = on),
         ("FADING", "oriented fading", |p, on| p.illustration.oriented_fading = on),
         ("BCOLOR", "boundary colour", |p, on| p.illustration.boundary_color = on),
-        ("DISTANCE", "distance colour", |p, on| p.illustration.distance_color = on),
+        ("DISTANCE", "distance colour", |p, on| {
+            p.illustration.distance_color = on
+        }),
         ("HALOS", "halos", |p, on| p.illustration.halos = on),
         ("TONE", "tone shading", |p, on| p.illustration.tone = on),
-        ("PHONG", "Blinn–Phong", |p, on| p.shading.model = if on { ShadingModel::BlinnPhong } else { ShadingModel::None }),
+        ("PHONG", "Blinn–Phong", |p, on| {
+            p.shading.model = if on {
+                ShadingModel::BlinnPhong
+            } else {
+                ShadingModel::None
+            }
+        }),
         ("JITTER", "jitter", |p, on| p.quality.jitter = on),
-        ("EARLY_TERMINATION", "early termination", |p, on| p.quality.early_termination = if on { 0.02 } else { 0.0 }),
+        ("EARLY_TERMINATION", "early termination", |p, on| {
+            p.quality.early_termination = if on { 0.02 } else { 0.0 }
+        }),
     ]
 }

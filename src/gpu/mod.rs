@@ -73,8 +73,13 @@ impl GpuContext {
     /// Prefers a hardware adapter and falls back to a software one (lavapipe);
     /// `VOLSTUDIO_ADAPTER=hardware|software` forces one.
     pub fn new() -> Result<GpuContext, GpuError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::PRIMARY, ..wgpu::InstanceDescriptor::new_without_display_handle() });
-        let want = std::env::var("VOLSTUDIO_ADAPTER").unwrap_or_default().to_ascii_lowercase();
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: wgpu::Backends::PRIMARY,
+            ..wgpu::InstanceDescriptor::new_without_display_handle()
+        });
+        let want = std::env::var("VOLSTUDIO_ADAPTER")
+            .unwrap_or_default()
+            .to_ascii_lowercase();
         let adapters: Vec<wgpu::Adapter> = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::PRIMARY));
         let is_software = |a: &wgpu::Adapter| a.get_info().device_type == wgpu::DeviceType::Cpu;
         let pick = match want.as_str() {
@@ -86,14 +91,31 @@ impl GpuContext {
                 v.into_iter().next()
             }
         };
-        let adapter = pick.ok_or_else(|| GpuError::NoAdapter(if want.is_empty() { "none at all".into() } else { format!("none of kind {want:?}") }))?;
+        let adapter = pick.ok_or_else(|| {
+            GpuError::NoAdapter(if want.is_empty() {
+                "none at all".into()
+            } else {
+                format!("none of kind {want:?}")
+            })
+        })?;
         let adapter_info = adapter.get_info();
         let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
-        let limits = wgpu::Limits { max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size, max_buffer_size: adapter.limits().max_buffer_size, max_uniform_buffer_binding_size: adapter.limits().max_uniform_buffer_binding_size.max(limits.max_uniform_buffer_binding_size), ..limits };
+        let limits = wgpu::Limits {
+            max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size,
+            max_buffer_size: adapter.limits().max_buffer_size,
+            max_uniform_buffer_binding_size: adapter
+                .limits()
+                .max_uniform_buffer_binding_size
+                .max(limits.max_uniform_buffer_binding_size),
+            ..limits
+        };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("volstudio"),
             required_limits: limits,
-            required_features: adapter.features() & (wgpu::Features::FLOAT32_FILTERABLE | wgpu::Features::TEXTURE_FORMAT_16BIT_NORM | wgpu::Features::TIMESTAMP_QUERY),
+            required_features: adapter.features()
+                & (wgpu::Features::FLOAT32_FILTERABLE
+                    | wgpu::Features::TEXTURE_FORMAT_16BIT_NORM
+                    | wgpu::Features::TIMESTAMP_QUERY),
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
@@ -104,20 +126,34 @@ impl GpuContext {
             ..Default::default()
         });
         let norm16 = device.features().contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM);
-        let filter = std::env::var("VOLSTUDIO_FILTER").unwrap_or_default().to_ascii_lowercase();
+        let filter = std::env::var("VOLSTUDIO_FILTER")
+            .unwrap_or_default()
+            .to_ascii_lowercase();
         let packed_values = match filter.as_str() {
             "packed" => PackedUse::Always,
             "texture" | "manual" => PackedUse::Never,
             _ if adapter_info.device_type == wgpu::DeviceType::Cpu => PackedUse::EightBit,
             _ => PackedUse::Never,
         };
-        let mut ctx = GpuContext { device, queue, adapter_info, exact_filtering: false, linear, packed_values, norm16, exact_unorm: (false, false) };
+        let mut ctx = GpuContext {
+            device,
+            queue,
+            adapter_info,
+            exact_filtering: false,
+            linear,
+            packed_values,
+            norm16,
+            exact_unorm: (false, false),
+        };
         let forced_manual = filter == "manual";
         if !forced_manual && ctx.device.features().contains(wgpu::Features::FLOAT32_FILTERABLE) {
             ctx.exact_filtering = filter_error(&ctx).is_ok_and(|e| e < FILTER_EXACT);
             if ctx.exact_filtering {
                 let exact = |f| filter_error_of(&ctx, f).is_ok_and(|e| e < FILTER_EXACT);
-                ctx.exact_unorm = (exact(wgpu::TextureFormat::R8Unorm), ctx.norm16 && exact(wgpu::TextureFormat::R16Unorm));
+                ctx.exact_unorm = (
+                    exact(wgpu::TextureFormat::R8Unorm),
+                    ctx.norm16 && exact(wgpu::TextureFormat::R16Unorm),
+                );
             }
         }
         Ok(ctx)
@@ -153,33 +189,83 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let texel = [0f32, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
     let data: Vec<u8> = match format {
         wgpu::TextureFormat::R8Unorm => texel.iter().map(|&x| (x * 255.0) as u8).collect(),
-        wgpu::TextureFormat::R16Unorm => texel.iter().flat_map(|&x| ((x * 65535.0) as u16).to_le_bytes()).collect(),
+        wgpu::TextureFormat::R16Unorm => texel
+            .iter()
+            .flat_map(|&x| ((x * 65535.0) as u16).to_le_bytes())
+            .collect(),
         _ => bytemuck::cast_slice(&texel).to_vec(),
     };
     let tex = dev.create_texture_with_data(
         &ctx.queue,
-        &wgpu::TextureDescriptor { label: Some("filter probe"), size: wgpu::Extent3d { width: 2, height: 2, depth_or_array_layers: 2 }, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
+        &wgpu::TextureDescriptor {
+            label: Some("filter probe"),
+            size: wgpu::Extent3d {
+                width: 2,
+                height: 2,
+                depth_or_array_layers: 2,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        },
         wgpu::util::TextureDataOrder::LayerMajor,
         &data,
     );
-    let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("filter probe"), source: wgpu::ShaderSource::Wgsl(SRC.into()) });
-    let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: Some("filter probe"), layout: None, module: &module, entry_point: Some("main"), compilation_options: Default::default(), cache: None });
+    let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("filter probe"),
+        source: wgpu::ShaderSource::Wgsl(SRC.into()),
+    });
+    let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("filter probe"),
+        layout: None,
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
     let bytes = 256 * 4;
-    let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("filter probe"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-    let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("filter probe readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let out = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("filter probe"),
+        size: bytes,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("filter probe readback"),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
     let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
     let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("filter probe"),
         layout: &pipeline.get_bind_group_layout(0),
         entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
-            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&ctx.linear) },
-            wgpu::BindGroupEntry { binding: 2, resource: out.as_entire_binding() },
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::Sampler(&ctx.linear),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: out.as_entire_binding(),
+            },
         ],
     });
-    let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("filter probe") });
+    let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("filter probe"),
+    });
     {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("filter probe"), timestamp_writes: None });
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("filter probe"),
+            timestamp_writes: None,
+        });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bg, &[]);
         pass.dispatch_workgroups(4, 1, 1);
@@ -187,10 +273,15 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     enc.copy_buffer_to_buffer(&out, 0, &staging, 0, bytes);
     ctx.queue.submit([enc.finish()]);
     let slice = map_read(ctx, &staging)?;
-    let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+    let data = slice
+        .get_mapped_range()
+        .map_err(|e| GpuError::Readback(e.to_string()))?;
     let errors: &[f32] = bytemuck::cast_slice(&data);
     // NaN counts as inexact.
-    Ok(errors.iter().map(|e| if e.is_nan() { f32::INFINITY } else { e.abs() }).fold(0.0, f32::max))
+    Ok(errors
+        .iter()
+        .map(|e| if e.is_nan() { f32::INFINITY } else { e.abs() })
+        .fold(0.0, f32::max))
 }
 
 /// The compute ray marcher: pipelines cached per feature set, volume textures cached per scene
@@ -249,10 +340,22 @@ pub fn values_texel(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> (wgpu::
     match scene.stored_width() {
         Some(w) if format != wgpu::TextureFormat::R32Float => {
             let (a, b) = w.texel_map();
-            let bytes: Vec<u8> = if w.bits == 8 { scene.values().iter().map(|&v| w.code(v) as u8).collect() } else { scene.values().iter().flat_map(|&v| (w.code(v) as u16).to_le_bytes()).collect() };
+            let bytes: Vec<u8> = if w.bits == 8 {
+                scene.values().iter().map(|&v| w.code(v) as u8).collect()
+            } else {
+                scene
+                    .values()
+                    .iter()
+                    .flat_map(|&v| (w.code(v) as u16).to_le_bytes())
+                    .collect()
+            };
             (format, bytes, (a as f32, b as f32))
         }
-        _ => (wgpu::TextureFormat::R32Float, bytemuck::cast_slice(scene.values()).to_vec(), (1.0, 0.0)),
+        _ => (
+            wgpu::TextureFormat::R32Float,
+            bytemuck::cast_slice(scene.values()).to_vec(),
+            (1.0, 0.0),
+        ),
     }
 }
 
@@ -267,7 +370,9 @@ pub fn values_format(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> wgpu::
     let filter_ok = |exact: bool| !ctx.exact_filtering || exact;
     match scene.stored_width() {
         Some(w) if !forced && w.bits == 8 && filter_ok(ctx.exact_unorm.0) => wgpu::TextureFormat::R8Unorm,
-        Some(w) if !forced && w.bits == 16 && ctx.norm16 && filter_ok(ctx.exact_unorm.1) => wgpu::TextureFormat::R16Unorm,
+        Some(w) if !forced && w.bits == 16 && ctx.norm16 && filter_ok(ctx.exact_unorm.1) => {
+            wgpu::TextureFormat::R16Unorm
+        }
         _ => wgpu::TextureFormat::R32Float,
     }
 }
@@ -306,14 +411,29 @@ pub fn packed_values(scene: &Scene, force_f32: bool) -> PackedValues {
             for z in 0..nz {
                 for y in 0..ny {
                     for x in 0..nx {
-                        words.push(if w.bits == 8 { code(x, y, z) | code(x + 1, y, z) << 8 | code(x, y + 1, z) << 16 | code(x + 1, y + 1, z) << 24 } else { code(x, y, z) | code(x + 1, y, z) << 16 });
+                        words.push(if w.bits == 8 {
+                            code(x, y, z)
+                                | code(x + 1, y, z) << 8
+                                | code(x, y + 1, z) << 16
+                                | code(x + 1, y + 1, z) << 24
+                        } else {
+                            code(x, y, z) | code(x + 1, y, z) << 16
+                        });
                     }
                 }
             }
             let (a, b) = w.texel_map();
-            PackedValues { words, bits: w.bits, map: ((a / w.max_code()) as f32, b as f32) }
+            PackedValues {
+                words,
+                bits: w.bits,
+                map: ((a / w.max_code()) as f32, b as f32),
+            }
         }
-        _ => PackedValues { words: v.iter().map(|x| x.to_bits()).collect(), bits: 32, map: (1.0, 0.0) },
+        _ => PackedValues {
+            words: v.iter().map(|x| x.to_bits()).collect(),
+            bits: 32,
+            map: (1.0, 0.0),
+        },
     }
 }
 
@@ -330,7 +450,11 @@ pub fn packed_applies(ctx: &GpuContext, scene: &Scene, f: &Features, force_f32: 
         PackedUse::EightBit => packed_values_bits(scene, force_f32) == 8,
         PackedUse::Always => true,
     };
-    wanted && !f.has("TRICUBIC") && !f.has("CLASS_PRE") && bytes <= limits.max_storage_buffer_binding_size && bytes <= limits.max_buffer_size
+    wanted
+        && !f.has("TRICUBIC")
+        && !f.has("CLASS_PRE")
+        && bytes <= limits.max_storage_buffer_binding_size
+        && bytes <= limits.max_buffer_size
 }
 
 /// Voxels per brick edge of the empty-space-skipping grid (keep in sync with `BRICK` in
@@ -359,10 +483,18 @@ pub fn knotted_len(n: usize) -> usize {
 pub fn table_cells(knots: impl Iterator<Item = f64>, lo: f64, hi: f64, at_least: usize) -> usize {
     let mut k: Vec<f64> = knots.filter(|v| v.is_finite() && *v >= lo && *v <= hi).collect();
     k.sort_by(|a, b| a.total_cmp(b));
-    let gap = k.windows(2).map(|w| w[1] - w[0]).filter(|g| *g > 0.0).fold(f64::INFINITY, f64::min);
+    let gap = k
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|g| *g > 0.0)
+        .fold(f64::INFINITY, f64::min);
     // In f64 up to the cap: extreme ranges and gaps overflow any integer. One cell more than the
     // quotient, so that rounding cannot put two knots a gap apart inside one cell.
-    let needed = if gap.is_finite() && hi > lo { ((hi - lo) / gap).ceil().min(MAX_LUT_CELLS as f64) as usize + 1 } else { 1 };
+    let needed = if gap.is_finite() && hi > lo {
+        ((hi - lo) / gap).ceil().min(MAX_LUT_CELLS as f64) as usize + 1
+    } else {
+        1
+    };
     needed.max(at_least).clamp(1, MAX_LUT_CELLS)
 }
 
@@ -392,7 +524,9 @@ pub fn knotted(eval: &dyn Fn(f64) -> [f32; 4], knots: &[f64], lo: f64, hi: f64, 
                 continue;
             }
             let v = eval(k);
-            let off = (0..4).map(|i| (v[i] - (bounds[c][i] + (bounds[c + 1][i] - bounds[c][i]) * p as f32)).abs()).fold(0.0, f32::max);
+            let off = (0..4)
+                .map(|i| (v[i] - (bounds[c][i] + (bounds[c + 1][i] - bounds[c][i]) * p as f32)).abs())
+                .fold(0.0, f32::max);
             if inner[c].is_none_or(|(_, _, o)| off > o) {
                 inner[c] = Some((p, v, off));
             }
@@ -401,24 +535,43 @@ pub fn knotted(eval: &dyn Fn(f64) -> [f32; 4], knots: &[f64], lo: f64, hi: f64, 
     let mut out = bounds.clone();
     out.extend((0..n).map(|c| inner[c].map_or(bounds[c + 1], |(_, v, _)| v)));
     let fractions: Vec<f32> = (0..n).map(|c| inner[c].map_or(1.0, |(p, _, _)| p as f32)).collect();
-    out.extend(fractions.chunks(4).map(|q| std::array::from_fn(|i| q.get(i).copied().unwrap_or(1.0))));
+    out.extend(
+        fractions
+            .chunks(4)
+            .map(|q| std::array::from_fn(|i| q.get(i).copied().unwrap_or(1.0))),
+    );
     out
 }
 
 /// `eval` at the n + 1 boundaries of `n` cells over [lo, hi] (the last at hi itself): an even
 /// table, and the first part of a knotted one.
 fn boundaries(eval: &dyn Fn(f64) -> [f32; 4], lo: f64, hi: f64, n: usize) -> Vec<[f32; 4]> {
-    (0..=n).map(|c| eval(if c == n { hi } else { lo + (hi - lo) * c as f64 / n as f64 })).collect()
+    (0..=n)
+        .map(|c| {
+            eval(if c == n {
+                hi
+            } else {
+                lo + (hi - lo) * c as f64 / n as f64
+            })
+        })
+        .collect()
 }
 
 /// The fewest cells from `least` to `most` whose boundaries all of `knots` inside (lo, hi) lie on
 /// (to [`KNOT_ON_BOUNDARY`]), if any: a table of such cells is exact read evenly.
 pub fn aligned_cells(knots: &[f64], lo: f64, hi: f64, least: usize, most: usize) -> Option<usize> {
-    let inside: Vec<f64> = knots.iter().copied().filter(|k| k.is_finite() && *k > lo && *k < hi).map(|k| (k - lo) / (hi - lo)).collect();
-    (least.max(1)..=most).find(|&n| inside.iter().all(|x| {
-        let t = x * n as f64;
-        (t - t.round()).abs() <= KNOT_ON_BOUNDARY
-    }))
+    let inside: Vec<f64> = knots
+        .iter()
+        .copied()
+        .filter(|k| k.is_finite() && *k > lo && *k < hi)
+        .map(|k| (k - lo) / (hi - lo))
+        .collect();
+    (least.max(1)..=most).find(|&n| {
+        inside.iter().all(|x| {
+            let t = x * n as f64;
+            (t - t.round()).abs() <= KNOT_ON_BOUNDARY
+        })
+    })
 }
 
 /// A frame's classification table as the shader's `classify` reads it: straight RGB and reference
@@ -451,7 +604,14 @@ impl ClassTable {
         let n = p.quality.lut_size.max(2);
         if t.kind == TransferKind::TwoD {
             let nv = n.min(MAX_VALUE_ENTRIES_2D);
-            return ClassTable { entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES), nv, ng: GRADIENT_ENTRIES, separable: false, two_d: true, even: false };
+            return ClassTable {
+                entries: t.two_d.bake(lo, hi, nv, GRADIENT_ENTRIES),
+                nv,
+                ng: GRADIENT_ENTRIES,
+                separable: false,
+                two_d: true,
+                even: false,
+            };
         }
         let tf = &t.one_d;
         let value = |v: f64| {
@@ -459,33 +619,69 @@ impl ClassTable {
             [c[0] as f32, c[1] as f32, c[2] as f32, a as f32]
         };
         let gamma = |g: f64| [0.0, 0.0, 0.0, tf.gradient_factor(g) as f32];
-        let vk: Vec<f64> = tf.opacity.iter().map(|k| k.value).chain(tf.color.iter().map(|k| k.value)).collect();
+        let vk: Vec<f64> = tf
+            .opacity
+            .iter()
+            .map(|k| k.value)
+            .chain(tf.color.iter().map(|k| k.value))
+            .collect();
         let gk: Vec<f64> = tf.gradient_opacity.iter().flatten().map(|k| k.value).collect();
         let separable = tf.gradient_opacity.is_some();
         // CIELAB colour is curved between knots: only its knotted table has a cell's knot.
         let rgb = tf.color_space == crate::transfer::ColorSpace::Rgb;
-        let even_v = rgb.then(|| aligned_cells(&vk, lo, hi, n, n.saturating_mul(2).min(MAX_LUT_CELLS))).flatten();
-        let even_g = if separable { aligned_cells(&gk, 0.0, 1.0, GRADIENT_ENTRIES, 2 * GRADIENT_ENTRIES) } else { Some(0) };
+        let even_v = rgb
+            .then(|| aligned_cells(&vk, lo, hi, n, n.saturating_mul(2).min(MAX_LUT_CELLS)))
+            .flatten();
+        let even_g = if separable {
+            aligned_cells(&gk, 0.0, 1.0, GRADIENT_ENTRIES, 2 * GRADIENT_ENTRIES)
+        } else {
+            Some(0)
+        };
         if let (Some(nv), Some(ng)) = (even_v, even_g) {
             let mut entries = boundaries(&value, lo, hi, nv);
             if separable {
                 entries.extend(boundaries(&gamma, 0.0, 1.0, ng));
             }
-            return ClassTable { entries, nv, ng, separable, two_d: false, even: true };
+            return ClassTable {
+                entries,
+                nv,
+                ng,
+                separable,
+                two_d: false,
+                even: true,
+            };
         }
         let nv = table_cells(vk.iter().copied(), lo, hi, n);
         let mut entries = knotted(&value, &vk, lo, hi, nv);
         if !separable {
-            return ClassTable { entries, nv, ng: 0, separable, two_d: false, even: false };
+            return ClassTable {
+                entries,
+                nv,
+                ng: 0,
+                separable,
+                two_d: false,
+                even: false,
+            };
         }
         let ng = table_cells(gk.iter().copied(), 0.0, 1.0, GRADIENT_ENTRIES);
         entries.extend(knotted(&gamma, &gk, 0.0, 1.0, ng));
-        ClassTable { entries, nv, ng, separable, two_d: false, even: false }
+        ClassTable {
+            entries,
+            nv,
+            ng,
+            separable,
+            two_d: false,
+            even: false,
+        }
     }
 
     /// The entries of a 1D table of `n` cells: [`knotted_len`], or n + 1 where `even`.
     pub fn len_of(&self, n: usize) -> usize {
-        if self.even { n + 1 } else { knotted_len(n) }
+        if self.even {
+            n + 1
+        } else {
+            knotted_len(n)
+        }
     }
 
     /// Per value entry (a 1D table's cell boundaries), the largest opacity at any gradient
@@ -495,17 +691,36 @@ impl ClassTable {
     /// product of the largest).
     pub fn value_opacity(&self) -> Vec<[f32; 4]> {
         if self.two_d {
-            return (0..self.nv).map(|i| [0.0, 0.0, 0.0, (0..self.ng).map(|j| self.entries[i + self.nv * j][3]).fold(0.0, f32::max)]).collect();
+            return (0..self.nv)
+                .map(|i| {
+                    [
+                        0.0,
+                        0.0,
+                        0.0,
+                        (0..self.ng)
+                            .map(|j| self.entries[i + self.nv * j][3])
+                            .fold(0.0, f32::max),
+                    ]
+                })
+                .collect();
         }
         let even = self.even;
-        let largest = |block: &[[f32; 4]], n: usize, c: usize| if c < n && !even { block[c][3].max(block[n + 1 + c][3]) } else { block[c][3] };
+        let largest = |block: &[[f32; 4]], n: usize, c: usize| {
+            if c < n && !even {
+                block[c][3].max(block[n + 1 + c][3])
+            } else {
+                block[c][3]
+            }
+        };
         let top = if self.separable {
             let g = &self.entries[self.len_of(self.nv)..];
             (0..=self.ng).map(|c| largest(g, self.ng, c)).fold(0.0, f32::max)
         } else {
             1.0
         };
-        (0..=self.nv).map(|c| [0.0, 0.0, 0.0, (largest(&self.entries, self.nv, c) * top).min(1.0)]).collect()
+        (0..=self.nv)
+            .map(|c| [0.0, 0.0, 0.0, (largest(&self.entries, self.nv, c) * top).min(1.0)])
+            .collect()
     }
 }
 
@@ -534,7 +749,9 @@ pub const PHASE_ENTRIES: usize = 4096;
 /// Φ = 4π p(cos θ) at [`PHASE_ENTRIES`] cosines evenly over [−1, 1].
 pub fn phase_table(p: &RenderParams) -> Vec<f32> {
     let n = PHASE_ENTRIES;
-    (0..n).map(|k| (4.0 * std::f64::consts::PI * p.optics.phase.p(-1.0 + 2.0 * k as f64 / (n - 1) as f64)) as f32).collect()
+    (0..n)
+        .map(|k| (4.0 * std::f64::consts::PI * p.optics.phase.p(-1.0 + 2.0 * k as f64 / (n - 1) as f64)) as f32)
+        .collect()
 }
 
 /// The pre-integration table of a frame for a full step, as the shader reads it: n =
@@ -644,11 +861,24 @@ impl Volumes {
             return Err(GpuError::Unsupported(Unsupported(format!("a volume of {} × {} × {} voxels: this GPU's 3D textures hold at most {limit} a side (bricking is not built yet); use --renderer cpu", dims[0], dims[1], dims[2]))));
         }
         let dev = &ctx.device;
-        let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
+        let size = wgpu::Extent3d {
+            width: dims[0] as u32,
+            height: dims[1] as u32,
+            depth_or_array_layers: dims[2] as u32,
+        };
         let make = |label: &str, format: wgpu::TextureFormat, data: &[u8]| -> wgpu::TextureView {
             dev.create_texture_with_data(
                 &ctx.queue,
-                &wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: 1, dimension: wgpu::TextureDimension::D3, format, usage: wgpu::TextureUsages::TEXTURE_BINDING, view_formats: &[] },
+                &wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D3,
+                    format,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                },
                 wgpu::util::TextureDataOrder::LayerMajor,
                 data,
             )
@@ -662,16 +892,40 @@ impl Volumes {
             // one trilinear sample (`value_and_gradient` in shaders/raymarch.wgsl).
             let grads = f.has("GRADIENTS").then(|| {
                 let g = scene.gradients().map(|g| g.data.as_slice());
-                let texels: Vec<[f32; 4]> = scene.values().par_iter().enumerate().map(|(i, &v)| g.map_or([0.0, 0.0, 0.0, v], |g| [g[i][0], g[i][1], g[i][2], v])).collect();
-                make("gradients", wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&texels))
+                let texels: Vec<[f32; 4]> = scene
+                    .values()
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, &v)| g.map_or([0.0, 0.0, 0.0, v], |g| [g[i][0], g[i][1], g[i][2], v]))
+                    .collect();
+                make(
+                    "gradients",
+                    wgpu::TextureFormat::Rgba32Float,
+                    bytemuck::cast_slice(&texels),
+                )
             });
-            self.uploaded = Some((key, Uploaded { values, format, value_map, grads, halos: None }));
+            self.uploaded = Some((
+                key,
+                Uploaded {
+                    values,
+                    format,
+                    value_map,
+                    grads,
+                    halos: None,
+                },
+            ));
         }
         let halos = f.has("HALOS").then(|| {
-            let h = scene.halo().map(|h| h.to_vec()).unwrap_or_else(|| vec![0.0; scene.values().len()]);
+            let h = scene
+                .halo()
+                .map(|h| h.to_vec())
+                .unwrap_or_else(|| vec![0.0; scene.values().len()]);
             make("halos", wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&h))
         });
-        Ok(Uploaded { halos, ..self.uploaded.as_ref().expect("uploaded above").1.clone() })
+        Ok(Uploaded {
+            halos,
+            ..self.uploaded.as_ref().expect("uploaded above").1.clone()
+        })
     }
 }
 
@@ -685,7 +939,11 @@ impl Volumes {
         let key = (scene.id(), packed_values_bits(scene, self.force_f32));
         if self.packed.as_ref().map(|q| q.0) != Some(key) {
             let q = packed_values(scene, self.force_f32);
-            let buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("packed values"), contents: bytemuck::cast_slice(&q.words), usage: wgpu::BufferUsages::STORAGE });
+            let buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("packed values"),
+                contents: bytemuck::cast_slice(&q.words),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
             self.packed = Some((key, (buf, q.bits, q.map)));
         }
         self.packed.as_ref().map(|q| q.1.clone())
@@ -694,7 +952,13 @@ impl Volumes {
     /// The empty-space-skipping buffer for this frame's transfer function ([`occupancy_bits`]),
     /// in a uniform buffer where `uniform` and [`skip_uniform`] allow, and whether it is, or `None`
     /// where too few bricks are empty for skipping to pay.
-    pub fn occupancy(&mut self, ctx: &GpuContext, scene: &Scene, lut: &[[f32; 4]], uniform: bool) -> Option<(wgpu::Buffer, bool)> {
+    pub fn occupancy(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        lut: &[[f32; 4]],
+        uniform: bool,
+    ) -> Option<(wgpu::Buffer, bool)> {
         if self.bricks.as_ref().map(|b| b.0) != Some(scene.id()) {
             self.bricks = Some((scene.id(), skip_bricks(scene)));
         }
@@ -709,8 +973,19 @@ impl Volumes {
         if uniform {
             words.resize(SKIP_UNIFORM_WORDS, 0);
         }
-        let usage = if uniform { wgpu::BufferUsages::UNIFORM } else { wgpu::BufferUsages::STORAGE };
-        Some((ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("occupancy"), contents: bytemuck::cast_slice(&words), usage }), uniform))
+        let usage = if uniform {
+            wgpu::BufferUsages::UNIFORM
+        } else {
+            wgpu::BufferUsages::STORAGE
+        };
+        Some((
+            ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("occupancy"),
+                contents: bytemuck::cast_slice(&words),
+                usage,
+            }),
+            uniform,
+        ))
     }
 }
 
@@ -725,13 +1000,24 @@ pub const MAX_TILE: usize = 1024;
 
 impl RayMarcher {
     pub fn new() -> RayMarcher {
-        RayMarcher { pipelines: HashMap::new(), volumes: Volumes::default(), without: None, skip_empty: true, lut_uniform: true, skip_uniform: true, last_gpu_seconds: None }
+        RayMarcher {
+            pipelines: HashMap::new(),
+            volumes: Volumes::default(),
+            without: None,
+            skip_empty: true,
+            lut_uniform: true,
+            skip_uniform: true,
+            last_gpu_seconds: None,
+        }
     }
 
     /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
     /// blocks removed before composition): the renderer as if the feature had never been written.
     pub fn without_feature(feature: &str) -> RayMarcher {
-        RayMarcher { without: Some(feature.to_string()), ..RayMarcher::new() }
+        RayMarcher {
+            without: Some(feature.to_string()),
+            ..RayMarcher::new()
+        }
     }
 
     fn pipeline(&mut self, ctx: &GpuContext, f: &Features) -> &(wgpu::ComputePipeline, wgpu::BindGroupLayout) {
@@ -741,15 +1027,42 @@ impl RayMarcher {
                 Some(name) => compose::raymarch_source_without(f, name),
                 None => compose::raymarch_source(f),
             };
-            let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("raymarch"), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("raymarch"),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            });
             let compute = wgpu::ShaderStages::COMPUTE;
             let mut entries = shared_layout(f, compute, compute);
-            entries.push(layout_entry(3, compute, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: false }, has_dynamic_offset: false, min_binding_size: None }));
+            entries.push(layout_entry(
+                3,
+                compute,
+                wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: false },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+            ));
             if f.has("SKIP") {
-                let ty = if f.has("SKIP_UNIFORM") { wgpu::BufferBindingType::Uniform } else { wgpu::BufferBindingType::Storage { read_only: true } };
-                entries.push(layout_entry(8, compute, wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None }));
+                let ty = if f.has("SKIP_UNIFORM") {
+                    wgpu::BufferBindingType::Uniform
+                } else {
+                    wgpu::BufferBindingType::Storage { read_only: true }
+                };
+                entries.push(layout_entry(
+                    8,
+                    compute,
+                    wgpu::BindingType::Buffer {
+                        ty,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ));
             }
-            let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
+            let storage = wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            };
             if f.has("PHASE") {
                 entries.push(layout_entry(9, compute, storage));
             }
@@ -759,8 +1072,15 @@ impl RayMarcher {
             if f.has("PACKED") {
                 entries.push(layout_entry(11, compute, storage));
             }
-            let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("raymarch"), entries: &entries });
-            let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("raymarch"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
+            let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("raymarch"),
+                entries: &entries,
+            });
+            let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("raymarch"),
+                bind_group_layouts: &[Some(&bgl)],
+                ..Default::default()
+            });
             let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some("raymarch"),
                 layout: Some(&layout),
@@ -779,7 +1099,14 @@ impl RayMarcher {
     }
 
     /// Renders a prepared scene (tiled for large images) and reads the image back.
-    pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+    pub fn render(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        p: &RenderParams,
+        width: usize,
+        height: usize,
+    ) -> Result<Image, GpuError> {
         self.render_progressive(ctx, scene, p, width, height, &mut |_, _| true)
     }
 
@@ -788,23 +1115,49 @@ impl RayMarcher {
     /// image of the samples so far and their number: it returns whether to go on (false: the
     /// image so far is the result, as when a newer frame is wanted). Other models render in one
     /// pass and call it once.
-    pub fn render_progressive(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize, progress: &mut dyn FnMut(&Image, u32) -> bool) -> Result<Image, GpuError> {
+    pub fn render_progressive(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        p: &RenderParams,
+        width: usize,
+        height: usize,
+        progress: &mut dyn FnMut(&Image, u32) -> bool,
+    ) -> Result<Image, GpuError> {
         let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
         let table = ClassTable::of(p, lo, hi);
         // Skipping empty bricks changes no sample that counts (see `skip_applies`).
-        let occupancy = (self.skip_empty && skip_applies(&f)).then(|| self.volumes.occupancy(ctx, scene, &table.value_opacity(), self.skip_uniform)).flatten();
-        let f = f.with("SKIP", occupancy.is_some()).with("SKIP_UNIFORM", occupancy.as_ref().is_some_and(|o| o.1));
+        let occupancy = (self.skip_empty && skip_applies(&f))
+            .then(|| {
+                self.volumes
+                    .occupancy(ctx, scene, &table.value_opacity(), self.skip_uniform)
+            })
+            .flatten();
+        let f = f
+            .with("SKIP", occupancy.is_some())
+            .with("SKIP_UNIFORM", occupancy.as_ref().is_some_and(|o| o.1));
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let packed = self.volumes.packed(ctx, scene, &f);
         let f = match &packed {
-            Some((_, bits, _)) => f.with("PACKED", true).with("PACKED8", *bits == 8).with("PACKED16", *bits == 16),
+            Some((_, bits, _)) => f
+                .with("PACKED", true)
+                .with("PACKED8", *bits == 8)
+                .with("PACKED16", *bits == 16),
             None => f,
         };
-        let f = f.with("LUT_UNIFORM", self.lut_uniform && lut_uniform(ctx, &table)).with("LUT_EVEN", table.even);
+        let f = f
+            .with("LUT_UNIFORM", self.lut_uniform && lut_uniform(ctx, &table))
+            .with("LUT_EVEN", table.even);
         let lut_buf = lut_buffer(ctx, &table, f.has("LUT_UNIFORM"));
-        let storage = |label: &str, bytes: &[u8]| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE });
+        let storage = |label: &str, bytes: &[u8]| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytes,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
         let path = f.has("MODEL_PATH");
         let phase = f.has("PHASE").then(|| {
             let mut t = phase_table(p);
@@ -813,16 +1166,32 @@ impl RayMarcher {
             }
             storage("phase", bytemuck::cast_slice(&t))
         });
-        let preint = f.has("PREINT").then(|| storage("pre-integration", bytemuck::cast_slice(&preint_table(p, scene))));
+        let preint = f
+            .has("PREINT")
+            .then(|| storage("pre-integration", bytemuck::cast_slice(&preint_table(p, scene))));
         let (pipeline, bgl) = {
             let (pl, bgl) = self.pipeline(ctx, &f);
             (pl.clone(), bgl.clone())
         };
         // Timestamps around each dispatch, where the device has them.
         let timing = dev.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
-            let set = dev.create_query_set(&wgpu::QuerySetDescriptor { label: Some("raymarch time"), ty: wgpu::QueryType::Timestamp, count: 2 });
-            let resolve = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("timestamps"), size: 16, usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-            let read = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("timestamps readback"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+            let set = dev.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("raymarch time"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            });
+            let resolve = dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size: 16,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let read = dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps readback"),
+                size: 16,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
             (set, resolve, read)
         });
         struct Tile {
@@ -841,42 +1210,116 @@ impl RayMarcher {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
                 let pm = packed.as_ref().map_or((1.0, 0.0), |q| q.2);
-                let u = uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, pm.0, pm.1], ..uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
-                let ubuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("uniforms"), size: std::mem::size_of::<uniforms::Uniforms>() as u64, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+                let u = uniforms::Uniforms {
+                    value_map: [up.value_map.0, up.value_map.1, pm.0, pm.1],
+                    ..uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th)
+                };
+                let ubuf = dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("uniforms"),
+                    size: std::mem::size_of::<uniforms::Uniforms>() as u64,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
                 let bytes = (tw * th * 16) as u64;
-                let out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pixels"), size: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-                let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-                let mut entries = shared_bindings(&ubuf, &up.values, &lut_buf, up.grads.as_ref(), up.halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
-                entries.push(wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() });
+                let out = dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("pixels"),
+                    size: bytes,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                });
+                let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("readback"),
+                    size: bytes,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                let mut entries = shared_bindings(
+                    &ubuf,
+                    &up.values,
+                    &lut_buf,
+                    up.grads.as_ref(),
+                    up.halos.as_ref(),
+                    f.has("HW_FILTER").then_some(&ctx.linear),
+                );
+                entries.push(wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: out.as_entire_binding(),
+                });
                 if let Some((o, _)) = &occupancy {
-                    entries.push(wgpu::BindGroupEntry { binding: 8, resource: o.as_entire_binding() });
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: 8,
+                        resource: o.as_entire_binding(),
+                    });
                 }
                 if let Some(b) = &phase {
-                    entries.push(wgpu::BindGroupEntry { binding: 9, resource: b.as_entire_binding() });
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: 9,
+                        resource: b.as_entire_binding(),
+                    });
                 }
                 if let Some(b) = &preint {
-                    entries.push(wgpu::BindGroupEntry { binding: 10, resource: b.as_entire_binding() });
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: 10,
+                        resource: b.as_entire_binding(),
+                    });
                 }
                 if let Some((b, _, _)) = &packed {
-                    entries.push(wgpu::BindGroupEntry { binding: 11, resource: b.as_entire_binding() });
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: 11,
+                        resource: b.as_entire_binding(),
+                    });
                 }
-                let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("raymarch"), layout: &bgl, entries: &entries });
-                tiles.push(Tile { x0, y0, tw, th, u, ubuf, out, staging, bg });
+                let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("raymarch"),
+                    layout: &bgl,
+                    entries: &entries,
+                });
+                tiles.push(Tile {
+                    x0,
+                    y0,
+                    tw,
+                    th,
+                    u,
+                    ubuf,
+                    out,
+                    staging,
+                    bg,
+                });
             }
         }
-        let passes = if path { path_passes(p.optics.samples_per_pixel) } else { vec![(0, 1)] };
+        let passes = if path {
+            path_passes(p.optics.samples_per_pixel)
+        } else {
+            vec![(0, 1)]
+        };
         let mut sums = vec![[0f64; 4]; width * height];
         let mut gpu_ns = 0.0f64;
-        let mut image = Image { width, height, pixels: Vec::new() };
+        let mut image = Image {
+            width,
+            height,
+            pixels: Vec::new(),
+        };
         for &(first, count) in &passes {
             for t in &tiles {
-                let u = uniforms::Uniforms { path: [t.u.path[0], t.u.path[1], first as f32, count as f32], ..t.u };
+                let u = uniforms::Uniforms {
+                    path: [t.u.path[0], t.u.path[1], first as f32, count as f32],
+                    ..t.u
+                };
                 ctx.queue.write_buffer(&t.ubuf, 0, bytemuck::bytes_of(&u));
                 let bytes = (t.tw * t.th * 16) as u64;
-                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raymarch") });
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("raymarch"),
+                });
                 {
-                    let timestamp_writes = timing.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites { query_set: set, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raymarch"), timestamp_writes });
+                    let timestamp_writes = timing.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites {
+                        query_set: set,
+                        beginning_of_pass_write_index: Some(0),
+                        end_of_pass_write_index: Some(1),
+                    });
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("raymarch"),
+                        timestamp_writes,
+                    });
                     pass.set_pipeline(&pipeline);
                     pass.set_bind_group(0, &t.bg, &[]);
                     pass.dispatch_workgroups(t.tw.div_ceil(8) as u32, t.th.div_ceil(8) as u32, 1);
@@ -889,7 +1332,9 @@ impl RayMarcher {
                 ctx.queue.submit([enc.finish()]);
                 let slice = map_read(ctx, &t.staging)?;
                 {
-                    let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+                    let data = slice
+                        .get_mapped_range()
+                        .map_err(|e| GpuError::Readback(e.to_string()))?;
                     let px: &[[f32; 4]] = bytemuck::cast_slice(&data);
                     for y in 0..t.th {
                         for x in 0..t.tw {
@@ -902,7 +1347,9 @@ impl RayMarcher {
                 if let Some((_, _, read)) = &timing {
                     let slice = map_read(ctx, read)?;
                     {
-                        let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+                        let data = slice
+                            .get_mapped_range()
+                            .map_err(|e| GpuError::Readback(e.to_string()))?;
                         let ts: &[u64] = bytemuck::cast_slice(&data);
                         gpu_ns += ts[1].saturating_sub(ts[0]) as f64 * ctx.queue.get_timestamp_period() as f64;
                     }
@@ -913,7 +1360,16 @@ impl RayMarcher {
             image.pixels = if path {
                 // The running sums: radiance and coverage over `done` samples.
                 let n = done as f64;
-                sums.iter().map(|q| [q[0] / n, q[1] / n, q[2] / n, if p.transparent_background { q[3] / n } else { 1.0 }]).collect()
+                sums.iter()
+                    .map(|q| {
+                        [
+                            q[0] / n,
+                            q[1] / n,
+                            q[2] / n,
+                            if p.transparent_background { q[3] / n } else { 1.0 },
+                        ]
+                    })
+                    .collect()
             } else {
                 // The one pass: the image as read.
                 std::mem::take(&mut sums)
@@ -951,24 +1407,69 @@ pub fn path_passes(spp: u32) -> Vec<(u32, u32)> {
 /// as multiple scattering draws new directions (read linearly).
 pub fn phase_inverse_cdf(p: &RenderParams) -> Vec<f32> {
     let n = PHASE_ENTRIES;
-    (0..n).map(|k| p.optics.phase.sample_cos(k as f64 / (n - 1) as f64) as f32).collect()
+    (0..n)
+        .map(|k| p.optics.phase.sample_cos(k as f64 / (n - 1) as f64) as f32)
+        .collect()
 }
 
 /// A bind-group-layout entry.
-pub(crate) fn layout_entry(binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry { binding, visibility, ty, count: None }
+pub(crate) fn layout_entry(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+    ty: wgpu::BindingType,
+) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty,
+        count: None,
+    }
 }
 
 /// The bindings both renderers declare in shaders/raymarch.wgsl: 0 the uniforms (seen by
 /// `uniform_stages`), 1 the values, 2 the LUT, and 4 the gradients and 5 the halo field when
 /// the features use them (seen by `stages`).
-pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, stages: wgpu::ShaderStages) -> Vec<wgpu::BindGroupLayoutEntry> {
+pub(crate) fn shared_layout(
+    f: &Features,
+    uniform_stages: wgpu::ShaderStages,
+    stages: wgpu::ShaderStages,
+) -> Vec<wgpu::BindGroupLayoutEntry> {
     let filterable = f.has("HW_FILTER");
-    let tex = |binding| layout_entry(binding, stages, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable }, view_dimension: wgpu::TextureViewDimension::D3, multisampled: false });
+    let tex = |binding| {
+        layout_entry(
+            binding,
+            stages,
+            wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable },
+                view_dimension: wgpu::TextureViewDimension::D3,
+                multisampled: false,
+            },
+        )
+    };
     let mut entries = vec![
-        layout_entry(0, uniform_stages, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
+        layout_entry(
+            0,
+            uniform_stages,
+            wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+        ),
         tex(1),
-        layout_entry(2, stages, wgpu::BindingType::Buffer { ty: if f.has("LUT_UNIFORM") { wgpu::BufferBindingType::Uniform } else { wgpu::BufferBindingType::Storage { read_only: true } }, has_dynamic_offset: false, min_binding_size: None }),
+        layout_entry(
+            2,
+            stages,
+            wgpu::BindingType::Buffer {
+                ty: if f.has("LUT_UNIFORM") {
+                    wgpu::BufferBindingType::Uniform
+                } else {
+                    wgpu::BufferBindingType::Storage { read_only: true }
+                },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+        ),
     ];
     if f.has("GRADIENTS") {
         entries.push(tex(4));
@@ -977,7 +1478,11 @@ pub(crate) fn shared_layout(f: &Features, uniform_stages: wgpu::ShaderStages, st
         entries.push(tex(5));
     }
     if filterable {
-        entries.push(layout_entry(7, stages, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)));
+        entries.push(layout_entry(
+            7,
+            stages,
+            wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+        ));
     }
     entries
 }
@@ -1003,27 +1508,60 @@ pub(crate) fn lut_buffer(ctx: &GpuContext, table: &ClassTable, uniform: bool) ->
     if uniform {
         let mut e = table.entries.clone();
         e.resize(LUT_UNIFORM_ENTRIES, [0.0; 4]);
-        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&e), usage: wgpu::BufferUsages::UNIFORM })
+        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("lut"),
+            contents: bytemuck::cast_slice(&e),
+            usage: wgpu::BufferUsages::UNIFORM,
+        })
     } else {
-        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("lut"), contents: bytemuck::cast_slice(&table.entries), usage: wgpu::BufferUsages::STORAGE })
+        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("lut"),
+            contents: bytemuck::cast_slice(&table.entries),
+            usage: wgpu::BufferUsages::STORAGE,
+        })
     }
 }
 
 /// The resources of [`shared_layout`]'s bindings.
-pub(crate) fn shared_bindings<'a>(uniforms: &'a wgpu::Buffer, values: &'a wgpu::TextureView, lut: &'a wgpu::Buffer, grads: Option<&'a wgpu::TextureView>, halos: Option<&'a wgpu::TextureView>, linear: Option<&'a wgpu::Sampler>) -> Vec<wgpu::BindGroupEntry<'a>> {
+pub(crate) fn shared_bindings<'a>(
+    uniforms: &'a wgpu::Buffer,
+    values: &'a wgpu::TextureView,
+    lut: &'a wgpu::Buffer,
+    grads: Option<&'a wgpu::TextureView>,
+    halos: Option<&'a wgpu::TextureView>,
+    linear: Option<&'a wgpu::Sampler>,
+) -> Vec<wgpu::BindGroupEntry<'a>> {
     let mut entries = vec![
-        wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() },
-        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(values) },
-        wgpu::BindGroupEntry { binding: 2, resource: lut.as_entire_binding() },
+        wgpu::BindGroupEntry {
+            binding: 0,
+            resource: uniforms.as_entire_binding(),
+        },
+        wgpu::BindGroupEntry {
+            binding: 1,
+            resource: wgpu::BindingResource::TextureView(values),
+        },
+        wgpu::BindGroupEntry {
+            binding: 2,
+            resource: lut.as_entire_binding(),
+        },
     ];
     if let Some(g) = grads {
-        entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(g) });
+        entries.push(wgpu::BindGroupEntry {
+            binding: 4,
+            resource: wgpu::BindingResource::TextureView(g),
+        });
     }
     if let Some(h) = halos {
-        entries.push(wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(h) });
+        entries.push(wgpu::BindGroupEntry {
+            binding: 5,
+            resource: wgpu::BindingResource::TextureView(h),
+        });
     }
     if let Some(s) = linear {
-        entries.push(wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::Sampler(s) });
+        entries.push(wgpu::BindGroupEntry {
+            binding: 7,
+            resource: wgpu::BindingResource::Sampler(s),
+        });
     }
     entries
 }
@@ -1035,14 +1573,22 @@ pub(crate) fn map_read<'a>(ctx: &GpuContext, staging: &'a wgpu::Buffer) -> Resul
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
-    rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
+    ctx.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| GpuError::Readback(e.to_string()))?;
+    rx.recv()
+        .map_err(|e| GpuError::Readback(e.to_string()))?
+        .map_err(|e| GpuError::Readback(e.to_string()))?;
     Ok(slice)
 }
 
 /// Where timestep `t` of `vol` is over `ctx`'s 3D texture limit on some axis: the timestep
 /// downsampled to fit (see [`crate::volume::resample`]) and the notice to show the user.
-pub fn fitted_to_device(ctx: &GpuContext, vol: &crate::volume::Volume, t: usize) -> Option<(crate::volume::Volume, String)> {
+pub fn fitted_to_device(
+    ctx: &GpuContext,
+    vol: &crate::volume::Volume,
+    t: usize,
+) -> Option<(crate::volume::Volume, String)> {
     let limit = ctx.device.limits().max_texture_dimension_3d as usize;
     let dims = crate::volume::resample::fitted_dims(vol.dims, limit);
     (dims != vol.dims).then(|| {
@@ -1056,7 +1602,14 @@ pub fn fitted_to_device(ctx: &GpuContext, vol: &crate::volume::Volume, t: usize)
 
 /// Prepares the scene a GPU renderer draws: timestep `t` of `vol`, downsampled with a notice
 /// where the device's 3D textures cannot hold it.
-pub fn gpu_scene(ctx: &GpuContext, vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> (Scene, Option<String>) {
+pub fn gpu_scene(
+    ctx: &GpuContext,
+    vol: &crate::volume::Volume,
+    t: usize,
+    p: &RenderParams,
+    width: usize,
+    height: usize,
+) -> (Scene, Option<String>) {
     match fitted_to_device(ctx, vol, t) {
         Some((small, notice)) => (Scene::new(&small, 0, p, width, height), Some(notice)),
         None => (Scene::new(vol, t, p, width, height), None),
@@ -1065,7 +1618,13 @@ pub fn gpu_scene(ctx: &GpuContext, vol: &crate::volume::Volume, t: usize, p: &Re
 
 /// Renders with a fresh device: prepares the scene on the CPU (values, gradients and halo field
 /// only when needed) and ray-marches it on the GPU; with the notice of a downsampling, if any.
-pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<(Image, Option<String>), GpuError> {
+pub fn render(
+    vol: &crate::volume::Volume,
+    t: usize,
+    p: &RenderParams,
+    width: usize,
+    height: usize,
+) -> Result<(Image, Option<String>), GpuError> {
     Features::of(p)?;
     let ctx = GpuContext::new()?;
     let (scene, notice) = gpu_scene(&ctx, vol, t, p, width, height);

@@ -47,7 +47,11 @@ impl Blend {
     }
     fn state(self) -> wgpu::BlendState {
         use wgpu::{BlendComponent, BlendFactor as F, BlendOperation};
-        let c = |src, dst| BlendComponent { src_factor: src, dst_factor: dst, operation: BlendOperation::Add };
+        let c = |src, dst| BlendComponent {
+            src_factor: src,
+            dst_factor: dst,
+            operation: BlendOperation::Add,
+        };
         let b = match self {
             Blend::BackToFront | Blend::Absorb => c(F::One, F::OneMinusSrcAlpha),
             Blend::FrontToBack => c(F::OneMinusDstAlpha, F::One),
@@ -71,16 +75,27 @@ pub struct Slicer {
 /// apart along the view direction, ordered far to near (`back_to_front`) or near to far.
 pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> Vec<[f32; 3]> {
     let f = view.forward;
-    let corners: Vec<V3> = (0..8).map(|b| [0, 1, 2].map(|k| if b >> k & 1 == 1 { half[k] } else { -half[k] })).collect();
+    let corners: Vec<V3> = (0..8)
+        .map(|b| [0, 1, 2].map(|k| if b >> k & 1 == 1 { half[k] } else { -half[k] }))
+        .collect();
     let depth = |x: V3| dot(f, x) - dot(f, view.eye);
-    let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| (a.min(depth(c)), b.max(depth(c))));
+    let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| {
+        (a.min(depth(c)), b.max(depth(c)))
+    });
     // Only planes in front of the eye (perspective); the first half a step in.
-    let near = if view.projection == Projection::Perspective { lo.max(1e-4) } else { lo };
+    let near = if view.projection == Projection::Perspective {
+        lo.max(1e-4)
+    } else {
+        lo
+    };
     if !(ds > 0.0) || !(hi > near) {
         return Vec::new();
     }
     let count = (((hi - near) / ds).floor() as usize + 1).min(1 << 16);
-    let edges: Vec<(usize, usize)> = (0..8).flat_map(|a| (0..3).map(move |k| (a, a | 1 << k))).filter(|&(a, b)| a != b).collect();
+    let edges: Vec<(usize, usize)> = (0..8)
+        .flat_map(|a| (0..3).map(move |k| (a, a | 1 << k)))
+        .filter(|&(a, b)| a != b)
+        .collect();
     let mut tris = Vec::with_capacity(count * 12);
     for j in 0..count {
         let i = if back_to_front { count - 1 - j } else { j };
@@ -99,7 +114,10 @@ pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> V
         if poly.len() < 3 {
             continue;
         }
-        let c = poly.iter().fold([0.0; 3], |acc, p| [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]]).map(|x| x / poly.len() as f64);
+        let c = poly
+            .iter()
+            .fold([0.0; 3], |acc, p| [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]])
+            .map(|x| x / poly.len() as f64);
         let angle = |p: &V3| {
             let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
             dot(d, view.up).atan2(dot(d, view.right))
@@ -137,15 +155,38 @@ impl Slicer {
         Slicer::default()
     }
 
-    fn pipeline(&mut self, ctx: &GpuContext, f: &Features, blend: Blend) -> &(wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+    fn pipeline(
+        &mut self,
+        ctx: &GpuContext,
+        f: &Features,
+        blend: Blend,
+    ) -> &(wgpu::RenderPipeline, wgpu::BindGroupLayout) {
         self.pipelines.entry((f.clone(), blend)).or_insert_with(|| {
             let src = compose::slices_source(f);
-            let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("slices"), source: wgpu::ShaderSource::Wgsl(src.into()) });
+            let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("slices"),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            });
             let both = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
             let mut entries = super::shared_layout(f, both, wgpu::ShaderStages::FRAGMENT);
-            entries.push(super::layout_entry(6, both, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }));
-            let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("slices"), entries: &entries });
-            let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("slices"), bind_group_layouts: &[Some(&bgl)], ..Default::default() });
+            entries.push(super::layout_entry(
+                6,
+                both,
+                wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+            ));
+            let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("slices"),
+                entries: &entries,
+            });
+            let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("slices"),
+                bind_group_layouts: &[Some(&bgl)],
+                ..Default::default()
+            });
             let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("slices"),
                 layout: Some(&layout),
@@ -153,16 +194,28 @@ impl Slicer {
                     module: &module,
                     entry_point: Some("vs_main"),
                     compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &wgpu::vertex_attr_array![0 => Float32x3] })],
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: 12,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &wgpu::vertex_attr_array![0 => Float32x3],
+                    })],
                 },
-                primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, cull_mode: None, ..Default::default() },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..Default::default()
+                },
                 depth_stencil: None,
                 multisample: wgpu::MultisampleState::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
                     entry_point: Some("fs_main"),
                     compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState { format: TARGET, blend: Some(blend.state()), write_mask: wgpu::ColorWrites::ALL })],
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: TARGET,
+                        blend: Some(blend.state()),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
                 }),
                 multiview_mask: None,
                 cache: None,
@@ -172,7 +225,14 @@ impl Slicer {
     }
 
     /// Renders a prepared scene by slicing (tiled for large images) and reads the image back.
-    pub fn render(&mut self, ctx: &GpuContext, scene: &Scene, p: &RenderParams, width: usize, height: usize) -> Result<Image, GpuError> {
+    pub fn render(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        p: &RenderParams,
+        width: usize,
+        height: usize,
+    ) -> Result<Image, GpuError> {
         let f = compose::slices_features(p)?.with("HW_FILTER", ctx.exact_filtering);
         let blend = Blend::of(&f, p);
         let (lo, hi) = scene.value_range();
@@ -190,20 +250,63 @@ impl Slicer {
             let (pl, bgl) = self.pipeline(ctx, &f, blend);
             (pl.clone(), bgl.clone())
         };
-        let vbuf = (!tris.is_empty()).then(|| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slices"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::VERTEX }));
+        let vbuf = (!tris.is_empty()).then(|| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("slices"),
+                contents: bytemuck::cast_slice(&tris),
+                usage: wgpu::BufferUsages::VERTEX,
+            })
+        });
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
-                let u = super::uniforms::Uniforms { value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0], ..super::uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th) };
-                let su = SliceUniforms { forward_ds: [view.forward[0] as f32, view.forward[1] as f32, view.forward[2] as f32, scene.step() as f32], tile: [x0 as f32, y0 as f32, tw as f32, th as f32] };
-                let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uniforms"), contents: bytemuck::bytes_of(&u), usage: wgpu::BufferUsages::UNIFORM });
-                let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("slice uniforms"), contents: bytemuck::bytes_of(&su), usage: wgpu::BufferUsages::UNIFORM });
-                let mut entries = super::shared_bindings(&ubuf, &up.values, &lut_buf, up.grads.as_ref(), up.halos.as_ref(), f.has("HW_FILTER").then_some(&ctx.linear));
-                entries.push(wgpu::BindGroupEntry { binding: 6, resource: sbuf.as_entire_binding() });
-                let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slices"), layout: &bgl, entries: &entries });
+                let u = super::uniforms::Uniforms {
+                    value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0],
+                    ..super::uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th)
+                };
+                let su = SliceUniforms {
+                    forward_ds: [
+                        view.forward[0] as f32,
+                        view.forward[1] as f32,
+                        view.forward[2] as f32,
+                        scene.step() as f32,
+                    ],
+                    tile: [x0 as f32, y0 as f32, tw as f32, th as f32],
+                };
+                let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("uniforms"),
+                    contents: bytemuck::bytes_of(&u),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("slice uniforms"),
+                    contents: bytemuck::bytes_of(&su),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                let mut entries = super::shared_bindings(
+                    &ubuf,
+                    &up.values,
+                    &lut_buf,
+                    up.grads.as_ref(),
+                    up.halos.as_ref(),
+                    f.has("HW_FILTER").then_some(&ctx.linear),
+                );
+                entries.push(wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: sbuf.as_entire_binding(),
+                });
+                let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("slices"),
+                    layout: &bgl,
+                    entries: &entries,
+                });
                 let target = dev.create_texture(&wgpu::TextureDescriptor {
                     label: Some("slices target"),
-                    size: wgpu::Extent3d { width: tw as u32, height: th as u32, depth_or_array_layers: 1 },
+                    size: wgpu::Extent3d {
+                        width: tw as u32,
+                        height: th as u32,
+                        depth_or_array_layers: 1,
+                    },
                     mip_level_count: 1,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D2,
@@ -213,7 +316,12 @@ impl Slicer {
                 });
                 let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
                 let row = (tw * 8).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize);
-                let staging = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: (row * th) as u64, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+                let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("readback"),
+                    size: (row * th) as u64,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("slices") });
                 {
                     let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -222,7 +330,10 @@ impl Slicer {
                             view: &target_view,
                             depth_slice: None,
                             resolve_target: None,
-                            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                            ops: wgpu::Operations {
+                                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                                store: wgpu::StoreOp::Store,
+                            },
                         })],
                         depth_stencil_attachment: None,
                         timestamp_writes: None,
@@ -238,13 +349,26 @@ impl Slicer {
                 }
                 enc.copy_texture_to_buffer(
                     target.as_image_copy(),
-                    wgpu::TexelCopyBufferInfo { buffer: &staging, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row as u32), rows_per_image: Some(th as u32) } },
-                    wgpu::Extent3d { width: tw as u32, height: th as u32, depth_or_array_layers: 1 },
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &staging,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(row as u32),
+                            rows_per_image: Some(th as u32),
+                        },
+                    },
+                    wgpu::Extent3d {
+                        width: tw as u32,
+                        height: th as u32,
+                        depth_or_array_layers: 1,
+                    },
                 );
                 ctx.queue.submit([enc.finish()]);
                 let slice = super::map_read(ctx, &staging)?;
                 {
-                    let data = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+                    let data = slice
+                        .get_mapped_range()
+                        .map_err(|e| GpuError::Readback(e.to_string()))?;
                     for y in 0..th {
                         let texels: &[u16] = bytemuck::cast_slice(&data[row * y..row * y + tw * 8]);
                         for x in 0..tw {
@@ -271,12 +395,23 @@ fn finish(blend: Blend, q: [f64; 4], bg: [f64; 3], transparent: bool) -> [f64; 4
         Blend::Add if transparent => [c[0], c[1], c[2], 0.0],
         Blend::Add => [c[0] + bg[0], c[1] + bg[1], c[2] + bg[2], 1.0],
         _ if transparent => [c[0], c[1], c[2], a],
-        _ => [c[0] + (1.0 - a) * bg[0], c[1] + (1.0 - a) * bg[1], c[2] + (1.0 - a) * bg[2], 1.0],
+        _ => [
+            c[0] + (1.0 - a) * bg[0],
+            c[1] + (1.0 - a) * bg[1],
+            c[2] + (1.0 - a) * bg[2],
+            1.0,
+        ],
     }
 }
 
 /// Renders with a fresh device by slicing; with the notice of a downsampling, if any.
-pub fn render(vol: &crate::volume::Volume, t: usize, p: &RenderParams, width: usize, height: usize) -> Result<(Image, Option<String>), GpuError> {
+pub fn render(
+    vol: &crate::volume::Volume,
+    t: usize,
+    p: &RenderParams,
+    width: usize,
+    height: usize,
+) -> Result<(Image, Option<String>), GpuError> {
     compose::slices_features(p)?;
     let ctx = GpuContext::new()?;
     let (scene, notice) = super::gpu_scene(&ctx, vol, t, p, width, height);

@@ -46,7 +46,17 @@ impl Uniforms {
     /// From the prepared scene and its parameters, for a tile at (x0, y0) of a `width × height`
     /// image whose tile is `tw × th`.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(s: &Scene, p: &RenderParams, table: &super::ClassTable, width: usize, height: usize, x0: usize, y0: usize, tw: usize, th: usize) -> Uniforms {
+    pub fn new(
+        s: &Scene,
+        p: &RenderParams,
+        table: &super::ClassTable,
+        width: usize,
+        height: usize,
+        x0: usize,
+        y0: usize,
+        tw: usize,
+        th: usize,
+    ) -> Uniforms {
         let v = s.view();
         let dims = s.dims();
         let (lo, hi) = s.value_range();
@@ -66,10 +76,29 @@ impl Uniforms {
             dims_lut: [dims[0] as f32, dims[1] as f32, dims[2] as f32, table.nv as f32],
             image: [tw as f32, th as f32, v.half_height as f32, v.aspect as f32],
             tile: [x0 as f32, y0 as f32, width as f32, height as f32],
-            lut_range: [lo as f32, hi as f32, s.gradient_normaliser() as f32, if v.projection == Projection::Orthographic { 1.0 } else { 0.0 }],
-            misc: [p.quality.early_termination as f32, p.optics.isovalue as f32, lo as f32, hi as f32],
+            lut_range: [
+                lo as f32,
+                hi as f32,
+                s.gradient_normaliser() as f32,
+                if v.projection == Projection::Orthographic {
+                    1.0
+                } else {
+                    0.0
+                },
+            ],
+            misc: [
+                p.quality.early_termination as f32,
+                p.optics.isovalue as f32,
+                lo as f32,
+                hi as f32,
+            ],
             background: v4(p.background, if p.transparent_background { 1.0 } else { 0.0 }),
-            shading: [p.shading.ambient as f32, p.shading.diffuse as f32, p.shading.specular as f32, p.shading.specular_power as f32],
+            shading: [
+                p.shading.ambient as f32,
+                p.shading.diffuse as f32,
+                p.shading.specular as f32,
+                p.shading.specular_power as f32,
+            ],
             light_count: [s.lights().len().min(4) as f32, 0.0, 0.0, 0.0],
             lights,
             boundary: [il.k_gc as f32, il.k_gs as f32, il.k_ge as f32, 0.0],
@@ -84,11 +113,30 @@ impl Uniforms {
             scatter: [p.optics.albedo as f32, super::PHASE_ENTRIES as f32, 0.0, 0.0],
             // R32Float by default; the renderers set the map of an 8- or 16-bit texture.
             value_map: [1.0, 0.0, 0.0, 0.0],
-            preint: [p.quality.preintegration_size.max(2) as f32, (s.step() / s.opacity_unit()) as f32, 0.0, 0.0],
+            preint: [
+                p.quality.preintegration_size.max(2) as f32,
+                (s.step() / s.opacity_unit()) as f32,
+                0.0,
+                0.0,
+            ],
             // The renderer sets the pass (first sample, samples) of multiple scattering.
-            path: [if p.optics.model == crate::render::params::OpticalModel::MultipleScattering { s.path_majorant() as f32 } else { 0.0 }, p.optics.max_bounces as f32, 0.0, 0.0],
+            path: [
+                if p.optics.model == crate::render::params::OpticalModel::MultipleScattering {
+                    s.path_majorant() as f32
+                } else {
+                    0.0
+                },
+                p.optics.max_bounces as f32,
+                0.0,
+                0.0,
+            ],
             // The order of the ray marcher's rows of 8 × 8 workgroups (`main` in raymarch.wgsl).
-            rows: [row_stride(th.div_ceil(8) as u32) as f32, th.div_ceil(8) as f32, 0.0, 0.0],
+            rows: [
+                row_stride(th.div_ceil(8) as u32) as f32,
+                th.div_ceil(8) as f32,
+                0.0,
+                0.0,
+            ],
         }
     }
 }
@@ -108,5 +156,8 @@ pub fn row_stride(rows: u32) -> u32 {
         a
     };
     let ideal = (rows as f64 / 1.618_033_988_749_895).round() as u32;
-    (0..rows).flat_map(|d| [ideal.saturating_sub(d), ideal + d]).find(|&s| s >= 1 && s < rows && gcd(s, rows) == 1).unwrap_or(1)
+    (0..rows)
+        .flat_map(|d| [ideal.saturating_sub(d), ideal + d])
+        .find(|&s| s >= 1 && s < rows && gcd(s, rows) == 1)
+        .unwrap_or(1)
 }

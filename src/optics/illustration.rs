@@ -43,7 +43,15 @@ pub fn tone_light(c_v: [f64; 3], n: [f64; 3], l: [f64; 3], i: f64, k_td: f64, k_
 }
 
 /// Tone shading over all lights: k_ta c_v + Σ (I_t + k_td I_o).
-pub fn tone(c_v: [f64; 3], n: [f64; 3], lights: &[([f64; 3], f64)], k_ta: f64, k_td: f64, k_ty: f64, k_tb: f64) -> [f64; 3] {
+pub fn tone(
+    c_v: [f64; 3],
+    n: [f64; 3],
+    lights: &[([f64; 3], f64)],
+    k_ta: f64,
+    k_td: f64,
+    k_ty: f64,
+    k_tb: f64,
+) -> [f64; 3] {
     let mut c = c_v.map(|x| k_ta * x);
     for &(l, i) in lights {
         let t = tone_light(c_v, n, l, i, k_td, k_ty, k_tb);

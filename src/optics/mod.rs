@@ -29,7 +29,11 @@ pub fn safe_pow(x: f64, e: f64) -> f64 {
     }
     let x = if x.is_nan() { 0.0 } else { x.max(0.0) };
     let r = x.powf(e);
-    if r.is_finite() { r } else { f64::MAX }
+    if r.is_finite() {
+        r
+    } else {
+        f64::MAX
+    }
 }
 
 /// An associated (premultiplied) RGBA sample or accumulation.
@@ -44,7 +48,14 @@ impl Rgba {
     #[inline]
     pub fn over(self, back: Rgba) -> Rgba {
         let t = 1.0 - self.a;
-        Rgba { c: [self.c[0] + t * back.c[0], self.c[1] + t * back.c[1], self.c[2] + t * back.c[2]], a: self.a + t * back.a }
+        Rgba {
+            c: [
+                self.c[0] + t * back.c[0],
+                self.c[1] + t * back.c[1],
+                self.c[2] + t * back.c[2],
+            ],
+            a: self.a + t * back.a,
+        }
     }
 }
 
@@ -71,7 +82,10 @@ impl FrontToBack {
         self.t *= 1.0 - s.a;
     }
     pub fn result(&self) -> Rgba {
-        Rgba { c: self.c, a: 1.0 - self.t }
+        Rgba {
+            c: self.c,
+            a: 1.0 - self.t,
+        }
     }
 }
 
@@ -96,7 +110,11 @@ pub fn composite_front_to_back(samples: &[Rgba]) -> Rgba {
 /// φ(x) = (1 − e^{−x})/x with φ(0) = 1 (SPEC §3.3).
 #[inline]
 pub fn phi(x: f64) -> f64 {
-    if x.abs() < 1e-12 { 1.0 - 0.5 * x } else { -(-x).exp_m1() / x }
+    if x.abs() < 1e-12 {
+        1.0 - 0.5 * x
+    } else {
+        -(-x).exp_m1() / x
+    }
 }
 
 /// Emission–absorption over length D with constant extinction τ and constant source g, seen

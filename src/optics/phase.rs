@@ -14,17 +14,25 @@ pub const MAX_HG_G: f64 = 1.0 - 1e-3;
 pub enum Phase {
     Isotropic,
     /// Φ = 1 + x1 cos θ, |x1| ≤ 1.
-    Linear { x1: f64 },
+    Linear {
+        x1: f64,
+    },
     /// Lambert sphere (back-scattering): Φ = (8/3π)(sin θ − θ cos θ).
     LambertSphere,
     /// Φ = (3/4)(1 + cos² θ).
     Rayleigh,
     /// Henyey–Greenstein, g > 0 forward.
-    HenyeyGreenstein { g: f64 },
+    HenyeyGreenstein {
+        g: f64,
+    },
     /// Φ tabulated at evenly spaced θ from 0 to π (normalised on use).
-    Tabulated { values: Vec<f64> },
+    Tabulated {
+        values: Vec<f64>,
+    },
     /// Σ wᵢ pᵢ / Σ wᵢ.
-    Mixture { terms: Vec<WeightedPhase> },
+    Mixture {
+        terms: Vec<WeightedPhase>,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -92,7 +100,11 @@ impl Phase {
 
 /// Henyey–Greenstein density with the cancellation-free denominator of SPEC §5.3.
 pub fn hg(g: f64, x: f64) -> f64 {
-    let d = if g >= 0.0 { (1.0 - g) * (1.0 - g) + 2.0 * g * (1.0 - x) } else { (1.0 + g) * (1.0 + g) - 2.0 * g * (1.0 + x) };
+    let d = if g >= 0.0 {
+        (1.0 - g) * (1.0 - g) + 2.0 * g * (1.0 - x)
+    } else {
+        (1.0 + g) * (1.0 + g) - 2.0 * g * (1.0 + x)
+    };
     (1.0 - g * g) / (4.0 * PI * d.max(1e-12).powf(1.5))
 }
 
@@ -118,7 +130,11 @@ fn tabulated(values: &[f64], x: f64) -> f64 {
         let f = |t: f64| -(v0 + m * (t - t0)) * t.cos() + m * t.sin();
         integral += f(t1) - f(t0);
     }
-    let avg = if values.len() == 1 { values[0].max(0.0) } else { 0.5 * integral };
+    let avg = if values.len() == 1 {
+        values[0].max(0.0)
+    } else {
+        0.5 * integral
+    };
     if avg <= 0.0 {
         return 1.0 / (4.0 * PI);
     }

@@ -26,7 +26,13 @@ pub struct Preset {
 
 impl Default for Preset {
     fn default() -> Self {
-        Preset { version: VERSION, name: "default".into(), description: String::new(), volume: None, params: RenderParams::default() }
+        Preset {
+            version: VERSION,
+            name: "default".into(),
+            description: String::new(),
+            volume: None,
+            params: RenderParams::default(),
+        }
     }
 }
 
@@ -37,9 +43,17 @@ pub enum PresetError {
     #[error("{path}: not valid preset JSON: {message}")]
     Parse { path: String, message: String },
     #[error("{path}: field `{field}`: {message}")]
-    Invalid { path: String, field: String, message: String },
+    Invalid {
+        path: String,
+        field: String,
+        message: String,
+    },
     #[error("{path}: --set {field}: {message}")]
-    Set { path: String, field: String, message: String },
+    Set {
+        path: String,
+        field: String,
+        message: String,
+    },
 }
 
 /// A loaded preset and what was noticed on the way.
@@ -54,21 +68,39 @@ impl Preset {
     /// Parses preset JSON (`origin` names the source in errors), validates it and lists the
     /// unknown fields.
     pub fn from_json(text: &str, origin: &str) -> Result<Loaded, PresetError> {
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| PresetError::Parse { path: origin.into(), message: e.to_string() })?;
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| PresetError::Parse {
+            path: origin.into(),
+            message: e.to_string(),
+        })?;
         Self::from_value(value, origin)
     }
 
     pub fn from_value(value: serde_json::Value, origin: &str) -> Result<Loaded, PresetError> {
         if let Some(v) = value.get("version").and_then(|v| v.as_u64()) {
             if v > VERSION as u64 {
-                return Err(PresetError::Invalid { path: origin.into(), field: "version".into(), message: format!("this build reads versions up to {VERSION}, found {v}") });
+                return Err(PresetError::Invalid {
+                    path: origin.into(),
+                    field: "version".into(),
+                    message: format!("this build reads versions up to {VERSION}, found {v}"),
+                });
             }
         }
-        let preset = parse(&value).map_err(|(field, message)| PresetError::Invalid { path: origin.into(), field, message })?;
-        let known = serde_json::to_value(&preset).map_err(|e| PresetError::Parse { path: origin.into(), message: e.to_string() })?;
+        let preset = parse(&value).map_err(|(field, message)| PresetError::Invalid {
+            path: origin.into(),
+            field,
+            message,
+        })?;
+        let known = serde_json::to_value(&preset).map_err(|e| PresetError::Parse {
+            path: origin.into(),
+            message: e.to_string(),
+        })?;
         let mut warnings = Vec::new();
         unknown_fields(&value, &known, "", &mut warnings);
-        preset.validate().map_err(|(field, message)| PresetError::Invalid { path: origin.into(), field, message })?;
+        preset.validate().map_err(|(field, message)| PresetError::Invalid {
+            path: origin.into(),
+            field,
+            message,
+        })?;
         Ok(Loaded { preset, warnings })
     }
 
@@ -76,7 +108,10 @@ impl Preset {
     /// folder, where a file is there (a shipped preset names `../../shared/data/…` from
     /// `presets/`), else as it stands (relative to the working directory).
     pub fn load(path: &Path) -> Result<Loaded, PresetError> {
-        let text = std::fs::read_to_string(path).map_err(|e| PresetError::Io { path: path.display().to_string(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| PresetError::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
         let mut l = Self::from_json(&text, &path.display().to_string())?;
         if let (Some(spec), Some(dir)) = (&l.preset.volume, path.parent()) {
             let relative = !spec.starts_with("synth:") && Path::new(spec).is_relative();
@@ -91,8 +126,14 @@ impl Preset {
     /// Writes the preset atomically: a temporary file beside it, then a rename, so an interrupted
     /// save never leaves a half-written preset.
     pub fn save(&self, path: &Path) -> Result<(), PresetError> {
-        let io = |e| PresetError::Io { path: path.display().to_string(), source: e };
-        let text = serde_json::to_string_pretty(self).map_err(|e| PresetError::Parse { path: path.display().to_string(), message: e.to_string() })?;
+        let io = |e| PresetError::Io {
+            path: path.display().to_string(),
+            source: e,
+        };
+        let text = serde_json::to_string_pretty(self).map_err(|e| PresetError::Parse {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
         let tmp = path.with_extension(format!("json.tmp{}", std::process::id()));
         std::fs::write(&tmp, text + "\n").map_err(io)?;
         std::fs::rename(&tmp, path).map_err(|e| {
@@ -108,17 +149,25 @@ impl Preset {
     /// Overrides one field by its dotted path with a JSON value (`optics.model="absorption-only"`,
     /// `transfer.one_d.opacity.1.opacity=0.3`). An unknown path is refused.
     pub fn set(&self, path: &str, json: &str, origin: &str) -> Result<Preset, PresetError> {
-        let err = |message: String| PresetError::Set { path: origin.into(), field: path.into(), message };
-        let new: serde_json::Value = serde_json::from_str(json).map_err(|e| err(format!("the value {json:?} is not JSON: {e}")))?;
+        let err = |message: String| PresetError::Set {
+            path: origin.into(),
+            field: path.into(),
+            message,
+        };
+        let new: serde_json::Value =
+            serde_json::from_str(json).map_err(|e| err(format!("the value {json:?} is not JSON: {e}")))?;
         let mut v = serde_json::to_value(self).map_err(|e| err(e.to_string()))?;
         let mut cur = &mut v;
         for part in path.split('.') {
             cur = match cur {
-                serde_json::Value::Object(m) => m.get_mut(part).ok_or_else(|| err(format!("no field `{part}` here")))?,
+                serde_json::Value::Object(m) => {
+                    m.get_mut(part).ok_or_else(|| err(format!("no field `{part}` here")))?
+                }
                 serde_json::Value::Array(a) => {
                     let i: usize = part.parse().map_err(|_| err(format!("`{part}` is not an index")))?;
                     let len = a.len();
-                    a.get_mut(i).ok_or_else(|| err(format!("index {i} is past the end ({len} entries)")))?
+                    a.get_mut(i)
+                        .ok_or_else(|| err(format!("index {i} is past the end ({len} entries)")))?
                 }
                 _ => return Err(err(format!("`{part}` is below a plain value"))),
             };
@@ -135,11 +184,27 @@ impl Preset {
     /// Checks every value against its allowed range; returns the offending field's dotted path.
     pub fn validate(&self) -> Result<(), (String, String)> {
         let p = &self.params;
-        let finite = |f: &str, x: f64| if x.is_finite() { Ok(()) } else { Err((f.to_string(), format!("must be a finite number, found {x}"))) };
-        let range = |f: &str, x: f64, lo: f64, hi: f64| {
-            if x.is_finite() && x >= lo && x <= hi { Ok(()) } else { Err((f.to_string(), format!("must be in [{lo}, {hi}], found {x}"))) }
+        let finite = |f: &str, x: f64| {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err((f.to_string(), format!("must be a finite number, found {x}")))
+            }
         };
-        let positive = |f: &str, x: f64| if x.is_finite() && x > 0.0 { Ok(()) } else { Err((f.to_string(), format!("must be a finite number > 0, found {x}"))) };
+        let range = |f: &str, x: f64, lo: f64, hi: f64| {
+            if x.is_finite() && x >= lo && x <= hi {
+                Ok(())
+            } else {
+                Err((f.to_string(), format!("must be in [{lo}, {hi}], found {x}")))
+            }
+        };
+        let positive = |f: &str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err((f.to_string(), format!("must be a finite number > 0, found {x}")))
+            }
+        };
         let color = |f: &str, c: [f64; 3]| -> Result<(), (String, String)> {
             for (k, x) in c.iter().enumerate() {
                 range(&format!("{f}.{k}"), *x, 0.0, 1e6)?;
@@ -165,15 +230,26 @@ impl Preset {
             finite(&format!("transfer.one_d.opacity.{i}.value"), q.value)?;
             range(&format!("transfer.one_d.opacity.{i}.opacity"), q.opacity, 0.0, 1.0)?;
         }
-        for (name, pts) in [("color", t1.color.iter().map(|q| q.value).collect::<Vec<_>>()), ("opacity", t1.opacity.iter().map(|q| q.value).collect())] {
+        for (name, pts) in [
+            ("color", t1.color.iter().map(|q| q.value).collect::<Vec<_>>()),
+            ("opacity", t1.opacity.iter().map(|q| q.value).collect()),
+        ] {
             if let Some(i) = pts.windows(2).position(|w| w[1] < w[0]) {
-                return Err((format!("transfer.one_d.{name}.{}.value", i + 1), "points must be sorted by value".into()));
+                return Err((
+                    format!("transfer.one_d.{name}.{}.value", i + 1),
+                    "points must be sorted by value".into(),
+                ));
             }
         }
         if let Some(g) = &t1.gradient_opacity {
             for (i, q) in g.iter().enumerate() {
                 range(&format!("transfer.one_d.gradient_opacity.{i}.value"), q.value, 0.0, 1.0)?;
-                range(&format!("transfer.one_d.gradient_opacity.{i}.opacity"), q.opacity, 0.0, 1e3)?;
+                range(
+                    &format!("transfer.one_d.gradient_opacity.{i}.opacity"),
+                    q.opacity,
+                    0.0,
+                    1e3,
+                )?;
             }
         }
         let t2 = &p.transfer.two_d;
@@ -183,11 +259,39 @@ impl Preset {
             color(&format!("transfer.two_d.widgets.{i}.color"), w.color)?;
             use crate::transfer::WidgetShape::*;
             let nums: Vec<(&str, f64)> = match w.shape {
-                Box { value_min, value_max, gradient_min, gradient_max } => vec![("value_min", value_min), ("value_max", value_max), ("gradient_min", gradient_min), ("gradient_max", gradient_max)],
-                Triangle { value, half_width, gradient_min, gradient_max } => vec![("value", value), ("half_width", half_width), ("gradient_min", gradient_min), ("gradient_max", gradient_max)],
-                Gaussian { value, gradient, sigma_value, sigma_gradient } => {
+                Box {
+                    value_min,
+                    value_max,
+                    gradient_min,
+                    gradient_max,
+                } => vec![
+                    ("value_min", value_min),
+                    ("value_max", value_max),
+                    ("gradient_min", gradient_min),
+                    ("gradient_max", gradient_max),
+                ],
+                Triangle {
+                    value,
+                    half_width,
+                    gradient_min,
+                    gradient_max,
+                } => vec![
+                    ("value", value),
+                    ("half_width", half_width),
+                    ("gradient_min", gradient_min),
+                    ("gradient_max", gradient_max),
+                ],
+                Gaussian {
+                    value,
+                    gradient,
+                    sigma_value,
+                    sigma_gradient,
+                } => {
                     positive(&format!("transfer.two_d.widgets.{i}.shape.sigma_value"), sigma_value)?;
-                    positive(&format!("transfer.two_d.widgets.{i}.shape.sigma_gradient"), sigma_gradient)?;
+                    positive(
+                        &format!("transfer.two_d.widgets.{i}.shape.sigma_gradient"),
+                        sigma_gradient,
+                    )?;
                     vec![("value", value), ("gradient", gradient)]
                 }
             };
@@ -202,7 +306,11 @@ impl Preset {
         range("optics.max_bounces", o.max_bounces as f64, 0.0, 1000.0)?;
         validate_phase(&o.phase, "optics.phase")?;
         let s = &p.shading;
-        for (f, x) in [("shading.ambient", s.ambient), ("shading.diffuse", s.diffuse), ("shading.specular", s.specular)] {
+        for (f, x) in [
+            ("shading.ambient", s.ambient),
+            ("shading.diffuse", s.diffuse),
+            ("shading.specular", s.specular),
+        ] {
             range(f, x, 0.0, 100.0)?;
         }
         range("shading.specular_power", s.specular_power, 0.0, 1e4)?;
@@ -211,7 +319,10 @@ impl Preset {
             color(&format!("shading.lights.{i}.color"), l.color)?;
             let d = l.direction;
             if !(d.iter().all(|x| x.is_finite()) && d.iter().any(|x| *x != 0.0)) {
-                return Err((format!("shading.lights.{i}.direction"), format!("must be a finite non-zero vector, found {d:?}")));
+                return Err((
+                    format!("shading.lights.{i}.direction"),
+                    format!("must be a finite non-zero vector, found {d:?}"),
+                ));
             }
         }
         let il = &p.illustration;
@@ -219,7 +330,12 @@ impl Preset {
         for (f, x, lo, hi) in illustration_ranges(&mut coefficients) {
             range(f, *x, lo, hi)?;
         }
-        range("illustration.halo_radius_voxels", il.halo_radius_voxels as f64, 1.0, 8.0)?;
+        range(
+            "illustration.halo_radius_voxels",
+            il.halo_radius_voxels as f64,
+            1.0,
+            8.0,
+        )?;
         color("illustration.c_b", il.c_b)?;
         color("illustration.halo_color", il.halo_color)?;
         if let Some(g) = il.gradient_normaliser {
@@ -238,12 +354,18 @@ impl Preset {
 fn validate_phase(ph: &crate::optics::phase::Phase, f: &str) -> Result<(), (String, String)> {
     use crate::optics::phase::{Phase, MAX_HG_G};
     match ph {
-        Phase::Linear { x1 } if !(x1.is_finite() && x1.abs() <= 1.0) => Err((format!("{f}.x1"), format!("must be in [-1, 1], found {x1}"))),
-        Phase::HenyeyGreenstein { g } if !(g.is_finite() && g.abs() <= MAX_HG_G) => {
-            Err((format!("{f}.g"), format!("must be in [-{MAX_HG_G}, {MAX_HG_G}] (|g| → 1 is a delta), found {g}")))
+        Phase::Linear { x1 } if !(x1.is_finite() && x1.abs() <= 1.0) => {
+            Err((format!("{f}.x1"), format!("must be in [-1, 1], found {x1}")))
         }
+        Phase::HenyeyGreenstein { g } if !(g.is_finite() && g.abs() <= MAX_HG_G) => Err((
+            format!("{f}.g"),
+            format!("must be in [-{MAX_HG_G}, {MAX_HG_G}] (|g| → 1 is a delta), found {g}"),
+        )),
         Phase::Tabulated { values } if values.is_empty() || values.iter().any(|v| !(v.is_finite() && *v >= 0.0)) => {
-            Err((format!("{f}.values"), "must be a non-empty list of finite values ≥ 0".into()))
+            Err((
+                format!("{f}.values"),
+                "must be a non-empty list of finite values ≥ 0".into(),
+            ))
         }
         Phase::Mixture { terms } => {
             if terms.is_empty() {
@@ -251,7 +373,10 @@ fn validate_phase(ph: &crate::optics::phase::Phase, f: &str) -> Result<(), (Stri
             }
             for (i, t) in terms.iter().enumerate() {
                 if !(t.weight.is_finite() && t.weight >= 0.0) {
-                    return Err((format!("{f}.terms.{i}.weight"), format!("must be finite and ≥ 0, found {}", t.weight)));
+                    return Err((
+                        format!("{f}.terms.{i}.weight"),
+                        format!("must be finite and ≥ 0, found {}", t.weight),
+                    ));
                 }
                 validate_phase(&t.phase, &format!("{f}.terms.{i}.phase"))?;
             }
@@ -273,7 +398,10 @@ fn parse(v: &serde_json::Value) -> Result<Preset, (String, String)> {
     let field = |k: &str, e: String| (k.to_string(), e);
     let version = match take("version") {
         None => d.version,
-        Some(x) => x.as_u64().and_then(|x| u32::try_from(x).ok()).ok_or_else(|| field("version", format!("expected a whole number, found {x}")))?,
+        Some(x) => x
+            .as_u64()
+            .and_then(|x| u32::try_from(x).ok())
+            .ok_or_else(|| field("version", format!("expected a whole number, found {x}")))?,
     };
     let text = |x: Option<serde_json::Value>, k: &str, def: String| -> Result<String, (String, String)> {
         match x {
@@ -291,9 +419,18 @@ fn parse(v: &serde_json::Value) -> Result<Preset, (String, String)> {
     };
     let params: RenderParams = serde_path_to_error::deserialize(serde_json::Value::Object(body)).map_err(|e| {
         let path = e.path().to_string();
-        (if path == "." { "(top level)".into() } else { path }, e.into_inner().to_string())
+        (
+            if path == "." { "(top level)".into() } else { path },
+            e.into_inner().to_string(),
+        )
     })?;
-    Ok(Preset { version, name, description, volume, params })
+    Ok(Preset {
+        version,
+        name,
+        description,
+        volume,
+        params,
+    })
 }
 
 /// Every illustration coefficient with its preset path and valid range (the validation's table;
@@ -327,7 +464,11 @@ fn unknown_fields(input: &serde_json::Value, known: &serde_json::Value, prefix: 
     match (input, known) {
         (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
             for (k, v) in a {
-                let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
                 match b.get(k) {
                     None => out.push(p),
                     Some(kv) => unknown_fields(v, kv, &p, out),
@@ -348,5 +489,7 @@ pub const DEFAULT_JSON: &str = include_str!("../../presets/default.json");
 
 /// The built-in default preset of the studio (`presets/default.json`).
 pub fn studio_default() -> Preset {
-    Preset::from_json(DEFAULT_JSON, "presets/default.json").map(|l| l.preset).unwrap_or_default()
+    Preset::from_json(DEFAULT_JSON, "presets/default.json")
+        .map(|l| l.preset)
+        .unwrap_or_default()
 }

@@ -22,18 +22,30 @@ pub fn dot(a: V3, b: V3) -> f64 {
 }
 #[inline]
 pub fn cross(a: V3, b: V3) -> V3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 #[inline]
 pub fn normalize(a: V3) -> V3 {
     let n = dot(a, a).sqrt();
-    if n > 0.0 && n.is_finite() { scale(a, 1.0 / n) } else { [0.0, 0.0, 1.0] }
+    if n > 0.0 && n.is_finite() {
+        scale(a, 1.0 / n)
+    } else {
+        [0.0, 0.0, 1.0]
+    }
 }
 
 /// `n` turned toward the viewer direction `v` (two-sided lighting).
 #[inline]
 pub fn facing(n: V3, v: V3) -> V3 {
-    if dot(n, v) < 0.0 { scale(n, -1.0) } else { n }
+    if dot(n, v) < 0.0 {
+        scale(n, -1.0)
+    } else {
+        n
+    }
 }
 
 /// The camera's frame and projection, ready to make rays.
@@ -51,9 +63,16 @@ pub struct View {
 
 impl View {
     pub fn new(c: &Camera, width: usize, height: usize) -> View {
-        let (a, e) = (c.azimuth_deg.to_radians(), c.elevation_deg.clamp(-89.999, 89.999).to_radians());
+        let (a, e) = (
+            c.azimuth_deg.to_radians(),
+            c.elevation_deg.clamp(-89.999, 89.999).to_radians(),
+        );
         let dir = [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()];
-        let distance = if c.distance.is_finite() && c.distance > 0.0 { c.distance } else { 1.0 };
+        let distance = if c.distance.is_finite() && c.distance > 0.0 {
+            c.distance
+        } else {
+            1.0
+        };
         let eye = add(c.target, scale(dir, distance));
         let forward = scale(dir, -1.0);
         let right = normalize(cross(forward, [0.0, 0.0, 1.0]));
@@ -62,7 +81,15 @@ impl View {
             Projection::Perspective => (c.fov_y_deg.clamp(1e-3, 179.0).to_radians() / 2.0).tan(),
             Projection::Orthographic => (c.ortho_height.abs().max(1e-9)) / 2.0,
         };
-        View { eye, forward, right, up, projection: c.projection, half_height, aspect: width as f64 / height.max(1) as f64 }
+        View {
+            eye,
+            forward,
+            right,
+            up,
+            projection: c.projection,
+            half_height,
+            aspect: width as f64 / height.max(1) as f64,
+        }
     }
 
     /// The ray through pixel centre (px, py) of a `width × height` image (py = 0 at the top):
@@ -72,11 +99,23 @@ impl View {
         let y = 1.0 - 2.0 * (py + 0.5) / height as f64;
         match self.projection {
             Projection::Perspective => {
-                let d = add(self.forward, add(scale(self.right, x * self.half_height), scale(self.up, y * self.half_height)));
+                let d = add(
+                    self.forward,
+                    add(
+                        scale(self.right, x * self.half_height),
+                        scale(self.up, y * self.half_height),
+                    ),
+                );
                 (self.eye, normalize(d))
             }
             Projection::Orthographic => {
-                let o = add(self.eye, add(scale(self.right, x * self.half_height), scale(self.up, y * self.half_height)));
+                let o = add(
+                    self.eye,
+                    add(
+                        scale(self.right, x * self.half_height),
+                        scale(self.up, y * self.half_height),
+                    ),
+                );
                 (o, self.forward)
             }
         }
@@ -84,7 +123,10 @@ impl View {
 
     /// A view-space direction (x right, y up, z toward the eye) in world space.
     pub fn to_world(&self, d: V3) -> V3 {
-        normalize(add(add(scale(self.right, d[0]), scale(self.up, d[1])), scale(self.forward, -d[2])))
+        normalize(add(
+            add(scale(self.right, d[0]), scale(self.up, d[1])),
+            scale(self.forward, -d[2]),
+        ))
     }
 }
 

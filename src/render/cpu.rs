@@ -58,7 +58,11 @@ fn next_id() -> u64 {
 /// World units per physical unit: the volume's longest extent becomes 2 (the box [−1, 1]).
 fn world_scale(vol: &Volume) -> f64 {
     let max_extent = vol.extent().iter().cloned().fold(0.0, f64::max);
-    if max_extent > 0.0 { 2.0 / max_extent } else { 1.0 }
+    if max_extent > 0.0 {
+        2.0 / max_extent
+    } else {
+        1.0
+    }
 }
 
 /// How integer samples of 8 or 16 bits were stored: data = (code − bias)·scale + offset, with
@@ -79,7 +83,11 @@ impl StoredWidth {
 
     /// The bias of a signed type.
     pub fn bias(&self) -> f64 {
-        if self.signed { (1u64 << (self.bits - 1)) as f64 } else { 0.0 }
+        if self.signed {
+            (1u64 << (self.bits - 1)) as f64
+        } else {
+            0.0
+        }
     }
 
     /// The unsigned code of a data-unit value of such a volume (exact: the value came from
@@ -105,7 +113,11 @@ impl Scene {
             .into_par_iter()
             .map(|i| {
                 let x = vol.to_data_units(vol.data.get_f64(t * n + i));
-                if x.is_finite() { x as f32 } else { lo as f32 }
+                if x.is_finite() {
+                    x as f32
+                } else {
+                    lo as f32
+                }
             })
             .collect();
         let stored = {
@@ -117,7 +129,13 @@ impl Scene {
                 I16(_) => (16, true),
                 _ => (0, false),
             };
-            (bits > 0 && vol.value_scale != 0.0 && vol.value_scale.is_finite() && vol.value_offset.is_finite()).then_some(StoredWidth { bits, signed, scale: vol.value_scale, offset: vol.value_offset })
+            (bits > 0 && vol.value_scale != 0.0 && vol.value_scale.is_finite() && vol.value_offset.is_finite())
+                .then_some(StoredWidth {
+                    bits,
+                    signed,
+                    scale: vol.value_scale,
+                    offset: vol.value_offset,
+                })
         };
         let world_scale = world_scale(vol);
         let half = vol.extent().map(|e| 0.5 * e * world_scale);
@@ -153,7 +171,8 @@ impl Scene {
     /// `Scene::new(vol, t, params, width, height)`.
     pub fn set_params(&mut self, vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) {
         let t = t.min(vol.timesteps.saturating_sub(1));
-        let regrad = params.needs_gradients() && (self.grads.is_none() || params.quality.gradient != self.params.quality.gradient);
+        let regrad = params.needs_gradients()
+            && (self.grads.is_none() || params.quality.gradient != self.params.quality.gradient);
         if regrad {
             // Gradients of the (reoriented) volume in data units per physical unit, rescaled to
             // the normalised world frame.
@@ -199,7 +218,17 @@ impl Scene {
             .shading
             .lights
             .iter()
-            .map(|l| (if l.headlight { self.view.to_world(l.direction) } else { normalize(l.direction) }, l.intensity, l.color))
+            .map(|l| {
+                (
+                    if l.headlight {
+                        self.view.to_world(l.direction)
+                    } else {
+                        normalize(l.direction)
+                    },
+                    l.intensity,
+                    l.color,
+                )
+            })
             .collect();
         self.light_dirs = self.lights.iter().map(|l| (l.0, l.1)).collect();
     }
@@ -257,7 +286,8 @@ impl Scene {
 
     /// Renders the image.
     pub fn render(&self, width: usize, height: usize) -> Image {
-        self.render_unless(width, height, &AtomicBool::new(false)).expect("never cancelled")
+        self.render_unless(width, height, &AtomicBool::new(false))
+            .expect("never cancelled")
     }
 
     /// As [`Scene::render`], but gives up (None) once `cancel` is set: every pixel looks at it
@@ -287,14 +317,25 @@ impl Scene {
             if p.transparent_background {
                 [c[0], c[1], c[2], a]
             } else {
-                [c[0] + (1.0 - a) * bg[0], c[1] + (1.0 - a) * bg[1], c[2] + (1.0 - a) * bg[2], 1.0]
+                [
+                    c[0] + (1.0 - a) * bg[0],
+                    c[1] + (1.0 - a) * bg[1],
+                    c[2] + (1.0 - a) * bg[2],
+                    1.0,
+                ]
             }
         };
-        let Some((t0, t1)) = intersect_box(o, d, self.half) else { return out([0.0; 3], 0.0) };
+        let Some((t0, t1)) = intersect_box(o, d, self.half) else {
+            return out([0.0; 3], 0.0);
+        };
         if p.optics.model == OpticalModel::MultipleScattering {
             return self.path_traced(px, py, w, o, d, t0, t1);
         }
-        let jitter = if p.quality.jitter { hash01(px as u64, py as u64, 0) } else { 0.0 };
+        let jitter = if p.quality.jitter {
+            hash01(px as u64, py as u64, 0)
+        } else {
+            0.0
+        };
         let len = t1 - t0;
         let n = (((len / self.ds) - jitter).floor().max(0.0) as usize + 1).min(MAX_SAMPLES_PER_RAY);
         // Sample i at t0 + (i + jitter)·ds, for the projections and the isosurface search; the
@@ -304,11 +345,14 @@ impl Scene {
             OpticalModel::Mip | OpticalModel::Minip | OpticalModel::Average => {
                 // Over the samples the transfer function makes visible (opacity > 0), so that air
                 // around an object does not decide a minimum or dilute an average.
-                let (mut acc, mut count) = (match p.optics.model {
-                    OpticalModel::Mip => f64::NEG_INFINITY,
-                    OpticalModel::Minip => f64::INFINITY,
-                    _ => 0.0,
-                }, 0usize);
+                let (mut acc, mut count) = (
+                    match p.optics.model {
+                        OpticalModel::Mip => f64::NEG_INFINITY,
+                        OpticalModel::Minip => f64::INFINITY,
+                        _ => 0.0,
+                    },
+                    0usize,
+                );
                 for i in 0..n {
                     let v = self.value(add(o, scale(d, sample_t(i))));
                     if self.classify_value(v, 0.0).1 <= 0.0 {
@@ -329,7 +373,10 @@ impl Scene {
                 }
                 out(self.classify_color(acc), 1.0)
             }
-            OpticalModel::Isosurface => self.isosurface(o, d, n, &sample_t).map(|c| out(c, 1.0)).unwrap_or_else(|| out([0.0; 3], 0.0)),
+            OpticalModel::Isosurface => self
+                .isosurface(o, d, n, &sample_t)
+                .map(|c| out(c, 1.0))
+                .unwrap_or_else(|| out([0.0; 3], 0.0)),
             _ => {
                 let r_unit = 1.0 / self.opacity_unit_distance();
                 let mut samples: Vec<Rgba> = Vec::new();
@@ -341,10 +388,18 @@ impl Scene {
                 // exit. Jittered, off = jitter − 1, and segment 0 is the part of the ray before
                 // the first jittered start, from t0 with its true length (SPEC §11.3: without it
                 // the ray lost jitter·ds of its depth, half a step on average); unjittered, off = 0.
-                let (off, segments) = if p.quality.jitter { (jitter - 1.0, n + 1) } else { (0.0, n) };
+                let (off, segments) = if p.quality.jitter {
+                    (jitter - 1.0, n + 1)
+                } else {
+                    (0.0, n)
+                };
                 let segment = |k: usize| {
                     let a = t0 + (k as f64 + off) * self.ds;
-                    if a < t0 { (t0, ((a + self.ds).min(t1) - t0).clamp(0.0, self.ds)) } else { (a, (t1 - a).clamp(0.0, self.ds)) }
+                    if a < t0 {
+                        (t0, ((a + self.ds).min(t1) - t0).clamp(0.0, self.ds))
+                    } else {
+                        (a, (t1 - a).clamp(0.0, self.ds))
+                    }
                 };
                 for i in 0..segments {
                     let (t, seg) = segment(i);
@@ -369,10 +424,18 @@ impl Scene {
                         OpticalModel::AbsorptionOnly => ftb.add(Rgba { c: [0.0; 3], a: s.a }),
                         OpticalModel::SingleScattering | OpticalModel::SingleScatteringShadows => {
                             let sc = self.scatter(x, d, s);
-                            if btf { samples.push(sc) } else { ftb.add(sc) }
+                            if btf {
+                                samples.push(sc)
+                            } else {
+                                ftb.add(sc)
+                            }
                         }
                         _ => {
-                            if btf { samples.push(s) } else { ftb.add(s) }
+                            if btf {
+                                samples.push(s)
+                            } else {
+                                ftb.add(s)
+                            }
                         }
                     }
                     if !btf && p.quality.early_termination > 0.0 && ftb.t <= p.quality.early_termination {
@@ -384,10 +447,18 @@ impl Scene {
                     OpticalModel::AbsorptionOnly => {
                         // I = I0 · T: the background seen through the medium.
                         let t = ftb.t;
-                        if p.transparent_background { [0.0, 0.0, 0.0, 1.0 - t] } else { [bg[0] * t, bg[1] * t, bg[2] * t, 1.0] }
+                        if p.transparent_background {
+                            [0.0, 0.0, 0.0, 1.0 - t]
+                        } else {
+                            [bg[0] * t, bg[1] * t, bg[2] * t, 1.0]
+                        }
                     }
                     _ => {
-                        let r = if btf { optics::composite_back_to_front(&samples) } else { ftb.result() };
+                        let r = if btf {
+                            optics::composite_back_to_front(&samples)
+                        } else {
+                            ftb.result()
+                        };
                         out(r.c, r.a)
                     }
                 }
@@ -400,7 +471,11 @@ impl Scene {
             TransferKind::OneD => self.params.transfer.one_d.opacity_unit_distance,
             TransferKind::TwoD => self.params.transfer.two_d.opacity_unit_distance,
         };
-        if d.is_finite() && d > 0.0 { d } else { 1.0 }
+        if d.is_finite() && d > 0.0 {
+            d
+        } else {
+            1.0
+        }
     }
 
     // ----- reconstruction -----
@@ -428,9 +503,19 @@ impl Scene {
                     match r {
                         Reconstruction::TricubicBSpline => {
                             let s = 1.0 - t;
-                            [s * s * s / 6.0, (3.0 * t * t * t - 6.0 * t * t + 4.0) / 6.0, (-3.0 * t * t * t + 3.0 * t * t + 3.0 * t + 1.0) / 6.0, t * t * t / 6.0]
+                            [
+                                s * s * s / 6.0,
+                                (3.0 * t * t * t - 6.0 * t * t + 4.0) / 6.0,
+                                (-3.0 * t * t * t + 3.0 * t * t + 3.0 * t + 1.0) / 6.0,
+                                t * t * t / 6.0,
+                            ]
                         }
-                        _ => [(-t * t * t + 2.0 * t * t - t) / 2.0, (3.0 * t * t * t - 5.0 * t * t + 2.0) / 2.0, (-3.0 * t * t * t + 4.0 * t * t + t) / 2.0, (t * t * t - t * t) / 2.0],
+                        _ => [
+                            (-t * t * t + 2.0 * t * t - t) / 2.0,
+                            (3.0 * t * t * t - 5.0 * t * t + 2.0) / 2.0,
+                            (-3.0 * t * t * t + 4.0 * t * t + t) / 2.0,
+                            (t * t * t - t * t) / 2.0,
+                        ],
                     }
                 };
                 let b = p.map(|c| c.floor());
@@ -440,7 +525,14 @@ impl Scene {
                 for (c, wzc) in wz.iter().enumerate() {
                     for (bj, wyb) in wy.iter().enumerate() {
                         for (a, wxa) in wx.iter().enumerate() {
-                            v += wxa * wyb * wzc * self.at(b[0] as isize + a as isize - 1, b[1] as isize + bj as isize - 1, b[2] as isize + c as isize - 1);
+                            v += wxa
+                                * wyb
+                                * wzc
+                                * self.at(
+                                    b[0] as isize + a as isize - 1,
+                                    b[1] as isize + bj as isize - 1,
+                                    b[2] as isize + c as isize - 1,
+                                );
                         }
                     }
                 }
@@ -460,7 +552,9 @@ impl Scene {
         std::array::from_fn(|c| {
             let (dx, dy, dz) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
             let i = idx(b[0] + dx as f64, nx) + nx * (idx(b[1] + dy as f64, ny) + ny * idx(b[2] + dz as f64, nz));
-            let w = (if dx == 1 { f[0] } else { 1.0 - f[0] }) * (if dy == 1 { f[1] } else { 1.0 - f[1] }) * (if dz == 1 { f[2] } else { 1.0 - f[2] });
+            let w = (if dx == 1 { f[0] } else { 1.0 - f[0] })
+                * (if dy == 1 { f[1] } else { 1.0 - f[1] })
+                * (if dz == 1 { f[2] } else { 1.0 - f[2] });
             (i, w)
         })
     }
@@ -524,7 +618,16 @@ impl Scene {
 
     /// Applies the illustration terms, shading and opacity correction.
     #[allow(clippy::too_many_arguments)]
-    fn finish_sample(&self, x: V3, d: V3, dv: f64, grad: Option<(V3, f64)>, mut c: [f64; 3], mut a: f64, r: f64) -> Rgba {
+    fn finish_sample(
+        &self,
+        x: V3,
+        d: V3,
+        dv: f64,
+        grad: Option<(V3, f64)>,
+        mut c: [f64; 3],
+        mut a: f64,
+        r: f64,
+    ) -> Rgba {
         let p = &self.params;
         let il = &p.illustration;
         let v = scale(d, -1.0);
@@ -544,12 +647,22 @@ impl Scene {
                     (0..3).for_each(|k| b[k] += bb * i * lc[k] * c[k]);
                     tr = t;
                 }
-                return Rgba { c: b, a: (1.0 - tr).clamp(0.0, 1.0) };
+                return Rgba {
+                    c: b,
+                    a: (1.0 - tr).clamp(0.0, 1.0),
+                };
             }
         }
         c = self.color_terms(c, normal, v, g, dv);
-        let ac = if p.optics.opacity_correction { opacity_correct(a, r) } else { a.min(1.0) * f64::from(r > 0.0) };
-        Rgba { c: c.map(|q| q.max(0.0) * ac), a: ac }
+        let ac = if p.optics.opacity_correction {
+            opacity_correct(a, r)
+        } else {
+            a.min(1.0) * f64::from(r > 0.0)
+        };
+        Rgba {
+            c: c.map(|q| q.max(0.0) * ac),
+            a: ac,
+        }
     }
 
     /// The opacity-modulating illustration terms (boundary enhancement, silhouettes, oriented
@@ -597,7 +710,11 @@ impl Scene {
         for &(l, i, lc) in &self.lights {
             let nl = dot(n, l).max(0.0);
             let h = normalize(add(l, v));
-            let spec = if nl > 0.0 { optics::safe_pow(dot(n, h).max(0.0), s.specular_power) } else { 0.0 };
+            let spec = if nl > 0.0 {
+                optics::safe_pow(dot(n, h).max(0.0), s.specular_power)
+            } else {
+                0.0
+            };
             (0..3).for_each(|k| out[k] += i * lc[k] * (s.diffuse * nl * c[k] + s.specular * spec));
         }
         out
@@ -611,7 +728,11 @@ impl Scene {
         let mut c = s.c.map(|q| q * p.shading.ambient);
         for &(l, i, lc) in &self.lights {
             let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
-            let t = if p.optics.model == OpticalModel::SingleScatteringShadows { self.transmittance_to_light(x, l) } else { 1.0 };
+            let t = if p.optics.model == OpticalModel::SingleScatteringShadows {
+                self.transmittance_to_light(x, l)
+            } else {
+                1.0
+            };
             (0..3).for_each(|k| c[k] += p.optics.albedo * phase * t * i * lc[k] * s.c[k]);
         }
         Rgba { c, a: s.a }
@@ -619,7 +740,9 @@ impl Scene {
 
     /// Transmittance from `x` toward direction `l` out of the box (the shadow ray).
     fn transmittance_to_light(&self, x: V3, l: V3) -> f64 {
-        let Some((_, t1)) = intersect_box(x, l, self.half) else { return 1.0 };
+        let Some((_, t1)) = intersect_box(x, l, self.half) else {
+            return 1.0;
+        };
         let step = self.ds * 2.0;
         let r = step / self.opacity_unit_distance();
         let mut t = 1.0;
@@ -678,7 +801,12 @@ impl Scene {
         let mut knots: Vec<f64> = vec![0.0, 1.0];
         if (vb - vf).abs() > 0.0 {
             let tf = &self.params.transfer.one_d;
-            for k in tf.opacity.iter().map(|p| p.value).chain(tf.color.iter().map(|p| p.value)) {
+            for k in tf
+                .opacity
+                .iter()
+                .map(|p| p.value)
+                .chain(tf.color.iter().map(|p| p.value))
+            {
                 let w = (k - vf) / (vb - vf);
                 if w > 0.0 && w < 1.0 {
                     knots.push(w);
@@ -694,7 +822,10 @@ impl Scene {
                 let wm = w0 + (w1 - w0) * (j as f64 + 0.5) / SUB as f64;
                 let (c, a) = self.classify_value(vf + (vb - vf) * wm, g);
                 let ac = opacity_correct(a, r * (w1 - w0) / SUB as f64);
-                acc.add(Rgba { c: c.map(|q| q * ac), a: ac });
+                acc.add(Rgba {
+                    c: c.map(|q| q * ac),
+                    a: ac,
+                });
             }
         }
         let seg = acc.result();
@@ -705,12 +836,20 @@ impl Scene {
         }
         // Straight colour; where the segment is transparent (a halo may still darken it), the
         // transfer function's colour at its middle.
-        let mut c = if a > 0.0 { seg.c.map(|q| q / a) } else { self.classify_value(0.5 * (vf + vb), g).0 };
+        let mut c = if a > 0.0 {
+            seg.c.map(|q| q / a)
+        } else {
+            self.classify_value(0.5 * (vf + vb), g).0
+        };
         if modulates {
             // The opacity-modulating terms act on reference-distance opacity, as for a sample:
             // the segment's equivalent reference opacity 1 − (1 − α)^(1/r), modulated, then
             // corrected back to the segment's length. As ds → 0 this is the per-sample path.
-            let a_ref = if a >= 1.0 - 1e-12 { 1.0 } else { 1.0 - (1.0 - a).powf(1.0 / r) };
+            let a_ref = if a >= 1.0 - 1e-12 {
+                1.0
+            } else {
+                1.0 - (1.0 - a).powf(1.0 / r)
+            };
             let (cm, am) = self.modulate(x, scale(d, -1.0), grad, c, a_ref);
             c = cm;
             a = opacity_correct(am, r);
@@ -719,7 +858,13 @@ impl Scene {
             }
         }
         // Shading and colour terms act on the segment's straight colour.
-        let s = self.color_terms(c, unit_normal(grad), scale(d, -1.0), grad.map(|g| g.1).unwrap_or(0.0), dv);
+        let s = self.color_terms(
+            c,
+            unit_normal(grad),
+            scale(d, -1.0),
+            grad.map(|g| g.1).unwrap_or(0.0),
+            dv,
+        );
         Rgba { c: s.map(|q| q * a), a }
     }
 
@@ -746,14 +891,19 @@ impl Scene {
     }
 
     fn interpolate_field(&self, f: &[f32], x: V3) -> f64 {
-        self.corners(self.voxel_coords(x)).iter().map(|&(i, w)| w * f[i] as f64).sum()
+        self.corners(self.voxel_coords(x))
+            .iter()
+            .map(|&(i, w)| w * f[i] as f64)
+            .sum()
     }
 
     /// The halo field h_i at every voxel for the current view (SPEC §6.1), over a window of
     /// `halo_radius_voxels`. The view vector is the camera's central one.
     fn halo_field(&self) -> Vec<f32> {
         let il = &self.params.illustration;
-        let Some(g) = self.grads.as_ref() else { return vec![0.0; self.values.len()] };
+        let Some(g) = self.grads.as_ref() else {
+            return vec![0.0; self.values.len()];
+        };
         let [nx, ny, nz] = self.dims;
         let r = il.halo_radius_voxels.clamp(1, 8) as isize;
         let v = scale(self.view.forward, -1.0);
@@ -770,7 +920,11 @@ impl Scene {
                 let m = dot(q, q).sqrt();
                 if m > 0.0 {
                     let (n, gm) = (scale(q, 1.0 / m), (m / gn).clamp(0.0, 1.0));
-                    let w = if gm > 0.0 { optics::safe_pow((1.0 - dot(n, v)).clamp(0.0, 1.0), k_hse) * gm } else { 0.0 };
+                    let w = if gm > 0.0 {
+                        optics::safe_pow((1.0 - dot(n, v)).clamp(0.0, 1.0), k_hse) * gm
+                    } else {
+                        0.0
+                    };
                     (n, gm, w)
                 } else {
                     ([0.0; 3], 0.0, 0.0)
@@ -785,9 +939,18 @@ impl Scene {
                     if (dx, dy, dz) == (0, 0, 0) {
                         continue;
                     }
-                    let d = [-(dx as f64) * self.voxel_world[0], -(dy as f64) * self.voxel_world[1], -(dz as f64) * self.voxel_world[2]];
+                    let d = [
+                        -(dx as f64) * self.voxel_world[0],
+                        -(dy as f64) * self.voxel_world[1],
+                        -(dz as f64) * self.voxel_world[2],
+                    ];
                     let r2 = dot(d, d);
-                    offsets.push(([dx, dy, dz], dx + nx as isize * (dy + ny as isize * dz), scale(d, 1.0 / r2.sqrt()), 1.0 / r2));
+                    offsets.push((
+                        [dx, dy, dz],
+                        dx + nx as isize * (dy + ny as isize * dz),
+                        scale(d, 1.0 / r2.sqrt()),
+                        1.0 / r2,
+                    ));
                 }
             }
         }
@@ -882,7 +1045,9 @@ impl Scene {
                 let phi = 2.0 * std::f64::consts::PI * rng.next();
                 dir = rotate_about(dir, cos, phi);
                 x = y;
-                let Some((_, e)) = intersect_box(x, dir, self.half) else { break };
+                let Some((_, e)) = intersect_box(x, dir, self.half) else {
+                    break;
+                };
                 tmax = e;
                 // Russian roulette after a few bounces.
                 let m = thr[0].max(thr[1]).max(thr[2]);
@@ -903,7 +1068,11 @@ impl Scene {
         }
         let n = spp as f64;
         let c = sum.map(|q| if q.is_finite() { q / n } else { 0.0 });
-        if p.transparent_background { [c[0], c[1], c[2], coverage / n] } else { [c[0], c[1], c[2], 1.0] }
+        if p.transparent_background {
+            [c[0], c[1], c[2], coverage / n]
+        } else {
+            [c[0], c[1], c[2], 1.0]
+        }
     }
 
     /// The majorant extinction of delta tracking, per world unit: from the transfer function's
@@ -913,13 +1082,25 @@ impl Scene {
     pub fn path_majorant(&self) -> f64 {
         let p = &self.params;
         let (lo, hi) = self.value_range();
-        let alpha_max = p.transfer.one_d.opacity.iter().map(|q| q.value).filter(|v| *v > lo && *v < hi).chain([lo, hi]).map(|v| self.classify_value(v, 0.0).1).fold(0.0f64, f64::max).clamp(0.0, 1.0 - 1e-9);
+        let alpha_max = p
+            .transfer
+            .one_d
+            .opacity
+            .iter()
+            .map(|q| q.value)
+            .filter(|v| *v > lo && *v < hi)
+            .chain([lo, hi])
+            .map(|v| self.classify_value(v, 0.0).1)
+            .fold(0.0f64, f64::max)
+            .clamp(0.0, 1.0 - 1e-9);
         -(1.0 - alpha_max).ln() / self.opacity_unit_distance()
     }
 
     /// Transmittance toward a light by ratio tracking (unbiased, never zero-variance-free).
     fn ratio_tracking(&self, x: V3, l: V3, tau_max: f64, ds0: f64, rng: &mut Pcg) -> f64 {
-        let Some((_, t1)) = intersect_box(x, l, self.half) else { return 1.0 };
+        let Some((_, t1)) = intersect_box(x, l, self.half) else {
+            return 1.0;
+        };
         if tau_max <= 0.0 {
             return 1.0;
         }
@@ -975,10 +1156,17 @@ pub fn blend_preclassified(corners: &[(f64, [f64; 3], f64)], opacity_weighted: b
 /// A direction at angle acos(cos) from `d`, azimuth `phi`.
 fn rotate_about(d: V3, cos: f64, phi: f64) -> V3 {
     let sin = (1.0 - cos * cos).max(0.0).sqrt();
-    let a = if d[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let a = if d[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
     let u = normalize(super::camera::cross(d, a));
     let v = super::camera::cross(d, u);
-    normalize(add(add(scale(d, cos), scale(u, sin * phi.cos())), scale(v, sin * phi.sin())))
+    normalize(add(
+        add(scale(d, cos), scale(u, sin * phi.cos())),
+        scale(v, sin * phi.sin()),
+    ))
 }
 
 /// A small PCG32 generator seeded per pixel and sample, so renders are deterministic in parallel.
@@ -989,7 +1177,10 @@ pub struct Pcg {
 
 impl Pcg {
     pub fn new(seed: u64, stream: u64) -> Pcg {
-        let mut p = Pcg { state: 0, inc: (stream << 1) | 1 };
+        let mut p = Pcg {
+            state: 0,
+            inc: (stream << 1) | 1,
+        };
         p.step();
         p.state = p.state.wrapping_add(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         p.step();

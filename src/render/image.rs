@@ -43,7 +43,8 @@ impl Image {
             enc.set_color(png::ColorType::Rgba);
             enc.set_depth(png::BitDepth::Eight);
             for (k, v) in text {
-                enc.add_itxt_chunk(k.to_string(), v.to_string()).map_err(std::io::Error::other)?;
+                enc.add_itxt_chunk(k.to_string(), v.to_string())
+                    .map_err(std::io::Error::other)?;
             }
             let mut w = enc.write_header().map_err(std::io::Error::other)?;
             w.write_image_data(&self.to_rgba8()).map_err(std::io::Error::other)?;
@@ -59,7 +60,11 @@ pub fn png_text(path: &Path) -> std::io::Result<Vec<(String, String)>> {
     let dec = png::Decoder::new(std::io::BufReader::new(f));
     let reader = dec.read_info().map_err(std::io::Error::other)?;
     let info = reader.info();
-    let mut out: Vec<(String, String)> = info.uncompressed_latin1_text.iter().map(|t| (t.keyword.clone(), t.text.clone())).collect();
+    let mut out: Vec<(String, String)> = info
+        .uncompressed_latin1_text
+        .iter()
+        .map(|t| (t.keyword.clone(), t.text.clone()))
+        .collect();
     for t in &info.utf8_text {
         if let Ok(s) = t.get_text() {
             out.push((t.keyword.clone(), s));
@@ -101,6 +106,19 @@ pub fn compare(a: &Image, b: &Image) -> ImageError {
     per.sort_by(|x, y| x.total_cmp(y));
     let n = (a.pixels.len() * 3).max(1) as f64;
     let rmse = (se / n).sqrt();
-    let p99 = per.get(((per.len() as f64 * 0.99) as usize).min(per.len().saturating_sub(1))).copied().unwrap_or(0.0);
-    ImageError { rmse, max_abs: mx, mean_abs: sa / n, p99, psnr: if rmse > 0.0 { -20.0 * rmse.log10() } else { f64::INFINITY } }
+    let p99 = per
+        .get(((per.len() as f64 * 0.99) as usize).min(per.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(0.0);
+    ImageError {
+        rmse,
+        max_abs: mx,
+        mean_abs: sa / n,
+        p99,
+        psnr: if rmse > 0.0 {
+            -20.0 * rmse.log10()
+        } else {
+            f64::INFINITY
+        },
+    }
 }

@@ -103,7 +103,11 @@ pub struct Transfer {
 
 impl Default for Transfer {
     fn default() -> Self {
-        Transfer { kind: TransferKind::OneD, one_d: TransferFunction1D::default(), two_d: TransferFunction2D::default() }
+        Transfer {
+            kind: TransferKind::OneD,
+            one_d: TransferFunction1D::default(),
+            two_d: TransferFunction2D::default(),
+        }
     }
 }
 
@@ -205,7 +209,12 @@ pub struct Light {
 
 impl Default for Light {
     fn default() -> Self {
-        Light { headlight: true, direction: [0.0, 0.0, 1.0], color: [1.0; 3], intensity: 1.0 }
+        Light {
+            headlight: true,
+            direction: [0.0, 0.0, 1.0],
+            color: [1.0; 3],
+            intensity: 1.0,
+        }
     }
 }
 
@@ -233,7 +242,14 @@ pub struct Shading {
 
 impl Default for Shading {
     fn default() -> Self {
-        Shading { model: ShadingModel::None, ambient: 0.2, diffuse: 0.7, specular: 0.2, specular_power: 10.0, lights: vec![Light::default()] }
+        Shading {
+            model: ShadingModel::None,
+            ambient: 0.2,
+            diffuse: 0.7,
+            specular: 0.2,
+            specular_power: 10.0,
+            lights: vec![Light::default()],
+        }
     }
 }
 
@@ -367,7 +383,12 @@ pub enum QualityLevel {
 }
 
 impl QualityLevel {
-    pub const ALL: [QualityLevel; 4] = [QualityLevel::Preview, QualityLevel::Balanced, QualityLevel::High, QualityLevel::Reference];
+    pub const ALL: [QualityLevel; 4] = [
+        QualityLevel::Preview,
+        QualityLevel::Balanced,
+        QualityLevel::High,
+        QualityLevel::Reference,
+    ];
 
     /// The level's name as presets spell it.
     pub fn name(self) -> &'static str {
@@ -393,7 +414,10 @@ impl QualityLevel {
     /// reconstruction. Pre-classified scenes keep their classification (it is part of the
     /// look, not of the quality); only the step changes for them.
     pub fn apply(self, p: &mut RenderParams) {
-        let pre = matches!(p.optics.classification, Classification::PreSeparate | Classification::PreOpacityWeighted);
+        let pre = matches!(
+            p.optics.classification,
+            Classification::PreSeparate | Classification::PreOpacityWeighted
+        );
         if self == QualityLevel::Reference {
             let level = Some(self);
             *p = p.converged();

@@ -30,7 +30,10 @@ struct Rng(u64);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let x = self.0;
         (x ^ (x >> 29)).wrapping_mul(0xbf58476d1ce4e5b9) ^ (x >> 32)
     }
@@ -50,7 +53,15 @@ impl Rng {
             return [lo - 1.0, hi * 10.0 + 1.0, f64::NAN, f64::INFINITY][self.below(4)];
         }
         let tiny = lo + (hi - lo) * 1e-12;
-        [lo, hi, tiny, hi - (hi - lo) * 1e-12, 0.0f64.clamp(lo, hi), 1.0f64.clamp(lo, hi), lo + (hi - lo) * self.unit()][self.below(7)]
+        [
+            lo,
+            hi,
+            tiny,
+            hi - (hi - lo) * 1e-12,
+            0.0f64.clamp(lo, hi),
+            1.0f64.clamp(lo, hi),
+            lo + (hi - lo) * self.unit(),
+        ][self.below(7)]
     }
 }
 
@@ -77,12 +88,20 @@ fn volume(r: &mut Rng) -> Volume {
         0 => f32s("stress sphere", [6, 6, 6], &|x, y, z| sphere(x, y, z, 6)),
         1 => f32s("stress constant (zero gradient)", [5, 5, 5], &|_, _, _| 0.5),
         2 => f32s("stress one voxel thick", [7, 6, 1], &|x, y, _| (x + y) as f32 / 11.0),
-        3 => f32s("stress NaN voxels", [6, 6, 6], &|x, y, z| if (x + 2 * y + 3 * z) % 7 == 0 { f32::NAN } else { sphere(x, y, z, 6) }),
+        3 => f32s("stress NaN voxels", [6, 6, 6], &|x, y, z| {
+            if (x + 2 * y + 3 * z) % 7 == 0 {
+                f32::NAN
+            } else {
+                sphere(x, y, z, 6)
+            }
+        }),
         4 => f32s("stress thin slab", [1, 6, 6], &|_, y, z| (y * z) as f32 / 25.0),
         5 => {
             // 16-bit extremes: 0 and 65535 side by side.
             let dims = [6, 5, 4];
-            let d: Vec<u16> = (0..dims.iter().product::<usize>()).map(|i| if (i / 3) % 2 == 0 { 0 } else { u16::MAX }).collect();
+            let d: Vec<u16> = (0..dims.iter().product::<usize>())
+                .map(|i| if (i / 3) % 2 == 0 { 0 } else { u16::MAX })
+                .collect();
             let mut v = Volume::new("stress 16-bit extremes", dims, 1, VoxelData::U16(d));
             v.update_stats();
             v
@@ -99,7 +118,23 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
     // About one case in eight carries one invalid value.
     let bad = if r.chance(0.125) { Some(r.below(24)) } else { None };
     let il = &mut p.illustration;
-    (il.boundary, il.silhouette, il.oriented_fading, il.boundary_color, il.distance_color, il.halos, il.tone) = (r.chance(0.5), r.chance(0.5), r.chance(0.5), r.chance(0.5), r.chance(0.5), r.chance(0.3), r.chance(0.4));
+    (
+        il.boundary,
+        il.silhouette,
+        il.oriented_fading,
+        il.boundary_color,
+        il.distance_color,
+        il.halos,
+        il.tone,
+    ) = (
+        r.chance(0.5),
+        r.chance(0.5),
+        r.chance(0.5),
+        r.chance(0.5),
+        r.chance(0.5),
+        r.chance(0.3),
+        r.chance(0.4),
+    );
     for (i, (_, x, lo, hi)) in crate::preset::illustration_ranges(il).into_iter().enumerate() {
         *x = r.extreme(lo, hi, bad == Some(i));
     }
@@ -110,9 +145,18 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
     let w = if r.chance(0.3) { span * 1e-6 } else { span * 0.3 };
     let mid = lo + span * r.unit();
     p.transfer.one_d.opacity = vec![
-        crate::transfer::OpacityPoint { value: mid - w, opacity: 0.0 },
-        crate::transfer::OpacityPoint { value: mid, opacity: r.extreme(0.0, 1.0, bad == Some(19)) },
-        crate::transfer::OpacityPoint { value: mid + w, opacity: 0.0 },
+        crate::transfer::OpacityPoint {
+            value: mid - w,
+            opacity: 0.0,
+        },
+        crate::transfer::OpacityPoint {
+            value: mid,
+            opacity: r.extreme(0.0, 1.0, bad == Some(19)),
+        },
+        crate::transfer::OpacityPoint {
+            value: mid + w,
+            opacity: 0.0,
+        },
     ];
     p.transfer.one_d.opacity_unit_distance = [1e-6, 1.0, 1e6, 0.01][r.below(4)];
     p.optics.model = [
@@ -127,8 +171,17 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
         OpticalModel::Average,
         OpticalModel::Isosurface,
     ][r.below(10)];
-    p.optics.classification = [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted, Classification::PreIntegrated][r.below(4)];
-    p.optics.compositing = if r.chance(0.5) { Compositing::FrontToBack } else { Compositing::BackToFront };
+    p.optics.classification = [
+        Classification::PostClassified,
+        Classification::PreSeparate,
+        Classification::PreOpacityWeighted,
+        Classification::PreIntegrated,
+    ][r.below(4)];
+    p.optics.compositing = if r.chance(0.5) {
+        Compositing::FrontToBack
+    } else {
+        Compositing::BackToFront
+    };
     p.optics.opacity_correction = r.chance(0.8);
     p.optics.samples_per_pixel = 1 + r.below(2) as u32;
     p.optics.max_bounces = r.below(3) as u32;
@@ -147,7 +200,11 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
     }
     p.quality.early_termination = r.extreme(0.0, 0.5, false);
     p.quality.jitter = r.chance(0.5);
-    p.quality.reconstruction = [Reconstruction::Trilinear, Reconstruction::TricubicBSpline, Reconstruction::CatmullRom][r.below(3)];
+    p.quality.reconstruction = [
+        Reconstruction::Trilinear,
+        Reconstruction::TricubicBSpline,
+        Reconstruction::CatmullRom,
+    ][r.below(3)];
     p.camera.distance = [1e-6, 0.5, 3.0, 1e6][r.below(4)];
     if bad == Some(23) {
         p.camera.distance = f64::NAN;
@@ -157,28 +214,44 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
 
 /// Runs cases `first..first + n` at `size × size` pixels, on the GPU too when `gpu` holds a
 /// renderer.
-pub fn run(first: u64, n: usize, size: usize, mut gpu: Option<(&crate::gpu::GpuContext, &mut crate::gpu::RayMarcher)>) -> Report {
+pub fn run(
+    first: u64,
+    n: usize,
+    size: usize,
+    mut gpu: Option<(&crate::gpu::GpuContext, &mut crate::gpu::RayMarcher)>,
+) -> Report {
     let mut report = Report::default();
     for seed in first..first + n as u64 {
         report.cases += 1;
         let (vol, p) = case(seed);
-        let preset = Preset { params: p.clone(), ..Preset::default() };
+        let preset = Preset {
+            params: p.clone(),
+            ..Preset::default()
+        };
         if let Err((field, message)) = preset.validate() {
             if field.is_empty() || message.is_empty() {
-                report.failures.push(format!("seed {seed}: refused without naming the field ({field:?}: {message:?})"));
+                report.failures.push(format!(
+                    "seed {seed}: refused without naming the field ({field:?}: {message:?})"
+                ));
             } else {
                 report.refused += 1;
             }
             continue;
         }
-        let cpu = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| crate::render::cpu::render(&vol, 0, &p, size, size)));
+        let cpu = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            crate::render::cpu::render(&vol, 0, &p, size, size)
+        }));
         match cpu {
             Err(_) => {
-                report.failures.push(format!("seed {seed}: the CPU reference panicked on {}", vol.name));
+                report
+                    .failures
+                    .push(format!("seed {seed}: the CPU reference panicked on {}", vol.name));
                 continue;
             }
             Ok(img) if !img.is_finite() => {
-                report.failures.push(format!("seed {seed}: a non-finite CPU pixel on {}", vol.name));
+                report
+                    .failures
+                    .push(format!("seed {seed}: a non-finite CPU pixel on {}", vol.name));
                 continue;
             }
             Ok(_) => report.rendered += 1,
@@ -193,9 +266,13 @@ pub fn run(first: u64, n: usize, size: usize, mut gpu: Option<(&crate::gpu::GpuC
             }));
             match out {
                 Ok(Ok(img)) if img.is_finite() => report.gpu_rendered += 1,
-                Ok(Ok(_)) => report.failures.push(format!("seed {seed}: a non-finite GPU pixel on {}", vol.name)),
+                Ok(Ok(_)) => report
+                    .failures
+                    .push(format!("seed {seed}: a non-finite GPU pixel on {}", vol.name)),
                 Ok(Err(e)) => report.failures.push(format!("seed {seed}: the GPU failed: {e}")),
-                Err(_) => report.failures.push(format!("seed {seed}: the GPU renderer panicked on {}", vol.name)),
+                Err(_) => report
+                    .failures
+                    .push(format!("seed {seed}: the GPU renderer panicked on {}", vol.name)),
             }
         }
     }

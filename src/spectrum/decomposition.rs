@@ -30,7 +30,11 @@ pub fn gradient_squared(c: &[f64; 8], t: &[usize; 4], central: bool, inv_h: [f64
     let d = if !central {
         // t[0] is the corner; t[1..] differ from it in bit 0, 1 and 2 respectively.
         let o = t[0];
-        [(c[o ^ 1] - c[o]) * inv_h[0], (c[o ^ 2] - c[o]) * inv_h[1], (c[o ^ 4] - c[o]) * inv_h[2]]
+        [
+            (c[o ^ 1] - c[o]) * inv_h[0],
+            (c[o ^ 2] - c[o]) * inv_h[1],
+            (c[o ^ 4] - c[o]) * inv_h[2],
+        ]
     } else {
         // Vertices P, P^3, P^5, P^6 (differing in bits {0,1}, {0,2}, {1,2}): with s_x = ±g_x h_x
         // etc., f(P^3) − f(P) = s_x + s_y and so on.

@@ -23,7 +23,11 @@ impl SpectrumJob {
             .name("volstudio-spectrum".into())
             .spawn(move || compute(&volume, t, &params, &c))
             .ok();
-        SpectrumJob { timestep: t, ctl, handle }
+        SpectrumJob {
+            timestep: t,
+            ctl,
+            handle,
+        }
     }
 
     /// Adds the component counts to a finished geometric spectrum of timestep `t` (the second,
@@ -39,7 +43,11 @@ impl SpectrumJob {
                 Ok(s)
             })
             .ok();
-        SpectrumJob { timestep: t, ctl, handle }
+        SpectrumJob {
+            timestep: t,
+            ctl,
+            handle,
+        }
     }
 
     /// Fraction done, in [0, 1].
@@ -61,7 +69,9 @@ impl SpectrumJob {
         if !self.is_finished() {
             return None;
         }
-        self.handle.take().map(|h| h.join().unwrap_or(Err(SpectrumError::Cancelled)))
+        self.handle
+            .take()
+            .map(|h| h.join().unwrap_or(Err(SpectrumError::Cancelled)))
     }
 
     /// Blocks until the result is there.

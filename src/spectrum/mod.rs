@@ -32,7 +32,11 @@ pub struct SpectrumParams {
 
 impl Default for SpectrumParams {
     fn default() -> Self {
-        SpectrumParams { isovalues: 256, range: None, components: true }
+        SpectrumParams {
+            isovalues: 256,
+            range: None,
+            components: true,
+        }
     }
 }
 
@@ -66,7 +70,12 @@ pub enum SpectrumError {
     #[error("cancelled")]
     Cancelled,
     #[error("{volume}: `{field}`: expected {expected}, found {found}")]
-    Invalid { volume: String, field: &'static str, expected: String, found: String },
+    Invalid {
+        volume: String,
+        field: &'static str,
+        expected: String,
+        found: String,
+    },
 }
 
 /// Progress reporting and cancellation shared with a caller on another thread.
@@ -107,9 +116,19 @@ pub(crate) struct Grid {
 
 impl Grid {
     pub fn new(lo: f64, hi: f64, k: usize) -> Grid {
-        let mut g = Grid { lo, hi, k, ws: Vec::new(), inv_dw: 0.0 };
+        let mut g = Grid {
+            lo,
+            hi,
+            k,
+            ws: Vec::new(),
+            inv_dw: 0.0,
+        };
         g.ws = (0..k).map(|i| g.w(i)).collect();
-        g.inv_dw = if k > 1 && hi > lo { (k - 1) as f64 / (hi - lo) } else { 0.0 };
+        g.inv_dw = if k > 1 && hi > lo {
+            (k - 1) as f64 / (hi - lo)
+        } else {
+            0.0
+        };
         g
     }
 
@@ -209,14 +228,24 @@ impl Acc {
     /// [V, A, G] summed over the banks.
     fn direct_sums(&self) -> [Vec<f64>; 3] {
         let k = self.direct.len() / self.banks;
-        std::array::from_fn(|q| (0..k).map(|i| (0..self.banks).map(|b| self.direct[b * k + i][q]).sum()).collect())
+        std::array::from_fn(|q| {
+            (0..k)
+                .map(|i| (0..self.banks).map(|b| self.direct[b * k + i][q]).sum())
+                .collect()
+        })
     }
     fn merge(mut self, o: Acc) -> Acc {
         let add = |a: &mut [f64], b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-        self.direct.iter_mut().zip(&o.direct).for_each(|(a, b)| (0..3).for_each(|c| a[c] += b[c]));
+        self.direct
+            .iter_mut()
+            .zip(&o.direct)
+            .for_each(|(a, b)| (0..3).for_each(|c| a[c] += b[c]));
         add(&mut self.step, &o.step);
         for q in 0..3 {
-            self.poly[q].iter_mut().zip(&o.poly[q]).for_each(|(a, b)| (0..4).for_each(|c| a[c] += b[c]));
+            self.poly[q]
+                .iter_mut()
+                .zip(&o.poly[q])
+                .for_each(|(a, b)| (0..4).for_each(|c| a[c] += b[c]));
         }
         self.total += o.total;
         self.skipped += o.skipped;
@@ -224,12 +253,20 @@ impl Acc {
     }
 }
 
-
 /// Computes the geometric spectrum (and, if asked, the components) of timestep `t`.
 pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Result<Spectrum, SpectrumError> {
-    let invalid = |field, expected: String, found: String| SpectrumError::Invalid { volume: vol.name.clone(), field, expected, found };
+    let invalid = |field, expected: String, found: String| SpectrumError::Invalid {
+        volume: vol.name.clone(),
+        field,
+        expected,
+        found,
+    };
     if p.isovalues == 0 || p.isovalues > MAX_ISOVALUES {
-        return Err(invalid("isovalues", format!("1 to {MAX_ISOVALUES}"), p.isovalues.to_string()));
+        return Err(invalid(
+            "isovalues",
+            format!("1 to {MAX_ISOVALUES}"),
+            p.isovalues.to_string(),
+        ));
     }
     if t >= vol.timesteps {
         return Err(invalid("timestep", format!("below {}", vol.timesteps), t.to_string()));
@@ -246,7 +283,11 @@ pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Res
     let [mut volume_below, mut area, mut gradient_integral] = acc.direct_sums();
     let mut running = [[0.0f64; 4]; 3];
     let mut step = 0.0;
-    let dxdw = if k > 1 && hi > lo { (k - 1) as f64 / (hi - lo) / (0.5 * (k - 1) as f64) } else { 0.0 };
+    let dxdw = if k > 1 && hi > lo {
+        (k - 1) as f64 / (hi - lo) / (0.5 * (k - 1) as f64)
+    } else {
+        0.0
+    };
     for i in 0..k {
         step += (0..5).map(|ti| acc.step[ti * (k + 1) + i]).sum::<f64>();
         for q in 0..3 {
@@ -260,13 +301,30 @@ pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Res
         gradient_integral[i] += deriv(&running[2]) * dxdw;
     }
     // Rounding can leave −1e-18 where the exact value is 0; areas and volumes are non-negative.
-    for a in area.iter_mut().chain(gradient_integral.iter_mut()).chain(volume_below.iter_mut()) {
+    for a in area
+        .iter_mut()
+        .chain(gradient_integral.iter_mut())
+        .chain(volume_below.iter_mut())
+    {
         debug_assert!(a.is_finite(), "spectrum sums must be finite");
         *a = a.max(0.0);
     }
     let volume_above = volume_below.iter().map(|v| (acc.total - v).max(0.0)).collect();
-    let components = if p.components { Some(topology::components(vol, t, &isovalues, ctl)?) } else { None };
-    Ok(Spectrum { isovalues, area, volume_below, volume_above, gradient_integral, components, total_volume: acc.total, skipped_cells: acc.skipped })
+    let components = if p.components {
+        Some(topology::components(vol, t, &isovalues, ctl)?)
+    } else {
+        None
+    };
+    Ok(Spectrum {
+        isovalues,
+        area,
+        volume_below,
+        volume_above,
+        gradient_integral,
+        components,
+        total_volume: acc.total,
+        skipped_cells: acc.skipped,
+    })
 }
 
 fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> Result<Acc, SpectrumError> {
@@ -285,7 +343,12 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
     let corner_offsets: [usize; 8] = std::array::from_fn(|b| (b & 1) + nx * (((b >> 1) & 1) + ny * ((b >> 2) & 1)));
     let k = grid.k;
     if k > u32::MAX as usize - 1 {
-        return Err(SpectrumError::Invalid { volume: vol.name.clone(), field: "isovalues", expected: format!("at most {}", u32::MAX - 1), found: k.to_string() });
+        return Err(SpectrumError::Invalid {
+            volume: vol.name.clone(),
+            field: "isovalues",
+            expected: format!("at most {}", u32::MAX - 1),
+            found: k.to_string(),
+        });
     }
     let ki_of_sample = small_sample_table::<T>(grid, scale, offset);
     // Chunks of slabs, so that each vertex plane is converted once per chunk rather than once
@@ -296,7 +359,18 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
         .try_fold(
             || Acc::new(k),
             |mut acc, chunk| {
-                let cx = Cells { nx, ny, cell_volume, tet_volume, inv_h, scale, offset, corner_offsets, grid, ki_of_sample: &ki_of_sample };
+                let cx = Cells {
+                    nx,
+                    ny,
+                    cell_volume,
+                    tet_volume,
+                    inv_h,
+                    scale,
+                    offset,
+                    corner_offsets,
+                    grid,
+                    ki_of_sample: &ki_of_sample,
+                };
                 let mut planes = Planes::default();
                 for z in chunk * SLABS_PER_CHUNK..((chunk + 1) * SLABS_PER_CHUNK).min(nz - 1) {
                     if ctl.cancelled() {
@@ -348,7 +422,11 @@ fn small_sample_table<T: Sample>(grid: &Grid, scale: f64, offset: f64) -> Vec<u3
     (0..SMALL_KEYS)
         .map(|i| {
             let v = (i as f64 - 32768.0) * scale + offset;
-            if v.is_finite() { grid.first_ge(v) as u32 } else { 0 }
+            if v.is_finite() {
+                grid.first_ge(v) as u32
+            } else {
+                0
+            }
         })
         .collect()
 }
@@ -400,9 +478,17 @@ impl Planes {
             self.vals.copy_within(plane.., 0);
             self.kis.copy_within(plane.., 0);
         } else {
-            convert(&mut self.vals[..plane], &mut self.kis[..plane], &src[plane * z..plane * (z + 1)]);
+            convert(
+                &mut self.vals[..plane],
+                &mut self.kis[..plane],
+                &src[plane * z..plane * (z + 1)],
+            );
         }
-        convert(&mut self.vals[plane..], &mut self.kis[plane..], &src[plane * (z + 1)..plane * (z + 2)]);
+        convert(
+            &mut self.vals[plane..],
+            &mut self.kis[plane..],
+            &src[plane * (z + 1)..plane * (z + 2)],
+        );
         self.z = Some(z);
     }
 }
@@ -416,7 +502,16 @@ unsafe fn slab_avx2(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
 /// Adds the cells between vertex planes `z` and `z + 1`.
 #[inline(always)]
 fn slab(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
-    let Cells { nx, ny, cell_volume, tet_volume, inv_h, corner_offsets, grid, .. } = *cx;
+    let Cells {
+        nx,
+        ny,
+        cell_volume,
+        tet_volume,
+        inv_h,
+        corner_offsets,
+        grid,
+        ..
+    } = *cx;
     // Values and isovalue indices of the slab's two vertex planes, once per vertex (the
     // first isovalue at or above a corner: a tetrahedron spans the isovalues from its
     // lowest to its highest corner's index).
@@ -455,7 +550,15 @@ fn slab(cx: &Cells, planes: &Planes, z: usize, acc: &mut Acc) {
 
 /// The five tetrahedra of a cell whose corner 000 has parity `P`: values `c`, isovalue indices `ki`.
 #[inline(always)]
-fn cell_tets<const P: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv_h: [f64; 3], grid: &Grid, batch: &mut Batch, acc: &mut Acc) {
+fn cell_tets<const P: usize>(
+    c: &[f64; 8],
+    ki: &[usize; 8],
+    tet_volume: f64,
+    inv_h: [f64; 3],
+    grid: &Grid,
+    batch: &mut Batch,
+    acc: &mut Acc,
+) {
     // Written out with constant indices rather than a loop, so that every corner is a fixed
     // register or stack slot (the loop was not unrolled, and reloaded the corners each time).
     one_tet::<P, 0>(c, ki, tet_volume, inv_h, grid, batch, acc);
@@ -467,12 +570,23 @@ fn cell_tets<const P: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv
 
 /// Tetrahedron `TI` of a cell of parity `P`.
 #[inline(always)]
-fn one_tet<const P: usize, const TI: usize>(c: &[f64; 8], ki: &[usize; 8], tet_volume: f64, inv_h: [f64; 3], grid: &Grid, batch: &mut Batch, acc: &mut Acc) {
+fn one_tet<const P: usize, const TI: usize>(
+    c: &[f64; 8],
+    ki: &[usize; 8],
+    tet_volume: f64,
+    inv_h: [f64; 3],
+    grid: &Grid,
+    batch: &mut Batch,
+    acc: &mut Acc,
+) {
     let t = &decomposition::CELL_TETS[P][TI];
     let central = TI == decomposition::CENTRAL[P];
     let kt = [ki[t[0]], ki[t[1]], ki[t[2]], ki[t[3]]];
     // The tetrahedron spans isovalues k_min..k_max (the full sort only for wide spans).
-    let (k_min, k_max) = (kt[0].min(kt[1]).min(kt[2].min(kt[3])), kt[0].max(kt[1]).max(kt[2].max(kt[3])));
+    let (k_min, k_max) = (
+        kt[0].min(kt[1]).min(kt[2].min(kt[3])),
+        kt[0].max(kt[1]).max(kt[2].max(kt[3])),
+    );
     let tv = if central { tet_volume * 2.0 } else { tet_volume };
     acc.step[TI * (grid.k + 1) + k_max] += tv;
     let g2 = decomposition::gradient_squared(c, t, central, inv_h);
@@ -544,7 +658,16 @@ const BATCH: usize = 256;
 
 impl Default for Batch {
     fn default() -> Self {
-        Batch { len: 0, v: [[0.0; BATCH]; 4], w: [0.0; BATCH], tv: [0.0; BATCH], g2: [0.0; BATCH], i: [0; BATCH], f: [0.0; BATCH], m: [0.0; BATCH] }
+        Batch {
+            len: 0,
+            v: [[0.0; BATCH]; 4],
+            w: [0.0; BATCH],
+            tv: [0.0; BATCH],
+            g2: [0.0; BATCH],
+            i: [0; BATCH],
+            f: [0.0; BATCH],
+            m: [0.0; BATCH],
+        }
     }
 }
 
@@ -626,7 +749,13 @@ impl Batch {
             let (d10, d20, d30, d21, d31, d32) = (a1 - a0, a2 - a0, a3 - a0, a2 - a1, a3 - a1, a3 - a2);
             let lower = w < a1;
             let upper = w >= a2;
-            let den = if lower { d10 * d20 * d30 } else if upper { d30 * d31 * d32 } else { d21 * d20 * d31 * d30 };
+            let den = if lower {
+                d10 * d20 * d30
+            } else if upper {
+                d30 * d31 * d32
+            } else {
+                d21 * d20 * d31 * d30
+            };
             let r = 1.0 / den;
             // Lower and upper: F = t³/den (or 1 − t³/den), M = 3t²/den.
             let t = if lower { w - a0 } else { a3 - w };

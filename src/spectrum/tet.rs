@@ -42,17 +42,25 @@ pub enum Piece {
 impl Piece {
     #[inline]
     pub fn lower(v: [f64; 4]) -> Piece {
-        Piece::Lower { inv: 1.0 / ((v[1] - v[0]) * (v[2] - v[0]) * (v[3] - v[0])) }
+        Piece::Lower {
+            inv: 1.0 / ((v[1] - v[0]) * (v[2] - v[0]) * (v[3] - v[0])),
+        }
     }
     #[inline]
     pub fn upper(v: [f64; 4]) -> Piece {
-        Piece::Upper { inv: 1.0 / ((v[3] - v[0]) * (v[3] - v[1]) * (v[3] - v[2])) }
+        Piece::Upper {
+            inv: 1.0 / ((v[3] - v[0]) * (v[3] - v[1]) * (v[3] - v[2])),
+        }
     }
     #[inline]
     pub fn middle(v: [f64; 4]) -> Piece {
         let (l, d20, b, d30) = (v[2] - v[1], v[2] - v[0], v[3] - v[1], v[3] - v[0]);
         let r = 1.0 / (l * d20 * b * d30);
-        Piece::Middle { inv_l: d20 * b * d30 * r, inv_d30d20: l * b * r, inv_d30b: l * d20 * r }
+        Piece::Middle {
+            inv_l: d20 * b * d30 * r,
+            inv_d30d20: l * b * r,
+            inv_d30b: l * d20 * r,
+        }
     }
 
     /// (F(w), M(w)) for w inside this piece's interval.
@@ -69,7 +77,11 @@ impl Piece {
                 let q = t * t * inv;
                 (1.0 - q * t, 3.0 * q)
             }
-            Piece::Middle { inv_l, inv_d30d20, inv_d30b } => {
+            Piece::Middle {
+                inv_l,
+                inv_d30d20,
+                inv_d30b,
+            } => {
                 let (a, b, u) = (v[1] - v[0], v[3] - v[1], w - v[1]);
                 let s = u * inv_l;
                 let f = (a * a + 3.0 * (a * u * (1.0 - 0.5 * s) + u * u * (0.5 - s / 3.0))) * inv_d30d20
@@ -117,4 +129,3 @@ pub fn triangle(v: [f64; 3], area: f64, grad: f64, w: f64) -> (f64, f64, f64) {
     };
     (grad * area * m, area * cdf, grad * grad * area * m)
 }
-

@@ -43,13 +43,22 @@ pub fn components(vol: &Volume, t: usize, isovalues: &[f64], ctl: &Control) -> R
     crate::with_samples!(&vol.data, v => count_components(&v[t * n..(t + 1) * n], vol, isovalues, ctl))
 }
 
-fn count_components<T: Sample>(src: &[T], vol: &Volume, isovalues: &[f64], ctl: &Control) -> Result<Vec<u64>, SpectrumError> {
+fn count_components<T: Sample>(
+    src: &[T],
+    vol: &Volume,
+    isovalues: &[f64],
+    ctl: &Control,
+) -> Result<Vec<u64>, SpectrumError> {
     let (scale, offset) = (vol.value_scale, vol.value_offset);
     let value = |i: u32| src[i as usize].to_f64() * scale + offset;
     // Progress: the sort as one unit, then one per PROGRESS_STEP vertices of each sweep.
-    ctl.total.fetch_add(1 + 2 * src.len().div_ceil(PROGRESS_STEP), Ordering::Relaxed);
+    ctl.total
+        .fetch_add(1 + 2 * src.len().div_ceil(PROGRESS_STEP), Ordering::Relaxed);
     let order = finite_in_key_order(src, scale, offset, ctl)?;
-    ctl.done.fetch_add(1 + 2 * (src.len().div_ceil(PROGRESS_STEP) - order.len().div_ceil(PROGRESS_STEP)), Ordering::Relaxed);
+    ctl.done.fetch_add(
+        1 + 2 * (src.len().div_ceil(PROGRESS_STEP) - order.len().div_ceil(PROGRESS_STEP)),
+        Ordering::Relaxed,
+    );
     let m = order.len();
     // A negative scale reverses the order of values; ties stay broken consistently.
     let reversed = scale < 0.0;
@@ -80,19 +89,34 @@ fn count_components<T: Sample>(src: &[T], vol: &Volume, isovalues: &[f64], ctl: 
     );
     let ((sub, parts), (mut sup, _)) = (sub?, sup?);
     sup.reverse();
-    Ok(sub.iter().zip(&sup).map(|(&a, &b)| (a + b).saturating_sub(parts)).collect())
+    Ok(sub
+        .iter()
+        .zip(&sup)
+        .map(|(&a, &b)| (a + b).saturating_sub(parts))
+        .collect())
 }
 
 /// The finite vertices in ascending `order_key` (of the value times a positive scale), ties by
 /// index: a stable LSD radix sort in 11-bit digits over only the bits the keys do not share.
-fn finite_in_key_order<T: Sample>(src: &[T], scale: f64, offset: f64, ctl: &Control) -> Result<Vec<u32>, SpectrumError> {
+fn finite_in_key_order<T: Sample>(
+    src: &[T],
+    scale: f64,
+    offset: f64,
+    ctl: &Control,
+) -> Result<Vec<u32>, SpectrumError> {
     let finite = |x: T| (x.to_f64() * scale + offset).is_finite();
     let (lo, hi) = src
         .par_iter()
         .filter(|&&x| finite(x))
-        .fold(|| (u64::MAX, 0), |(lo, hi), &x| (lo.min(x.order_key()), hi.max(x.order_key())))
+        .fold(
+            || (u64::MAX, 0),
+            |(lo, hi), &x| (lo.min(x.order_key()), hi.max(x.order_key())),
+        )
         .reduce(|| (u64::MAX, 0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-    let mut order: Vec<u32> = (0..src.len() as u32).into_par_iter().filter(|&i| finite(src[i as usize])).collect();
+    let mut order: Vec<u32> = (0..src.len() as u32)
+        .into_par_iter()
+        .filter(|&i| finite(src[i as usize]))
+        .collect();
     if order.is_empty() {
         return Ok(order);
     }
@@ -125,7 +149,14 @@ fn finite_in_key_order<T: Sample>(src: &[T], scale: f64, offset: f64, ctl: &Cont
 /// Sweeps `order` (backwards if `reverse`) adding each vertex and its edges to the already swept
 /// ones in a union–find, and returns the number of components after each of `marks` vertices
 /// (ascending), with the number at the end (the parts of the whole domain).
-fn sweep_count(order: &[u32], reverse: bool, marks: &[usize], n: usize, nb: &Neighbours, ctl: &Control) -> Result<(Vec<u64>, u64), SpectrumError> {
+fn sweep_count(
+    order: &[u32],
+    reverse: bool,
+    marks: &[usize],
+    n: usize,
+    nb: &Neighbours,
+    ctl: &Control,
+) -> Result<(Vec<u64>, u64), SpectrumError> {
     // NONE: not swept yet (or never: a NaN vertex).
     let mut uf = vec![NONE; n];
     let mut counts = Vec::with_capacity(marks.len());
@@ -203,9 +234,18 @@ struct Neighbours {
 
 const AXIS: [[i64; 3]; 6] = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]];
 const DIAGONAL: [[i64; 3]; 12] = [
-    [1, 1, 0], [1, -1, 0], [-1, 1, 0], [-1, -1, 0],
-    [1, 0, 1], [1, 0, -1], [-1, 0, 1], [-1, 0, -1],
-    [0, 1, 1], [0, 1, -1], [0, -1, 1], [0, -1, -1],
+    [1, 1, 0],
+    [1, -1, 0],
+    [-1, 1, 0],
+    [-1, -1, 0],
+    [1, 0, 1],
+    [1, 0, -1],
+    [-1, 0, 1],
+    [-1, 0, -1],
+    [0, 1, 1],
+    [0, 1, -1],
+    [0, -1, 1],
+    [0, -1, -1],
 ];
 
 impl Neighbours {
@@ -218,7 +258,17 @@ impl Neighbours {
         #[cfg(target_arch = "x86_64")]
         {
             let (row, plane) = (self.dims[0] as isize, (self.dims[0] * self.dims[1]) as isize);
-            for o in [0, -row, row, -plane, plane, -row - plane, row - plane, -row + plane, row + plane] {
+            for o in [
+                0,
+                -row,
+                row,
+                -plane,
+                plane,
+                -row - plane,
+                row - plane,
+                -row + plane,
+                row + plane,
+            ] {
                 // wrapping_offset: a hint may point outside the slice; it is never read.
                 let p = uf.as_ptr().wrapping_offset(v as isize + o);
                 // SAFETY: a prefetch has no effect on memory or faults, whatever the address.
@@ -259,7 +309,13 @@ fn find(uf: &mut [u32], mut a: u32) -> u32 {
 
 /// The augmented join tree (`descending`: each vertex's parent is the next vertex down where its
 /// superlevel component continues) or split tree (ascending, parents up).
-fn sweep_tree(order: &[u32], rank: &[u32], nb: &Neighbours, descending: bool, ctl: &Control) -> Result<Vec<u32>, SpectrumError> {
+fn sweep_tree(
+    order: &[u32],
+    rank: &[u32],
+    nb: &Neighbours,
+    descending: bool,
+    ctl: &Control,
+) -> Result<Vec<u32>, SpectrumError> {
     let n = rank.len();
     let mut uf: Vec<u32> = (0..n as u32).collect();
     // Per component root: the last vertex swept into it (lowest for the join tree).
@@ -294,7 +350,12 @@ fn sweep_tree(order: &[u32], rank: &[u32], nb: &Neighbours, descending: bool, ct
 }
 
 /// Merges the join and split trees into the contour tree (Carr–Snoeyink–Axen).
-fn merge(order: &[u32], mut jparent: Vec<u32>, mut sparent: Vec<u32>, ctl: &Control) -> Result<Vec<(u32, u32)>, SpectrumError> {
+fn merge(
+    order: &[u32],
+    mut jparent: Vec<u32>,
+    mut sparent: Vec<u32>,
+    ctl: &Control,
+) -> Result<Vec<(u32, u32)>, SpectrumError> {
     let n = jparent.len();
     // Up-degree in the join tree, down-degree in the split tree, and the XOR of the children's ids
     // (which names the child when exactly one is left).
@@ -314,7 +375,11 @@ fn merge(order: &[u32], mut jparent: Vec<u32>, mut sparent: Vec<u32>, ctl: &Cont
             sx[q as usize] ^= v;
         }
     }
-    let mut queue: Vec<u32> = order.iter().copied().filter(|&v| up_j[v as usize] as u32 + down_s[v as usize] as u32 == 1).collect();
+    let mut queue: Vec<u32> = order
+        .iter()
+        .copied()
+        .filter(|&v| up_j[v as usize] as u32 + down_s[v as usize] as u32 == 1)
+        .collect();
     let mut removed = vec![false; n];
     let mut arcs = Vec::with_capacity(order.len().saturating_sub(1));
     let mut steps = 0usize;

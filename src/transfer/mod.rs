@@ -51,9 +51,27 @@ impl Default for TransferFunction1D {
     /// Grey ramp over [0, 1], opacity ramp from 0.1 to 0.9.
     fn default() -> Self {
         TransferFunction1D {
-            color: vec![ColorPoint { value: 0.0, color: [0.0; 3] }, ColorPoint { value: 1.0, color: [1.0; 3] }],
+            color: vec![
+                ColorPoint {
+                    value: 0.0,
+                    color: [0.0; 3],
+                },
+                ColorPoint {
+                    value: 1.0,
+                    color: [1.0; 3],
+                },
+            ],
             color_space: ColorSpace::Rgb,
-            opacity: vec![OpacityPoint { value: 0.1, opacity: 0.0 }, OpacityPoint { value: 0.9, opacity: 0.8 }],
+            opacity: vec![
+                OpacityPoint {
+                    value: 0.1,
+                    opacity: 0.0,
+                },
+                OpacityPoint {
+                    value: 0.9,
+                    opacity: 0.8,
+                },
+            ],
             opacity_unit_distance: 1.0 / 64.0,
             gradient_opacity: None,
         }
@@ -63,7 +81,14 @@ impl Default for TransferFunction1D {
 /// Piecewise-linear interpolation over sorted points (`x_of`, `y_of` read a point), constant
 /// beyond the ends; no allocation (it runs for every sample of every ray).
 #[inline]
-fn piecewise<P, T: Copy>(pts: &[P], x_of: impl Fn(&P) -> f64, y_of: impl Fn(&P) -> T, x: f64, lerp: impl Fn(T, T, f64) -> T, zero: T) -> T {
+fn piecewise<P, T: Copy>(
+    pts: &[P],
+    x_of: impl Fn(&P) -> f64,
+    y_of: impl Fn(&P) -> T,
+    x: f64,
+    lerp: impl Fn(T, T, f64) -> T,
+    zero: T,
+) -> T {
     match pts.len() {
         0 => zero,
         1 => y_of(&pts[0]),
@@ -96,13 +121,23 @@ impl TransferFunction1D {
     pub fn color_at(&self, value: f64) -> [f64; 3] {
         match self.color_space {
             ColorSpace::Rgb => piecewise(&self.color, |p| p.value, |p| p.color, value, lerp3, [0.0; 3]),
-            ColorSpace::Lab => lab_to_rgb(piecewise(&self.color, |p| p.value, |p| rgb_to_lab(p.color), value, lerp3, [0.0; 3])),
+            ColorSpace::Lab => lab_to_rgb(piecewise(
+                &self.color,
+                |p| p.value,
+                |p| rgb_to_lab(p.color),
+                value,
+                lerp3,
+                [0.0; 3],
+            )),
         }
     }
 
     /// The gradient-magnitude factor at normalised |∇f| (1 when off).
     pub fn gradient_factor(&self, g: f64) -> f64 {
-        self.gradient_opacity.as_ref().map(|p| opacity_at(p, g).max(0.0)).unwrap_or(1.0)
+        self.gradient_opacity
+            .as_ref()
+            .map(|p| opacity_at(p, g).max(0.0))
+            .unwrap_or(1.0)
     }
 
     /// Bakes `n` entries over [lo, hi] (entry i at lo + (hi − lo)·i/(n − 1)): straight RGB and α.
@@ -119,16 +154,25 @@ impl TransferFunction1D {
 }
 
 pub fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
 }
 
 /// Linear sRGB to XYZ (D65).
-const RGB_TO_XYZ: [[f64; 3]; 3] = [[0.4124564, 0.3575761, 0.1804375], [0.2126729, 0.7151522, 0.0721750], [0.0193339, 0.1191920, 0.9503041]];
+const RGB_TO_XYZ: [[f64; 3]; 3] = [
+    [0.4124564, 0.3575761, 0.1804375],
+    [0.2126729, 0.7151522, 0.0721750],
+    [0.0193339, 0.1191920, 0.9503041],
+];
 
 /// The exact inverse of [`RGB_TO_XYZ`] (so that RGB → Lab → RGB round-trips to rounding).
 fn xyz_to_rgb_matrix() -> [[f64; 3]; 3] {
     let m = RGB_TO_XYZ;
-    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
     let c = |r: usize, k: usize| {
         let (r1, r2, k1, k2) = ((r + 1) % 3, (r + 2) % 3, (k + 1) % 3, (k + 2) % 3);
         m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]
@@ -143,7 +187,13 @@ pub fn rgb_to_lab(c: [f64; 3]) -> [f64; 3] {
     let x = m[0][0] * c[0] + m[0][1] * c[1] + m[0][2] * c[2];
     let y = m[1][0] * c[0] + m[1][1] * c[1] + m[1][2] * c[2];
     let z = m[2][0] * c[0] + m[2][1] * c[1] + m[2][2] * c[2];
-    let f = |t: f64| if t > 216.0 / 24389.0 { t.cbrt() } else { (24389.0 / 27.0 * t + 16.0) / 116.0 };
+    let f = |t: f64| {
+        if t > 216.0 / 24389.0 {
+            t.cbrt()
+        } else {
+            (24389.0 / 27.0 * t + 16.0) / 116.0
+        }
+    };
     let (fx, fy, fz) = (f(x / 0.95047), f(y), f(z / 1.08883));
     [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
 }
@@ -152,7 +202,13 @@ pub fn rgb_to_lab(c: [f64; 3]) -> [f64; 3] {
 pub fn lab_to_rgb(l: [f64; 3]) -> [f64; 3] {
     let fy = (l[0] + 16.0) / 116.0;
     let (fx, fz) = (fy + l[1] / 500.0, fy - l[2] / 200.0);
-    let inv = |t: f64| if t * t * t > 216.0 / 24389.0 { t * t * t } else { (116.0 * t - 16.0) * 27.0 / 24389.0 };
+    let inv = |t: f64| {
+        if t * t * t > 216.0 / 24389.0 {
+            t * t * t
+        } else {
+            (116.0 * t - 16.0) * 27.0 / 24389.0
+        }
+    };
     let (x, y, z) = (inv(fx) * 0.95047, inv(fy), inv(fz) * 1.08883);
     let m = xyz_to_rgb_matrix();
     [0, 1, 2].map(|r| m[r][0] * x + m[r][1] * y + m[r][2] * z)
@@ -163,12 +219,27 @@ pub fn lab_to_rgb(l: [f64; 3]) -> [f64; 3] {
 #[serde(tag = "type", rename_all = "kebab-case")]
 pub enum WidgetShape {
     /// Constant inside [value_min, value_max] × [gradient_min, gradient_max].
-    Box { value_min: f64, value_max: f64, gradient_min: f64, gradient_max: f64 },
+    Box {
+        value_min: f64,
+        value_max: f64,
+        gradient_min: f64,
+        gradient_max: f64,
+    },
     /// Kniss-style triangle: apex at (value, 0), widening to ±half_width at |∇f| = gradient_max;
     /// opacity falls linearly from the centre line to the edges.
-    Triangle { value: f64, half_width: f64, gradient_min: f64, gradient_max: f64 },
+    Triangle {
+        value: f64,
+        half_width: f64,
+        gradient_min: f64,
+        gradient_max: f64,
+    },
     /// An axis-aligned Gaussian ellipse.
-    Gaussian { value: f64, gradient: f64, sigma_value: f64, sigma_gradient: f64 },
+    Gaussian {
+        value: f64,
+        gradient: f64,
+        sigma_value: f64,
+        sigma_gradient: f64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -190,7 +261,10 @@ pub struct TransferFunction2D {
 
 impl Default for TransferFunction2D {
     fn default() -> Self {
-        TransferFunction2D { widgets: Vec::new(), opacity_unit_distance: 1.0 / 64.0 }
+        TransferFunction2D {
+            widgets: Vec::new(),
+            opacity_unit_distance: 1.0 / 64.0,
+        }
     }
 }
 
@@ -198,10 +272,18 @@ impl Widget {
     /// This widget's opacity at (value, g).
     pub fn alpha(&self, v: f64, g: f64) -> f64 {
         let a = match self.shape {
-            WidgetShape::Box { value_min, value_max, gradient_min, gradient_max } => {
-                f64::from(v >= value_min && v <= value_max && g >= gradient_min && g <= gradient_max)
-            }
-            WidgetShape::Triangle { value, half_width, gradient_min, gradient_max } => {
+            WidgetShape::Box {
+                value_min,
+                value_max,
+                gradient_min,
+                gradient_max,
+            } => f64::from(v >= value_min && v <= value_max && g >= gradient_min && g <= gradient_max),
+            WidgetShape::Triangle {
+                value,
+                half_width,
+                gradient_min,
+                gradient_max,
+            } => {
                 if g < gradient_min || g > gradient_max || gradient_max <= 0.0 {
                     0.0
                 } else {
@@ -213,7 +295,12 @@ impl Widget {
                     }
                 }
             }
-            WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } => {
+            WidgetShape::Gaussian {
+                value,
+                gradient,
+                sigma_value,
+                sigma_gradient,
+            } => {
                 let dv = (v - value) / sigma_value.max(1e-300);
                 let dg = (g - gradient) / sigma_gradient.max(1e-300);
                 (-0.5 * (dv * dv + dg * dg)).exp()
@@ -273,7 +360,14 @@ pub enum Colormap {
 }
 
 impl Colormap {
-    pub const ALL: [Colormap; 6] = [Colormap::Grey, Colormap::Viridis, Colormap::Inferno, Colormap::CoolWarm, Colormap::Bone, Colormap::Hot];
+    pub const ALL: [Colormap; 6] = [
+        Colormap::Grey,
+        Colormap::Viridis,
+        Colormap::Inferno,
+        Colormap::CoolWarm,
+        Colormap::Bone,
+        Colormap::Hot,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -313,16 +407,37 @@ impl Colormap {
                 (1.0, [252, 255, 164]),
             ],
             Colormap::CoolWarm => &[(0.0, [59, 76, 192]), (0.5, [221, 221, 221]), (1.0, [180, 4, 38])],
-            Colormap::Bone => &[(0.0, [0, 0, 0]), (0.375, [84, 84, 116]), (0.75, [166, 199, 199]), (1.0, [255, 255, 255])],
-            Colormap::Hot => &[(0.0, [11, 0, 0]), (0.375, [255, 0, 0]), (0.75, [255, 255, 0]), (1.0, [255, 255, 255])],
+            Colormap::Bone => &[
+                (0.0, [0, 0, 0]),
+                (0.375, [84, 84, 116]),
+                (0.75, [166, 199, 199]),
+                (1.0, [255, 255, 255]),
+            ],
+            Colormap::Hot => &[
+                (0.0, [11, 0, 0]),
+                (0.375, [255, 0, 0]),
+                (0.75, [255, 255, 0]),
+                (1.0, [255, 255, 255]),
+            ],
         }
     }
 
     /// Sets `tf`'s colour points to this map over data values [lo, hi] (and its colour space).
     pub fn apply(self, tf: &mut TransferFunction1D, lo: f64, hi: f64) {
         let span = if hi > lo { hi - lo } else { 1.0 };
-        tf.color = self.stops().iter().map(|&(t, c)| ColorPoint { value: lo + span * t, color: c.map(|x| srgb_to_linear(x as f64 / 255.0)) }).collect();
-        tf.color_space = if self == Colormap::CoolWarm { ColorSpace::Lab } else { ColorSpace::Rgb };
+        tf.color = self
+            .stops()
+            .iter()
+            .map(|&(t, c)| ColorPoint {
+                value: lo + span * t,
+                color: c.map(|x| srgb_to_linear(x as f64 / 255.0)),
+            })
+            .collect();
+        tf.color_space = if self == Colormap::CoolWarm {
+            ColorSpace::Lab
+        } else {
+            ColorSpace::Rgb
+        };
     }
 }
 

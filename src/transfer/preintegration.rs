@@ -86,11 +86,20 @@ fn slide(lut: &[[f32; 4]], r: f64, ascending: bool, mut set: impl FnMut(usize, u
         };
         let over = |front: [f64; 4], back: [f64; 4]| -> [f64; 4] {
             let t = 1.0 - front[3];
-            [front[0] + t * back[0], front[1] + t * back[1], front[2] + t * back[2], front[3] + t * back[3]]
+            [
+                front[0] + t * back[0],
+                front[1] + t * back[1],
+                front[2] + t * back[2],
+                front[3] + t * back[3],
+            ]
         };
         let build = |lo: usize| -> [f64; 4] {
             let mut acc = [0.0f64; 4];
-            let order: Vec<usize> = if ascending { (lo..lo + k).collect() } else { (lo..lo + k).rev().collect() };
+            let order: Vec<usize> = if ascending {
+                (lo..lo + k).collect()
+            } else {
+                (lo..lo + k).rev().collect()
+            };
             for j in order {
                 acc = over(acc, entry(j));
             }
@@ -131,7 +140,12 @@ fn slide(lut: &[[f32; 4]], r: f64, ascending: bool, mut set: impl FnMut(usize, u
                     gain = 1.0;
                 }
             }
-            let v = [acc[0].max(0.0), acc[1].max(0.0), acc[2].max(0.0), acc[3].clamp(0.0, 1.0)];
+            let v = [
+                acc[0].max(0.0),
+                acc[1].max(0.0),
+                acc[2].max(0.0),
+                acc[3].clamp(0.0, 1.0),
+            ];
             if ascending {
                 set(lo, lo + k, v);
             } else {

@@ -59,17 +59,36 @@ fn presets_in(dir: &Path, user: bool) -> Vec<Entry> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
-    let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"))).collect();
+    let mut paths: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")))
+        .collect();
     paths.sort();
-    paths.into_iter().map(|path| Entry { preset: Preset::load(&path).map(|l| l.preset).map_err(|e| e.to_string()), path, user }).collect()
+    paths
+        .into_iter()
+        .map(|path| Entry {
+            preset: Preset::load(&path).map(|l| l.preset).map_err(|e| e.to_string()),
+            path,
+            user,
+        })
+        .collect()
 }
 
 impl Browser {
     /// The folders: `presets/` where the studio runs (else the source tree's), and `presets/`
     /// beside the state file.
     pub fn with_dirs(state_file: Option<&Path>) -> Browser {
-        let shipped = [PathBuf::from("presets"), Path::new(env!("CARGO_MANIFEST_DIR")).join("presets")].into_iter().find(|d| d.is_dir());
-        Browser { shipped_dir: shipped, user_dir: state_file.and_then(|p| p.parent()).map(|d| d.join("presets")), ..Browser::default() }
+        let shipped = [
+            PathBuf::from("presets"),
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("presets"),
+        ]
+        .into_iter()
+        .find(|d| d.is_dir());
+        Browser {
+            shipped_dir: shipped,
+            user_dir: state_file.and_then(|p| p.parent()).map(|d| d.join("presets")),
+            ..Browser::default()
+        }
     }
 
     /// Reads both folders again and renders the thumbnails anew.
@@ -94,7 +113,11 @@ impl Browser {
         self.thumbnails = 0;
         self.thumbs_for = Some((Arc::as_ptr(volume) as usize, self.on_named));
         let on_named = self.on_named;
-        let items: Vec<(PathBuf, Preset)> = self.entries.iter().filter_map(|e| e.preset.as_ref().ok().map(|p| (e.path.clone(), p.clone()))).collect();
+        let items: Vec<(PathBuf, Preset)> = self
+            .entries
+            .iter()
+            .filter_map(|e| e.preset.as_ref().ok().map(|p| (e.path.clone(), p.clone())))
+            .collect();
         let (tx, rx) = mpsc::channel();
         let cancel = Arc::new(AtomicBool::new(false));
         let stop = cancel.clone();
@@ -112,22 +135,36 @@ impl Browser {
                     if stop.load(Ordering::Relaxed) {
                         return;
                     }
-                    let own = p.volume.as_ref().filter(|_| on_named).and_then(|spec| named.entry(spec.clone()).or_insert_with(|| crate::volume::load(spec, &Default::default()).ok().map(|v| Arc::new(v.reoriented_to_ras()))).clone());
+                    let own = p.volume.as_ref().filter(|_| on_named).and_then(|spec| {
+                        named
+                            .entry(spec.clone())
+                            .or_insert_with(|| {
+                                crate::volume::load(spec, &Default::default())
+                                    .ok()
+                                    .map(|v| Arc::new(v.reoriented_to_ras()))
+                            })
+                            .clone()
+                    });
                     let volume = own.as_ref().unwrap_or(&volume);
                     p.params.optics.samples_per_pixel = p.params.optics.samples_per_pixel.min(THUMB_SPP);
                     p.params.transparent_background = false;
                     let p = &p.params;
-                    let on_gpu = gpu.as_ref().filter(|_| crate::gpu::compose::Features::of(p).is_ok()).and_then(|ctx| {
-                        let scene = match scenes.entry(Arc::as_ptr(volume) as usize) {
-                            std::collections::hash_map::Entry::Occupied(e) => {
-                                let s = e.into_mut();
-                                s.set_params(volume, 0, p, THUMB, THUMB);
-                                s
-                            }
-                            std::collections::hash_map::Entry::Vacant(e) => e.insert(crate::render::cpu::Scene::new(volume, 0, p, THUMB, THUMB)),
-                        };
-                        rm.render(ctx, scene, p, THUMB, THUMB).ok()
-                    });
+                    let on_gpu = gpu
+                        .as_ref()
+                        .filter(|_| crate::gpu::compose::Features::of(p).is_ok())
+                        .and_then(|ctx| {
+                            let scene = match scenes.entry(Arc::as_ptr(volume) as usize) {
+                                std::collections::hash_map::Entry::Occupied(e) => {
+                                    let s = e.into_mut();
+                                    s.set_params(volume, 0, p, THUMB, THUMB);
+                                    s
+                                }
+                                std::collections::hash_map::Entry::Vacant(e) => {
+                                    e.insert(crate::render::cpu::Scene::new(volume, 0, p, THUMB, THUMB))
+                                }
+                            };
+                            rm.render(ctx, scene, p, THUMB, THUMB).ok()
+                        });
                     let img = on_gpu.unwrap_or_else(|| crate::render::cpu::render(volume, 0, p, THUMB, THUMB));
                     if tx.send((path, img)).is_err() {
                         return;
@@ -185,73 +222,117 @@ pub fn browser_ui(app: &mut StudioApp, ctx: &egui::Context) {
     let mut save: Option<PathBuf> = None;
     let mut rescan = false;
     let b = &mut app.browser;
-    egui::Window::new("Preset browser").open(&mut open).default_size([620.0, 560.0]).show(ctx, |ui| {
-        ui.horizontal(|ui| {
-            ui.label("thumbnails on");
-            ui.radio_value(&mut b.on_named, false, format!("the current volume ({})", app.volume_spec));
-            ui.radio_value(&mut b.on_named, true, "the volume each preset names");
-        });
-        ui.label("Click a thumbnail to load its preset (one undo step).");
-        ui.horizontal(|ui| {
-            ui.checkbox(&mut b.open_volume_too, "also open the volume a preset names");
-            if ui.button("Rescan").clicked() {
-                rescan = true;
-            }
-        });
-        ui.horizontal(|ui| {
-            let l = ui.label("save the current preset to my presets as");
-            ui.add(egui::TextEdit::singleline(&mut b.name).desired_width(160.0).hint_text("name")).labelled_by(l.id);
-            let valid = !b.name.trim().is_empty() && !b.name.contains(['/', '\\']) && b.user_dir.is_some();
-            if ui.add_enabled(valid, egui::Button::new("Save to my presets")).clicked() {
-                let name = b.name.trim().trim_end_matches(".json");
-                save = b.user_dir.as_ref().map(|d| d.join(format!("{name}.json")));
-            }
-        });
-        ui.separator();
-        egui::ScrollArea::vertical().show(ui, |ui| {
-            for (user, heading) in [(false, b.shipped_dir.as_ref().map(|d| format!("Shipped ({})", d.display()))), (true, b.user_dir.as_ref().map(|d| format!("Mine ({})", d.display())))] {
-                let Some(heading) = heading else { continue };
-                ui.strong(heading);
-                let entries: Vec<&Entry> = b.entries.iter().filter(|e| e.user == user).collect();
-                if entries.is_empty() {
-                    ui.label(if user { "none yet: save one above" } else { "none" });
+    egui::Window::new("Preset browser")
+        .open(&mut open)
+        .default_size([620.0, 560.0])
+        .show(ctx, |ui| {
+            ui.horizontal(|ui| {
+                ui.label("thumbnails on");
+                ui.radio_value(
+                    &mut b.on_named,
+                    false,
+                    format!("the current volume ({})", app.volume_spec),
+                );
+                ui.radio_value(&mut b.on_named, true, "the volume each preset names");
+            });
+            ui.label("Click a thumbnail to load its preset (one undo step).");
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut b.open_volume_too, "also open the volume a preset names");
+                if ui.button("Rescan").clicked() {
+                    rescan = true;
                 }
-                for row in entries.chunks(COLUMNS) {
-                    ui.horizontal(|ui| {
-                        for e in row {
-                            let stem = e.path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-                            ui.vertical(|ui| {
-                                ui.set_width(THUMB as f32 + 8.0);
-                                match &e.preset {
-                                    Ok(p) => {
-                                        let size = egui::vec2(THUMB as f32, THUMB as f32);
-                                        let button = match b.thumbs.get(&e.path) {
-                                            Some(t) => egui::Button::image(egui::Image::new((t.id(), size))),
-                                            None => egui::Button::new("rendering…").min_size(size),
-                                        };
-                                        let tip = format!("{}\n{}{}", p.name, p.description, p.volume.as_ref().map(|v| format!("\nmade for {v}")).unwrap_or_default());
-                                        if ui.add(button).on_hover_text(tip).clicked() {
+            });
+            ui.horizontal(|ui| {
+                let l = ui.label("save the current preset to my presets as");
+                ui.add(
+                    egui::TextEdit::singleline(&mut b.name)
+                        .desired_width(160.0)
+                        .hint_text("name"),
+                )
+                .labelled_by(l.id);
+                let valid = !b.name.trim().is_empty() && !b.name.contains(['/', '\\']) && b.user_dir.is_some();
+                if ui.add_enabled(valid, egui::Button::new("Save to my presets")).clicked() {
+                    let name = b.name.trim().trim_end_matches(".json");
+                    save = b.user_dir.as_ref().map(|d| d.join(format!("{name}.json")));
+                }
+            });
+            ui.separator();
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                for (user, heading) in [
+                    (
+                        false,
+                        b.shipped_dir.as_ref().map(|d| format!("Shipped ({})", d.display())),
+                    ),
+                    (true, b.user_dir.as_ref().map(|d| format!("Mine ({})", d.display()))),
+                ] {
+                    let Some(heading) = heading else { continue };
+                    ui.strong(heading);
+                    let entries: Vec<&Entry> = b.entries.iter().filter(|e| e.user == user).collect();
+                    if entries.is_empty() {
+                        ui.label(if user { "none yet: save one above" } else { "none" });
+                    }
+                    for row in entries.chunks(COLUMNS) {
+                        ui.horizontal(|ui| {
+                            for e in row {
+                                let stem = e
+                                    .path
+                                    .file_stem()
+                                    .map(|s| s.to_string_lossy().to_string())
+                                    .unwrap_or_default();
+                                ui.vertical(|ui| {
+                                    ui.set_width(THUMB as f32 + 8.0);
+                                    match &e.preset {
+                                        Ok(p) => {
+                                            let size = egui::vec2(THUMB as f32, THUMB as f32);
+                                            let button = match b.thumbs.get(&e.path) {
+                                                Some(t) => egui::Button::image(egui::Image::new((t.id(), size))),
+                                                None => egui::Button::new("rendering…").min_size(size),
+                                            };
+                                            let tip = format!(
+                                                "{}\n{}{}",
+                                                p.name,
+                                                p.description,
+                                                p.volume
+                                                    .as_ref()
+                                                    .map(|v| format!("\nmade for {v}"))
+                                                    .unwrap_or_default()
+                                            );
+                                            if ui.add(button).on_hover_text(tip).clicked() {
+                                                load = Some((e.path.clone(), p.volume.clone()));
+                                            }
+                                        }
+                                        Err(err) => {
+                                            ui.add_sized(
+                                                [THUMB as f32, THUMB as f32],
+                                                egui::Label::new(
+                                                    egui::RichText::new("does not load")
+                                                        .color(egui::Color32::from_rgb(220, 60, 60)),
+                                                ),
+                                            )
+                                            .on_hover_text(err);
+                                        }
+                                    }
+                                    // The name loads the preset as the thumbnail does.
+                                    if ui
+                                        .add(
+                                            egui::Label::new(egui::RichText::new(stem).small())
+                                                .truncate()
+                                                .sense(egui::Sense::click()),
+                                        )
+                                        .clicked()
+                                    {
+                                        if let Ok(p) = &e.preset {
                                             load = Some((e.path.clone(), p.volume.clone()));
                                         }
                                     }
-                                    Err(err) => {
-                                        ui.add_sized([THUMB as f32, THUMB as f32], egui::Label::new(egui::RichText::new("does not load").color(egui::Color32::from_rgb(220, 60, 60)))).on_hover_text(err);
-                                    }
-                                }
-                                // The name loads the preset as the thumbnail does.
-                                if ui.add(egui::Label::new(egui::RichText::new(stem).small()).truncate().sense(egui::Sense::click())).clicked() {
-                                    if let Ok(p) = &e.preset {
-                                        load = Some((e.path.clone(), p.volume.clone()));
-                                    }
-                                }
-                            });
-                        }
-                    });
+                                });
+                            }
+                        });
+                    }
+                    ui.add_space(8.0);
                 }
-                ui.add_space(8.0);
-            }
+            });
         });
-    });
     app.browser.open = open;
     if let Some((path, volume)) = load {
         if app.browser.open_volume_too {

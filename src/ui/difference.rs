@@ -34,7 +34,12 @@ pub struct Difference {
 
 impl Default for Difference {
     fn default() -> Self {
-        Difference { on: false, against: Against::Classification(Classification::PreOpacityWeighted), gain: 10.0, stats: None }
+        Difference {
+            on: false,
+            against: Against::Classification(Classification::PreOpacityWeighted),
+            gain: 10.0,
+            stats: None,
+        }
     }
 }
 
@@ -67,14 +72,28 @@ impl Difference {
 /// |A − B| per colour channel times `gain`, on black, and the comparison of A with B.
 pub fn difference_image(a: &Image, b: &Image, gain: f64) -> (Image, ImageError) {
     let e = compare(a, b);
-    let pixels = a.pixels.iter().zip(&b.pixels).map(|(p, q)| [0, 1, 2].map(|k| ((p[k] - q[k]).abs() * gain).min(1.0))).map(|c| [c[0], c[1], c[2], 1.0]).collect();
-    (Image { width: a.width, height: a.height, pixels }, e)
+    let pixels = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(p, q)| [0, 1, 2].map(|k| ((p[k] - q[k]).abs() * gain).min(1.0)))
+        .map(|c| [c[0], c[1], c[2], 1.0])
+        .collect();
+    (
+        Image {
+            width: a.width,
+            height: a.height,
+            pixels,
+        },
+        e,
+    )
 }
 
 /// The controls (left panel).
 pub fn difference_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let d = &mut app.difference;
-    ui.checkbox(&mut d.on, "show |A − B| (A: the current settings)").on_hover_text("the view minus a second setting B, times the gain; black where they agree");
+    ui.checkbox(&mut d.on, "show |A − B| (A: the current settings)")
+        .on_hover_text("the view minus a second setting B, times the gain; black where they agree");
     ui.add_enabled_ui(d.on, |ui| {
         egui::ComboBox::from_label("B").selected_text(d.b_name()).show_ui(ui, |ui| {
             for c in [Classification::PostClassified, Classification::PreSeparate, Classification::PreOpacityWeighted, Classification::PreIntegrated] {

@@ -29,7 +29,9 @@ impl Memory {
         if let Some(p) = std::env::var_os("VOLSTUDIO_STATE") {
             return Some(PathBuf::from(p));
         }
-        let base = std::env::var_os("XDG_CONFIG_HOME").map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
+        let base = std::env::var_os("XDG_CONFIG_HOME")
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
         Some(base.join("volstudio").join("state.json"))
     }
 
@@ -40,7 +42,10 @@ impl Memory {
             Err(_) => (Memory::default(), None),
             Ok(text) => match serde_json::from_str(&text) {
                 Ok(m) => (m, None),
-                Err(e) => (Memory::default(), Some(format!("{}: not read ({e}); starting fresh", path.display()))),
+                Err(e) => (
+                    Memory::default(),
+                    Some(format!("{}: not read ({e}); starting fresh", path.display())),
+                ),
             },
         }
     }

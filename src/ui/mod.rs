@@ -156,7 +156,11 @@ pub struct StudioApp {
     pub async_loading: bool,
     /// A volume being opened: its spec, since when, and the reader's result.
     #[allow(clippy::type_complexity)]
-    load_job: Option<(String, std::time::Instant, mpsc::Receiver<Result<(Volume, crate::volume::histogram::Histogram), String>>)>,
+    load_job: Option<(
+        String,
+        std::time::Instant,
+        mpsc::Receiver<Result<(Volume, crate::volume::histogram::Histogram), String>>,
+    )>,
     /// The difference settings as of the last frame, to notice changes.
     last_difference: (bool, f64, Option<Preset>),
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
@@ -202,7 +206,13 @@ pub struct Shot {
 
 impl Default for Shot {
     fn default() -> Self {
-        Shot { path: "screenshot.png".into(), viewport_size: false, width: 1920, height: 1080, transparent: false }
+        Shot {
+            path: "screenshot.png".into(),
+            viewport_size: false,
+            width: 1920,
+            height: 1080,
+            transparent: false,
+        }
     }
 }
 
@@ -232,7 +242,11 @@ pub const MAX_PREVIEW_STEP: f64 = 4.0;
 /// The range of a preview's step for a preset's step: at least the Preview level's 1 voxel and
 /// the preset's own, at most [`MAX_PREVIEW_STEP`] (or the preset's step, if coarser).
 pub fn preview_step_bounds(preset_step: f64) -> (f64, f64) {
-    let least = if preset_step.is_finite() { preset_step.max(1.0) } else { 1.0 };
+    let least = if preset_step.is_finite() {
+        preset_step.max(1.0)
+    } else {
+        1.0
+    };
     (least, MAX_PREVIEW_STEP.max(least))
 }
 
@@ -242,7 +256,9 @@ pub fn preview_step_bounds(preset_step: f64) -> (f64, f64) {
 /// painting meanwhile) does not swing it, within `least..=most`. The sample-distance adjustment
 /// VTK's volume mappers make to meet an interactive frame rate, from measured frame times.
 pub fn next_preview_step(step: f64, seconds: f64, least: f64, most: f64) -> f64 {
-    let Some(ideal) = step_meeting_target(step, seconds) else { return least };
+    let Some(ideal) = step_meeting_target(step, seconds) else {
+        return least;
+    };
     (step * ideal).sqrt().clamp(least, most)
 }
 
@@ -264,8 +280,14 @@ pub const PREVIEW_FRACTION: f64 = 0.25;
 /// times, [`next_preview_step`], are the better measure, and lower it as they come), within
 /// `least..=most`.
 pub fn preview_step_after_full_frame(current: f64, full_step: f64, seconds: f64, least: f64, most: f64) -> f64 {
-    let current = if current.is_finite() { current.clamp(least, most) } else { least };
-    let Some(ideal) = step_meeting_target(full_step, seconds * PREVIEW_FRACTION) else { return current };
+    let current = if current.is_finite() {
+        current.clamp(least, most)
+    } else {
+        least
+    };
+    let Some(ideal) = step_meeting_target(full_step, seconds * PREVIEW_FRACTION) else {
+        return current;
+    };
     ideal.clamp(least, most).max(current)
 }
 
@@ -351,7 +373,13 @@ impl StudioApp {
     /// The studio on the built-in default volume and preset.
     pub fn with_defaults(mode: RenderMode) -> StudioApp {
         let v = crate::volume::synth::from_spec("shepp-logan:128").expect("built-in phantom");
-        StudioApp::new(v, "synth:shepp-logan:128", crate::preset::studio_default(), "presets/default.json", mode)
+        StudioApp::new(
+            v,
+            "synth:shepp-logan:128",
+            crate::preset::studio_default(),
+            "presets/default.json",
+            mode,
+        )
     }
 
     pub fn undo(&mut self) {
@@ -380,7 +408,11 @@ impl StudioApp {
 
     /// The spectrum parameters the panel uses (the geometry; components come second).
     pub fn spectrum_params() -> crate::spectrum::SpectrumParams {
-        crate::spectrum::SpectrumParams { isovalues: 256, range: None, components: false }
+        crate::spectrum::SpectrumParams {
+            isovalues: 256,
+            range: None,
+            components: false,
+        }
     }
 
     /// Drives the spectrum panel's two background stages: the geometric spectrum first (shown as
@@ -389,7 +421,10 @@ impl StudioApp {
     pub fn poll_spectrum(&mut self) {
         use crate::spectrum::job::SpectrumJob;
         let geometry = Self::spectrum_params();
-        let full = crate::spectrum::SpectrumParams { components: true, ..geometry.clone() };
+        let full = crate::spectrum::SpectrumParams {
+            components: true,
+            ..geometry.clone()
+        };
         let t = self.timestep;
         if self.spectrum_job.as_ref().is_some_and(|j| j.timestep != t) {
             self.spectrum_job = None; // dropping cancels it
@@ -446,7 +481,12 @@ impl StudioApp {
             let t = &mut self.preset.params.transfer;
             let color = t.one_d.color_at(w);
             t.two_d.widgets.push(crate::transfer::Widget {
-                shape: crate::transfer::WidgetShape::Triangle { value: w, half_width: 2.0 * d, gradient_min: 0.0, gradient_max: 1.0 },
+                shape: crate::transfer::WidgetShape::Triangle {
+                    value: w,
+                    half_width: 2.0 * d,
+                    gradient_min: 0.0,
+                    gradient_max: 1.0,
+                },
                 color,
                 opacity: peak.clamp(0.0, 1.0),
             });
@@ -476,7 +516,11 @@ impl StudioApp {
                 self.replace_preset(l.preset);
                 self.preset_path = path.to_string();
                 self.error = None;
-                self.status = if l.warnings.is_empty() { format!("loaded {path}") } else { format!("loaded {path}; unknown fields ignored: {}", l.warnings.join(", ")) };
+                self.status = if l.warnings.is_empty() {
+                    format!("loaded {path}")
+                } else {
+                    format!("loaded {path}; unknown fields ignored: {}", l.warnings.join(", "))
+                };
                 self.remember_preset(path);
             }
             Err(e) => self.error = Some(e.to_string()),
@@ -488,7 +532,11 @@ impl StudioApp {
     /// opens); anything else opens as a volume. Errors name the file and keep the current work.
     pub fn drop_path(&mut self, path: &std::path::Path) {
         let shown = path.display().to_string();
-        let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .unwrap_or_default();
         match ext.as_str() {
             "json" => self.load_preset(&shown),
             "png" => {
@@ -506,7 +554,8 @@ impl StudioApp {
                 };
                 match Preset::from_json(&json, &shown) {
                     Ok(l) => {
-                        if let Some(spec) = get(crate::render::image::PNG_VOLUME_KEY).filter(|s| *s != self.volume_spec) {
+                        if let Some(spec) = get(crate::render::image::PNG_VOLUME_KEY).filter(|s| *s != self.volume_spec)
+                        {
                             self.open_volume(&spec);
                         }
                         self.replace_preset(l.preset);
@@ -523,7 +572,12 @@ impl StudioApp {
 
     /// Saves the preset atomically.
     pub fn save_preset(&mut self, path: &str) {
-        match self.preset.validate().map_err(|(f, m)| format!("field `{f}`: {m}")).and_then(|_| self.preset.save(std::path::Path::new(path)).map_err(|e| e.to_string())) {
+        match self
+            .preset
+            .validate()
+            .map_err(|(f, m)| format!("field `{f}`: {m}"))
+            .and_then(|_| self.preset.save(std::path::Path::new(path)).map_err(|e| e.to_string()))
+        {
             Ok(()) => {
                 self.preset_path = path.to_string();
                 self.status = format!("saved {path}");
@@ -539,7 +593,9 @@ impl StudioApp {
     /// a Cancel button; a newer open replaces a pending one.
     pub fn open_volume(&mut self, spec: &str) {
         let load = |spec: &str| -> Result<(Volume, crate::volume::histogram::Histogram), String> {
-            let v = crate::volume::load(spec, &Default::default()).map_err(|e| e.to_string())?.reoriented_to_ras();
+            let v = crate::volume::load(spec, &Default::default())
+                .map_err(|e| e.to_string())?
+                .reoriented_to_ras();
             let h = crate::volume::histogram::histogram_1d(&v, 0, 256);
             Ok((v, h))
         };
@@ -569,7 +625,10 @@ impl StudioApp {
 
     /// How long the volume being opened has taken so far.
     pub fn loading_seconds(&self) -> f64 {
-        self.load_job.as_ref().map(|j| j.1.elapsed().as_secs_f64()).unwrap_or(0.0)
+        self.load_job
+            .as_ref()
+            .map(|j| j.1.elapsed().as_secs_f64())
+            .unwrap_or(0.0)
     }
 
     /// Stops waiting for the volume being opened: the current one stays. (The reader finishes
@@ -626,22 +685,43 @@ impl StudioApp {
     /// atomically.
     pub fn screenshot(&mut self, path: &str, w: usize, h: usize, transparent: bool) {
         if w == 0 || h == 0 || w > MAX_SHOT_EDGE || h > MAX_SHOT_EDGE {
-            self.error = Some(format!("{path}: screenshot size {w}×{h}: expected 1 to {MAX_SHOT_EDGE} pixels a side"));
+            self.error = Some(format!(
+                "{path}: screenshot size {w}×{h}: expected 1 to {MAX_SHOT_EDGE} pixels a side"
+            ));
             return;
         }
         let mut preset = self.preset.clone();
         preset.params.transparent_background = transparent || preset.params.transparent_background;
-        let (volume, spec, file, t) = (self.volume.clone(), self.volume_spec.clone(), path.to_string(), self.timestep);
+        let (volume, spec, file, t) = (
+            self.volume.clone(),
+            self.volume_spec.clone(),
+            path.to_string(),
+            self.timestep,
+        );
         let export = move || -> Result<String, String> {
             let p = &preset.params;
             let (img, how) = match crate::gpu::render(&volume, t, p, w, h) {
                 Ok((img, None)) => (img, "GPU".to_string()),
                 Ok((img, Some(notice))) => (img, format!("GPU; {notice}")),
-                Err(_) => (crate::render::cpu::render(&volume, t, p, w, h), "CPU reference".to_string()),
+                Err(_) => (
+                    crate::render::cpu::render(&volume, t, p, w, h),
+                    "CPU reference".to_string(),
+                ),
             };
-            img.save_png(std::path::Path::new(&file), &[(crate::render::image::PNG_PRESET_KEY, &preset.to_json()), (crate::render::image::PNG_VOLUME_KEY, &spec)])
-                .map(|()| format!("saved {file} ({w}×{h}, {how}{})", if p.transparent_background { ", transparent" } else { "" }))
-                .map_err(|e| format!("{file}: {e}"))
+            img.save_png(
+                std::path::Path::new(&file),
+                &[
+                    (crate::render::image::PNG_PRESET_KEY, &preset.to_json()),
+                    (crate::render::image::PNG_VOLUME_KEY, &spec),
+                ],
+            )
+            .map(|()| {
+                format!(
+                    "saved {file} ({w}×{h}, {how}{})",
+                    if p.transparent_background { ", transparent" } else { "" }
+                )
+            })
+            .map_err(|e| format!("{file}: {e}"))
         };
         if self.mode != RenderMode::Background {
             match export() {
@@ -701,18 +781,34 @@ impl StudioApp {
         }
         let dir = std::env::current_dir().unwrap_or_default();
         let (tx, rx) = mpsc::channel();
-        let preset_name = std::path::Path::new(&self.preset_path).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "preset.json".into());
+        let preset_name = std::path::Path::new(&self.preset_path)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "preset.json".into());
         let spawned = std::thread::Builder::new().name("file dialog".into()).spawn(move || {
             let d = rfd::FileDialog::new().set_directory(&dir);
             let chosen = match kind {
                 Dialog::OpenVolume => d
                     .set_title("Open a volume")
-                    .add_filter("volumes", &["nrrd", "nhdr", "mha", "mhd", "nii", "gz", "hdr", "img", "dcm", "vtk", "vti", "dat", "raw", "slc", "png", "tif", "tiff"])
+                    .add_filter(
+                        "volumes",
+                        &[
+                            "nrrd", "nhdr", "mha", "mhd", "nii", "gz", "hdr", "img", "dcm", "vtk", "vti", "dat", "raw",
+                            "slc", "png", "tif", "tiff",
+                        ],
+                    )
                     .add_filter("all files", &["*"])
                     .pick_file(),
                 Dialog::OpenFolder => d.set_title("Open a DICOM series or slice stack").pick_folder(),
-                Dialog::LoadPreset => d.set_title("Load a preset").add_filter("presets and screenshots", &["json", "png"]).pick_file(),
-                Dialog::SavePresetAs => d.set_title("Save the preset as").add_filter("presets", &["json"]).set_file_name(preset_name).save_file(),
+                Dialog::LoadPreset => d
+                    .set_title("Load a preset")
+                    .add_filter("presets and screenshots", &["json", "png"])
+                    .pick_file(),
+                Dialog::SavePresetAs => d
+                    .set_title("Save the preset as")
+                    .add_filter("presets", &["json"])
+                    .set_file_name(preset_name)
+                    .save_file(),
             };
             let _ = tx.send(chosen);
         });
@@ -741,7 +837,11 @@ impl StudioApp {
             }
             Dialog::LoadPreset => self.drop_path(&path),
             Dialog::SavePresetAs => {
-                let p = if path.extension().is_none() { format!("{p}.json") } else { p };
+                let p = if path.extension().is_none() {
+                    format!("{p}.json")
+                } else {
+                    p
+                };
                 self.save_preset(&p);
             }
         }
@@ -826,7 +926,18 @@ impl StudioApp {
             self.undo();
         }
         // A paste outside a text field (or after "Paste preset") is a preset.
-        let pasted: Vec<String> = ctx.input(|i| i.events.iter().filter_map(|e| if let egui::Event::Paste(t) = e { Some(t.clone()) } else { None }).collect());
+        let pasted: Vec<String> = ctx.input(|i| {
+            i.events
+                .iter()
+                .filter_map(|e| {
+                    if let egui::Event::Paste(t) = e {
+                        Some(t.clone())
+                    } else {
+                        None
+                    }
+                })
+                .collect()
+        });
         let typing = ctx.memory(|m| m.focused().is_some());
         for text in pasted {
             if self.awaiting_paste || !typing {
@@ -840,27 +951,38 @@ impl StudioApp {
         if self.dialog.is_some() {
             ctx.request_repaint_after(PROGRESS_REPAINT);
         }
-        let dropped: Vec<std::path::PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
+        let dropped: Vec<std::path::PathBuf> =
+            ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
         for path in dropped {
             self.drop_path(&path);
         }
         panels::top_bar_ui(self, ui);
-        egui::Panel::left("controls").frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style()))).resizable(true).default_size(340.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
-        });
-        egui::Panel::bottom("transfer").frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style()))).resizable(true).default_size(230.0).show(ui, |ui| {
-            ui.horizontal(|ui| {
-                ui.selectable_value(&mut self.bottom, BottomTab::Opacity, "Opacity editor");
-                ui.selectable_value(&mut self.bottom, BottomTab::TwoD, "2D editor (value × gradient)");
-                ui.selectable_value(&mut self.bottom, BottomTab::Spectrum, "Contour spectrum");
+        egui::Panel::left("controls")
+            .frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style())))
+            .resizable(true)
+            .default_size(340.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| panels::controls_ui(self, ui));
             });
-            match self.bottom {
-                BottomTab::Opacity => tf_editor::transfer_ui(self, ui),
-                BottomTab::TwoD => tf2d_editor::transfer_2d_ui(self, ui),
-                BottomTab::Spectrum => panels::spectrum_ui(self, ui),
-            }
-        });
-        egui::CentralPanel::default().frame(unfilled(egui::Frame::central_panel(&ctx.global_style()))).show(ui, |ui| self.viewport_ui(ui));
+        egui::Panel::bottom("transfer")
+            .frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style())))
+            .resizable(true)
+            .default_size(230.0)
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.bottom, BottomTab::Opacity, "Opacity editor");
+                    ui.selectable_value(&mut self.bottom, BottomTab::TwoD, "2D editor (value × gradient)");
+                    ui.selectable_value(&mut self.bottom, BottomTab::Spectrum, "Contour spectrum");
+                });
+                match self.bottom {
+                    BottomTab::Opacity => tf_editor::transfer_ui(self, ui),
+                    BottomTab::TwoD => tf2d_editor::transfer_2d_ui(self, ui),
+                    BottomTab::Spectrum => panels::spectrum_ui(self, ui),
+                }
+            });
+        egui::CentralPanel::default()
+            .frame(unfilled(egui::Frame::central_panel(&ctx.global_style())))
+            .show(ui, |ui| self.viewport_ui(ui));
         browser::browser_ui(self, &ctx);
         // A drag, or a zoom until the wheel settles, is one undo step.
         let held = ctx.input(|i| i.pointer.any_down()) || self.interacting;
@@ -885,12 +1007,23 @@ impl StudioApp {
         }
         let before = self.timestep;
         ui.horizontal(|ui| {
-            if ui.button(if self.playing { "Pause" } else { "Play" }).on_hover_text("step through the timesteps, each as soon as its frame is shown (at most the rate beside)").clicked() {
+            if ui
+                .button(if self.playing { "Pause" } else { "Play" })
+                .on_hover_text(
+                    "step through the timesteps, each as soon as its frame is shown (at most the rate beside)",
+                )
+                .clicked()
+            {
                 self.playing = !self.playing;
                 self.last_step = std::time::Instant::now();
             }
             ui.add(egui::Slider::new(&mut self.timestep, 0..=n - 1).text(format!("timestep of {n}")));
-            ui.add(egui::DragValue::new(&mut self.play_fps).range(0.1..=60.0).speed(0.1).suffix(" /s"));
+            ui.add(
+                egui::DragValue::new(&mut self.play_fps)
+                    .range(0.1..=60.0)
+                    .speed(0.1)
+                    .suffix(" /s"),
+            );
         });
         if self.playing {
             let due = self.last_step.elapsed().as_secs_f64() >= 1.0 / self.play_fps.max(0.1);
@@ -911,22 +1044,47 @@ impl StudioApp {
 
     fn viewport_ui(&mut self, ui: &mut egui::Ui) {
         let avail = ui.available_size();
-        let size = ((avail.x.max(16.0)) as usize, (avail.y.max(16.0) - 20.0).max(16.0) as usize);
+        let size = (
+            (avail.x.max(16.0)) as usize,
+            (avail.y.max(16.0) - 20.0).max(16.0) as usize,
+        );
         if size != self.viewport_size {
             self.viewport_size = size;
             self.generation += 1;
         }
-        ui.label(format!("{} · {:.0} ms · {} · {}", self.renderer_name, self.frame_seconds * 1000.0, self.accuracy_text(), self.volume_spec));
+        ui.label(format!(
+            "{} · {:.0} ms · {} · {}",
+            self.renderer_name,
+            self.frame_seconds * 1000.0,
+            self.accuracy_text(),
+            self.volume_spec
+        ));
         self.timestep_ui(ui);
-        let (rect, response) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
+        let (rect, response) =
+            ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
         if let Some(d) = &self.display {
-            ui.painter().add(eframe::egui_wgpu::Callback::new_paint_callback(rect, ViewportPaint(d.clone())));
+            ui.painter().add(eframe::egui_wgpu::Callback::new_paint_callback(
+                rect,
+                ViewportPaint(d.clone()),
+            ));
         } else if let Some(t) = &self.texture {
-            ui.painter().image(t.id(), rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+            ui.painter().image(
+                t.id(),
+                rect,
+                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                egui::Color32::WHITE,
+            );
         }
         if ui.ctx().input(|i| !i.raw.hovered_files.is_empty()) {
-            ui.painter().rect_filled(rect, 0.0, egui::Color32::from_black_alpha(160));
-            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Drop a volume, a preset (.json) or a volstudio screenshot (.png)", egui::FontId::proportional(18.0), egui::Color32::WHITE);
+            ui.painter()
+                .rect_filled(rect, 0.0, egui::Color32::from_black_alpha(160));
+            ui.painter().text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "Drop a volume, a preset (.json) or a volstudio screenshot (.png)",
+                egui::FontId::proportional(18.0),
+                egui::Color32::WHITE,
+            );
         }
         // Orbit with the primary button, zoom with the wheel: previews while either moves the
         // camera, the full frame when it stops.
@@ -950,7 +1108,8 @@ impl StudioApp {
             self.interacting = true;
             if wheeling {
                 // Nothing else may come to end the zoom: look again once it has settled.
-                ui.ctx().request_repaint_after(std::time::Duration::from_secs_f64(WHEEL_SETTLE));
+                ui.ctx()
+                    .request_repaint_after(std::time::Duration::from_secs_f64(WHEEL_SETTLE));
             }
         } else if self.interacting {
             // The drag or the zoom ended: render again at full size.
@@ -1004,7 +1163,11 @@ impl StudioApp {
         // A cheaper preview while the camera moves: a quarter of the width and height, a step of
         // at least the Preview level's 1 voxel that grows where previews take longer than
         // PREVIEW_TARGET (`next_preview_step`), no jitter; the full frame when it stops.
-        let (rw, rh) = if self.interacting { ((w / 4).max(8), (h / 4).max(8)) } else { (w, h) };
+        let (rw, rh) = if self.interacting {
+            ((w / 4).max(8), (h / 4).max(8))
+        } else {
+            (w, h)
+        };
         let preset = if self.interacting {
             let (least, most) = preview_step_bounds(self.preset.params.quality.step_voxels);
             self.preview_step = self.preview_step.clamp(least, most);
@@ -1016,8 +1179,22 @@ impl StudioApp {
             match self.mode {
                 RenderMode::Background => {
                     if let Some(tx) = &self.tx {
-                        let compare = self.difference.on.then(|| (self.difference.b_of(&preset), self.difference.gain));
-                        let _ = tx.send(Request { volume: self.volume.clone(), timestep: self.timestep, generation: self.generation, preset, compare, width: rw, height: rh, renderer: self.renderer, preview: self.interacting, repaint: ctx.clone() });
+                        let compare = self
+                            .difference
+                            .on
+                            .then(|| (self.difference.b_of(&preset), self.difference.gain));
+                        let _ = tx.send(Request {
+                            volume: self.volume.clone(),
+                            timestep: self.timestep,
+                            generation: self.generation,
+                            preset,
+                            compare,
+                            width: rw,
+                            height: rh,
+                            renderer: self.renderer,
+                            preview: self.interacting,
+                            repaint: ctx.clone(),
+                        });
                     }
                     self.shown_generation = self.generation;
                 }
@@ -1027,13 +1204,30 @@ impl StudioApp {
                     let t = self.timestep;
                     let image = crate::render::cpu::render(&self.volume, t, &self.preset.params, sw, sh);
                     let (image, difference) = if self.difference.on {
-                        let b = crate::render::cpu::render(&self.volume, t, &self.difference.b_of(&self.preset).params, sw, sh);
+                        let b = crate::render::cpu::render(
+                            &self.volume,
+                            t,
+                            &self.difference.b_of(&self.preset).params,
+                            sw,
+                            sh,
+                        );
                         let (d, e) = difference::difference_image(&image, &b, self.difference.gain);
                         (d, Some(e))
                     } else {
                         (image, None)
                     };
-                    self.show(ctx, Rendered { generation: self.generation, image, seconds: started.elapsed().as_secs_f64(), renderer: "CPU reference".into(), difference, partial: false, preview_step: None });
+                    self.show(
+                        ctx,
+                        Rendered {
+                            generation: self.generation,
+                            image,
+                            seconds: started.elapsed().as_secs_f64(),
+                            renderer: "CPU reference".into(),
+                            difference,
+                            partial: false,
+                            preview_step: None,
+                        },
+                    );
                     self.shown_generation = self.generation;
                 }
                 RenderMode::Off => {}
@@ -1052,7 +1246,11 @@ impl StudioApp {
             // preview renders, the two sharing the cores, and stay in that phase (under Xvfb at
             // 256³ previews took 0.12 s in it against 0.02 s).
             let wanted = self.shown_generation;
-            let wait = if self.interacting && self.displayed_generation < wanted { PREVIEW_WAIT } else { std::time::Duration::ZERO };
+            let wait = if self.interacting && self.displayed_generation < wanted {
+                PREVIEW_WAIT
+            } else {
+                std::time::Duration::ZERO
+            };
             latest = newest_until(rx, |r: &Rendered| r.generation >= wanted && !r.partial, wait);
         }
         if let Some(r) = latest {
@@ -1104,7 +1302,12 @@ impl StudioApp {
         let (vw, vh) = self.viewport_size;
         let w = if self.mode == RenderMode::Synchronous { 12 } else { 64 };
         let h = (w * vh / vw.max(1)).clamp(4, 2 * w);
-        let (vol, p, g, t) = (self.volume.clone(), self.preset.params.clone(), self.generation, self.timestep);
+        let (vol, p, g, t) = (
+            self.volume.clone(),
+            self.preset.params.clone(),
+            self.generation,
+            self.timestep,
+        );
         let cache = self.accuracy_scene.clone();
         let estimate = move |cancel: &AtomicBool| -> Option<f64> {
             // One estimate at a time holds the scene; a cancelled one still running stops
@@ -1116,7 +1319,11 @@ impl StudioApp {
                     scene.set_params(&vol, t, &p, w, h);
                     scene
                 }
-                slot => &mut slot.insert((vol.clone(), t, crate::render::cpu::Scene::new(&vol, t, &p, w, h))).2,
+                slot => {
+                    &mut slot
+                        .insert((vol.clone(), t, crate::render::cpu::Scene::new(&vol, t, &p, w, h)))
+                        .2
+                }
             };
             let current = scene.render_unless(w, h, cancel)?;
             scene.set_params(&vol, t, &p.converged(), w, h);
@@ -1131,16 +1338,20 @@ impl StudioApp {
         let cancel = Arc::new(AtomicBool::new(false));
         let c = cancel.clone();
         let wake = ctx.clone();
-        if std::thread::Builder::new().name("accuracy".into()).spawn(move || {
-            if let Some(psnr) = estimate(&c) {
-                let _ = tx.send(psnr);
-            }
-            // The window does not poll: done or cancelled, it looks again, to show the result
-            // or to start the estimate of the view it now shows. The sender goes first, so that
-            // a cancelled estimate reads as finished (disconnected), not as still running.
-            drop(tx);
-            wake.request_repaint();
-        }).is_ok() {
+        if std::thread::Builder::new()
+            .name("accuracy".into())
+            .spawn(move || {
+                if let Some(psnr) = estimate(&c) {
+                    let _ = tx.send(psnr);
+                }
+                // The window does not poll: done or cancelled, it looks again, to show the result
+                // or to start the estimate of the view it now shows. The sender goes first, so that
+                // a cancelled estimate reads as finished (disconnected), not as still running.
+                drop(tx);
+                wake.request_repaint();
+            })
+            .is_ok()
+        {
             self.accuracy_job = Some((g, rx, cancel));
         }
     }
@@ -1162,7 +1373,12 @@ impl StudioApp {
     fn show(&mut self, ctx: &egui::Context, r: Rendered) {
         if self.display_on_window {
             let serial = self.display.as_ref().map_or(0, |d| d.serial + 1);
-            self.display = Some(Arc::new(DisplayImage { serial, width: r.image.width as u32, height: r.image.height as u32, rgba: crate::gpu::display::premultiplied_rgba8(&r.image) }));
+            self.display = Some(Arc::new(DisplayImage {
+                serial,
+                width: r.image.width as u32,
+                height: r.image.height as u32,
+                rgba: crate::gpu::display::premultiplied_rgba8(&r.image),
+            }));
         } else {
             let rgba = r.image.to_rgba8();
             let img = egui::ColorImage::from_rgba_unmultiplied([r.image.width, r.image.height], &rgba);
@@ -1176,17 +1392,29 @@ impl StudioApp {
         if let Some(step) = r.preview_step {
             self.preview_step = next_preview_step(step, r.seconds, least, most);
         } else if !r.partial && r.difference.is_none() {
-            self.preview_step = preview_step_after_full_frame(self.preview_step, self.preset.params.quality.step_voxels, r.seconds, least, most);
+            self.preview_step = preview_step_after_full_frame(
+                self.preview_step,
+                self.preset.params.quality.step_voxels,
+                r.seconds,
+                least,
+                most,
+            );
         }
         if !r.partial {
             self.displayed_generation = r.generation;
         }
         self.renderer_name = match &r.difference {
-            Some(_) => format!("|A − B| ×{:.0} (B: {}) · {}", self.difference.gain, self.difference.b_name(), r.renderer),
+            Some(_) => format!(
+                "|A − B| ×{:.0} (B: {}) · {}",
+                self.difference.gain,
+                self.difference.b_name(),
+                r.renderer
+            ),
             None => r.renderer,
         };
         if let Some(step) = r.preview_step {
-            self.renderer_name.push_str(&format!(" · preview, step {step:.1} voxels"));
+            self.renderer_name
+                .push_str(&format!(" · preview, step {step:.1} voxels"));
         }
         self.difference.stats = r.difference;
         self.last_image = Some(r.image);
@@ -1212,7 +1440,9 @@ impl ViewRenderers {
     /// preview costs what the others do. The scene is not changed; the frame is a few
     /// milliseconds where the variant is compiled already.
     fn warm_preview(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams) {
-        let (Ok(ctx), Some((v, st, scene))) = (&self.gpu, &self.scenes[0]) else { return };
+        let (Ok(ctx), Some((v, st, scene))) = (&self.gpu, &self.scenes[0]) else {
+            return;
+        };
         if Arc::ptr_eq(v, volume) && *st == t {
             let _ = self.rm.render(ctx, scene, p, WARM_SIZE, WARM_SIZE);
         }
@@ -1223,23 +1453,52 @@ impl ViewRenderers {
     /// setting: while only the camera or the image size changes, an orbit re-renders without
     /// preparing the volume again.
     #[allow(clippy::too_many_arguments)]
-    fn render(&mut self, volume: &Arc<Volume>, t: usize, p: &crate::render::params::RenderParams, w: usize, h: usize, which: ViewRenderer, slot: usize, preview: bool, progress: &mut dyn FnMut(&Image, u32) -> bool) -> (Image, String) {
-        let cpu = |why: String| (crate::render::cpu::render(volume, t, p, w, h), if why.is_empty() { "CPU reference".to_string() } else { format!("CPU reference ({why})") });
+    fn render(
+        &mut self,
+        volume: &Arc<Volume>,
+        t: usize,
+        p: &crate::render::params::RenderParams,
+        w: usize,
+        h: usize,
+        which: ViewRenderer,
+        slot: usize,
+        preview: bool,
+        progress: &mut dyn FnMut(&Image, u32) -> bool,
+    ) -> (Image, String) {
+        let cpu = |why: String| {
+            (
+                crate::render::cpu::render(volume, t, p, w, h),
+                if why.is_empty() {
+                    "CPU reference".to_string()
+                } else {
+                    format!("CPU reference ({why})")
+                },
+            )
+        };
         let ctx = match (&self.gpu, which) {
             (_, ViewRenderer::Cpu) => return cpu(String::new()),
             (Err(e), _) => return cpu(format!("no GPU: {e}")),
             (Ok(ctx), _) => ctx,
         };
         let scene = &mut self.scenes[slot];
-        let same_volume = scene.as_ref().is_some_and(|(v, st, _)| Arc::ptr_eq(v, volume) && *st == t);
+        let same_volume = scene
+            .as_ref()
+            .is_some_and(|(v, st, _)| Arc::ptr_eq(v, volume) && *st == t);
         let same = same_volume
             && scene.as_ref().is_some_and(|(_, _, s)| {
                 let mut a = s.params.clone();
                 a.camera = p.camera.clone();
                 a == *p
             });
-        let fits = crate::volume::resample::fitted_dims(volume.dims, ctx.device.limits().max_texture_dimension_3d as usize) == volume.dims;
-        if !fits && !self.fitted.as_ref().is_some_and(|(v, st, _, _)| Arc::ptr_eq(v, volume) && *st == t) {
+        let fits =
+            crate::volume::resample::fitted_dims(volume.dims, ctx.device.limits().max_texture_dimension_3d as usize)
+                == volume.dims;
+        if !fits
+            && !self
+                .fitted
+                .as_ref()
+                .is_some_and(|(v, st, _, _)| Arc::ptr_eq(v, volume) && *st == t)
+        {
             let (small, notice) = crate::gpu::fitted_to_device(ctx, volume, t).expect("over the limit, checked above");
             self.fitted = Some((volume.clone(), t, Arc::new(small), notice));
         }
@@ -1262,9 +1521,20 @@ impl ViewRenderers {
             *scene = Some((volume.clone(), t, crate::render::cpu::Scene::new(from, ft, p, w, h)));
         }
         let s = &scene.as_ref().expect("prepared above").2;
-        let (r, name) = if which == ViewRenderer::Slices { (self.sl.render(ctx, s, p, w, h), "GPU slices") } else { (self.rm.render_progressive(ctx, s, p, w, h, progress), "GPU ray march") };
+        let (r, name) = if which == ViewRenderer::Slices {
+            (self.sl.render(ctx, s, p, w, h), "GPU slices")
+        } else {
+            (self.rm.render_progressive(ctx, s, p, w, h, progress), "GPU ray march")
+        };
         match r {
-            Ok(img) => (img, format!("{name} ({}){}", ctx.adapter_info.name, notice.map(|n| format!(" · {n}")).unwrap_or_default())),
+            Ok(img) => (
+                img,
+                format!(
+                    "{name} ({}){}",
+                    ctx.adapter_info.name,
+                    notice.map(|n| format!(" · {n}")).unwrap_or_default()
+                ),
+            ),
             // A feature the GPU lacks, or a lost device: the reference draws, the status says why.
             Err(e) => cpu(e.to_string()),
         }
@@ -1281,7 +1551,11 @@ fn newest_waiting<T>(rx: &mpsc::Receiver<T>) -> Option<T> {
 
 /// The newest of the messages that arrive on `rx` until one `is_wanted` arrives or `timeout`
 /// passes, and any waiting then (none: `None`).
-pub fn newest_until<T>(rx: &mpsc::Receiver<T>, is_wanted: impl Fn(&T) -> bool, timeout: std::time::Duration) -> Option<T> {
+pub fn newest_until<T>(
+    rx: &mpsc::Receiver<T>,
+    is_wanted: impl Fn(&T) -> bool,
+    timeout: std::time::Duration,
+) -> Option<T> {
     let deadline = std::time::Instant::now() + timeout;
     let mut latest = None;
     loop {
@@ -1343,7 +1617,13 @@ pub fn after_preview<T>(rx: &mpsc::Receiver<T>, is_preview: impl Fn(&T) -> bool)
 /// Renders the newest request, skipping older ones. Multiple scattering on the GPU shows its
 /// image after each pass of samples, and a newer request ends it between passes.
 fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
-    let mut r = ViewRenderers { gpu: crate::gpu::GpuContext::new().map_err(|e| e.to_string()), rm: crate::gpu::RayMarcher::new(), sl: crate::gpu::slicer::Slicer::new(), scenes: [None, None], fitted: None };
+    let mut r = ViewRenderers {
+        gpu: crate::gpu::GpuContext::new().map_err(|e| e.to_string()),
+        rm: crate::gpu::RayMarcher::new(),
+        sl: crate::gpu::slicer::Slicer::new(),
+        scenes: [None, None],
+        fitted: None,
+    };
     let mut next: Option<Request> = None;
     loop {
         let mut req = match next.take() {
@@ -1359,13 +1639,28 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         let t = std::time::Instant::now();
         let (w, h) = (req.width, req.height);
         let params = &req.preset.params;
-        let total = if params.optics.model == crate::render::params::OpticalModel::MultipleScattering { params.optics.samples_per_pixel.clamp(1, crate::render::cpu::MAX_SAMPLES_PER_PIXEL) } else { 1 };
+        let total = if params.optics.model == crate::render::params::OpticalModel::MultipleScattering {
+            params
+                .optics
+                .samples_per_pixel
+                .clamp(1, crate::render::cpu::MAX_SAMPLES_PER_PIXEL)
+        } else {
+            1
+        };
         let shows_passes = req.compare.is_none() && total > 1;
         let mut progress = |img: &Image, done: u32| -> bool {
             if !shows_passes || done >= total {
                 return true;
             }
-            let partial = Rendered { generation: req.generation, image: img.clone(), seconds: t.elapsed().as_secs_f64(), renderer: format!("GPU ray march · {done} of {total} samples"), difference: None, partial: true, preview_step: None };
+            let partial = Rendered {
+                generation: req.generation,
+                image: img.clone(),
+                seconds: t.elapsed().as_secs_f64(),
+                renderer: format!("GPU ray march · {done} of {total} samples"),
+                difference: None,
+                partial: true,
+                preview_step: None,
+            };
             if tx.send(partial).is_err() {
                 return false;
             }
@@ -1378,7 +1673,17 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
                 Err(_) => true,
             }
         };
-        let (image, renderer) = r.render(&req.volume, req.timestep, params, w, h, req.renderer, 0, req.preview, &mut progress);
+        let (image, renderer) = r.render(
+            &req.volume,
+            req.timestep,
+            params,
+            w,
+            h,
+            req.renderer,
+            0,
+            req.preview,
+            &mut progress,
+        );
         if next.is_some() {
             continue; // superseded between passes: the newer request renders instead
         }
@@ -1397,13 +1702,34 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         let (image, difference) = match &req.compare {
             None => (image, None),
             Some((b, gain)) => {
-                let (ib, _) = r.render(&req.volume, req.timestep, &b.params, w, h, req.renderer, 1, req.preview, &mut |_, _| true);
+                let (ib, _) = r.render(
+                    &req.volume,
+                    req.timestep,
+                    &b.params,
+                    w,
+                    h,
+                    req.renderer,
+                    1,
+                    req.preview,
+                    &mut |_, _| true,
+                );
                 let (d, e) = difference::difference_image(&image, &ib, *gain);
                 (d, Some(e))
             }
         };
         let preview_step = req.preview.then_some(params.quality.step_voxels);
-        if tx.send(Rendered { generation: req.generation, image, seconds: t.elapsed().as_secs_f64(), renderer, difference, partial: false, preview_step }).is_err() {
+        if tx
+            .send(Rendered {
+                generation: req.generation,
+                image,
+                seconds: t.elapsed().as_secs_f64(),
+                renderer,
+                difference,
+                partial: false,
+                preview_step,
+            })
+            .is_err()
+        {
             return;
         }
         req.repaint.request_repaint();
@@ -1413,7 +1739,11 @@ fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>) {
         if !req.preview && req.compare.is_none() && req.renderer == ViewRenderer::RayMarch {
             match rx.try_recv() {
                 Ok(q) => next = Some(q),
-                Err(mpsc::TryRecvError::Empty) => r.warm_preview(&req.volume, req.timestep, &preview_preset(&req.preset, params.quality.step_voxels).params),
+                Err(mpsc::TryRecvError::Empty) => r.warm_preview(
+                    &req.volume,
+                    req.timestep,
+                    &preview_preset(&req.preset, params.quality.step_voxels).params,
+                ),
                 Err(mpsc::TryRecvError::Disconnected) => return,
             }
         }
@@ -1453,14 +1783,26 @@ pub struct DisplayImage {
 struct ViewportPaint(Arc<DisplayImage>);
 
 impl eframe::egui_wgpu::CallbackTrait for ViewportPaint {
-    fn prepare(&self, device: &wgpu::Device, queue: &wgpu::Queue, _screen: &eframe::egui_wgpu::ScreenDescriptor, _encoder: &mut wgpu::CommandEncoder, resources: &mut eframe::egui_wgpu::CallbackResources) -> Vec<wgpu::CommandBuffer> {
+    fn prepare(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        _screen: &eframe::egui_wgpu::ScreenDescriptor,
+        _encoder: &mut wgpu::CommandEncoder,
+        resources: &mut eframe::egui_wgpu::CallbackResources,
+    ) -> Vec<wgpu::CommandBuffer> {
         if let Some(d) = resources.get_mut::<crate::gpu::display::ImageDisplay>() {
             d.upload(device, queue, self.0.serial, self.0.width, self.0.height, &self.0.rgba);
         }
         Vec::new()
     }
 
-    fn paint(&self, _info: egui::PaintCallbackInfo, pass: &mut wgpu::RenderPass<'static>, resources: &eframe::egui_wgpu::CallbackResources) {
+    fn paint(
+        &self,
+        _info: egui::PaintCallbackInfo,
+        pass: &mut wgpu::RenderPass<'static>,
+        resources: &eframe::egui_wgpu::CallbackResources,
+    ) {
         if let Some(d) = resources.get::<crate::gpu::display::ImageDisplay>() {
             d.draw(pass);
         }
@@ -1475,26 +1817,45 @@ pub fn unfilled(frame: egui::Frame) -> egui::Frame {
 }
 
 /// Opens the studio window.
-pub fn run(volume: Volume, spec: &str, preset: Preset, preset_path: &str, memory: Option<(std::path::PathBuf, memory::Memory, Option<String>)>) -> anyhow::Result<()> {
+pub fn run(
+    volume: Volume,
+    spec: &str,
+    preset: Preset,
+    preset_path: &str,
+    memory: Option<(std::path::PathBuf, memory::Memory, Option<String>)>,
+) -> anyhow::Result<()> {
     let mut app = StudioApp::new(volume, spec, preset, preset_path, RenderMode::Background);
-    let size = memory.as_ref().and_then(|m| m.1.window).filter(|s| s[0] >= 400.0 && s[1] >= 300.0 && s[0] <= 10000.0 && s[1] <= 10000.0).unwrap_or([1280.0, 800.0]);
+    let size = memory
+        .as_ref()
+        .and_then(|m| m.1.window)
+        .filter(|s| s[0] >= 400.0 && s[1] >= 300.0 && s[0] <= 10000.0 && s[1] <= 10000.0)
+        .unwrap_or([1280.0, 800.0]);
     if let Some((path, m, note)) = memory {
         app = app.with_memory(path, m);
         if let Some(n) = note {
             app.status = n;
         }
     }
-    let options = eframe::NativeOptions { viewport: egui::ViewportBuilder::default().with_inner_size(size).with_title("volstudio"), ..Default::default() };
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size(size)
+            .with_title("volstudio"),
+        ..Default::default()
+    };
     eframe::run_native(
         "volstudio",
         options,
         Box::new(move |cc| {
             // The viewport's image is drawn by a pipeline of its own on the window's device.
             if let Some(rs) = &cc.wgpu_render_state {
-                rs.renderer.write().callback_resources.insert(crate::gpu::display::ImageDisplay::new(&rs.device, rs.target_format));
+                rs.renderer
+                    .write()
+                    .callback_resources
+                    .insert(crate::gpu::display::ImageDisplay::new(&rs.device, rs.target_format));
                 app.display_on_window = true;
             }
             Ok(Box::new(app))
         }),
-    ).map_err(|e| anyhow::anyhow!("the studio window could not open: {e}"))
+    )
+    .map_err(|e| anyhow::anyhow!("the studio window could not open: {e}"))
 }

@@ -1,9 +1,9 @@
 //! The studio's panels: the top bar (volume, preset, screenshot, undo), the controls (optics,
 //! shading, every illustration coefficient, quality) and the contour spectrum.
 
-use eframe::egui;
 use super::StudioApp;
 use crate::render::params::*;
+use eframe::egui;
 
 /// A menu of recent entries (disabled while empty); the one clicked, if any.
 fn recent_menu(ui: &mut egui::Ui, label: &str, entries: &[String]) -> Option<String> {
@@ -36,79 +36,123 @@ fn dialog_menu(app: &mut StudioApp, ui: &mut egui::Ui, label: &str, entries: &[(
 }
 
 pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
-    egui::Panel::top("top").frame(super::unfilled(egui::Frame::side_top_panel(&ui.ctx().global_style()))).show(ui, |ui| {
-        // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
-        ui.horizontal_wrapped(|ui| {
-            let l = ui.label("Volume");
-            ui.add(egui::TextEdit::singleline(&mut app.volume_path).desired_width(140.0).hint_text("file, folder or synth:NAME[:N]")).labelled_by(l.id);
-            if ui.button("Open volume").on_hover_text("the path in the field").clicked() {
-                let p = app.volume_path.clone();
-                app.open_volume(&p);
-            }
-            dialog_menu(app, ui, "Browse…", &[("a volume file…", super::Dialog::OpenVolume), ("a folder (DICOM series, slice stack)…", super::Dialog::OpenFolder)]);
-            if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
-                app.volume_path = v.clone();
-                app.open_volume(&v);
-            }
-            ui.separator();
-            let l = ui.label("Preset");
-            ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(140.0)).labelled_by(l.id);
-            if ui.button("Load preset").clicked() {
-                let p = app.preset_path.clone();
-                app.load_preset(&p);
-            }
-            if ui.button("Save preset").clicked() {
-                let p = app.preset_path.clone();
-                app.save_preset(&p);
-            }
-            dialog_menu(app, ui, "Preset files…", &[("load a preset or screenshot…", super::Dialog::LoadPreset), ("save the preset as…", super::Dialog::SavePresetAs)]);
-            if ui.selectable_label(app.browser.open, "Preset browser").on_hover_text("every shipped preset and yours, with thumbnails on the current volume").clicked() {
-                app.browser.open = !app.browser.open;
-                if app.browser.open {
-                    app.browser.rescan();
+    egui::Panel::top("top")
+        .frame(super::unfilled(egui::Frame::side_top_panel(&ui.ctx().global_style())))
+        .show(ui, |ui| {
+            // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
+            ui.horizontal_wrapped(|ui| {
+                let l = ui.label("Volume");
+                ui.add(
+                    egui::TextEdit::singleline(&mut app.volume_path)
+                        .desired_width(140.0)
+                        .hint_text("file, folder or synth:NAME[:N]"),
+                )
+                .labelled_by(l.id);
+                if ui
+                    .button("Open volume")
+                    .on_hover_text("the path in the field")
+                    .clicked()
+                {
+                    let p = app.volume_path.clone();
+                    app.open_volume(&p);
                 }
-            }
-            if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
-                app.preset_path = p.clone();
-                app.load_preset(&p);
-            }
-            ui.separator();
-            if ui.add_enabled(app.can_undo(), egui::Button::new("Undo")).on_hover_text("Ctrl+Z").clicked() {
-                app.undo();
-            }
-            if ui.add_enabled(app.can_redo(), egui::Button::new("Redo")).on_hover_text("Ctrl+Shift+Z").clicked() {
-                app.redo();
-            }
-            ui.menu_button("Clipboard", |ui| {
-                if ui.button("Copy preset as JSON").clicked() {
-                    ui.ctx().copy_text(app.preset_json());
-                    app.status = "preset copied to the clipboard as JSON".into();
-                    ui.close();
+                dialog_menu(
+                    app,
+                    ui,
+                    "Browse…",
+                    &[
+                        ("a volume file…", super::Dialog::OpenVolume),
+                        ("a folder (DICOM series, slice stack)…", super::Dialog::OpenFolder),
+                    ],
+                );
+                if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
+                    app.volume_path = v.clone();
+                    app.open_volume(&v);
                 }
-                if ui.button("Paste preset").on_hover_text("or Ctrl+V outside a text field").clicked() {
-                    app.request_paste(ui.ctx());
-                    ui.close();
+                ui.separator();
+                let l = ui.label("Preset");
+                ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(140.0))
+                    .labelled_by(l.id);
+                if ui.button("Load preset").clicked() {
+                    let p = app.preset_path.clone();
+                    app.load_preset(&p);
                 }
+                if ui.button("Save preset").clicked() {
+                    let p = app.preset_path.clone();
+                    app.save_preset(&p);
+                }
+                dialog_menu(
+                    app,
+                    ui,
+                    "Preset files…",
+                    &[
+                        ("load a preset or screenshot…", super::Dialog::LoadPreset),
+                        ("save the preset as…", super::Dialog::SavePresetAs),
+                    ],
+                );
+                if ui
+                    .selectable_label(app.browser.open, "Preset browser")
+                    .on_hover_text("every shipped preset and yours, with thumbnails on the current volume")
+                    .clicked()
+                {
+                    app.browser.open = !app.browser.open;
+                    if app.browser.open {
+                        app.browser.rescan();
+                    }
+                }
+                if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
+                    app.preset_path = p.clone();
+                    app.load_preset(&p);
+                }
+                ui.separator();
+                if ui
+                    .add_enabled(app.can_undo(), egui::Button::new("Undo"))
+                    .on_hover_text("Ctrl+Z")
+                    .clicked()
+                {
+                    app.undo();
+                }
+                if ui
+                    .add_enabled(app.can_redo(), egui::Button::new("Redo"))
+                    .on_hover_text("Ctrl+Shift+Z")
+                    .clicked()
+                {
+                    app.redo();
+                }
+                ui.menu_button("Clipboard", |ui| {
+                    if ui.button("Copy preset as JSON").clicked() {
+                        ui.ctx().copy_text(app.preset_json());
+                        app.status = "preset copied to the clipboard as JSON".into();
+                        ui.close();
+                    }
+                    if ui
+                        .button("Paste preset")
+                        .on_hover_text("or Ctrl+V outside a text field")
+                        .clicked()
+                    {
+                        app.request_paste(ui.ctx());
+                        ui.close();
+                    }
+                });
+                ui.add_enabled_ui(!app.exporting(), |ui| {
+                    ui.menu_button("Screenshot", |ui| screenshot_menu_ui(app, ui));
+                });
             });
-            ui.add_enabled_ui(!app.exporting(), |ui| {
-                ui.menu_button("Screenshot", |ui| screenshot_menu_ui(app, ui));
-            });
+            if let Some(spec) = app.loading().map(str::to_string) {
+                ui.horizontal(|ui| {
+                    ui.spinner();
+                    ui.label(format!("opening {spec}… {:.1} s", app.loading_seconds()));
+                    if ui.button("Cancel opening").clicked() {
+                        app.cancel_loading();
+                    }
+                });
+            }
+            if let Some(e) = &app.error {
+                ui.colored_label(egui::Color32::from_rgb(220, 60, 60), e);
+            } else if !app.status.is_empty() && app.loading().is_none() {
+                ui.label(&app.status);
+            }
         });
-        if let Some(spec) = app.loading().map(str::to_string) {
-            ui.horizontal(|ui| {
-                ui.spinner();
-                ui.label(format!("opening {spec}… {:.1} s", app.loading_seconds()));
-                if ui.button("Cancel opening").clicked() {
-                    app.cancel_loading();
-                }
-            });
-        }
-        if let Some(e) = &app.error {
-            ui.colored_label(egui::Color32::from_rgb(220, 60, 60), e);
-        } else if !app.status.is_empty() && app.loading().is_none() {
-            ui.label(&app.status);
-        }
-    });
 }
 
 /// The screenshot export: file, size (the viewport's, a preset one or any), transparency.
@@ -116,27 +160,47 @@ fn screenshot_menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let (vw, vh) = app.viewport_pixels();
     ui.horizontal(|ui| {
         let l = ui.label("file");
-        ui.add(egui::TextEdit::singleline(&mut app.shot.path).desired_width(180.0)).labelled_by(l.id);
+        ui.add(egui::TextEdit::singleline(&mut app.shot.path).desired_width(180.0))
+            .labelled_by(l.id);
     });
     ui.radio_value(&mut app.shot.viewport_size, true, format!("viewport size ({vw}×{vh})"));
     ui.radio_value(&mut app.shot.viewport_size, false, "this size:");
     ui.add_enabled_ui(!app.shot.viewport_size, |ui| {
         ui.horizontal(|ui| {
             for (w, h, name) in [(1920, 1080, "1080p"), (3840, 2160, "4K"), (7680, 4320, "8K")] {
-                if ui.selectable_label(app.shot.width == w && app.shot.height == h, name).clicked() {
+                if ui
+                    .selectable_label(app.shot.width == w && app.shot.height == h, name)
+                    .clicked()
+                {
                     (app.shot.width, app.shot.height) = (w, h);
                 }
             }
         });
         ui.horizontal(|ui| {
-            ui.add(egui::DragValue::new(&mut app.shot.width).range(1..=super::MAX_SHOT_EDGE).suffix(" px"));
+            ui.add(
+                egui::DragValue::new(&mut app.shot.width)
+                    .range(1..=super::MAX_SHOT_EDGE)
+                    .suffix(" px"),
+            );
             ui.label("×");
-            ui.add(egui::DragValue::new(&mut app.shot.height).range(1..=super::MAX_SHOT_EDGE).suffix(" px"));
+            ui.add(
+                egui::DragValue::new(&mut app.shot.height)
+                    .range(1..=super::MAX_SHOT_EDGE)
+                    .suffix(" px"),
+            );
         });
     });
     ui.checkbox(&mut app.shot.transparent, "transparent background");
-    if ui.button("Save screenshot").on_hover_text("rendered off-screen at full quality; the preset and volume are embedded in the PNG").clicked() {
-        let (w, h) = if app.shot.viewport_size { (vw, vh) } else { (app.shot.width, app.shot.height) };
+    if ui
+        .button("Save screenshot")
+        .on_hover_text("rendered off-screen at full quality; the preset and volume are embedded in the PNG")
+        .clicked()
+    {
+        let (w, h) = if app.shot.viewport_size {
+            (vw, vh)
+        } else {
+            (app.shot.width, app.shot.height)
+        };
         let s = app.shot.clone();
         app.screenshot(&s.path, w, h, s.transparent);
         ui.close();
@@ -144,8 +208,16 @@ fn screenshot_menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
 }
 
 /// A slider for one coefficient: symbol and meaning in the label, the formula in the tooltip.
-fn coef_ui(ui: &mut egui::Ui, symbol: &str, meaning: &str, formula: &str, v: &mut f64, range: std::ops::RangeInclusive<f64>) {
-    ui.add(egui::Slider::new(v, range).text(format!("{symbol} · {meaning}"))).on_hover_text(formula);
+fn coef_ui(
+    ui: &mut egui::Ui,
+    symbol: &str,
+    meaning: &str,
+    formula: &str,
+    v: &mut f64,
+    range: std::ops::RangeInclusive<f64>,
+) {
+    ui.add(egui::Slider::new(v, range).text(format!("{symbol} · {meaning}")))
+        .on_hover_text(formula);
 }
 
 /// A labelled colour button for a linear-RGB preset colour.
@@ -171,30 +243,42 @@ fn phase_ui(ui: &mut egui::Ui, ph: &mut crate::optics::phase::Phase) {
         Phase::Tabulated { .. } => "tabulated",
         Phase::Mixture { .. } => "mixture",
     };
-    egui::ComboBox::from_label("phase function").selected_text(name).show_ui(ui, |ui| {
-        for (label, v) in [("isotropic", Phase::Isotropic), ("linear 1 + x·cos θ", Phase::Linear { x1: 0.5 }), ("Lambert sphere", Phase::LambertSphere), ("Rayleigh", Phase::Rayleigh), ("Henyey–Greenstein", Phase::HenyeyGreenstein { g: 0.5 })] {
-            if ui.selectable_label(name == label, label).clicked() && name != label {
-                *ph = v;
+    egui::ComboBox::from_label("phase function")
+        .selected_text(name)
+        .show_ui(ui, |ui| {
+            for (label, v) in [
+                ("isotropic", Phase::Isotropic),
+                ("linear 1 + x·cos θ", Phase::Linear { x1: 0.5 }),
+                ("Lambert sphere", Phase::LambertSphere),
+                ("Rayleigh", Phase::Rayleigh),
+                ("Henyey–Greenstein", Phase::HenyeyGreenstein { g: 0.5 }),
+            ] {
+                if ui.selectable_label(name == label, label).clicked() && name != label {
+                    *ph = v;
+                }
             }
-        }
-    });
+        });
     match ph {
         Phase::HenyeyGreenstein { g } => {
-            ui.add(egui::Slider::new(g, -MAX_HG_G..=MAX_HG_G).text("g · anisotropy")).on_hover_text("p(θ) = (1 − g²) / (4π (1 + g² − 2g cos θ)^{3/2}); g > 0 scatters forward");
+            ui.add(egui::Slider::new(g, -MAX_HG_G..=MAX_HG_G).text("g · anisotropy"))
+                .on_hover_text("p(θ) = (1 − g²) / (4π (1 + g² − 2g cos θ)^{3/2}); g > 0 scatters forward");
         }
         Phase::Linear { x1 } => {
-            ui.add(egui::Slider::new(x1, -1.0..=1.0).text("x · linear coefficient")).on_hover_text("p(θ) = (1 + x cos θ) / 4π");
+            ui.add(egui::Slider::new(x1, -1.0..=1.0).text("x · linear coefficient"))
+                .on_hover_text("p(θ) = (1 + x cos θ) / 4π");
         }
         _ => {}
     }
 }
 
 fn enum_ui<T: PartialEq + Copy + std::fmt::Debug>(ui: &mut egui::Ui, label: &str, v: &mut T, options: &[T]) {
-    egui::ComboBox::from_label(label).selected_text(format!("{v:?}")).show_ui(ui, |ui| {
-        for o in options {
-            ui.selectable_value(v, *o, format!("{o:?}"));
-        }
-    });
+    egui::ComboBox::from_label(label)
+        .selected_text(format!("{v:?}"))
+        .show_ui(ui, |ui| {
+            for o in options {
+                ui.selectable_value(v, *o, format!("{o:?}"));
+            }
+        });
 }
 
 pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
@@ -213,30 +297,79 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         Some(l) => l.name().to_string(),
         None => "custom".into(),
     };
-    egui::ComboBox::from_label("quality level").selected_text(name(current)).show_ui(ui, |ui| {
-        for l in QualityLevel::ALL {
-            let target = l.target_psnr().map(|t| format!(" (≥ {t:.0} dB)")).unwrap_or_default();
-            if ui.selectable_label(current == Some(l), format!("{}{target}", name(Some(l)))).clicked() {
-                l.apply(p);
+    egui::ComboBox::from_label("quality level")
+        .selected_text(name(current))
+        .show_ui(ui, |ui| {
+            for l in QualityLevel::ALL {
+                let target = l.target_psnr().map(|t| format!(" (≥ {t:.0} dB)")).unwrap_or_default();
+                if ui
+                    .selectable_label(current == Some(l), format!("{}{target}", name(Some(l))))
+                    .clicked()
+                {
+                    l.apply(p);
+                }
             }
-        }
-    });
-    egui::CollapsingHeader::new("Difference view").default_open(false).show(ui, |ui| super::difference::difference_ui(app, ui));
+        });
+    egui::CollapsingHeader::new("Difference view")
+        .default_open(false)
+        .show(ui, |ui| super::difference::difference_ui(app, ui));
     let p = &mut app.preset.params;
     egui::CollapsingHeader::new("Optics").default_open(true).show(ui, |ui| {
         use OpticalModel::*;
-        enum_ui(ui, "optical model", &mut p.optics.model, &[EmissionAbsorption, AbsorptionOnly, EmissionOnly, SingleScattering, SingleScatteringShadows, MultipleScattering, Mip, Minip, Average, Isosurface]);
+        enum_ui(
+            ui,
+            "optical model",
+            &mut p.optics.model,
+            &[
+                EmissionAbsorption,
+                AbsorptionOnly,
+                EmissionOnly,
+                SingleScattering,
+                SingleScatteringShadows,
+                MultipleScattering,
+                Mip,
+                Minip,
+                Average,
+                Isosurface,
+            ],
+        );
         use Classification::*;
-        enum_ui(ui, "classification", &mut p.optics.classification, &[PostClassified, PreSeparate, PreOpacityWeighted, PreIntegrated]);
-        enum_ui(ui, "compositing", &mut p.optics.compositing, &[Compositing::FrontToBack, Compositing::BackToFront]);
-        ui.checkbox(&mut p.optics.opacity_correction, "opacity correction 1 − (1 − α)^(ds/ds0)");
+        enum_ui(
+            ui,
+            "classification",
+            &mut p.optics.classification,
+            &[PostClassified, PreSeparate, PreOpacityWeighted, PreIntegrated],
+        );
+        enum_ui(
+            ui,
+            "compositing",
+            &mut p.optics.compositing,
+            &[Compositing::FrontToBack, Compositing::BackToFront],
+        );
+        ui.checkbox(
+            &mut p.optics.opacity_correction,
+            "opacity correction 1 − (1 − α)^(ds/ds0)",
+        );
         ui.add(egui::Slider::new(&mut p.optics.albedo, 0.0..=1.0).text("albedo"));
         phase_ui(ui, &mut p.optics.phase);
-        ui.add(egui::Slider::new(&mut p.optics.isovalue, app.histogram.lo..=app.histogram.hi.max(app.histogram.lo + 1e-9)).text("isovalue"));
+        ui.add(
+            egui::Slider::new(
+                &mut p.optics.isovalue,
+                app.histogram.lo..=app.histogram.hi.max(app.histogram.lo + 1e-9),
+            )
+            .text("isovalue"),
+        );
     });
-    egui::CollapsingHeader::new("Gradient-opacity modulation").default_open(false).show(ui, |ui| gradient_opacity_ui(ui, &mut p.transfer.one_d));
+    egui::CollapsingHeader::new("Gradient-opacity modulation")
+        .default_open(false)
+        .show(ui, |ui| gradient_opacity_ui(ui, &mut p.transfer.one_d));
     egui::CollapsingHeader::new("Shading").show(ui, |ui| {
-        enum_ui(ui, "shading", &mut p.shading.model, &[ShadingModel::None, ShadingModel::BlinnPhong, ShadingModel::BlinnGaseous]);
+        enum_ui(
+            ui,
+            "shading",
+            &mut p.shading.model,
+            &[ShadingModel::None, ShadingModel::BlinnPhong, ShadingModel::BlinnGaseous],
+        );
         ui.add(egui::Slider::new(&mut p.shading.ambient, 0.0..=1.0).text("ambient"));
         ui.add(egui::Slider::new(&mut p.shading.diffuse, 0.0..=1.0).text("diffuse"));
         ui.add(egui::Slider::new(&mut p.shading.specular, 0.0..=1.0).text("specular"));
@@ -254,7 +387,10 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 }
             });
             for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-                ui.add(egui::Slider::new(&mut l.direction[k], -1.0..=1.0).text(format!("light {} direction {axis}", i + 1)));
+                ui.add(
+                    egui::Slider::new(&mut l.direction[k], -1.0..=1.0)
+                        .text(format!("light {} direction {axis}", i + 1)),
+                );
             }
             ui.add(egui::Slider::new(&mut l.intensity, 0.0..=4.0).text(format!("light {} intensity", i + 1)));
             color_ui(ui, &format!("light {} colour", i + 1), &mut l.color);
@@ -266,55 +402,203 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             p.shading.lights.push(Light::default());
         }
     });
-    egui::CollapsingHeader::new("Illustration").default_open(true).show(ui, |ui| {
-        let il = &mut p.illustration;
-        ui.checkbox(&mut il.boundary, "Boundary enhancement");
-        coef_ui(ui, "k_gc", "retained opacity", "o_g = o_v (k_gc + k_gs |∇f|^k_ge)", &mut il.k_gc, 0.0..=2.0);
-        coef_ui(ui, "k_gs", "gradient scale", "o_g = o_v (k_gc + k_gs |∇f|^k_ge)", &mut il.k_gs, 0.0..=20.0);
-        coef_ui(ui, "k_ge", "gradient exponent", "o_g = o_v (k_gc + k_gs |∇f|^k_ge)", &mut il.k_ge, 0.0..=5.0);
-        ui.separator();
-        ui.checkbox(&mut il.silhouette, "Silhouette enhancement");
-        coef_ui(ui, "k_sc", "retained opacity", "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)", &mut il.k_sc, 0.0..=2.0);
-        coef_ui(ui, "k_ss", "silhouette scale", "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)", &mut il.k_ss, 0.0..=100.0);
-        coef_ui(ui, "k_se", "silhouette exponent", "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)", &mut il.k_se, 0.0..=5.0);
-        ui.checkbox(&mut il.oriented_fading, "Oriented fading");
-        coef_ui(ui, "k_oe", "fading exponent", "o = o_v (1 − |∇f_n·V|)^k_oe", &mut il.k_oe, 0.0..=5.0);
-        ui.separator();
-        ui.checkbox(&mut il.boundary_color, "Boundary saturation / value");
-        coef_ui(ui, "k_bs", "saturation change", "S' = S + k_bs |∇f|^k_be", &mut il.k_bs, -1.0..=1.0);
-        coef_ui(ui, "k_bv", "value change", "V' = V + k_bv |∇f|^k_be", &mut il.k_bv, -1.0..=1.0);
-        coef_ui(ui, "k_be", "boundary exponent", "w = |∇f|^k_be", &mut il.k_be, 0.0..=5.0);
-        ui.separator();
-        ui.checkbox(&mut il.distance_color, "Distance colour blending");
-        coef_ui(ui, "k_ds", "blend amount", "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b", &mut il.k_ds, 0.0..=1.0);
-        coef_ui(ui, "k_de", "blend rate", "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b", &mut il.k_de, 0.0..=4.0);
-        color_ui(ui, "c_b · background colour", &mut il.c_b);
-        ui.separator();
-        ui.checkbox(&mut il.halos, "Feature halos");
-        coef_ui(ui, "k_hpe", "direction exponent", "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse", &mut il.k_hpe, 0.0..=5.0);
-        coef_ui(ui, "k_hse", "view exponent", "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse", &mut il.k_hse, 0.0..=5.0);
-        coef_ui(ui, "k_h", "halo strength", "o_h = min(1, h_i k_h)", &mut il.halo_strength, 0.0..=5.0);
-        color_ui(ui, "halo colour", &mut il.halo_color);
-        ui.separator();
-        ui.checkbox(&mut il.tone, "Tone shading");
-        coef_ui(ui, "k_ta", "gaseous amount", "c = k_ta I_G + Σ (I_t + k_td I_o)", &mut il.k_ta, 0.0..=1.0);
-        coef_ui(ui, "k_td", "directed amount", "c = k_ta I_G + Σ (I_t + k_td I_o)", &mut il.k_td, 0.0..=1.0);
-        coef_ui(ui, "k_ty", "warm yellow", "c_w = (k_ty, k_ty, 0)", &mut il.k_ty, 0.0..=1.0);
-        coef_ui(ui, "k_tb", "cool blue", "c_c = (0, 0, k_tb)", &mut il.k_tb, 0.0..=1.0);
-        if ui.button("Reset illustration to identity").clicked() {
-            *il = Illustration::default();
-        }
-    });
-    egui::CollapsingHeader::new("Quality").default_open(true).show(ui, |ui| {
-        ui.add(egui::Slider::new(&mut p.quality.step_voxels, 0.05..=4.0).logarithmic(true).text("step (voxels)"));
-        enum_ui(ui, "reconstruction", &mut p.quality.reconstruction, &[Reconstruction::Trilinear, Reconstruction::TricubicBSpline, Reconstruction::CatmullRom]);
-        {
-            use crate::volume::gradient::GradientMethod::*;
-            enum_ui(ui, "gradient estimator", &mut p.quality.gradient, &[CentralDifference, Sobel, BSpline]);
-        }
-        ui.checkbox(&mut p.quality.jitter, "jitter");
-        ui.add(egui::Slider::new(&mut p.quality.early_termination, 0.0..=0.1).text("early termination (T)"));
-    });
+    egui::CollapsingHeader::new("Illustration")
+        .default_open(true)
+        .show(ui, |ui| {
+            let il = &mut p.illustration;
+            ui.checkbox(&mut il.boundary, "Boundary enhancement");
+            coef_ui(
+                ui,
+                "k_gc",
+                "retained opacity",
+                "o_g = o_v (k_gc + k_gs |∇f|^k_ge)",
+                &mut il.k_gc,
+                0.0..=2.0,
+            );
+            coef_ui(
+                ui,
+                "k_gs",
+                "gradient scale",
+                "o_g = o_v (k_gc + k_gs |∇f|^k_ge)",
+                &mut il.k_gs,
+                0.0..=20.0,
+            );
+            coef_ui(
+                ui,
+                "k_ge",
+                "gradient exponent",
+                "o_g = o_v (k_gc + k_gs |∇f|^k_ge)",
+                &mut il.k_ge,
+                0.0..=5.0,
+            );
+            ui.separator();
+            ui.checkbox(&mut il.silhouette, "Silhouette enhancement");
+            coef_ui(
+                ui,
+                "k_sc",
+                "retained opacity",
+                "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)",
+                &mut il.k_sc,
+                0.0..=2.0,
+            );
+            coef_ui(
+                ui,
+                "k_ss",
+                "silhouette scale",
+                "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)",
+                &mut il.k_ss,
+                0.0..=100.0,
+            );
+            coef_ui(
+                ui,
+                "k_se",
+                "silhouette exponent",
+                "o_s = o_v (k_sc + k_ss (1 − |∇f_n·V|)^k_se)",
+                &mut il.k_se,
+                0.0..=5.0,
+            );
+            ui.checkbox(&mut il.oriented_fading, "Oriented fading");
+            coef_ui(
+                ui,
+                "k_oe",
+                "fading exponent",
+                "o = o_v (1 − |∇f_n·V|)^k_oe",
+                &mut il.k_oe,
+                0.0..=5.0,
+            );
+            ui.separator();
+            ui.checkbox(&mut il.boundary_color, "Boundary saturation / value");
+            coef_ui(
+                ui,
+                "k_bs",
+                "saturation change",
+                "S' = S + k_bs |∇f|^k_be",
+                &mut il.k_bs,
+                -1.0..=1.0,
+            );
+            coef_ui(
+                ui,
+                "k_bv",
+                "value change",
+                "V' = V + k_bv |∇f|^k_be",
+                &mut il.k_bv,
+                -1.0..=1.0,
+            );
+            coef_ui(
+                ui,
+                "k_be",
+                "boundary exponent",
+                "w = |∇f|^k_be",
+                &mut il.k_be,
+                0.0..=5.0,
+            );
+            ui.separator();
+            ui.checkbox(&mut il.distance_color, "Distance colour blending");
+            coef_ui(
+                ui,
+                "k_ds",
+                "blend amount",
+                "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b",
+                &mut il.k_ds,
+                0.0..=1.0,
+            );
+            coef_ui(
+                ui,
+                "k_de",
+                "blend rate",
+                "c_d = (1 − k_ds d^k_de) c_v + k_ds d^k_de c_b",
+                &mut il.k_de,
+                0.0..=4.0,
+            );
+            color_ui(ui, "c_b · background colour", &mut il.c_b);
+            ui.separator();
+            ui.checkbox(&mut il.halos, "Feature halos");
+            coef_ui(
+                ui,
+                "k_hpe",
+                "direction exponent",
+                "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse",
+                &mut il.k_hpe,
+                0.0..=5.0,
+            );
+            coef_ui(
+                ui,
+                "k_hse",
+                "view exponent",
+                "h_n = (∇f_n·(P_i − P_n)/|P_i − P_n|)^k_hpe (1 − ∇f_n·V)^k_hse",
+                &mut il.k_hse,
+                0.0..=5.0,
+            );
+            coef_ui(
+                ui,
+                "k_h",
+                "halo strength",
+                "o_h = min(1, h_i k_h)",
+                &mut il.halo_strength,
+                0.0..=5.0,
+            );
+            color_ui(ui, "halo colour", &mut il.halo_color);
+            ui.separator();
+            ui.checkbox(&mut il.tone, "Tone shading");
+            coef_ui(
+                ui,
+                "k_ta",
+                "gaseous amount",
+                "c = k_ta I_G + Σ (I_t + k_td I_o)",
+                &mut il.k_ta,
+                0.0..=1.0,
+            );
+            coef_ui(
+                ui,
+                "k_td",
+                "directed amount",
+                "c = k_ta I_G + Σ (I_t + k_td I_o)",
+                &mut il.k_td,
+                0.0..=1.0,
+            );
+            coef_ui(
+                ui,
+                "k_ty",
+                "warm yellow",
+                "c_w = (k_ty, k_ty, 0)",
+                &mut il.k_ty,
+                0.0..=1.0,
+            );
+            coef_ui(ui, "k_tb", "cool blue", "c_c = (0, 0, k_tb)", &mut il.k_tb, 0.0..=1.0);
+            if ui.button("Reset illustration to identity").clicked() {
+                *il = Illustration::default();
+            }
+        });
+    egui::CollapsingHeader::new("Quality")
+        .default_open(true)
+        .show(ui, |ui| {
+            ui.add(
+                egui::Slider::new(&mut p.quality.step_voxels, 0.05..=4.0)
+                    .logarithmic(true)
+                    .text("step (voxels)"),
+            );
+            enum_ui(
+                ui,
+                "reconstruction",
+                &mut p.quality.reconstruction,
+                &[
+                    Reconstruction::Trilinear,
+                    Reconstruction::TricubicBSpline,
+                    Reconstruction::CatmullRom,
+                ],
+            );
+            {
+                use crate::volume::gradient::GradientMethod::*;
+                enum_ui(
+                    ui,
+                    "gradient estimator",
+                    &mut p.quality.gradient,
+                    &[CentralDifference, Sobel, BSpline],
+                );
+            }
+            ui.checkbox(&mut p.quality.jitter, "jitter");
+            ui.add(egui::Slider::new(&mut p.quality.early_termination, 0.0..=0.1).text("early termination (T)"));
+        });
 }
 
 /// The opacity curve over the log histogram: click to add a point, drag to move the nearest,
@@ -339,14 +623,20 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         ui.checkbox(&mut app.spectrum_curves[1], "volume below V(w)");
         ui.checkbox(&mut app.spectrum_curves[2], "gradient integral G(w)");
         if let Some(job) = &app.components_job {
-            ui.add(egui::ProgressBar::new(job.progress()).desired_width(140.0).text("counting components…"));
+            ui.add(
+                egui::ProgressBar::new(job.progress())
+                    .desired_width(140.0)
+                    .text("counting components…"),
+            );
             if ui.button("Cancel components").clicked() {
                 job.cancel();
             }
             ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
         } else if s.components.is_some() {
             ui.checkbox(&mut app.spectrum_curves[3], "components β₀(w)")
-                .on_hover_text("connected components of the isosurface {f = w}, from the contour tree's join and split sweeps");
+                .on_hover_text(
+                    "connected components of the isosurface {f = w}, from the contour tree's join and split sweeps",
+                );
         } else if app.components_cancelled && ui.button("Count components").clicked() {
             app.components_cancelled = false;
         }
@@ -358,12 +648,32 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     };
     let counts: Option<Vec<f64>> = s.components.as_ref().map(|c| c.iter().map(|&x| x as f64).collect());
     let mut curves = vec![
-        (norm(&s.area), "area", egui::Color32::from_rgb(90, 170, 250), app.spectrum_curves[0]),
-        (norm(&s.volume_below), "volume below", egui::Color32::from_rgb(120, 220, 120), app.spectrum_curves[1]),
-        (norm(&s.gradient_integral), "gradient integral", egui::Color32::from_rgb(250, 120, 90), app.spectrum_curves[2]),
+        (
+            norm(&s.area),
+            "area",
+            egui::Color32::from_rgb(90, 170, 250),
+            app.spectrum_curves[0],
+        ),
+        (
+            norm(&s.volume_below),
+            "volume below",
+            egui::Color32::from_rgb(120, 220, 120),
+            app.spectrum_curves[1],
+        ),
+        (
+            norm(&s.gradient_integral),
+            "gradient integral",
+            egui::Color32::from_rgb(250, 120, 90),
+            app.spectrum_curves[2],
+        ),
     ];
     if let Some(c) = &counts {
-        curves.push((norm(c), "components", egui::Color32::from_rgb(200, 140, 240), app.spectrum_curves[3]));
+        curves.push((
+            norm(c),
+            "components",
+            egui::Color32::from_rgb(200, 140, 240),
+            app.spectrum_curves[3],
+        ));
     }
     let resp = egui_plot::Plot::new("spectrum")
         .height(ui.available_height().max(60.0))
@@ -380,7 +690,9 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                     let i = (*index).min(s.isovalues.len().saturating_sub(1));
                     let w = s.isovalues[i];
                     Some(match *plot_name {
-                        "components" => format!("components\nw = {w:.4}\n{}", s.components.as_ref().map_or(0, |c| c[i])),
+                        "components" => {
+                            format!("components\nw = {w:.4}\n{}", s.components.as_ref().map_or(0, |c| c[i]))
+                        }
                         "area" => format!("area\nw = {w:.4}\n{:.5}", s.area[i]),
                         "volume below" => format!("volume below\nw = {w:.4}\n{:.5}", s.volume_below[i]),
                         _ => format!("gradient integral\nw = {w:.4}\n{:.5}", s.gradient_integral[i]),
@@ -400,7 +712,11 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     if resp.response.clicked() {
         if let Some(p) = resp.inner {
             app.place_feature(p.x, 0.6);
-            let what = if app.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD { "2D triangle widget" } else { "opacity feature" };
+            let what = if app.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD {
+                "2D triangle widget"
+            } else {
+                "opacity feature"
+            };
             app.status = format!("{what} placed at isovalue {:.4}", p.x);
         }
     }
@@ -412,8 +728,23 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
 pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::TransferFunction1D) {
     use crate::transfer::OpacityPoint;
     let mut on = tf.gradient_opacity.is_some();
-    if ui.checkbox(&mut on, "modulate opacity by |grad f|").on_hover_text("α(v) · γ(|grad f|), γ piecewise linear over |grad f| normalised to [0, 1]").changed() {
-        tf.gradient_opacity = on.then(|| vec![OpacityPoint { value: 0.0, opacity: 1.0 }, OpacityPoint { value: 1.0, opacity: 1.0 }]);
+    if ui
+        .checkbox(&mut on, "modulate opacity by |grad f|")
+        .on_hover_text("α(v) · γ(|grad f|), γ piecewise linear over |grad f| normalised to [0, 1]")
+        .changed()
+    {
+        tf.gradient_opacity = on.then(|| {
+            vec![
+                OpacityPoint {
+                    value: 0.0,
+                    opacity: 1.0,
+                },
+                OpacityPoint {
+                    value: 1.0,
+                    opacity: 1.0,
+                },
+            ]
+        });
     }
     let Some(points) = &mut tf.gradient_opacity else { return };
     ui.horizontal(|ui| {
@@ -428,8 +759,18 @@ pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::Transfer
     let mut remove = None;
     for (i, q) in points.iter_mut().enumerate() {
         ui.horizontal(|ui| {
-            ui.add(egui::DragValue::new(&mut q.value).range(0.0..=1.0).speed(0.005).prefix("|grad f| "));
-            ui.add(egui::DragValue::new(&mut q.opacity).range(0.0..=4.0).speed(0.01).prefix("γ "));
+            ui.add(
+                egui::DragValue::new(&mut q.value)
+                    .range(0.0..=1.0)
+                    .speed(0.005)
+                    .prefix("|grad f| "),
+            );
+            ui.add(
+                egui::DragValue::new(&mut q.opacity)
+                    .range(0.0..=4.0)
+                    .speed(0.01)
+                    .prefix("γ "),
+            );
             if ui.small_button("remove").clicked() {
                 remove = Some(i);
             }
@@ -440,7 +781,10 @@ pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::Transfer
     }
     if ui.small_button("add point").clicked() {
         let last = points.last().map(|q| (q.value, q.opacity)).unwrap_or((0.0, 1.0));
-        points.push(OpacityPoint { value: (last.0 + 0.1).min(1.0), opacity: last.1 });
+        points.push(OpacityPoint {
+            value: (last.0 + 0.1).min(1.0),
+            opacity: last.1,
+        });
     }
     // Evaluated over sorted points: sorted once a drag ends (not during it, which would hand
     // the drag to another row).

@@ -58,28 +58,75 @@ pub struct Tf2dEditor {
 /// A widget of `tool`'s shape at value `v`, normalised gradient `g`, sized for a value range of
 /// `span`.
 pub fn new_widget(tool: Tool, v: f64, g: f64, span: f64, index: usize) -> Widget {
-    const PALETTE: [[f64; 3]; 6] = [[0.9, 0.35, 0.2], [0.25, 0.55, 1.0], [0.35, 0.85, 0.35], [0.95, 0.8, 0.25], [0.75, 0.35, 0.9], [0.9, 0.9, 0.9]];
+    const PALETTE: [[f64; 3]; 6] = [
+        [0.9, 0.35, 0.2],
+        [0.25, 0.55, 1.0],
+        [0.35, 0.85, 0.35],
+        [0.95, 0.8, 0.25],
+        [0.75, 0.35, 0.9],
+        [0.9, 0.9, 0.9],
+    ];
     let g = g.clamp(0.0, 1.0);
     let shape = match tool {
-        Tool::Box => WidgetShape::Box { value_min: v - 0.04 * span, value_max: v + 0.04 * span, gradient_min: (g - 0.1).max(0.0), gradient_max: (g + 0.1).min(1.0) },
+        Tool::Box => WidgetShape::Box {
+            value_min: v - 0.04 * span,
+            value_max: v + 0.04 * span,
+            gradient_min: (g - 0.1).max(0.0),
+            gradient_max: (g + 0.1).min(1.0),
+        },
         // A boundary: all gradient magnitudes, widening upwards.
-        Tool::Triangle => WidgetShape::Triangle { value: v, half_width: 0.08 * span, gradient_min: 0.0, gradient_max: 1.0 },
-        Tool::Gaussian => WidgetShape::Gaussian { value: v, gradient: g, sigma_value: 0.03 * span, sigma_gradient: 0.1 },
+        Tool::Triangle => WidgetShape::Triangle {
+            value: v,
+            half_width: 0.08 * span,
+            gradient_min: 0.0,
+            gradient_max: 1.0,
+        },
+        Tool::Gaussian => WidgetShape::Gaussian {
+            value: v,
+            gradient: g,
+            sigma_value: 0.03 * span,
+            sigma_gradient: 0.1,
+        },
     };
-    Widget { shape, color: PALETTE[index % PALETTE.len()], opacity: 0.5 }
+    Widget {
+        shape,
+        color: PALETTE[index % PALETTE.len()],
+        opacity: 0.5,
+    }
 }
 
 /// A widget's handles in data coordinates (value, normalised gradient).
 pub fn handles(w: &Widget) -> Vec<(Handle, [f64; 2])> {
     match w.shape {
-        WidgetShape::Box { value_min, value_max, gradient_min, gradient_max } => vec![
+        WidgetShape::Box {
+            value_min,
+            value_max,
+            gradient_min,
+            gradient_max,
+        } => vec![
             (Handle::Corner(0), [value_min, gradient_min]),
             (Handle::Corner(1), [value_max, gradient_min]),
             (Handle::Corner(2), [value_max, gradient_max]),
             (Handle::Corner(3), [value_min, gradient_max]),
         ],
-        WidgetShape::Triangle { value, half_width, gradient_min, gradient_max } => vec![(Handle::TriangleTop, [value + half_width, gradient_max]), (Handle::TriangleBottom, [value, gradient_min])],
-        WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } => vec![(Handle::SigmaValue, [value + sigma_value, gradient]), (Handle::SigmaGradient, [value, gradient + sigma_gradient])],
+        WidgetShape::Triangle {
+            value,
+            half_width,
+            gradient_min,
+            gradient_max,
+        } => vec![
+            (Handle::TriangleTop, [value + half_width, gradient_max]),
+            (Handle::TriangleBottom, [value, gradient_min]),
+        ],
+        WidgetShape::Gaussian {
+            value,
+            gradient,
+            sigma_value,
+            sigma_gradient,
+        } => vec![
+            (Handle::SigmaValue, [value + sigma_value, gradient]),
+            (Handle::SigmaGradient, [value, gradient + sigma_gradient]),
+        ],
     }
 }
 
@@ -89,14 +136,30 @@ pub fn drag(w: &mut Widget, h: Handle, from: [f64; 2], to: [f64; 2]) {
     let (dv, dg) = (to[0] - from[0], to[1] - from[1]);
     let g = to[1].clamp(0.0, 1.0);
     match (&mut w.shape, h) {
-        (WidgetShape::Box { value_min, value_max, gradient_min, gradient_max }, Handle::Body) => {
+        (
+            WidgetShape::Box {
+                value_min,
+                value_max,
+                gradient_min,
+                gradient_max,
+            },
+            Handle::Body,
+        ) => {
             *value_min += dv;
             *value_max += dv;
             let dg = dg.clamp(-*gradient_min, 1.0 - *gradient_max);
             *gradient_min += dg;
             *gradient_max += dg;
         }
-        (WidgetShape::Box { value_min, value_max, gradient_min, gradient_max }, Handle::Corner(c)) => {
+        (
+            WidgetShape::Box {
+                value_min,
+                value_max,
+                gradient_min,
+                gradient_max,
+            },
+            Handle::Corner(c),
+        ) => {
             if c == 0 || c == 3 {
                 *value_min = to[0].min(*value_max);
             } else {
@@ -108,17 +171,40 @@ pub fn drag(w: &mut Widget, h: Handle, from: [f64; 2], to: [f64; 2]) {
                 *gradient_max = g.max(*gradient_min);
             }
         }
-        (WidgetShape::Triangle { value, gradient_min, gradient_max, .. }, Handle::Body) => {
+        (
+            WidgetShape::Triangle {
+                value,
+                gradient_min,
+                gradient_max,
+                ..
+            },
+            Handle::Body,
+        ) => {
             *value += dv;
             let dg = dg.clamp(-*gradient_min, 1.0 - *gradient_max);
             *gradient_min += dg;
             *gradient_max += dg;
         }
-        (WidgetShape::Triangle { value, half_width, gradient_min, gradient_max }, Handle::TriangleTop) => {
+        (
+            WidgetShape::Triangle {
+                value,
+                half_width,
+                gradient_min,
+                gradient_max,
+            },
+            Handle::TriangleTop,
+        ) => {
             *half_width = (to[0] - *value).abs();
             *gradient_max = g.max(*gradient_min).max(1e-3);
         }
-        (WidgetShape::Triangle { gradient_min, gradient_max, .. }, Handle::TriangleBottom) => {
+        (
+            WidgetShape::Triangle {
+                gradient_min,
+                gradient_max,
+                ..
+            },
+            Handle::TriangleBottom,
+        ) => {
             *gradient_min = g.min(*gradient_max);
         }
         (WidgetShape::Gaussian { value, gradient, .. }, Handle::Body) => {
@@ -128,7 +214,14 @@ pub fn drag(w: &mut Widget, h: Handle, from: [f64; 2], to: [f64; 2]) {
         (WidgetShape::Gaussian { value, sigma_value, .. }, Handle::SigmaValue) => {
             *sigma_value = (to[0] - *value).abs().max(1e-12);
         }
-        (WidgetShape::Gaussian { gradient, sigma_gradient, .. }, Handle::SigmaGradient) => {
+        (
+            WidgetShape::Gaussian {
+                gradient,
+                sigma_gradient,
+                ..
+            },
+            Handle::SigmaGradient,
+        ) => {
             *sigma_gradient = (to[1] - *gradient).abs().max(1e-4);
         }
         _ => {}
@@ -139,10 +232,33 @@ pub fn drag(w: &mut Widget, h: Handle, from: [f64; 2], to: [f64; 2]) {
 pub fn contains(w: &Widget, p: [f64; 2]) -> bool {
     let [v, g] = p;
     match w.shape {
-        WidgetShape::Box { value_min, value_max, gradient_min, gradient_max } => v >= value_min && v <= value_max && g >= gradient_min && g <= gradient_max,
-        WidgetShape::Triangle { value, half_width, gradient_min, gradient_max } => g >= gradient_min && g <= gradient_max && gradient_max > 0.0 && (v - value).abs() <= half_width * g / gradient_max,
-        WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } => {
-            let (a, b) = ((v - value) / sigma_value.max(1e-300), (g - gradient) / sigma_gradient.max(1e-300));
+        WidgetShape::Box {
+            value_min,
+            value_max,
+            gradient_min,
+            gradient_max,
+        } => v >= value_min && v <= value_max && g >= gradient_min && g <= gradient_max,
+        WidgetShape::Triangle {
+            value,
+            half_width,
+            gradient_min,
+            gradient_max,
+        } => {
+            g >= gradient_min
+                && g <= gradient_max
+                && gradient_max > 0.0
+                && (v - value).abs() <= half_width * g / gradient_max
+        }
+        WidgetShape::Gaussian {
+            value,
+            gradient,
+            sigma_value,
+            sigma_gradient,
+        } => {
+            let (a, b) = (
+                (v - value) / sigma_value.max(1e-300),
+                (g - gradient) / sigma_gradient.max(1e-300),
+            );
             a * a + b * b <= 1.0
         }
     }
@@ -151,15 +267,41 @@ pub fn contains(w: &Widget, p: [f64; 2]) -> bool {
 /// A widget's outline in data coordinates (a Gaussian's at 1σ).
 pub fn outline(w: &Widget) -> Vec<[f64; 2]> {
     match w.shape {
-        WidgetShape::Box { value_min, value_max, gradient_min, gradient_max } => vec![[value_min, gradient_min], [value_max, gradient_min], [value_max, gradient_max], [value_min, gradient_max]],
-        WidgetShape::Triangle { value, half_width, gradient_min, gradient_max } => {
+        WidgetShape::Box {
+            value_min,
+            value_max,
+            gradient_min,
+            gradient_max,
+        } => vec![
+            [value_min, gradient_min],
+            [value_max, gradient_min],
+            [value_max, gradient_max],
+            [value_min, gradient_max],
+        ],
+        WidgetShape::Triangle {
+            value,
+            half_width,
+            gradient_min,
+            gradient_max,
+        } => {
             let at = |g: f64| half_width * g / gradient_max.max(1e-12);
             let lo = at(gradient_min);
-            vec![[value - lo, gradient_min], [value + lo, gradient_min], [value + half_width, gradient_max], [value - half_width, gradient_max]]
+            vec![
+                [value - lo, gradient_min],
+                [value + lo, gradient_min],
+                [value + half_width, gradient_max],
+                [value - half_width, gradient_max],
+            ]
         }
-        WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } => {
-            (0..48).map(|k| std::f64::consts::TAU * k as f64 / 48.0).map(|t| [value + sigma_value * t.cos(), gradient + sigma_gradient * t.sin()]).collect()
-        }
+        WidgetShape::Gaussian {
+            value,
+            gradient,
+            sigma_value,
+            sigma_gradient,
+        } => (0..48)
+            .map(|k| std::f64::consts::TAU * k as f64 / 48.0)
+            .map(|t| [value + sigma_value * t.cos(), gradient + sigma_gradient * t.sin()])
+            .collect(),
     }
 }
 
@@ -177,7 +319,12 @@ fn histogram_key(volume: &Arc<crate::volume::Volume>, t: usize) -> usize {
 impl Tf2dEditor {
     /// The histogram of `app`'s volume: computed on a worker thread (gradients, then the bins)
     /// and kept; `None` until it is there.
-    fn histogram_for(&mut self, volume: &Arc<crate::volume::Volume>, t: usize, estimator: crate::volume::gradient::GradientMethod) -> Option<Arc<Histogram2d>> {
+    fn histogram_for(
+        &mut self,
+        volume: &Arc<crate::volume::Volume>,
+        t: usize,
+        estimator: crate::volume::gradient::GradientMethod,
+    ) -> Option<Arc<Histogram2d>> {
         let key = histogram_key(volume, t);
         if let Some((k, h)) = &self.histogram {
             if *k == key {
@@ -245,7 +392,9 @@ pub fn transfer_2d_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     ed.selected = ed.selected.filter(|&i| i < t.two_d.widgets.len());
     header_ui(ui, ed, t, span);
     let (x0, x1) = if hi > lo { (lo, hi) } else { (lo - 0.5, lo + 0.5) };
-    let texture = hist.as_ref().map(|h| ed.texture(ui.ctx(), histogram_key(&app.volume, app.timestep), h));
+    let texture = hist
+        .as_ref()
+        .map(|h| ed.texture(ui.ctx(), histogram_key(&app.volume, app.timestep), h));
     if hist.is_none() {
         ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
     }
@@ -265,18 +414,40 @@ pub fn transfer_2d_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         .y_axis_label("gradient magnitude / max")
         .show(ui, |pui| {
             if let Some(id) = texture {
-                pui.image(egui_plot::PlotImage::new("histogram", id, egui_plot::PlotPoint::new(0.5 * (x0 + x1), 0.5), egui::vec2((x1 - x0) as f32, 1.0)));
+                pui.image(egui_plot::PlotImage::new(
+                    "histogram",
+                    id,
+                    egui_plot::PlotPoint::new(0.5 * (x0 + x1), 0.5),
+                    egui::vec2((x1 - x0) as f32, 1.0),
+                ));
             } else {
-                pui.text(egui_plot::Text::new("computing", egui_plot::PlotPoint::new(0.5 * (x0 + x1), 0.5), "computing the value × gradient histogram…"));
+                pui.text(egui_plot::Text::new(
+                    "computing",
+                    egui_plot::PlotPoint::new(0.5 * (x0 + x1), 0.5),
+                    "computing the value × gradient histogram…",
+                ));
             }
             for (i, w) in widgets.iter().enumerate() {
                 let alpha = (40.0 + 140.0 * w.opacity.clamp(0.0, 1.0)) as u8;
                 let outline: Vec<[f64; 2]> = outline(w);
-                let stroke = if Some(i) == selected { egui::Stroke::new(2.0, egui::Color32::WHITE) } else { egui::Stroke::new(1.0, color32(w.color, 255)) };
-                pui.polygon(egui_plot::Polygon::new(format!("widget {i}"), outline).fill_color(color32(w.color, if active { alpha } else { alpha / 3 })).stroke(stroke).allow_hover(false));
+                let stroke = if Some(i) == selected {
+                    egui::Stroke::new(2.0, egui::Color32::WHITE)
+                } else {
+                    egui::Stroke::new(1.0, color32(w.color, 255))
+                };
+                pui.polygon(
+                    egui_plot::Polygon::new(format!("widget {i}"), outline)
+                        .fill_color(color32(w.color, if active { alpha } else { alpha / 3 }))
+                        .stroke(stroke)
+                        .allow_hover(false),
+                );
                 if Some(i) == selected {
                     let hs: Vec<[f64; 2]> = handles(w).into_iter().map(|(_, p)| p).collect();
-                    pui.points(egui_plot::Points::new("handles", hs).radius(4.5).color(egui::Color32::WHITE));
+                    pui.points(
+                        egui_plot::Points::new("handles", hs)
+                            .radius(4.5)
+                            .color(egui::Color32::WHITE),
+                    );
                 }
             }
             pui.pointer_coordinate()
@@ -297,44 +468,70 @@ fn header_ui(ui: &mut egui::Ui, ed: &mut Tf2dEditor, t: &mut crate::render::para
     ui.horizontal(|ui| {
         ui.set_height(row);
         let mut on = t.kind == TransferKind::TwoD;
-        if ui.checkbox(&mut on, "render with the 2D function").on_hover_text("classify by value and gradient magnitude with these widgets instead of the 1D function").changed() {
+        if ui
+            .checkbox(&mut on, "render with the 2D function")
+            .on_hover_text("classify by value and gradient magnitude with these widgets instead of the 1D function")
+            .changed()
+        {
             t.kind = if on { TransferKind::TwoD } else { TransferKind::OneD };
         }
         ui.separator();
         ui.label("click adds:");
-        ui.selectable_value(&mut ed.tool, Tool::Triangle, "triangle").on_hover_text("a boundary (Kniss): apex at zero gradient, widening upwards");
+        ui.selectable_value(&mut ed.tool, Tool::Triangle, "triangle")
+            .on_hover_text("a boundary (Kniss): apex at zero gradient, widening upwards");
         ui.selectable_value(&mut ed.tool, Tool::Box, "box");
         ui.selectable_value(&mut ed.tool, Tool::Gaussian, "Gaussian");
         ui.separator();
-        ui.label("drag: move · handles: resize · right-click or Delete: remove").on_hover_text("overlapping widgets combine as layers: α = 1 − Π(1 − αᵢ), colour the α-weighted mean");
+        ui.label("drag: move · handles: resize · right-click or Delete: remove")
+            .on_hover_text("overlapping widgets combine as layers: α = 1 − Π(1 − αᵢ), colour the α-weighted mean");
     });
     ui.horizontal(|ui| {
         ui.set_height(row);
         let Some(i) = ed.selected else {
-            ui.label(if t.two_d.widgets.is_empty() { "no widgets yet: click the histogram to add one" } else { "click a widget to edit it" });
+            ui.label(if t.two_d.widgets.is_empty() {
+                "no widgets yet: click the histogram to add one"
+            } else {
+                "click a widget to edit it"
+            });
             return;
         };
         let speed = (span / 1000.0).max(1e-9);
         let w = &mut t.two_d.widgets[i];
         let field = |ui: &mut egui::Ui, name: &str, x: &mut f64, s: f64, range: std::ops::RangeInclusive<f64>| {
             let l = ui.label(name);
-            ui.add(egui::DragValue::new(x).speed(s).range(range).max_decimals(5)).labelled_by(l.id);
+            ui.add(egui::DragValue::new(x).speed(s).range(range).max_decimals(5))
+                .labelled_by(l.id);
         };
         let any = f64::NEG_INFINITY..=f64::INFINITY;
         match &mut w.shape {
-            WidgetShape::Box { value_min, value_max, gradient_min, gradient_max } => {
+            WidgetShape::Box {
+                value_min,
+                value_max,
+                gradient_min,
+                gradient_max,
+            } => {
                 field(ui, "value from", value_min, speed, f64::NEG_INFINITY..=*value_max);
                 field(ui, "to", value_max, speed, *value_min..=f64::INFINITY);
                 field(ui, "gradient from", gradient_min, 0.002, 0.0..=*gradient_max);
                 field(ui, "to", gradient_max, 0.002, *gradient_min..=1.0);
             }
-            WidgetShape::Triangle { value, half_width, gradient_min, gradient_max } => {
+            WidgetShape::Triangle {
+                value,
+                half_width,
+                gradient_min,
+                gradient_max,
+            } => {
                 field(ui, "value", value, speed, any);
                 field(ui, "half width", half_width, speed, 0.0..=f64::INFINITY);
                 field(ui, "gradient from", gradient_min, 0.002, 0.0..=*gradient_max);
                 field(ui, "to", gradient_max, 0.002, *gradient_min..=1.0);
             }
-            WidgetShape::Gaussian { value, gradient, sigma_value, sigma_gradient } => {
+            WidgetShape::Gaussian {
+                value,
+                gradient,
+                sigma_value,
+                sigma_gradient,
+            } => {
                 field(ui, "value", value, speed, any);
                 field(ui, "gradient", gradient, 0.002, 0.0..=1.0);
                 field(ui, "σ value", sigma_value, speed, 1e-12..=f64::INFINITY);
@@ -344,7 +541,12 @@ fn header_ui(ui: &mut egui::Ui, ed: &mut Tf2dEditor, t: &mut crate::render::para
         field(ui, "opacity", &mut w.opacity, 0.005, 0.0..=1.0);
         let mut c = w.color.map(|x| x as f32);
         let l = ui.label("colour");
-        if ui.color_edit_button_rgb(&mut c).labelled_by(l.id).on_hover_text("the widget's colour (linear RGB)").changed() {
+        if ui
+            .color_edit_button_rgb(&mut c)
+            .labelled_by(l.id)
+            .on_hover_text("the widget's colour (linear RGB)")
+            .changed()
+        {
             w.color = c.map(|x| x as f64);
         }
         if ui.button("remove").clicked() {
@@ -360,7 +562,15 @@ fn hit(widgets: &[Widget], p: [f64; 2]) -> Option<usize> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn interaction(ui: &egui::Ui, ed: &mut Tf2dEditor, t: &mut crate::render::params::Transfer, r: &egui::Response, at: Option<egui_plot::PlotPoint>, tr: &egui_plot::PlotTransform, span: f64) {
+fn interaction(
+    ui: &egui::Ui,
+    ed: &mut Tf2dEditor,
+    t: &mut crate::render::params::Transfer,
+    r: &egui::Response,
+    at: Option<egui_plot::PlotPoint>,
+    tr: &egui_plot::PlotTransform,
+    span: f64,
+) {
     let widgets = &mut t.two_d.widgets;
     let data = |p: egui::Pos2| {
         let q = tr.value_from_position(p);
@@ -371,7 +581,13 @@ fn interaction(ui: &egui::Ui, ed: &mut Tf2dEditor, t: &mut crate::render::params
         let i = selected?;
         handles(&widgets[i])
             .into_iter()
-            .map(|(h, q)| (h, tr.position_from_point(&egui_plot::PlotPoint::new(q[0], q[1])).distance(p)))
+            .map(|(h, q)| {
+                (
+                    h,
+                    tr.position_from_point(&egui_plot::PlotPoint::new(q[0], q[1]))
+                        .distance(p),
+                )
+            })
             .filter(|(_, d)| *d <= GRAB_RADIUS)
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(h, _)| h)

@@ -47,7 +47,10 @@ pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     // The histogram as one skyline mesh (two points per bin, no outlines): on a software GPU
     // every 4×4 pixel block a triangle touches costs, and 256 bars, each with an outline and
     // anti-aliased edges, measured about 20 ms of CPU per repaint of the window.
-    let (mut xs, mut ys) = (Vec::with_capacity(2 * h.counts.len()), Vec::with_capacity(2 * h.counts.len()));
+    let (mut xs, mut ys) = (
+        Vec::with_capacity(2 * h.counts.len()),
+        Vec::with_capacity(2 * h.counts.len()),
+    );
     for (i, &c) in h.counts.iter().enumerate() {
         let y = (1.0 + c as f64).ln() / (1.0 + max).ln();
         let centre = h.bin_centre(i);
@@ -71,10 +74,23 @@ pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         .default_x_bounds(x0, x1)
         .default_y_bounds(-0.02, 1.05)
         .show(ui, |pui| {
-            pui.add(egui_plot::FilledArea::new("histogram", &xs, &zeros, &ys).fill_color(egui::Color32::from_gray(80)).allow_hover(false));
+            pui.add(
+                egui_plot::FilledArea::new("histogram", &xs, &zeros, &ys)
+                    .fill_color(egui::Color32::from_gray(80))
+                    .allow_hover(false),
+            );
             pui.line(egui_plot::Line::new("opacity", pts.clone()).color(egui::Color32::from_rgb(240, 170, 60)));
-            pui.points(egui_plot::Points::new("points", pts.clone()).radius(4.0).color(egui::Color32::from_rgb(250, 200, 80)));
-            pui.points(egui_plot::Points::new("selected", selected).radius(6.0).filled(false).color(egui::Color32::WHITE));
+            pui.points(
+                egui_plot::Points::new("points", pts.clone())
+                    .radius(4.0)
+                    .color(egui::Color32::from_rgb(250, 200, 80)),
+            );
+            pui.points(
+                egui_plot::Points::new("selected", selected)
+                    .radius(6.0)
+                    .filled(false)
+                    .color(egui::Color32::WHITE),
+            );
             pui.pointer_coordinate()
         });
     let tr = resp.transform;
@@ -152,11 +168,27 @@ fn neighbours(values: impl Iterator<Item = f64>, i: usize) -> (f64, f64) {
 
 /// The index of the point nearest to `pos` on screen, if within [`GRAB_RADIUS`].
 fn grab(points: impl Iterator<Item = egui::Pos2>, pos: egui::Pos2) -> Option<usize> {
-    points.enumerate().map(|(i, p)| (i, p.distance(pos))).filter(|(_, d)| *d <= GRAB_RADIUS).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(i, _)| i)
+    points
+        .enumerate()
+        .map(|(i, p)| (i, p.distance(pos)))
+        .filter(|(_, d)| *d <= GRAB_RADIUS)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
 }
 
-fn opacity_interaction(ui: &egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, r: &egui::Response, at: Option<egui_plot::PlotPoint>, tr: &egui_plot::PlotTransform) {
-    let screen: Vec<egui::Pos2> = tf.opacity.iter().map(|q| tr.position_from_point(&egui_plot::PlotPoint::new(q.value, q.opacity))).collect();
+fn opacity_interaction(
+    ui: &egui::Ui,
+    ed: &mut TfEditor,
+    tf: &mut TransferFunction1D,
+    r: &egui::Response,
+    at: Option<egui_plot::PlotPoint>,
+    tr: &egui_plot::PlotTransform,
+) {
+    let screen: Vec<egui::Pos2> = tf
+        .opacity
+        .iter()
+        .map(|q| tr.position_from_point(&egui_plot::PlotPoint::new(q.value, q.opacity)))
+        .collect();
     let pointer = r.interact_pointer_pos().or(r.hover_pos());
     let near = pointer.and_then(|p| grab(screen.iter().copied(), p));
     // A drag grabs the point where the button went down (the pointer has moved on by the time
@@ -235,7 +267,13 @@ pub fn add_color_stop(tf: &mut TransferFunction1D, value: f64) -> usize {
 }
 
 /// The colour strip: the function's colour across the plot's value axis, its stops as handles.
-fn color_strip_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, tr: &egui_plot::PlotTransform, height: f32) {
+fn color_strip_ui(
+    ui: &mut egui::Ui,
+    ed: &mut TfEditor,
+    tf: &mut TransferFunction1D,
+    tr: &egui_plot::PlotTransform,
+    height: f32,
+) {
     let frame = *tr.frame();
     let (rect, r) = ui.allocate_exact_size(egui::vec2(ui.available_width(), height), egui::Sense::click_and_drag());
     let rect = egui::Rect::from_x_y_ranges(frame.x_range(), rect.y_range());
@@ -256,17 +294,27 @@ fn color_strip_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunctio
         mesh.add_colored_rect(egui::Rect::from_x_y_ranges(x0..=x1, rect.y_range()), col);
     }
     painter.add(egui::Shape::mesh(mesh));
-    let screen: Vec<egui::Pos2> = tf.color.iter().map(|c| egui::pos2(tr.position_from_point_x(c.value), rect.center().y)).collect();
+    let screen: Vec<egui::Pos2> = tf
+        .color
+        .iter()
+        .map(|c| egui::pos2(tr.position_from_point_x(c.value), rect.center().y))
+        .collect();
     for (i, (p, c)) in screen.iter().zip(&tf.color).enumerate() {
         let fill: egui::Color32 = egui::Rgba::from_rgb(c.color[0] as f32, c.color[1] as f32, c.color[2] as f32).into();
-        let stroke = if ed.color == Some(i) { egui::Stroke::new(2.5, egui::Color32::WHITE) } else { egui::Stroke::new(1.0, egui::Color32::BLACK) };
+        let stroke = if ed.color == Some(i) {
+            egui::Stroke::new(2.5, egui::Color32::WHITE)
+        } else {
+            egui::Stroke::new(1.0, egui::Color32::BLACK)
+        };
         painter.circle(*p, 6.0, fill, stroke);
     }
     let r = r.on_hover_text("colour stops — click: add, drag: move, right-click or Delete: remove");
     let pointer = r.interact_pointer_pos().or(r.hover_pos());
     let near = pointer.and_then(|p| grab(screen.iter().copied(), p));
     if r.drag_started() {
-        let grabbed = ui.input(|i| i.pointer.press_origin()).and_then(|p| grab(screen.iter().copied(), p));
+        let grabbed = ui
+            .input(|i| i.pointer.press_origin())
+            .and_then(|p| grab(screen.iter().copied(), p));
         ed.drag = grabbed.map(Drag::Color);
         if grabbed.is_some() {
             (ed.color, ed.opacity) = (grabbed, None);

@@ -31,7 +31,12 @@ impl BrickGrid {
         let n = vol.voxel_count();
         let (scale, offset) = (vol.value_scale, vol.value_offset);
         let ranges = crate::with_samples!(&vol.data, v => ranges_of(&v[t * n..(t + 1) * n], vol.dims, brick, halo, |x| Some(x.to_f64() * scale + offset).filter(|y| y.is_finite())));
-        BrickGrid { brick, halo, bricks, ranges }
+        BrickGrid {
+            brick,
+            halo,
+            bricks,
+            ranges,
+        }
     }
 
     /// Bricks over samples already in data units (a renderer's f32 copy, x fastest). Unlike
@@ -40,21 +45,46 @@ impl BrickGrid {
     pub fn from_values(values: &[f32], dims: [usize; 3], brick: usize, halo: usize) -> BrickGrid {
         let brick = brick.max(1);
         let bricks = BrickGrid::bricks_per_axis(dims, brick);
-        let ranges = ranges_of(values, dims, brick, halo, |x| Some(if x.is_finite() { x as f64 } else { f64::NAN }));
-        let ranges = ranges.into_iter().map(|r| if r[0].is_nan() || r[1].is_nan() { [f32::NEG_INFINITY, f32::INFINITY] } else { r }).collect();
-        BrickGrid { brick, halo, bricks, ranges }
+        let ranges = ranges_of(values, dims, brick, halo, |x| {
+            Some(if x.is_finite() { x as f64 } else { f64::NAN })
+        });
+        let ranges = ranges
+            .into_iter()
+            .map(|r| {
+                if r[0].is_nan() || r[1].is_nan() {
+                    [f32::NEG_INFINITY, f32::INFINITY]
+                } else {
+                    r
+                }
+            })
+            .collect();
+        BrickGrid {
+            brick,
+            halo,
+            bricks,
+            ranges,
+        }
     }
 
     /// Flags the bricks for which `visible(min, max)` is false (empty for the current transfer
     /// function; see SPEC §11: a prefix-sum test of the opacity table).
     pub fn empty_mask(&self, visible: impl Fn(f32, f32) -> bool + Sync) -> Vec<bool> {
-        self.ranges.par_iter().map(|r| r[0] > r[1] || !visible(r[0], r[1])).collect()
+        self.ranges
+            .par_iter()
+            .map(|r| r[0] > r[1] || !visible(r[0], r[1]))
+            .collect()
     }
 }
 
 /// Per brick, [min, max] of `value(sample)` over the brick and its halo (`None`: left out; NaN:
 /// poisons the range, which then reads NaN).
-fn ranges_of<T: Copy + Sync>(v: &[T], dims: [usize; 3], brick: usize, halo: usize, value: impl Fn(T) -> Option<f64> + Sync) -> Vec<[f32; 2]> {
+fn ranges_of<T: Copy + Sync>(
+    v: &[T],
+    dims: [usize; 3],
+    brick: usize,
+    halo: usize,
+    value: impl Fn(T) -> Option<f64> + Sync,
+) -> Vec<[f32; 2]> {
     let [nx, ny, _] = dims;
     let bricks = dims.map(|d| d.div_ceil(brick));
     (0..bricks[0] * bricks[1] * bricks[2])

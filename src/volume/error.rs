@@ -9,7 +9,12 @@ pub enum VolumeError {
     Io { path: PathBuf, source: std::io::Error },
 
     #[error("{}: field `{field}`: expected {expected}, found {found}", path.display())]
-    Field { path: PathBuf, field: String, expected: String, found: String },
+    Field {
+        path: PathBuf,
+        field: String,
+        expected: String,
+        found: String,
+    },
 
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },
@@ -23,7 +28,10 @@ pub enum VolumeError {
 
 impl VolumeError {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        VolumeError::Io { path: path.into(), source }
+        VolumeError::Io {
+            path: path.into(),
+            source,
+        }
     }
 
     pub fn field(
@@ -32,15 +40,27 @@ impl VolumeError {
         expected: impl Into<String>,
         found: impl std::fmt::Display,
     ) -> Self {
-        VolumeError::Field { path: path.into(), field: field.into(), expected: expected.into(), found: found.to_string() }
+        VolumeError::Field {
+            path: path.into(),
+            field: field.into(),
+            expected: expected.into(),
+            found: found.to_string(),
+        }
     }
 
     pub fn invalid(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        VolumeError::Invalid { path: path.into(), message: message.into() }
+        VolumeError::Invalid {
+            path: path.into(),
+            message: message.into(),
+        }
     }
 
     pub fn unsupported(path: impl Into<PathBuf>, what: impl Into<String>, hint: impl Into<String>) -> Self {
-        VolumeError::Unsupported { path: path.into(), what: what.into(), hint: hint.into() }
+        VolumeError::Unsupported {
+            path: path.into(),
+            what: what.into(),
+            hint: hint.into(),
+        }
     }
 
     /// The file the error is about.

@@ -22,7 +22,11 @@ pub struct Bilateral {
 impl Default for Bilateral {
     /// VolMagick's defaults (SPEC §9.2): σ_d = 1.5, σ_r = 200, R = 2.
     fn default() -> Self {
-        Bilateral { sigma_spatial: 1.5, sigma_range: 200.0, radius: 2 }
+        Bilateral {
+            sigma_spatial: 1.5,
+            sigma_range: 200.0,
+            radius: 2,
+        }
     }
 }
 
@@ -48,19 +52,33 @@ fn timestep_f32(vol: &Volume, t: usize) -> Vec<f32> {
 pub fn bilateral(vol: &Volume, t: usize, p: Bilateral) -> Result<Volume, VolumeError> {
     let name = format!("{}: bilateral", vol.name);
     if !(p.sigma_spatial.is_finite() && p.sigma_spatial > 0.0) {
-        return Err(VolumeError::field(&name, "sigma_spatial", "a finite value > 0", p.sigma_spatial));
+        return Err(VolumeError::field(
+            &name,
+            "sigma_spatial",
+            "a finite value > 0",
+            p.sigma_spatial,
+        ));
     }
     if !(p.sigma_range > 0.0) {
         return Err(VolumeError::field(&name, "sigma_range", "a value > 0", p.sigma_range));
     }
     if !(1..=MAX_RADIUS).contains(&p.radius) {
-        return Err(VolumeError::field(&name, "radius", format!("1 to {MAX_RADIUS}"), p.radius));
+        return Err(VolumeError::field(
+            &name,
+            "radius",
+            format!("1 to {MAX_RADIUS}"),
+            p.radius,
+        ));
     }
     let src = timestep_f32(vol, t);
     let [nx, ny, nz] = vol.dims;
     let r = p.radius as isize;
     let inv2d = 1.0 / (2.0 * p.sigma_spatial * p.sigma_spatial);
-    let inv2r = if p.sigma_range.is_finite() { 1.0 / (2.0 * p.sigma_range * p.sigma_range) } else { 0.0 };
+    let inv2r = if p.sigma_range.is_finite() {
+        1.0 / (2.0 * p.sigma_range * p.sigma_range)
+    } else {
+        0.0
+    };
     let mut spatial = Vec::new();
     for dz in -r..=r {
         for dy in -r..=r {
@@ -143,5 +161,13 @@ pub fn mlca(vol: &Volume, t: usize, iterations: usize) -> Volume {
     f32_volume(vol, "MLCA", cur)
 }
 
-const CORNERS: [(usize, usize, usize); 8] =
-    [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1)];
+const CORNERS: [(usize, usize, usize); 8] = [
+    (0, 0, 0),
+    (1, 0, 0),
+    (0, 1, 0),
+    (1, 1, 0),
+    (0, 0, 1),
+    (1, 0, 1),
+    (0, 1, 1),
+    (1, 1, 1),
+];

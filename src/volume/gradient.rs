@@ -51,9 +51,17 @@ impl Gradients {
 
     /// Packs to 4 bytes a voxel.
     pub fn pack(&self) -> PackedGradients {
-        let inv = if self.max_magnitude > 0.0 { 1.0 / self.max_magnitude } else { 0.0 };
+        let inv = if self.max_magnitude > 0.0 {
+            1.0 / self.max_magnitude
+        } else {
+            0.0
+        };
         let data = self.data.par_iter().map(|g| pack_one(*g, inv)).collect();
-        PackedGradients { dims: self.dims, data, max_magnitude: self.max_magnitude }
+        PackedGradients {
+            dims: self.dims,
+            data,
+            max_magnitude: self.max_magnitude,
+        }
     }
 }
 
@@ -87,15 +95,28 @@ fn pack_one(g: [f32; 3], inv_max: f32) -> [u8; 4] {
         return [128, 128, 128, 0];
     }
     let q = |c: f32| ((c / m) * 127.5 + 127.5).round().clamp(0.0, 255.0) as u8;
-    [q(g[0]), q(g[1]), q(g[2]), (m * inv_max * 255.0).round().clamp(0.0, 255.0) as u8]
+    [
+        q(g[0]),
+        q(g[1]),
+        q(g[2]),
+        (m * inv_max * 255.0).round().clamp(0.0, 255.0) as u8,
+    ]
 }
 
 /// Computes the gradients of timestep `t`.
 pub fn compute(vol: &Volume, t: usize, method: GradientMethod) -> Gradients {
     let mut data = vec![[0f32; 3]; vol.voxel_count()];
     fill(vol, t, method, &mut data);
-    let max_magnitude = data.par_iter().map(|g| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt()).filter(|m| m.is_finite()).reduce(|| 0.0, f32::max);
-    Gradients { dims: vol.dims, data, max_magnitude }
+    let max_magnitude = data
+        .par_iter()
+        .map(|g| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt())
+        .filter(|m| m.is_finite())
+        .reduce(|| 0.0, f32::max);
+    Gradients {
+        dims: vol.dims,
+        data,
+        max_magnitude,
+    }
 }
 
 /// Computes packed gradients without holding the full-precision field: two passes over the
@@ -131,7 +152,11 @@ pub fn compute_packed(vol: &Volume, t: usize, method: GradientMethod) -> PackedG
             }
         })
     });
-    PackedGradients { dims: vol.dims, data, max_magnitude }
+    PackedGradients {
+        dims: vol.dims,
+        data,
+        max_magnitude,
+    }
 }
 
 /// Fills `out` (the full field) slab by slab in parallel.
@@ -174,7 +199,11 @@ fn gradient_row<T: Sample>(src: &[T], vol: &Volume, method: GradientMethod, y: u
             let row = |yy: usize, zz: usize| &src[nx * (yy + ny * zz)..nx * (yy + ny * zz) + nx];
             let (c, ym, yp, zm, zp) = (row(y, z), row(y - 1, z), row(y + 1, z), row(y, z - 1), row(y, z + 1));
             let h = [0.5 * inv_h[0], 0.5 * inv_h[1], 0.5 * inv_h[2]];
-            out[0] = [(c[1].to_f32() - c[0].to_f32()) * inv_h[0], (yp[0].to_f32() - ym[0].to_f32()) * h[1], (zp[0].to_f32() - zm[0].to_f32()) * h[2]];
+            out[0] = [
+                (c[1].to_f32() - c[0].to_f32()) * inv_h[0],
+                (yp[0].to_f32() - ym[0].to_f32()) * h[1],
+                (zp[0].to_f32() - zm[0].to_f32()) * h[2],
+            ];
             for x in 1..nx - 1 {
                 out[x] = [
                     (c[x + 1].to_f32() - c[x - 1].to_f32()) * h[0],
@@ -183,7 +212,11 @@ fn gradient_row<T: Sample>(src: &[T], vol: &Volume, method: GradientMethod, y: u
                 ];
             }
             let l = nx - 1;
-            out[l] = [(c[l].to_f32() - c[l - 1].to_f32()) * inv_h[0], (yp[l].to_f32() - ym[l].to_f32()) * h[1], (zp[l].to_f32() - zm[l].to_f32()) * h[2]];
+            out[l] = [
+                (c[l].to_f32() - c[l - 1].to_f32()) * inv_h[0],
+                (yp[l].to_f32() - ym[l].to_f32()) * h[1],
+                (zp[l].to_f32() - zm[l].to_f32()) * h[2],
+            ];
         }
         None => {
             for (x, o) in out.iter_mut().enumerate() {

@@ -67,10 +67,13 @@ fn hist_1d<T: Sample>(v: &[T], scale: f64, offset: f64, lo: f64, inv_w: f64, bin
                 c
             },
         )
-        .reduce(|| vec![0u64; bins], |mut a, b| {
-            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-            a
-        })
+        .reduce(
+            || vec![0u64; bins],
+            |mut a, b| {
+                a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+                a
+            },
+        )
 }
 
 /// The 2D histogram of timestep `t` with its gradients.
@@ -101,5 +104,12 @@ pub fn histogram_2d(vol: &Volume, t: usize, grads: &Gradients, bins_value: usize
             a
         })
     });
-    Histogram2d { value_lo: lo, value_hi: hi, gradient_hi: ghi, bins_value: bv, bins_gradient: bg, counts }
+    Histogram2d {
+        value_lo: lo,
+        value_hi: hi,
+        gradient_hi: ghi,
+        bins_value: bv,
+        bins_gradient: bg,
+        counts,
+    }
 }

@@ -58,7 +58,10 @@ pub fn load(spec: &str, opt: &LoadOptions) -> Result<Volume, VolumeError> {
         return read_file_list(&files, spec);
     }
     if !path.exists() {
-        return Err(VolumeError::io(path, std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder")));
+        return Err(VolumeError::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
+        ));
     }
     read_file(path)
 }
@@ -79,7 +82,10 @@ pub enum Format {
 
 /// Chooses the format of a file from its extension, then from its first bytes.
 pub fn detect_format(path: &Path) -> Result<Format, VolumeError> {
-    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     let by_ext = if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
         Some(Format::Nrrd)
     } else if name.ends_with(".mhd") || name.ends_with(".mha") {
@@ -157,7 +163,10 @@ fn read_file(path: &Path) -> Result<Volume, VolumeError> {
         Format::Image => stack::read(&[path.to_path_buf()], &io::raw::display_name(path)),
         Format::Dicom => {
             // One file of a series: read the series in its folder.
-            let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let dir = path
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
             let files: Vec<PathBuf> = list_dir(dir)?.into_iter().filter(|p| dicom::is_dicom(p)).collect();
             dicom::read_series(&files, &io::raw::display_name(dir))
         }
@@ -186,7 +195,10 @@ fn read_file_list(files: &[PathBuf], spec: &str) -> Result<Volume, VolumeError> 
     }
     Err(VolumeError::unsupported(
         spec,
-        format!("a folder or glob of {} files that are neither DICOM nor PNG/TIFF slices", files.len()),
+        format!(
+            "a folder or glob of {} files that are neither DICOM nor PNG/TIFF slices",
+            files.len()
+        ),
         "for raw slices give --raw TYPE --dims X,Y [--endian big|little] [--spacing X,Y,Z] [--skip BYTES]",
     ))
 }

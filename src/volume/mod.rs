@@ -5,8 +5,8 @@
 //! `raw · value_scale + value_offset` (DICOM RescaleSlope/Intercept, NIfTI scl_slope/scl_inter);
 //! the raw samples are never widened behind the user's back (a 512³ u16 volume stays 256 MiB).
 
-mod error;
 pub mod bricks;
+mod error;
 pub mod filter;
 pub mod gradient;
 pub mod histogram;
@@ -343,7 +343,12 @@ impl Volume {
             spacing_unit: None,
             time_step_s: None,
             data,
-            stats: ValueStats { min: 0.0, max: 0.0, nan_count: 0, inf_count: 0 },
+            stats: ValueStats {
+                min: 0.0,
+                max: 0.0,
+                nan_count: 0,
+                inf_count: 0,
+            },
             notes: Vec::new(),
         };
         v.update_stats();
@@ -451,7 +456,11 @@ impl Volume {
         }
         let axes = [0, 1, 2].map(|w| {
             let d = self.axes[perm[w]];
-            if flip[w] { d.map(|c| -c) } else { d }
+            if flip[w] {
+                d.map(|c| -c)
+            } else {
+                d
+            }
         });
         Volume {
             dims: new_dims,
@@ -493,7 +502,12 @@ fn stats_of<T: Sample>(v: &[T], scale: f64, offset: f64) -> ValueStats {
         nan: u64,
         inf: u64,
     }
-    let id = Acc { min: f64::INFINITY, max: f64::NEG_INFINITY, nan: 0, inf: 0 };
+    let id = Acc {
+        min: f64::INFINITY,
+        max: f64::NEG_INFINITY,
+        nan: 0,
+        inf: 0,
+    };
     let acc = v
         .par_chunks(1 << 16)
         .map(|c| {
@@ -513,13 +527,27 @@ fn stats_of<T: Sample>(v: &[T], scale: f64, offset: f64) -> ValueStats {
         })
         .reduce(
             || id,
-            |a, b| Acc { min: a.min.min(b.min), max: a.max.max(b.max), nan: a.nan + b.nan, inf: a.inf + b.inf },
+            |a, b| Acc {
+                min: a.min.min(b.min),
+                max: a.max.max(b.max),
+                nan: a.nan + b.nan,
+                inf: a.inf + b.inf,
+            },
         );
-    let (mut lo, mut hi) = if acc.min <= acc.max { (acc.min, acc.max) } else { (0.0, 0.0) };
+    let (mut lo, mut hi) = if acc.min <= acc.max {
+        (acc.min, acc.max)
+    } else {
+        (0.0, 0.0)
+    };
     lo = lo * scale + offset;
     hi = hi * scale + offset;
     if lo > hi {
         std::mem::swap(&mut lo, &mut hi);
     }
-    ValueStats { min: lo, max: hi, nan_count: acc.nan, inf_count: acc.inf }
+    ValueStats {
+        min: lo,
+        max: hi,
+        nan_count: acc.nan,
+        inf_count: acc.inf,
+    }
 }

@@ -29,13 +29,22 @@ pub fn downsampled(vol: &Volume, t: usize, dims: [usize; 3]) -> Volume {
         }
     }
     let mut out = Volume::new(format!("{} (downsampled)", vol.name), cur, 1, VoxelData::F32(data));
-    out.spacing = [0, 1, 2].map(|a| if cur[a] > 1 { vol.spacing[a] * (vol.dims[a] - 1) as f64 / (cur[a] - 1) as f64 } else { vol.spacing[a] });
+    out.spacing = [0, 1, 2].map(|a| {
+        if cur[a] > 1 {
+            vol.spacing[a] * (vol.dims[a] - 1) as f64 / (cur[a] - 1) as f64
+        } else {
+            vol.spacing[a]
+        }
+    });
     out.origin = vol.origin;
     out.axes = vol.axes;
     out.value_unit = vol.value_unit.clone();
     out.spacing_unit = vol.spacing_unit.clone();
     out.notes = vol.notes.clone();
-    out.notes.push(format!("downsampled from {} × {} × {} to {} × {} × {} voxels over the same box", vol.dims[0], vol.dims[1], vol.dims[2], cur[0], cur[1], cur[2]));
+    out.notes.push(format!(
+        "downsampled from {} × {} × {} to {} × {} × {} voxels over the same box",
+        vol.dims[0], vol.dims[1], vol.dims[2], cur[0], cur[1], cur[2]
+    ));
     out
 }
 
@@ -54,7 +63,11 @@ fn taps(n: usize, m: usize) -> Vec<Vec<(usize, f32)>> {
         .map(|i| {
             let c = i as f64 * step;
             let (a, b) = ((c - width).ceil() as isize, (c + width).floor() as isize);
-            let mut w: Vec<(usize, f32)> = (a..=b).map(|j| (mirror(j), (1.0 - (j as f64 - c).abs() / width).max(0.0))).filter(|&(_, w)| w > 0.0).map(|(j, w)| (j, w as f32)).collect();
+            let mut w: Vec<(usize, f32)> = (a..=b)
+                .map(|j| (mirror(j), (1.0 - (j as f64 - c).abs() / width).max(0.0)))
+                .filter(|&(_, w)| w > 0.0)
+                .map(|(j, w)| (j, w as f32))
+                .collect();
             let sum: f32 = w.iter().map(|e| e.1).sum();
             w.iter_mut().for_each(|e| e.1 /= sum);
             w

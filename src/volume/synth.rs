@@ -9,12 +9,36 @@ use rayon::prelude::*;
 pub const PHANTOMS: &[(&str, usize, &str)] = &[
     ("sphere", 64, "distance to the centre, f = |x|"),
     ("radial2", 64, "f = x² + y² + z²"),
-    ("marschner-lobb", 41, "the Marschner–Lobb test signal (f_M = 6, α = 0.25)"),
-    ("marschner-lobb-u8", 256, "Marschner–Lobb quantised to u8 as round(ρ·255) (the benchmark scene's volume)"),
-    ("shepp-logan", 256, "the 3D Shepp–Logan head phantom of Kak & Slaney, smoothed over one voxel"),
-    ("ct-head", 256, "the Shepp–Logan head in Hounsfield units: air −1000, brain 40, ventricles 10, lesions 80, skull 1000"),
-    ("torus", 128, "a pre-antialiased torus (R = 0.6, r = 0.25), 1 inside, 0 outside"),
-    ("tissue-bone", 128, "air 0, soft tissue 0.3 (r < 0.8) around a bone core 1.0 (r < 0.4)"),
+    (
+        "marschner-lobb",
+        41,
+        "the Marschner–Lobb test signal (f_M = 6, α = 0.25)",
+    ),
+    (
+        "marschner-lobb-u8",
+        256,
+        "Marschner–Lobb quantised to u8 as round(ρ·255) (the benchmark scene's volume)",
+    ),
+    (
+        "shepp-logan",
+        256,
+        "the 3D Shepp–Logan head phantom of Kak & Slaney, smoothed over one voxel",
+    ),
+    (
+        "ct-head",
+        256,
+        "the Shepp–Logan head in Hounsfield units: air −1000, brain 40, ventricles 10, lesions 80, skull 1000",
+    ),
+    (
+        "torus",
+        128,
+        "a pre-antialiased torus (R = 0.6, r = 0.25), 1 inside, 0 outside",
+    ),
+    (
+        "tissue-bone",
+        128,
+        "air 0, soft tissue 0.3 (r < 0.8) around a bone core 1.0 (r < 0.4)",
+    ),
     ("constant", 32, "f = 1"),
 ];
 
@@ -30,13 +54,20 @@ pub fn from_spec(spec: &str) -> Result<Volume, VolumeError> {
     let path = format!("synth:{spec}");
     let Some(&(_, default_n, _)) = PHANTOMS.iter().find(|(p, _, _)| *p == name) else {
         let names: Vec<&str> = PHANTOMS.iter().map(|p| p.0).collect();
-        return Err(VolumeError::field(&path, "NAME", format!("one of {}", names.join(", ")), name));
+        return Err(VolumeError::field(
+            &path,
+            "NAME",
+            format!("one of {}", names.join(", ")),
+            name,
+        ));
     };
     let n = match n {
         None => default_n,
-        Some(s) => s.parse::<usize>().ok().filter(|n| (2..=MAX_N).contains(n)).ok_or_else(|| {
-            VolumeError::field(&path, "N", format!("an integer from 2 to {MAX_N}"), s)
-        })?,
+        Some(s) => s
+            .parse::<usize>()
+            .ok()
+            .filter(|n| (2..=MAX_N).contains(n))
+            .ok_or_else(|| VolumeError::field(&path, "N", format!("an integer from 2 to {MAX_N}"), s))?,
     };
     Ok(generate(name, n).expect("phantom name checked above"))
 }
@@ -73,7 +104,11 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
     });
     let data = if name == "marschner-lobb-u8" {
         // Quantised as round(ρ·255), as VTK's benchmark scene is.
-        VoxelData::U8(data.iter().map(|&x| (x as f64 * 255.0).round().clamp(0.0, 255.0) as u8).collect())
+        VoxelData::U8(
+            data.iter()
+                .map(|&x| (x as f64 * 255.0).round().clamp(0.0, 255.0) as u8)
+                .collect(),
+        )
     } else {
         VoxelData::F32(data)
     };
@@ -133,7 +168,14 @@ pub const SHEPP_LOGAN: [([f64; 3], [f64; 3], f64, f64); 10] = [
 /// antialiased edges): 0 → −1000 (air), 0.98 → 0, 1.0 → 10 (CSF), 1.02 → 40 (brain),
 /// 1.04 → 80 (lesions), 2 → 1000 (bone).
 fn hounsfield(d: f64) -> f64 {
-    const P: [(f64, f64); 6] = [(0.0, -1000.0), (0.98, 0.0), (1.0, 10.0), (1.02, 40.0), (1.04, 80.0), (2.0, 1000.0)];
+    const P: [(f64, f64); 6] = [
+        (0.0, -1000.0),
+        (0.98, 0.0),
+        (1.0, 10.0),
+        (1.02, 40.0),
+        (1.04, 80.0),
+        (2.0, 1000.0),
+    ];
     if d <= P[0].0 {
         return P[0].1;
     }

@@ -38,13 +38,27 @@ impl Parser<'_> {
         VolumeError::invalid(self.path, msg.into())
     }
     fn u16(&self, p: usize) -> Result<u16, VolumeError> {
-        let b = self.buf.get(p..p + 2).ok_or_else(|| self.err(format!("truncated at byte {p}")))?;
-        Ok(if self.big { u16::from_be_bytes([b[0], b[1]]) } else { u16::from_le_bytes([b[0], b[1]]) })
+        let b = self
+            .buf
+            .get(p..p + 2)
+            .ok_or_else(|| self.err(format!("truncated at byte {p}")))?;
+        Ok(if self.big {
+            u16::from_be_bytes([b[0], b[1]])
+        } else {
+            u16::from_le_bytes([b[0], b[1]])
+        })
     }
     fn u32(&self, p: usize) -> Result<u32, VolumeError> {
-        let b = self.buf.get(p..p + 4).ok_or_else(|| self.err(format!("truncated at byte {p}")))?;
+        let b = self
+            .buf
+            .get(p..p + 4)
+            .ok_or_else(|| self.err(format!("truncated at byte {p}")))?;
         let a = [b[0], b[1], b[2], b[3]];
-        Ok(if self.big { u32::from_be_bytes(a) } else { u32::from_le_bytes(a) })
+        Ok(if self.big {
+            u32::from_be_bytes(a)
+        } else {
+            u32::from_le_bytes(a)
+        })
     }
 
     /// Parses elements from `pos` to `end` (or to a delimiter when `end` is None). Returns the data
@@ -64,7 +78,22 @@ impl Parser<'_> {
                 (*b"  ", self.u32(pos + 4)?, 8)
             } else if self.explicit {
                 let vr = [self.buf[pos + 4], self.buf[pos + 5]];
-                if matches!(&vr, b"OB" | b"OD" | b"OF" | b"OL" | b"OW" | b"SQ" | b"UC" | b"UR" | b"UT" | b"UN" | b"OV" | b"SV" | b"UV") {
+                if matches!(
+                    &vr,
+                    b"OB"
+                        | b"OD"
+                        | b"OF"
+                        | b"OL"
+                        | b"OW"
+                        | b"SQ"
+                        | b"UC"
+                        | b"UR"
+                        | b"UT"
+                        | b"UN"
+                        | b"OV"
+                        | b"SV"
+                        | b"UV"
+                ) {
                     (vr, self.u32(pos + 8)?, 12)
                 } else {
                     (vr, self.u16(pos + 6)? as u32, 8)
@@ -90,9 +119,17 @@ impl Parser<'_> {
             let len = len as usize;
             let stop = pos.checked_add(len).filter(|&s| s <= self.buf.len()).ok_or_else(|| {
                 if tag == PIXEL_DATA {
-                    VolumeError::field(self.path, "PixelData", format!("{len} bytes"), format!("{} bytes left in the file (truncated)", self.buf.len() - pos))
+                    VolumeError::field(
+                        self.path,
+                        "PixelData",
+                        format!("{len} bytes"),
+                        format!("{} bytes left in the file (truncated)", self.buf.len() - pos),
+                    )
                 } else {
-                    self.err(format!("element ({:04X},{:04X}) of {len} bytes runs past the end of the file (truncated)", tag.0, tag.1))
+                    self.err(format!(
+                        "element ({:04X},{:04X}) of {len} bytes runs past the end of the file (truncated)",
+                        tag.0, tag.1
+                    ))
                 }
             })?;
             if &vr == b"SQ" {
@@ -121,7 +158,10 @@ impl Parser<'_> {
                         items.push(ds);
                         pos = p;
                     } else {
-                        let stop = pos.checked_add(len as usize).filter(|&s| s <= self.buf.len()).ok_or_else(|| self.err("sequence item runs past the end of the file (truncated)"))?;
+                        let stop = pos
+                            .checked_add(len as usize)
+                            .filter(|&s| s <= self.buf.len())
+                            .ok_or_else(|| self.err("sequence item runs past the end of the file (truncated)"))?;
                         let (ds, _) = self.dataset(pos, Some(stop), depth + 1)?;
                         items.push(ds);
                         pos = stop;
@@ -162,14 +202,24 @@ impl File {
         }
     }
     fn str_in(&self, ds: &DataSet, t: Tag) -> Option<String> {
-        self.bytes_in(ds, t).map(|b| String::from_utf8_lossy(b).trim_matches(|c: char| c == '\0' || c.is_whitespace()).to_string())
+        self.bytes_in(ds, t).map(|b| {
+            String::from_utf8_lossy(b)
+                .trim_matches(|c: char| c == '\0' || c.is_whitespace())
+                .to_string()
+        })
     }
     fn str(&self, t: Tag) -> Option<String> {
         self.str_in(&self.ds, t)
     }
     fn us(&self, t: Tag) -> Option<u16> {
         let b = self.bytes_in(&self.ds, t)?;
-        (b.len() >= 2).then(|| if self.big { u16::from_be_bytes([b[0], b[1]]) } else { u16::from_le_bytes([b[0], b[1]]) })
+        (b.len() >= 2).then(|| {
+            if self.big {
+                u16::from_be_bytes([b[0], b[1]])
+            } else {
+                u16::from_le_bytes([b[0], b[1]])
+            }
+        })
     }
     fn nums_in(&self, ds: &DataSet, t: Tag) -> Option<Vec<f64>> {
         let s = self.str_in(ds, t)?;
@@ -219,19 +269,35 @@ pub fn is_dicom(path: &Path) -> bool {
 fn parse_file(path: &Path) -> Result<File, VolumeError> {
     let buf = super::read_all(path)?;
     if buf.len() < 132 || &buf[128..132] != b"DICM" {
-        return Err(VolumeError::field(path, "preamble", "`DICM` at byte 128 (a DICOM Part 10 file)", "something else"));
+        return Err(VolumeError::field(
+            path,
+            "preamble",
+            "`DICM` at byte 128 (a DICOM Part 10 file)",
+            "something else",
+        ));
     }
     // File meta information: always explicit VR little endian, group 0002.
-    let meta = Parser { path, buf: &buf, explicit: true, big: false };
+    let meta = Parser {
+        path,
+        buf: &buf,
+        explicit: true,
+        big: false,
+    };
     let mut pos = 132;
     let mut ts = String::new();
     while pos + 8 <= buf.len() && meta.u16(pos)? == 0x0002 {
         let vr = [buf[pos + 4], buf[pos + 5]];
-        let (len, hdr) = if matches!(&vr, b"OB" | b"OW" | b"UN" | b"SQ" | b"UT") { (meta.u32(pos + 8)? as usize, 12) } else { (meta.u16(pos + 6)? as usize, 8) };
+        let (len, hdr) = if matches!(&vr, b"OB" | b"OW" | b"UN" | b"SQ" | b"UT") {
+            (meta.u32(pos + 8)? as usize, 12)
+        } else {
+            (meta.u16(pos + 6)? as usize, 8)
+        };
         let elem = meta.u16(pos + 2)?;
         let end = (pos + hdr + len).min(buf.len());
         if elem == 0x0010 {
-            ts = String::from_utf8_lossy(&buf[pos + hdr..end]).trim_matches(|c: char| c == '\0' || c.is_whitespace()).to_string();
+            ts = String::from_utf8_lossy(&buf[pos + hdr..end])
+                .trim_matches(|c: char| c == '\0' || c.is_whitespace())
+                .to_string();
         }
         pos = end;
     }
@@ -242,7 +308,9 @@ fn parse_file(path: &Path) -> Result<File, VolumeError> {
         "1.2.840.10008.1.2.1.99" => {
             use std::io::Read;
             let mut out = Vec::new();
-            flate2::read::DeflateDecoder::new(&buf[pos..]).read_to_end(&mut out).map_err(|e| VolumeError::invalid(path, format!("corrupted deflated data set: {e}")))?;
+            flate2::read::DeflateDecoder::new(&buf[pos..])
+                .read_to_end(&mut out)
+                .map_err(|e| VolumeError::invalid(path, format!("corrupted deflated data set: {e}")))?;
             (true, false, Some(out))
         }
         other => {
@@ -257,9 +325,19 @@ fn parse_file(path: &Path) -> Result<File, VolumeError> {
         Some(b) => (b, 0),
         None => (buf, pos),
     };
-    let p = Parser { path, buf: &buf, explicit, big };
+    let p = Parser {
+        path,
+        buf: &buf,
+        explicit,
+        big,
+    };
     let (ds, _) = p.dataset(start, None, 0)?;
-    Ok(File { path: path.to_path_buf(), ds, buf, big })
+    Ok(File {
+        path: path.to_path_buf(),
+        ds,
+        buf,
+        big,
+    })
 }
 
 struct Slice {
@@ -273,7 +351,9 @@ struct Slice {
 
 /// Reads a DICOM series from its files (any order).
 pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError> {
-    let first_path = paths.first().ok_or_else(|| VolumeError::invalid(name, "no DICOM files"))?;
+    let first_path = paths
+        .first()
+        .ok_or_else(|| VolumeError::invalid(name, "no DICOM files"))?;
     let mut files = Vec::new();
     for p in paths {
         let f = parse_file(p)?;
@@ -282,7 +362,12 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
         }
     }
     if files.is_empty() {
-        return Err(VolumeError::field(first_path, "PixelData", "DICOM images", "no file with pixel data"));
+        return Err(VolumeError::field(
+            first_path,
+            "PixelData",
+            "DICOM images",
+            "no file with pixel data",
+        ));
     }
     // Keep the largest series if the folder holds several.
     let series_of = |f: &File| f.str((0x0020, 0x000E)).unwrap_or_default();
@@ -298,12 +383,19 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
     if counts.len() > 1 {
         counts.sort_by(|a, b| b.1.cmp(&a.1));
         let keep = counts[0].0.clone();
-        notes.push(format!("the folder holds {} series; reading the largest ({} files, SeriesInstanceUID {keep})", counts.len(), counts[0].1));
+        notes.push(format!(
+            "the folder holds {} series; reading the largest ({} files, SeriesInstanceUID {keep})",
+            counts.len(),
+            counts[0].1
+        ));
         files.retain(|f| series_of(f) == keep);
     }
 
     let f0 = &files[0];
-    let req = |f: &File, t: Tag, field: &str| f.us(t).ok_or_else(|| VolumeError::field(&f.path, field, "a value", "nothing"));
+    let req = |f: &File, t: Tag, field: &str| {
+        f.us(t)
+            .ok_or_else(|| VolumeError::field(&f.path, field, "a value", "nothing"))
+    };
     let rows = req(f0, (0x0028, 0x0010), "Rows")? as usize;
     let cols = req(f0, (0x0028, 0x0011), "Columns")? as usize;
     let bits = req(f0, (0x0028, 0x0100), "BitsAllocated")?;
@@ -311,7 +403,11 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
     let signed = f0.us((0x0028, 0x0103)).unwrap_or(0) == 1;
     let spp = f0.us((0x0028, 0x0002)).unwrap_or(1);
     if spp != 1 {
-        return Err(VolumeError::unsupported(&f0.path, format!("SamplesPerPixel = {spp} (colour images)"), "volstudio reads scalar volumes"));
+        return Err(VolumeError::unsupported(
+            &f0.path,
+            format!("SamplesPerPixel = {spp} (colour images)"),
+            "volstudio reads scalar volumes",
+        ));
     }
     let ty = match (bits, signed) {
         (8, false) => VoxelType::U8,
@@ -322,26 +418,60 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
         (32, true) => VoxelType::I32,
         _ => return Err(VolumeError::field(&f0.path, "BitsAllocated", "8, 16 or 32", bits)),
     };
-    let iop = f0.nums_fg((0x0020, 0x9116), (0x0020, 0x0037)).filter(|v| v.len() == 6).unwrap_or(vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
-    let row_dir = unit([iop[0], iop[1], iop[2]]).ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "unit vectors", format!("{iop:?}")))?;
-    let col_dir = unit([iop[3], iop[4], iop[5]]).ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "unit vectors", format!("{iop:?}")))?;
-    let normal = unit(cross(row_dir, col_dir)).ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "two independent directions", format!("{iop:?}")))?;
-    let ps = f0.nums_fg((0x0028, 0x9110), (0x0028, 0x0030)).filter(|v| v.len() == 2).unwrap_or(vec![1.0, 1.0]);
-    let thickness = f0.nums_fg((0x0028, 0x9110), (0x0018, 0x0088)).or(f0.nums_fg((0x0028, 0x9110), (0x0018, 0x0050))).map(|v| v[0].abs()).filter(|&t| t > 0.0);
+    let iop = f0
+        .nums_fg((0x0020, 0x9116), (0x0020, 0x0037))
+        .filter(|v| v.len() == 6)
+        .unwrap_or(vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    let row_dir = unit([iop[0], iop[1], iop[2]])
+        .ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "unit vectors", format!("{iop:?}")))?;
+    let col_dir = unit([iop[3], iop[4], iop[5]])
+        .ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "unit vectors", format!("{iop:?}")))?;
+    let normal = unit(cross(row_dir, col_dir)).ok_or_else(|| {
+        VolumeError::field(
+            &f0.path,
+            "ImageOrientationPatient",
+            "two independent directions",
+            format!("{iop:?}"),
+        )
+    })?;
+    let ps = f0
+        .nums_fg((0x0028, 0x9110), (0x0028, 0x0030))
+        .filter(|v| v.len() == 2)
+        .unwrap_or(vec![1.0, 1.0]);
+    let thickness = f0
+        .nums_fg((0x0028, 0x9110), (0x0018, 0x0088))
+        .or(f0.nums_fg((0x0028, 0x9110), (0x0018, 0x0050)))
+        .map(|v| v[0].abs())
+        .filter(|&t| t > 0.0);
 
     let mut slices = Vec::new();
     for (fi, f) in files.iter().enumerate() {
         // Every file must match the first in size and type.
-        for (t, field, want) in [((0x0028, 0x0010), "Rows", rows as u16), ((0x0028, 0x0011), "Columns", cols as u16), ((0x0028, 0x0100), "BitsAllocated", bits)] {
+        for (t, field, want) in [
+            ((0x0028, 0x0010), "Rows", rows as u16),
+            ((0x0028, 0x0011), "Columns", cols as u16),
+            ((0x0028, 0x0100), "BitsAllocated", bits),
+        ] {
             let got = f.us(t);
             if got != Some(want) {
-                return Err(VolumeError::field(&f.path, field, format!("{want} (as in {})", f0.path.display()), got.map(|g| g.to_string()).unwrap_or("nothing".into())));
+                return Err(VolumeError::field(
+                    &f.path,
+                    field,
+                    format!("{want} (as in {})", f0.path.display()),
+                    got.map(|g| g.to_string()).unwrap_or("nothing".into()),
+                ));
             }
         }
         let frames: usize = f.str((0x0028, 0x0008)).and_then(|s| s.parse().ok()).unwrap_or(1).max(1);
-        let ipp = f.nums((0x0020, 0x0032)).filter(|v| v.len() == 3).map(|v| [v[0], v[1], v[2]]);
+        let ipp = f
+            .nums((0x0020, 0x0032))
+            .filter(|v| v.len() == 3)
+            .map(|v| [v[0], v[1], v[2]]);
         let fpos = f.frame_positions();
-        let instance = f.str((0x0020, 0x0013)).and_then(|s| s.parse().ok()).unwrap_or(fi as i64);
+        let instance = f
+            .str((0x0020, 0x0013))
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(fi as i64);
         let temporal = f
             .nums((0x0020, 0x0100))
             .map(|v| v[0])
@@ -353,13 +483,29 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
             } else {
                 let base = ipp.unwrap_or([0.0, 0.0, instance as f64 * thickness.unwrap_or(1.0)]);
                 let dz = thickness.unwrap_or(1.0) * fr as f64;
-                [base[0] + normal[0] * dz, base[1] + normal[1] * dz, base[2] + normal[2] * dz]
+                [
+                    base[0] + normal[0] * dz,
+                    base[1] + normal[1] * dz,
+                    base[2] + normal[2] * dz,
+                ]
             };
-            slices.push(Slice { file: fi, frame: fr, pos, along: dot(pos, normal), temporal, instance });
+            slices.push(Slice {
+                file: fi,
+                frame: fr,
+                pos,
+                along: dot(pos, normal),
+                temporal,
+                instance,
+            });
         }
     }
     // Sort by position along the normal, then by time.
-    slices.sort_by(|a, b| a.along.total_cmp(&b.along).then(a.temporal.total_cmp(&b.temporal)).then(a.instance.cmp(&b.instance)));
+    slices.sort_by(|a, b| {
+        a.along
+            .total_cmp(&b.along)
+            .then(a.temporal.total_cmp(&b.temporal))
+            .then(a.instance.cmp(&b.instance))
+    });
     // Group equal positions (tolerance: 1 % of the in-plane spacing) into timesteps.
     let tol = 0.01 * ps[0].abs().min(ps[1].abs()).max(1e-6);
     let mut groups: Vec<Vec<&Slice>> = Vec::new();
@@ -381,7 +527,9 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
     let nz = groups.len();
     let z_spacing = if nz > 1 {
         let d = (groups[nz - 1][0].along - groups[0][0].along) / (nz - 1) as f64;
-        let irregular = groups.windows(2).any(|w| ((w[1][0].along - w[0][0].along) - d).abs() > 0.01 * d.abs().max(1e-9));
+        let irregular = groups
+            .windows(2)
+            .any(|w| ((w[1][0].along - w[0][0].along) - d).abs() > 0.01 * d.abs().max(1e-9));
         if irregular {
             notes.push("slice positions are not evenly spaced; using their mean spacing".into());
         }
@@ -397,8 +545,14 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
     let esize = ty.size();
     let mut slopes = Vec::with_capacity(files.len());
     for f in &files {
-        let s = f.nums_fg((0x0028, 0x9145), (0x0028, 0x1053)).map(|v| v[0]).unwrap_or(1.0);
-        let i = f.nums_fg((0x0028, 0x9145), (0x0028, 0x1052)).map(|v| v[0]).unwrap_or(0.0);
+        let s = f
+            .nums_fg((0x0028, 0x9145), (0x0028, 0x1053))
+            .map(|v| v[0])
+            .unwrap_or(1.0);
+        let i = f
+            .nums_fg((0x0028, 0x9145), (0x0028, 0x1052))
+            .map(|v| v[0])
+            .unwrap_or(0.0);
         slopes.push((s, i));
     }
     {
@@ -410,7 +564,12 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
                 let need = per * esize;
                 let off = s.frame * need;
                 let src = pd.get(off..off + need).ok_or_else(|| {
-                    VolumeError::field(&f.path, "PixelData", format!("{} bytes for frame {}", need, s.frame + 1), format!("{} bytes", pd.len()))
+                    VolumeError::field(
+                        &f.path,
+                        "PixelData",
+                        format!("{} bytes for frame {}", need, s.frame + 1),
+                        format!("{} bytes", pd.len()),
+                    )
                 })?;
                 let dst = (ti * nz + z) * need;
                 out[dst..dst + need].copy_from_slice(src);
@@ -422,8 +581,16 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
     mask_stored_bits(&mut data, stored, signed);
 
     let mut v = Volume::new(name, [cols, rows, nz], t, data);
-    v.spacing = [ps[1].abs().max(1e-12), ps[0].abs().max(1e-12), z_spacing.abs().max(1e-12)];
-    v.axes = [lps_to_ras(row_dir), lps_to_ras(col_dir), lps_to_ras(if z_spacing < 0.0 { normal.map(|c| -c) } else { normal })];
+    v.spacing = [
+        ps[1].abs().max(1e-12),
+        ps[0].abs().max(1e-12),
+        z_spacing.abs().max(1e-12),
+    ];
+    v.axes = [
+        lps_to_ras(row_dir),
+        lps_to_ras(col_dir),
+        lps_to_ras(if z_spacing < 0.0 { normal.map(|c| -c) } else { normal }),
+    ];
     v.origin = lps_to_ras(groups[0][0].pos);
     v.spacing_unit = Some("mm".into());
     let (s0, i0) = slopes[0];

@@ -32,13 +32,20 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let len = file_len(path)?;
     let mut f = super::open(path)?;
     let mut head = Vec::new();
-    (&mut f).take(1 << 20).read_to_end(&mut head).map_err(|e| VolumeError::io(path, e))?;
+    (&mut f)
+        .take(1 << 20)
+        .read_to_end(&mut head)
+        .map_err(|e| VolumeError::io(path, e))?;
     let mut fields: Vec<(String, String)> = Vec::new();
     let mut pos = 0usize;
     let mut list_files: Vec<String> = Vec::new();
     let mut data_file = None;
     while pos < head.len() {
-        let end = head[pos..].iter().position(|&b| b == b'\n').map(|e| pos + e).unwrap_or(head.len());
+        let end = head[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|e| pos + e)
+            .unwrap_or(head.len());
         let line = String::from_utf8_lossy(&head[pos..end]).trim().to_string();
         pos = (end + 1).min(head.len());
         if data_file.as_deref().is_some_and(|d: &str| d.starts_with("LIST")) {
@@ -63,11 +70,17 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             fields.push((k, v));
         }
     }
-    let get = |k: &str| fields.iter().find(|(f, _)| f.eq_ignore_ascii_case(k)).map(|(_, v)| v.as_str());
-    let data_file = data_file.ok_or_else(|| VolumeError::field(path, "ElementDataFile", "LOCAL or a file name", "nothing"))?;
-    let ndims: usize = get("NDims").and_then(|s| s.parse().ok()).ok_or_else(|| {
-        VolumeError::field(path, "NDims", "2, 3 or 4", get("NDims").unwrap_or("nothing"))
-    })?;
+    let get = |k: &str| {
+        fields
+            .iter()
+            .find(|(f, _)| f.eq_ignore_ascii_case(k))
+            .map(|(_, v)| v.as_str())
+    };
+    let data_file =
+        data_file.ok_or_else(|| VolumeError::field(path, "ElementDataFile", "LOCAL or a file name", "nothing"))?;
+    let ndims: usize = get("NDims")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| VolumeError::field(path, "NDims", "2, 3 or 4", get("NDims").unwrap_or("nothing")))?;
     if !(2..=4).contains(&ndims) {
         return Err(VolumeError::field(path, "NDims", "2, 3 or 4", ndims));
     }
@@ -76,10 +89,16 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let ty = met_type(path, get("ElementType").unwrap_or("(none)"))?;
     if let Some(c) = get("ElementNumberOfChannels") {
         if c.trim() != "1" {
-            return Err(VolumeError::unsupported(path, format!("ElementNumberOfChannels = {c}"), "volstudio reads scalar volumes"));
+            return Err(VolumeError::unsupported(
+                path,
+                format!("ElementNumberOfChannels = {c}"),
+                "volstudio reads scalar volumes",
+            ));
         }
     }
-    let msb = get("ElementByteOrderMSB").or(get("BinaryDataByteOrderMSB")).map(|s| s.eq_ignore_ascii_case("true"));
+    let msb = get("ElementByteOrderMSB")
+        .or(get("BinaryDataByteOrderMSB"))
+        .map(|s| s.eq_ignore_ascii_case("true"));
     let endian = if msb == Some(true) { Endian::Big } else { Endian::Little };
     let compressed = get("CompressedData").is_some_and(|s| s.eq_ignore_ascii_case("true"));
     let enc = if compressed { Encoding::Zlib } else { Encoding::Raw };
@@ -87,9 +106,17 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
 
     let data = if data_file.eq_ignore_ascii_case("LOCAL") {
         let header_size: i64 = get("HeaderSize").and_then(|s| s.parse().ok()).unwrap_or(-2);
-        let start = if header_size >= 0 { header_size as u64 } else { pos as u64 };
+        let start = if header_size >= 0 {
+            header_size as u64
+        } else {
+            pos as u64
+        };
         let need = n as u64 * ty.size() as u64;
-        let start = if header_size == -1 { len.saturating_sub(need) } else { start };
+        let start = if header_size == -1 {
+            len.saturating_sub(need)
+        } else {
+            start
+        };
         f.seek(SeekFrom::Start(start)).map_err(|e| VolumeError::io(path, e))?;
         read_samples(path, "DimSize", f, len.saturating_sub(start), ty, n, endian, enc, false)?
     } else {
@@ -99,23 +126,53 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             let parts: Vec<&str> = data_file.split_whitespace().collect();
             let nums: Vec<i64> = parts[1..].iter().filter_map(|s| s.parse().ok()).collect();
             if nums.len() < 2 {
-                return Err(VolumeError::field(path, "ElementDataFile", "`pattern min max [step]`", &data_file));
+                return Err(VolumeError::field(
+                    path,
+                    "ElementDataFile",
+                    "`pattern min max [step]`",
+                    &data_file,
+                ));
             }
             let step = nums.get(2).copied().unwrap_or(1).max(1);
-            (nums[0]..=nums[1]).step_by(step as usize).map(|i| dir.join(super::nrrd::format_c_int(parts[0], i))).collect()
+            (nums[0]..=nums[1])
+                .step_by(step as usize)
+                .map(|i| dir.join(super::nrrd::format_c_int(parts[0], i)))
+                .collect()
         } else {
             vec![dir.join(&data_file)]
         };
         if files.is_empty() || n % files.len() != 0 {
-            return Err(VolumeError::field(path, "ElementDataFile", format!("a number of files dividing {n} samples"), files.len()));
+            return Err(VolumeError::field(
+                path,
+                "ElementDataFile",
+                format!("a number of files dividing {n} samples"),
+                files.len(),
+            ));
         }
         let per = n / files.len();
         let mut parts = Vec::new();
         for p in &files {
             let plen = file_len(p)?;
-            let avail = if compressed { get("CompressedDataSize").and_then(|s| s.parse().ok()).unwrap_or(plen).min(plen) } else { plen };
+            let avail = if compressed {
+                get("CompressedDataSize")
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(plen)
+                    .min(plen)
+            } else {
+                plen
+            };
             let fh = super::open(p)?;
-            parts.push(read_samples(p, "DimSize", fh, avail, ty, per, endian, enc, !compressed && files.len() == 1)?);
+            parts.push(read_samples(
+                p,
+                "DimSize",
+                fh,
+                avail,
+                ty,
+                per,
+                endian,
+                enc,
+                !compressed && files.len() == 1,
+            )?);
         }
         super::nrrd::concat(parts)
     };
@@ -129,9 +186,23 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     if let Some(s) = get("ElementSpacing").or(get("ElementSize")) {
         let sp: Vec<f64> = parse_numbers(path, "ElementSpacing", s)?;
         if sp.len() < ndims.min(3) {
-            return Err(VolumeError::field(path, "ElementSpacing", format!("{ndims} numbers"), s));
+            return Err(VolumeError::field(
+                path,
+                "ElementSpacing",
+                format!("{ndims} numbers"),
+                s,
+            ));
         }
-        v.spacing = check_spacing(path, "ElementSpacing", &sp[..ndims.min(3)].iter().copied().chain([1.0]).take(3).collect::<Vec<_>>())?;
+        v.spacing = check_spacing(
+            path,
+            "ElementSpacing",
+            &sp[..ndims.min(3)]
+                .iter()
+                .copied()
+                .chain([1.0])
+                .take(3)
+                .collect::<Vec<_>>(),
+        )?;
     }
     if let Some(m) = get("TransformMatrix").or(get("Rotation")).or(get("Orientation")) {
         let m: Vec<f64> = parse_numbers(path, "TransformMatrix", m)?;
@@ -140,7 +211,12 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             for a in 0..3 {
                 let col = [m[a * 3], m[a * 3 + 1], m[a * 3 + 2]];
                 v.axes[a] = lps_to_ras(unit(col).ok_or_else(|| {
-                    VolumeError::field(path, "TransformMatrix", "non-zero direction vectors", format!("{col:?}"))
+                    VolumeError::field(
+                        path,
+                        "TransformMatrix",
+                        "non-zero direction vectors",
+                        format!("{col:?}"),
+                    )
                 })?);
             }
         }

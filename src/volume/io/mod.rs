@@ -28,9 +28,9 @@ pub fn checked_count(path: &Path, field: &str, dims: &[usize]) -> Result<usize, 
         if d == 0 {
             return Err(VolumeError::field(path, field, "every size ≥ 1", format!("{dims:?}")));
         }
-        n = n.checked_mul(d).ok_or_else(|| {
-            VolumeError::field(path, field, "a voxel count that fits in memory", format!("{dims:?}"))
-        })?;
+        n = n
+            .checked_mul(d)
+            .ok_or_else(|| VolumeError::field(path, field, "a voxel count that fits in memory", format!("{dims:?}")))?;
     }
     Ok(n)
 }
@@ -44,7 +44,9 @@ pub fn checked_bytes(path: &Path, field: &str, n: usize, ty: VoxelType) -> Resul
 
 /// Length of a file in bytes.
 pub fn file_len(path: &Path) -> Result<u64, VolumeError> {
-    std::fs::metadata(path).map(|m| m.len()).map_err(|e| VolumeError::io(path, e))
+    std::fs::metadata(path)
+        .map(|m| m.len())
+        .map_err(|e| VolumeError::io(path, e))
 }
 
 pub fn open(path: &Path) -> Result<std::fs::File, VolumeError> {
@@ -57,8 +59,10 @@ pub fn read_all(path: &Path) -> Result<Vec<u8>, VolumeError> {
 
 /// Allocates `n` zeroed samples, as an error (not an abort) when memory is short.
 pub fn alloc(path: &Path, ty: VoxelType, n: usize) -> Result<VoxelData, VolumeError> {
-    VoxelData::zeroed(ty, n)
-        .map_err(|_| VolumeError::OutOfMemory { path: path.to_path_buf(), bytes: n as u128 * ty.size() as u128 })
+    VoxelData::zeroed(ty, n).map_err(|_| VolumeError::OutOfMemory {
+        path: path.to_path_buf(),
+        bytes: n as u128 * ty.size() as u128,
+    })
 }
 
 /// How the sample bytes of a file are encoded.
@@ -92,7 +96,9 @@ pub fn read_samples<R: Read>(
     let need = checked_bytes(path, size_field, n, ty)?;
     let bound = match encoding {
         Encoding::Raw => available,
-        Encoding::Gzip | Encoding::Zlib | Encoding::Inflating => available.saturating_mul(MAX_DEFLATE_RATIO).saturating_add(1024),
+        Encoding::Gzip | Encoding::Zlib | Encoding::Inflating => {
+            available.saturating_mul(MAX_DEFLATE_RATIO).saturating_add(1024)
+        }
     };
     if need > bound {
         return Err(match encoding {
@@ -106,9 +112,7 @@ pub fn read_samples<R: Read>(
                 path,
                 size_field,
                 format!("{need} bytes of samples ({n} × {})", ty.name()),
-                format!(
-                    "a compressed stream of {available} bytes, which cannot inflate to more than {bound} bytes"
-                ),
+                format!("a compressed stream of {available} bytes, which cannot inflate to more than {bound} bytes"),
             ),
         });
     }
@@ -175,7 +179,10 @@ pub fn parse_numbers<T: std::str::FromStr>(path: &Path, field: &str, value: &str
     value
         .split(|c: char| c.is_whitespace() || c == ',' || c == '\\')
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<T>().map_err(|_| VolumeError::field(path, field, "numbers", value.trim())))
+        .map(|s| {
+            s.parse::<T>()
+                .map_err(|_| VolumeError::field(path, field, "numbers", value.trim()))
+        })
         .collect()
 }
 
@@ -188,7 +195,12 @@ pub fn parse_n<T: std::str::FromStr + Copy>(
 ) -> Result<Vec<T>, VolumeError> {
     let v = parse_numbers::<T>(path, field, value)?;
     if v.len() != k {
-        return Err(VolumeError::field(path, field, format!("{k} numbers"), format!("{:?}", value.trim())));
+        return Err(VolumeError::field(
+            path,
+            field,
+            format!("{k} numbers"),
+            format!("{:?}", value.trim()),
+        ));
     }
     Ok(v)
 }
@@ -199,7 +211,12 @@ pub fn check_spacing(path: &Path, field: &str, s: &[f64]) -> Result<[f64; 3], Vo
     let mut out = [1.0; 3];
     for (a, &v) in s.iter().take(3).enumerate() {
         if !v.is_finite() || v == 0.0 {
-            return Err(VolumeError::field(path, field, "finite non-zero spacings", format!("{s:?}")));
+            return Err(VolumeError::field(
+                path,
+                field,
+                "finite non-zero spacings",
+                format!("{s:?}"),
+            ));
         }
         out[a] = v.abs();
     }
@@ -213,7 +230,11 @@ pub fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
 }
 
 pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 pub fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -228,7 +249,10 @@ pub fn lps_to_ras(v: [f64; 3]) -> [f64; 3] {
 /// Sorts paths by the numbers in their file names (`CThead.2` before `CThead.10`), then by name.
 pub fn sort_numerically(paths: &mut [std::path::PathBuf]) {
     fn key(p: &Path) -> (Vec<u64>, String) {
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let mut nums = Vec::new();
         let mut cur: Option<u64> = None;
         for c in name.chars() {
@@ -283,22 +307,51 @@ pub fn permute_axes(data: VoxelData, sizes: [usize; 4], order: [usize; 4]) -> Vo
 }
 
 /// Parses ASCII samples (whitespace or comma separated) into `n` samples of `ty`.
-pub fn parse_ascii_samples(path: &Path, field: &str, text: &str, ty: VoxelType, n: usize) -> Result<VoxelData, VolumeError> {
-    fn p<T: std::str::FromStr>(path: &Path, field: &str, it: &mut dyn Iterator<Item = &str>, n: usize) -> Result<Vec<T>, VolumeError> {
+pub fn parse_ascii_samples(
+    path: &Path,
+    field: &str,
+    text: &str,
+    ty: VoxelType,
+    n: usize,
+) -> Result<VoxelData, VolumeError> {
+    fn p<T: std::str::FromStr>(
+        path: &Path,
+        field: &str,
+        it: &mut dyn Iterator<Item = &str>,
+        n: usize,
+    ) -> Result<Vec<T>, VolumeError> {
         let mut out = Vec::new();
-        out.try_reserve_exact(n).map_err(|_| VolumeError::OutOfMemory { path: path.into(), bytes: n as u128 })?;
+        out.try_reserve_exact(n).map_err(|_| VolumeError::OutOfMemory {
+            path: path.into(),
+            bytes: n as u128,
+        })?;
         for tok in it.take(n) {
-            out.push(tok.parse::<T>().map_err(|_| VolumeError::field(path, field, "a number", tok))?);
+            out.push(
+                tok.parse::<T>()
+                    .map_err(|_| VolumeError::field(path, field, "a number", tok))?,
+            );
         }
         if out.len() != n {
-            return Err(VolumeError::field(path, field, format!("{n} ASCII samples"), format!("{} samples (truncated)", out.len())));
+            return Err(VolumeError::field(
+                path,
+                field,
+                format!("{n} ASCII samples"),
+                format!("{} samples (truncated)", out.len()),
+            ));
         }
         Ok(out)
     }
-    let mut it = text.split(|c: char| c.is_whitespace() || c == ',').filter(|s| !s.is_empty());
+    let mut it = text
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|s| !s.is_empty());
     // Cheap upper bound first: each sample needs at least two bytes (a digit and a separator).
     if (text.len() as u64 + 1) / 2 < n as u64 {
-        return Err(VolumeError::field(path, field, format!("{n} ASCII samples"), format!("only {} bytes of text", text.len())));
+        return Err(VolumeError::field(
+            path,
+            field,
+            format!("{n} ASCII samples"),
+            format!("only {} bytes of text", text.len()),
+        ));
     }
     let it = &mut it as &mut dyn Iterator<Item = &str>;
     Ok(match ty {
@@ -317,7 +370,12 @@ pub fn parse_ascii_samples(path: &Path, field: &str, text: &str, ty: VoxelType, 
 pub fn alloc_checked(path: &Path, ty: VoxelType, n: usize, bound: u64) -> Result<VoxelData, VolumeError> {
     let need = checked_bytes(path, "size", n, ty)?;
     if need > bound {
-        return Err(VolumeError::field(path, "size", format!("{need} bytes of samples ({n} × {})", ty.name()), format!("a source that can hold at most {bound} bytes")));
+        return Err(VolumeError::field(
+            path,
+            "size",
+            format!("{need} bytes of samples ({n} × {})", ty.name()),
+            format!("a source that can hold at most {bound} bytes"),
+        ));
     }
     alloc(path, ty, n)
 }

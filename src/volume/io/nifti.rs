@@ -36,7 +36,11 @@ fn parse_header(path: &Path, h: &[u8; 348]) -> Result<Header, VolumeError> {
     } else if be == 348 {
         Endian::Big
     } else if le == 540 || be == 540 {
-        return Err(VolumeError::unsupported(path, "NIfTI-2", "convert to NIfTI-1, e.g. with `nifti_tool -copy_image`"));
+        return Err(VolumeError::unsupported(
+            path,
+            "NIfTI-2",
+            "convert to NIfTI-1, e.g. with `nifti_tool -copy_image`",
+        ));
     } else {
         return Err(VolumeError::field(path, "sizeof_hdr", "348 (NIfTI-1)", le));
     };
@@ -140,7 +144,11 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         sizes[i] = d as usize;
     }
     if sizes[4..].iter().any(|&d| d > 1) {
-        return Err(VolumeError::unsupported(path, format!("a {nd}-D NIfTI with dim[5..] > 1 ({:?})", &h.dim[1..=nd as usize]), "volstudio reads 3D and 4D scalar volumes"));
+        return Err(VolumeError::unsupported(
+            path,
+            format!("a {nd}-D NIfTI with dim[5..] > 1 ({:?})", &h.dim[1..=nd as usize]),
+            "volstudio reads 3D and 4D scalar volumes",
+        ));
     }
     let ty = voxel_type(path, h.datatype)?;
     let n = checked_count(path, "dim", &sizes[..4])?;
@@ -148,14 +156,29 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let pair = &h.magic == b"ni1\0" || !single;
     let data = if single {
         if !(h.vox_offset.is_finite() && h.vox_offset >= 348.0) {
-            return Err(VolumeError::field(path, "vox_offset", "≥ 348 in a single .nii file", h.vox_offset));
+            return Err(VolumeError::field(
+                path,
+                "vox_offset",
+                "≥ 348 in a single .nii file",
+                h.vox_offset,
+            ));
         }
         let skip = h.vox_offset as u64 - 348;
         std::io::copy(&mut (&mut reader).take(skip), &mut std::io::sink()).map_err(|e| VolumeError::io(path, e))?;
         if gz {
             read_samples(path, "dim", reader, len, ty, n, h.endian, Encoding::Inflating, false)?
         } else {
-            read_samples(path, "dim", reader, len.saturating_sub(h.vox_offset as u64), ty, n, h.endian, Encoding::Raw, false)?
+            read_samples(
+                path,
+                "dim",
+                reader,
+                len.saturating_sub(h.vox_offset as u64),
+                ty,
+                n,
+                h.endian,
+                Encoding::Raw,
+                false,
+            )?
         }
     } else {
         debug_assert!(pair);
@@ -163,17 +186,44 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         let s = path.to_string_lossy();
         let base = s.trim_end_matches(".gz");
         let base = base.strip_suffix(".hdr").or(base.strip_suffix(".HDR")).unwrap_or(base);
-        let img = [".img", ".img.gz", ".IMG"].iter().map(|e| std::path::PathBuf::from(format!("{base}{e}"))).find(|p| p.exists())
-            .ok_or_else(|| VolumeError::field(path, "magic", "n+1 (single file), or an .img file beside the .hdr", String::from_utf8_lossy(&h.magic)))?;
+        let img = [".img", ".img.gz", ".IMG"]
+            .iter()
+            .map(|e| std::path::PathBuf::from(format!("{base}{e}")))
+            .find(|p| p.exists())
+            .ok_or_else(|| {
+                VolumeError::field(
+                    path,
+                    "magic",
+                    "n+1 (single file), or an .img file beside the .hdr",
+                    String::from_utf8_lossy(&h.magic),
+                )
+            })?;
         let ilen = file_len(&img)?;
         let f = super::open(&img)?;
-        let mut r: Box<dyn Read> = if is_gz(&img) { Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(f))) } else { Box::new(f) };
-        let off = if h.vox_offset.is_finite() && h.vox_offset > 0.0 { h.vox_offset as u64 } else { 0 };
+        let mut r: Box<dyn Read> = if is_gz(&img) {
+            Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(f)))
+        } else {
+            Box::new(f)
+        };
+        let off = if h.vox_offset.is_finite() && h.vox_offset > 0.0 {
+            h.vox_offset as u64
+        } else {
+            0
+        };
         std::io::copy(&mut (&mut r).take(off), &mut std::io::sink()).map_err(|e| VolumeError::io(&img, e))?;
-        let (avail, enc) = if is_gz(&img) { (ilen, Encoding::Inflating) } else { (ilen.saturating_sub(off), Encoding::Raw) };
+        let (avail, enc) = if is_gz(&img) {
+            (ilen, Encoding::Inflating)
+        } else {
+            (ilen.saturating_sub(off), Encoding::Raw)
+        };
         read_samples(&img, "dim", r, avail, ty, n, h.endian, enc, false)?
     };
-    let mut v = Volume::new(super::raw::display_name(path), [sizes[0], sizes[1], sizes[2]], sizes[3], data);
+    let mut v = Volume::new(
+        super::raw::display_name(path),
+        [sizes[0], sizes[1], sizes[2]],
+        sizes[3],
+        data,
+    );
     if h.scl_slope.is_finite() && h.scl_slope != 0.0 && h.scl_inter.is_finite() {
         v.value_scale = h.scl_slope as f64;
         v.value_offset = h.scl_inter as f64;
@@ -197,9 +247,21 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         let [b, c, d] = h.quatern.map(|x| x as f64);
         let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
         let r = [
-            [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c)],
-            [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b)],
-            [2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a + d * d - c * c - b * b],
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c - a * d),
+                2.0 * (b * d + a * c),
+            ],
+            [
+                2.0 * (b * c + a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d - a * b),
+            ],
+            [
+                2.0 * (b * d - a * c),
+                2.0 * (c * d + a * b),
+                a * a + d * d - c * c - b * b,
+            ],
         ];
         let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
         for ax in 0..3 {

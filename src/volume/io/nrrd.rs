@@ -4,8 +4,7 @@
 //! the timestep axis wherever it is stored).
 
 use super::{
-    checked_count, file_len, lps_to_ras, parse_ascii_samples, parse_numbers, permute_axes, read_samples, unit,
-    Encoding,
+    checked_count, file_len, lps_to_ras, parse_ascii_samples, parse_numbers, permute_axes, read_samples, unit, Encoding,
 };
 use crate::volume::{Endian, Volume, VolumeError, VoxelData, VoxelType};
 use std::io::{Read, Seek, SeekFrom};
@@ -19,7 +18,12 @@ struct Header {
 
 fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, VolumeError> {
     if !bytes.starts_with(b"NRRD000") {
-        return Err(VolumeError::field(path, "magic", "NRRD000x", String::from_utf8_lossy(&bytes[..bytes.len().min(8)])));
+        return Err(VolumeError::field(
+            path,
+            "magic",
+            "NRRD000x",
+            String::from_utf8_lossy(&bytes[..bytes.len().min(8)]),
+        ));
     }
     let mut fields = Vec::new();
     let mut pos = 0usize;
@@ -27,7 +31,9 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, VolumeError> {
     loop {
         let end = bytes[pos..].iter().position(|&b| b == b'\n').map(|e| pos + e);
         let line_end = end.unwrap_or(bytes.len());
-        let line = String::from_utf8_lossy(&bytes[pos..line_end]).trim_end_matches('\r').to_string();
+        let line = String::from_utf8_lossy(&bytes[pos..line_end])
+            .trim_end_matches('\r')
+            .to_string();
         pos = end.map(|e| e + 1).unwrap_or(bytes.len());
         if first {
             first = false;
@@ -52,7 +58,10 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, VolumeError> {
             break;
         }
     }
-    Ok(Header { fields, data_offset: pos as u64 })
+    Ok(Header {
+        fields,
+        data_offset: pos as u64,
+    })
 }
 
 impl Header {
@@ -91,7 +100,11 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     f.read_exact(&mut head).map_err(|e| VolumeError::io(path, e))?;
     let h = parse_header(path, &head)?;
 
-    let ty = nrrd_type(path, h.get("type").ok_or_else(|| VolumeError::field(path, "type", "a sample type", "nothing"))?)?;
+    let ty = nrrd_type(
+        path,
+        h.get("type")
+            .ok_or_else(|| VolumeError::field(path, "type", "a sample type", "nothing"))?,
+    )?;
     let dim: usize = h
         .get("dimension")
         .ok_or_else(|| VolumeError::field(path, "dimension", "2, 3 or 4", "nothing"))?
@@ -106,14 +119,26 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         Some(e) if e == "big" => Endian::Big,
         Some(e) if e == "little" => Endian::Little,
         None if ty.size() == 1 => Endian::Little,
-        None => return Err(VolumeError::field(path, "endian", "little or big for multi-byte samples", "nothing")),
+        None => {
+            return Err(VolumeError::field(
+                path,
+                "endian",
+                "little or big for multi-byte samples",
+                "nothing",
+            ))
+        }
         Some(e) => return Err(VolumeError::field(path, "endian", "little or big", e)),
     };
     let encoding = h.get("encoding").unwrap_or("").to_ascii_lowercase();
 
     // Which axes are spatial: from `kinds`, else from `none` in `space directions`, else the first three.
-    let kinds: Option<Vec<String>> = h.get("kinds").map(|k| k.split_whitespace().map(|s| s.to_ascii_lowercase()).collect());
-    let dirs = h.get("space directions").map(|s| parse_directions(path, s)).transpose()?;
+    let kinds: Option<Vec<String>> = h
+        .get("kinds")
+        .map(|k| k.split_whitespace().map(|s| s.to_ascii_lowercase()).collect());
+    let dirs = h
+        .get("space directions")
+        .map(|s| parse_directions(path, s))
+        .transpose()?;
     let mut spatial: Vec<bool> = (0..dim).map(|a| a < 3).collect();
     if let Some(k) = &kinds {
         if k.len() == dim {
@@ -171,12 +196,19 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     };
     if let Some(d) = dirs {
         if d.len() != dim {
-            return Err(VolumeError::field(path, "space directions", format!("{dim} entries"), d.len()));
+            return Err(VolumeError::field(
+                path,
+                "space directions",
+                format!("{dim} entries"),
+                d.len(),
+            ));
         }
         for (i, &a) in spatial_axes.iter().enumerate() {
-            let vec = d[a].ok_or_else(|| VolumeError::field(path, "space directions", "a vector for a spatial axis", "none"))?;
+            let vec = d[a]
+                .ok_or_else(|| VolumeError::field(path, "space directions", "a vector for a spatial axis", "none"))?;
             let len = (vec[0] * vec[0] + vec[1] * vec[1] + vec[2] * vec[2]).sqrt();
-            let u = unit(vec).ok_or_else(|| VolumeError::field(path, "space directions", "non-zero vectors", format!("{vec:?}")))?;
+            let u = unit(vec)
+                .ok_or_else(|| VolumeError::field(path, "space directions", "non-zero vectors", format!("{vec:?}")))?;
             v.spacing[i] = len;
             v.axes[i] = to_ras(u);
         }
@@ -203,7 +235,12 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     if let Some(o) = h.get("space origin") {
         let o: Vec<f64> = parse_numbers(path, "space origin", &o.replace(['(', ')'], " "))?;
         if o.len() != 3 || o.iter().any(|x| !x.is_finite()) {
-            return Err(VolumeError::field(path, "space origin", "(x,y,z)", h.get("space origin").unwrap_or("")));
+            return Err(VolumeError::field(
+                path,
+                "space origin",
+                "(x,y,z)",
+                h.get("space origin").unwrap_or(""),
+            ));
         }
         v.origin = to_ras([o[0], o[1], o[2]]);
     }
@@ -222,7 +259,12 @@ fn parse_directions(path: &Path, s: &str) -> Result<Vec<Option<[f64; 3]>>, Volum
         }
         let nums: Vec<f64> = parse_numbers(path, "space directions", &tok.replace(['(', ')'], " "))?;
         if nums.len() != 3 || nums.iter().any(|x| !x.is_finite()) {
-            return Err(VolumeError::field(path, "space directions", "(x,y,z) vectors or none", tok));
+            return Err(VolumeError::field(
+                path,
+                "space directions",
+                "(x,y,z) vectors or none",
+                tok,
+            ));
         }
         out.push(Some([nums[0], nums[1], nums[2]]));
     }
@@ -234,7 +276,13 @@ fn encoding_of(path: &Path, e: &str) -> Result<Option<Encoding>, VolumeError> {
         "raw" => Some(Encoding::Raw),
         "gzip" | "gz" => Some(Encoding::Gzip),
         "ascii" | "text" | "txt" => None,
-        "bzip2" | "bz2" => return Err(VolumeError::unsupported(path, "encoding bzip2", "re-save with `unu save -e gzip`")),
+        "bzip2" | "bz2" => {
+            return Err(VolumeError::unsupported(
+                path,
+                "encoding bzip2",
+                "re-save with `unu save -e gzip`",
+            ))
+        }
         other => return Err(VolumeError::field(path, "encoding", "raw, gzip or ascii", other)),
     })
 }
@@ -252,26 +300,50 @@ fn read_part(
     h: &Header,
 ) -> Result<VoxelData, VolumeError> {
     let enc = encoding_of(path, encoding)?;
-    let line_skip: usize = h.get("line skip").or(h.get("lineskip")).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let byte_skip: i64 = h.get("byte skip").or(h.get("byteskip")).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let line_skip: usize = h
+        .get("line skip")
+        .or(h.get("lineskip"))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let byte_skip: i64 = h
+        .get("byte skip")
+        .or(h.get("byteskip"))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
     let mut start = offset;
     if line_skip > 0 {
         f.seek(SeekFrom::Start(start)).map_err(|e| VolumeError::io(path, e))?;
         let mut buf = Vec::new();
-        f.take(1 << 20).read_to_end(&mut buf).map_err(|e| VolumeError::io(path, e))?;
+        f.take(1 << 20)
+            .read_to_end(&mut buf)
+            .map_err(|e| VolumeError::io(path, e))?;
         let mut k = 0;
         for _ in 0..line_skip {
-            k += buf[k..].iter().position(|&b| b == b'\n').map(|p| p + 1).unwrap_or(buf.len() - k);
+            k += buf[k..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map(|p| p + 1)
+                .unwrap_or(buf.len() - k);
         }
         start += k as u64;
     }
     let need = n as u64 * ty.size() as u64;
     if byte_skip == -1 {
         if enc != Some(Encoding::Raw) {
-            return Err(VolumeError::field(path, "byte skip", "-1 only with raw encoding", encoding));
+            return Err(VolumeError::field(
+                path,
+                "byte skip",
+                "-1 only with raw encoding",
+                encoding,
+            ));
         }
         start = len.checked_sub(need).ok_or_else(|| {
-            VolumeError::field(path, "sizes", format!("{need} bytes of samples"), format!("a file of {len} bytes"))
+            VolumeError::field(
+                path,
+                "sizes",
+                format!("{need} bytes of samples"),
+                format!("a file of {len} bytes"),
+            )
         })?;
     } else if byte_skip > 0 {
         start += byte_skip as u64;
@@ -303,14 +375,23 @@ fn read_detached(
     let mut lines = df.lines();
     let first = lines.next().unwrap_or("").trim();
     let files: Vec<PathBuf> = if first.starts_with("LIST") {
-        lines.map(|l| dir.join(l.trim())).filter(|p| !p.as_os_str().is_empty()).collect()
+        lines
+            .map(|l| dir.join(l.trim()))
+            .filter(|p| !p.as_os_str().is_empty())
+            .collect()
     } else {
         let parts: Vec<&str> = first.split_whitespace().collect();
         if parts.len() >= 4 && parts[0].contains('%') {
             let (lo, hi, step): (i64, i64, i64) = (
-                parts[1].parse().map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
-                parts[2].parse().map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
-                parts[3].parse().map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
+                parts[1]
+                    .parse()
+                    .map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
+                parts[2]
+                    .parse()
+                    .map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
+                parts[3]
+                    .parse()
+                    .map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
             );
             if step == 0 || (hi - lo) / step < 0 || (hi - lo) / step > 1_000_000 {
                 return Err(VolumeError::field(path, "data file", "a finite min max step", first));
@@ -338,7 +419,12 @@ fn read_detached(
     // Several files: each holds an equal share along the slowest axis.
     let slow = *sizes.last().unwrap_or(&1);
     if slow % files.len() != 0 {
-        return Err(VolumeError::field(path, "data file", format!("a number of files dividing {slow}"), files.len()));
+        return Err(VolumeError::field(
+            path,
+            "data file",
+            format!("a number of files dividing {slow}"),
+            files.len(),
+        ));
     }
     let per = n / files.len();
     let mut parts = Vec::with_capacity(files.len());
@@ -353,7 +439,9 @@ fn read_detached(
 /// Concatenates sample buffers of one type.
 pub fn concat(parts: Vec<VoxelData>) -> VoxelData {
     let mut it = parts.into_iter();
-    let Some(mut first) = it.next() else { return VoxelData::U8(Vec::new()) };
+    let Some(mut first) = it.next() else {
+        return VoxelData::U8(Vec::new());
+    };
     for p in it {
         match (&mut first, p) {
             (VoxelData::U8(a), VoxelData::U8(b)) => a.extend(b),
@@ -372,11 +460,19 @@ pub fn concat(parts: Vec<VoxelData>) -> VoxelData {
 
 /// Formats an integer with a C `%d`, `%03d`-style pattern (the only conversion NRRD uses).
 pub(crate) fn format_c_int(pattern: &str, i: i64) -> String {
-    let Some(p) = pattern.find('%') else { return pattern.to_string() };
+    let Some(p) = pattern.find('%') else {
+        return pattern.to_string();
+    };
     let rest = &pattern[p + 1..];
-    let Some(d) = rest.find('d') else { return pattern.to_string() };
+    let Some(d) = rest.find('d') else {
+        return pattern.to_string();
+    };
     let spec = &rest[..d];
     let width: usize = spec.trim_start_matches('0').parse().unwrap_or(0);
-    let s = if spec.starts_with('0') { format!("{i:0width$}") } else { format!("{i:width$}") };
+    let s = if spec.starts_with('0') {
+        format!("{i:0width$}")
+    } else {
+        format!("{i:width$}")
+    };
     format!("{}{}{}", &pattern[..p], s, &rest[d + 1..])
 }

@@ -12,12 +12,24 @@ pub fn read_file(path: &Path, opt: &RawOptions) -> Result<Volume, VolumeError> {
         [x, y, z] => ([*x, *y, *z], 1),
         [x, y, z, t] => ([*x, *y, *z], *t),
         [x, y] => ([*x, *y, 1], 1),
-        d => return Err(VolumeError::field(path, "--dims", "X,Y,Z or X,Y,Z,T for one raw file", format!("{d:?}"))),
+        d => {
+            return Err(VolumeError::field(
+                path,
+                "--dims",
+                "X,Y,Z or X,Y,Z,T for one raw file",
+                format!("{d:?}"),
+            ))
+        }
     };
     let n = checked_count(path, "--dims", &[dims[0], dims[1], dims[2], t])?;
     let len = file_len(path)?;
     let avail = len.checked_sub(opt.skip).ok_or_else(|| {
-        VolumeError::field(path, "--skip", format!("at most the file length ({len} bytes)"), opt.skip)
+        VolumeError::field(
+            path,
+            "--skip",
+            format!("at most the file length ({len} bytes)"),
+            opt.skip,
+        )
     })?;
     let need = n as u64 * opt.voxel_type.size() as u64;
     if avail != need {
@@ -29,14 +41,27 @@ pub fn read_file(path: &Path, opt: &RawOptions) -> Result<Volume, VolumeError> {
         ));
     }
     let mut f = open(path)?;
-    f.seek(SeekFrom::Start(opt.skip)).map_err(|e| VolumeError::io(path, e))?;
-    let data = read_samples(path, "--dims", f, avail, opt.voxel_type, n, opt.endian, Encoding::Raw, true)?;
+    f.seek(SeekFrom::Start(opt.skip))
+        .map_err(|e| VolumeError::io(path, e))?;
+    let data = read_samples(
+        path,
+        "--dims",
+        f,
+        avail,
+        opt.voxel_type,
+        n,
+        opt.endian,
+        Encoding::Raw,
+        true,
+    )?;
     finish(path, dims, t, data, opt)
 }
 
 /// Reads numbered slice files (already sorted) of X·Y samples each, after `skip` bytes each.
 pub fn read_stack(files: &[PathBuf], opt: &RawOptions) -> Result<Volume, VolumeError> {
-    let first = files.first().ok_or_else(|| VolumeError::invalid("(slice stack)", "no slice files"))?;
+    let first = files
+        .first()
+        .ok_or_else(|| VolumeError::invalid("(slice stack)", "no slice files"))?;
     let [x, y] = match opt.dims.as_slice() {
         [x, y] => [*x, *y],
         [x, y, z] if *z == files.len() => [*x, *y],
@@ -44,7 +69,11 @@ pub fn read_stack(files: &[PathBuf], opt: &RawOptions) -> Result<Volume, VolumeE
             return Err(VolumeError::field(
                 first,
                 "--dims",
-                format!("X,Y (or X,Y,{}) for a stack of {} slice files", files.len(), files.len()),
+                format!(
+                    "X,Y (or X,Y,{}) for a stack of {} slice files",
+                    files.len(),
+                    files.len()
+                ),
                 format!("{d:?}"),
             ))
         }
@@ -60,7 +89,12 @@ pub fn read_stack(files: &[PathBuf], opt: &RawOptions) -> Result<Volume, VolumeE
             return Err(VolumeError::field(
                 f,
                 "slice size",
-                format!("{} bytes ({x}×{y} × {} + skip {})", need + opt.skip, ty.name(), opt.skip),
+                format!(
+                    "{} bytes ({x}×{y} × {} + skip {})",
+                    need + opt.skip,
+                    ty.name(),
+                    opt.skip
+                ),
                 format!("{len} bytes"),
             ));
         }
@@ -70,12 +104,15 @@ pub fn read_stack(files: &[PathBuf], opt: &RawOptions) -> Result<Volume, VolumeE
         let bytes = data.as_bytes_mut();
         let chunk = need as usize;
         use rayon::prelude::*;
-        bytes.par_chunks_mut(chunk).zip(files.par_iter()).try_for_each(|(dst, f)| -> Result<(), VolumeError> {
-            use std::io::Read;
-            let mut h = open(f)?;
-            h.seek(SeekFrom::Start(opt.skip)).map_err(|e| VolumeError::io(f, e))?;
-            h.read_exact(dst).map_err(|e| VolumeError::io(f, e))
-        })?;
+        bytes
+            .par_chunks_mut(chunk)
+            .zip(files.par_iter())
+            .try_for_each(|(dst, f)| -> Result<(), VolumeError> {
+                use std::io::Read;
+                let mut h = open(f)?;
+                h.seek(SeekFrom::Start(opt.skip)).map_err(|e| VolumeError::io(f, e))?;
+                h.read_exact(dst).map_err(|e| VolumeError::io(f, e))
+            })?;
     }
     data.fix_endian(opt.endian);
     let dir = first.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -85,10 +122,20 @@ pub fn read_stack(files: &[PathBuf], opt: &RawOptions) -> Result<Volume, VolumeE
 }
 
 fn stack_name(first: &Path) -> String {
-    let name = first.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let stem: String = name.trim_end_matches(|c: char| c.is_ascii_digit()).trim_end_matches(['.', '_', '-']).into();
+    let name = first
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stem: String = name
+        .trim_end_matches(|c: char| c.is_ascii_digit())
+        .trim_end_matches(['.', '_', '-'])
+        .into();
     if stem.is_empty() {
-        first.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or(name)
+        first
+            .parent()
+            .and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or(name)
     } else {
         stem
     }
@@ -103,7 +150,9 @@ fn finish(path: &Path, dims: [usize; 3], t: usize, data: VoxelData, opt: &RawOpt
 }
 
 pub fn display_name(path: &Path) -> String {
-    path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string())
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
 }
 
 /// Reads a Voreen `.dat` header (`ObjectFileName`, `Resolution`, `SliceThickness`, `Format`) and the
@@ -144,12 +193,24 @@ pub fn read_voreen_dat(path: &Path) -> Result<Volume, VolumeError> {
         "INT" => VoxelType::I32,
         "FLOAT" => VoxelType::F32,
         "DOUBLE" => VoxelType::F64,
-        other => return Err(VolumeError::field(path, "Format", "UCHAR, CHAR, USHORT, SHORT, UINT, INT, FLOAT or DOUBLE", other)),
+        other => {
+            return Err(VolumeError::field(
+                path,
+                "Format",
+                "UCHAR, CHAR, USHORT, SHORT, UINT, INT, FLOAT or DOUBLE",
+                other,
+            ))
+        }
     };
     let raw = path.parent().unwrap_or(Path::new(".")).join(&object);
-    let opt = RawOptions { voxel_type: ty, dims: res, endian: Endian::Little, spacing: thick.map(|t| [t[0], t[1], t[2]]), skip: 0 };
+    let opt = RawOptions {
+        voxel_type: ty,
+        dims: res,
+        endian: Endian::Little,
+        spacing: thick.map(|t| [t[0], t[1], t[2]]),
+        skip: 0,
+    };
     let mut v = read_file(&raw, &opt)?;
     v.name = display_name(path);
     Ok(v)
 }
-

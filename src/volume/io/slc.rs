@@ -24,7 +24,14 @@ impl Cursor<'_> {
     }
     fn num<T: std::str::FromStr>(&mut self, path: &Path, field: &str) -> Result<T, VolumeError> {
         let t = self.token().unwrap_or("").to_string();
-        t.parse().map_err(|_| VolumeError::field(path, field, "a number", if t.is_empty() { "end of file".into() } else { t }))
+        t.parse().map_err(|_| {
+            VolumeError::field(
+                path,
+                field,
+                "a number",
+                if t.is_empty() { "end of file".into() } else { t },
+            )
+        })
     }
     fn expect_x(&mut self, path: &Path, field: &str) -> Result<(), VolumeError> {
         while self.p < self.b.len() && self.b[self.p] == b' ' {
@@ -34,7 +41,15 @@ impl Cursor<'_> {
             self.p += 1;
             Ok(())
         } else {
-            Err(VolumeError::field(path, field, "`X`", self.b.get(self.p).map(|c| format!("{:?}", *c as char)).unwrap_or("end of file".into())))
+            Err(VolumeError::field(
+                path,
+                field,
+                "`X`",
+                self.b
+                    .get(self.p)
+                    .map(|c| format!("{:?}", *c as char))
+                    .unwrap_or("end of file".into()),
+            ))
         }
     }
 }
@@ -51,21 +66,40 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     if bits != 8 {
         return Err(VolumeError::field(path, "bits per voxel", "8", bits));
     }
-    let sp: [f64; 3] = [c.num(path, "x spacing")?, c.num(path, "y spacing")?, c.num(path, "z spacing")?];
+    let sp: [f64; 3] = [
+        c.num(path, "x spacing")?,
+        c.num(path, "y spacing")?,
+        c.num(path, "z spacing")?,
+    ];
     let _unit: i32 = c.num(path, "unit type")?;
     let _origin: i32 = c.num(path, "data origin")?;
     let _model: i32 = c.num(path, "data model")?;
     let compression: i32 = c.num(path, "data compression")?;
     let (iw, ih): (usize, usize) = (c.num(path, "icon width")?, c.num(path, "icon height")?);
     c.expect_x(path, "icon")?;
-    let icon = iw.checked_mul(ih).and_then(|v| v.checked_mul(3)).ok_or_else(|| VolumeError::field(path, "icon size", "a small icon", format!("{iw}×{ih}")))?;
-    c.p = c.p.checked_add(icon).filter(|&p| p <= b.len()).ok_or_else(|| VolumeError::field(path, "icon", format!("{icon} bytes"), "a shorter file (truncated)"))?;
+    let icon = iw
+        .checked_mul(ih)
+        .and_then(|v| v.checked_mul(3))
+        .ok_or_else(|| VolumeError::field(path, "icon size", "a small icon", format!("{iw}×{ih}")))?;
+    c.p =
+        c.p.checked_add(icon)
+            .filter(|&p| p <= b.len())
+            .ok_or_else(|| VolumeError::field(path, "icon", format!("{icon} bytes"), "a shorter file (truncated)"))?;
     let n = checked_count(path, "dims", &[x, y, z])?;
     let per = x * y;
     // RLE can expand at most 127:1 per two bytes; a raw slice is `per` bytes.
-    let bound = if compression == 1 { (b.len() as u64).saturating_mul(64) } else { b.len() as u64 };
+    let bound = if compression == 1 {
+        (b.len() as u64).saturating_mul(64)
+    } else {
+        b.len() as u64
+    };
     if n as u64 > bound {
-        return Err(VolumeError::field(path, "dims", format!("{n} voxels"), format!("a file of {} bytes that cannot hold them", b.len())));
+        return Err(VolumeError::field(
+            path,
+            "dims",
+            format!("{n} voxels"),
+            format!("a file of {} bytes that cannot hold them", b.len()),
+        ));
     }
     let mut out = vec![0u8; n];
     for k in 0..z {
@@ -74,15 +108,25 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         if compression == 1 {
             let size: usize = c.num(path, &field)?;
             c.expect_x(path, &field)?;
-            let src = b.get(c.p..c.p + size).ok_or_else(|| VolumeError::field(path, &field, format!("{size} bytes"), "a shorter file (truncated)"))?;
+            let src = b.get(c.p..c.p + size).ok_or_else(|| {
+                VolumeError::field(path, &field, format!("{size} bytes"), "a shorter file (truncated)")
+            })?;
             c.p += size;
-            rle_decode(src, dst).map_err(|m| VolumeError::field(path, &field, format!("{per} voxels of run-length code"), m))?;
+            rle_decode(src, dst)
+                .map_err(|m| VolumeError::field(path, &field, format!("{per} voxels of run-length code"), m))?;
         } else if compression == 0 {
-            let src = b.get(c.p..c.p + per).ok_or_else(|| VolumeError::field(path, &field, format!("{per} bytes"), "a shorter file (truncated)"))?;
+            let src = b.get(c.p..c.p + per).ok_or_else(|| {
+                VolumeError::field(path, &field, format!("{per} bytes"), "a shorter file (truncated)")
+            })?;
             dst.copy_from_slice(src);
             c.p += per;
         } else {
-            return Err(VolumeError::field(path, "data compression", "0 (none) or 1 (run-length)", compression));
+            return Err(VolumeError::field(
+                path,
+                "data compression",
+                "0 (none) or 1 (run-length)",
+                compression,
+            ));
         }
     }
     let mut v = Volume::new(super::raw::display_name(path), [x, y, z], 1, VoxelData::U8(out));

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 /// True for file names the stack reader takes.
 pub fn is_image(p: &Path) -> bool {
     matches!(
-        p.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).as_deref(),
+        p.extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .as_deref(),
         Some("png") | Some("tif") | Some("tiff")
     )
 }
@@ -27,16 +29,18 @@ fn read_slice(p: &Path) -> Result<(u32, u32, Slice), VolumeError> {
     let (w, h) = (img.width(), img.height());
     Ok(match img {
         image::DynamicImage::ImageLuma16(b) => (w, h, Slice::L16(b.into_raw())),
-        image::DynamicImage::ImageLumaA16(_) | image::DynamicImage::ImageRgb16(_) | image::DynamicImage::ImageRgba16(_) => {
-            (w, h, Slice::L16(img.to_luma16().into_raw()))
-        }
+        image::DynamicImage::ImageLumaA16(_)
+        | image::DynamicImage::ImageRgb16(_)
+        | image::DynamicImage::ImageRgba16(_) => (w, h, Slice::L16(img.to_luma16().into_raw())),
         other => (w, h, Slice::L8(other.to_luma8().into_raw())),
     })
 }
 
 /// Reads numbered image files (already sorted) as the z slices of a volume.
 pub fn read(files: &[PathBuf], name: &str) -> Result<Volume, VolumeError> {
-    let first = files.first().ok_or_else(|| VolumeError::invalid(name, "no image files"))?;
+    let first = files
+        .first()
+        .ok_or_else(|| VolumeError::invalid(name, "no image files"))?;
     let (w, h, s0) = read_slice(first)?;
     let per = w as usize * h as usize;
     let mut data = match s0 {
@@ -46,12 +50,24 @@ pub fn read(files: &[PathBuf], name: &str) -> Result<Volume, VolumeError> {
     for p in &files[1..] {
         let (wi, hi, s) = read_slice(p)?;
         if (wi, hi) != (w, h) {
-            return Err(VolumeError::field(p, "image size", format!("{w}×{h} (as {})", first.display()), format!("{wi}×{hi}")));
+            return Err(VolumeError::field(
+                p,
+                "image size",
+                format!("{w}×{h} (as {})", first.display()),
+                format!("{wi}×{hi}"),
+            ));
         }
         match (&mut data, s) {
             (VoxelData::U8(d), Slice::L8(v)) => d.extend(v),
             (VoxelData::U16(d), Slice::L16(v)) => d.extend(v),
-            _ => return Err(VolumeError::field(p, "bit depth", format!("the bit depth of {}", first.display()), "another bit depth")),
+            _ => {
+                return Err(VolumeError::field(
+                    p,
+                    "bit depth",
+                    format!("the bit depth of {}", first.display()),
+                    "another bit depth",
+                ))
+            }
         }
     }
     debug_assert_eq!(data.len(), per * files.len());

@@ -26,10 +26,16 @@ fn find_tag(doc: &[u8], name: &str, from: usize) -> Option<Element> {
     let mut i = from;
     while let Some(p) = find(doc, pat.as_bytes(), i) {
         let after = p + pat.len();
-        if doc.get(after).is_some_and(|c| c.is_ascii_whitespace() || *c == b'>' || *c == b'/') {
+        if doc
+            .get(after)
+            .is_some_and(|c| c.is_ascii_whitespace() || *c == b'>' || *c == b'/')
+        {
             let end = find(doc, b">", after)?;
             let attrs = parse_attrs(&String::from_utf8_lossy(&doc[after..end]));
-            return Some(Element { attrs, content_start: end + 1 });
+            return Some(Element {
+                attrs,
+                content_start: end + 1,
+            });
         }
         i = after;
     }
@@ -40,7 +46,10 @@ fn find(hay: &[u8], needle: &[u8], from: usize) -> Option<usize> {
     if from >= hay.len() {
         return None;
     }
-    hay[from..].windows(needle.len()).position(|w| w == needle).map(|p| p + from)
+    hay[from..]
+        .windows(needle.len())
+        .position(|w| w == needle)
+        .map(|p| p + from)
 }
 
 fn parse_attrs(s: &str) -> Vec<(String, String)> {
@@ -49,7 +58,9 @@ fn parse_attrs(s: &str) -> Vec<(String, String)> {
     while let Some(eq) = rest.find('=') {
         let key = rest[..eq].trim().to_string();
         let after = rest[eq + 1..].trim_start();
-        let Some(q) = after.chars().next().filter(|c| *c == '"' || *c == '\'') else { break };
+        let Some(q) = after.chars().next().filter(|c| *c == '"' || *c == '\'') else {
+            break;
+        };
         let body = &after[1..];
         let Some(close) = body.find(q) else { break };
         out.push((key, body[..close].to_string()));
@@ -68,15 +79,27 @@ fn vti_type(path: &Path, s: &str) -> Result<VoxelType, VolumeError> {
         "UInt32" | "UnsignedInt" => VoxelType::U32,
         "Float32" | "Float" => VoxelType::F32,
         "Float64" | "Double" => VoxelType::F64,
-        other => return Err(VolumeError::field(path, "DataArray type", "Int8 … UInt32, Float32 or Float64", other)),
+        other => {
+            return Err(VolumeError::field(
+                path,
+                "DataArray type",
+                "Int8 … UInt32, Float32 or Float64",
+                other,
+            ))
+        }
     })
 }
 
 pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let doc = super::read_all(path)?;
-    let file = find_tag(&doc, "VTKFile", 0).ok_or_else(|| VolumeError::field(path, "VTKFile", "a <VTKFile> element", "none"))?;
+    let file = find_tag(&doc, "VTKFile", 0)
+        .ok_or_else(|| VolumeError::field(path, "VTKFile", "a <VTKFile> element", "none"))?;
     if file.attr("type") != Some("ImageData") {
-        return Err(VolumeError::unsupported(path, format!("VTKFile type {:?}", file.attr("type").unwrap_or("")), "volstudio reads ImageData (.vti)"));
+        return Err(VolumeError::unsupported(
+            path,
+            format!("VTKFile type {:?}", file.attr("type").unwrap_or("")),
+            "volstudio reads ImageData (.vti)",
+        ));
     }
     let endian = match file.attr("byte_order") {
         Some("BigEndian") => Endian::Big,
@@ -90,25 +113,39 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let compressed = match file.attr("compressor") {
         None | Some("") => false,
         Some("vtkZLibDataCompressor") => true,
-        Some(o) => return Err(VolumeError::unsupported(path, format!("compressor {o}"), "re-save with zlib or no compression")),
+        Some(o) => {
+            return Err(VolumeError::unsupported(
+                path,
+                format!("compressor {o}"),
+                "re-save with zlib or no compression",
+            ))
+        }
     };
-    let img = find_tag(&doc, "ImageData", file.content_start).ok_or_else(|| VolumeError::field(path, "ImageData", "an <ImageData> element", "none"))?;
+    let img = find_tag(&doc, "ImageData", file.content_start)
+        .ok_or_else(|| VolumeError::field(path, "ImageData", "an <ImageData> element", "none"))?;
     let ext: Vec<i64> = super::parse_n(path, "WholeExtent", img.attr("WholeExtent").unwrap_or(""), 6)?;
     let dims: Vec<usize> = (0..3)
         .map(|a| {
             let d = ext[2 * a + 1] - ext[2 * a] + 1;
-            usize::try_from(d).map_err(|_| VolumeError::field(path, "WholeExtent", "min ≤ max on each axis", format!("{ext:?}")))
+            usize::try_from(d)
+                .map_err(|_| VolumeError::field(path, "WholeExtent", "min ≤ max on each axis", format!("{ext:?}")))
         })
         .collect::<Result<_, _>>()?;
     let n = checked_count(path, "WholeExtent", &dims)?;
-    let piece = find_tag(&doc, "Piece", img.content_start).ok_or_else(|| VolumeError::field(path, "Piece", "a <Piece> element", "none"))?;
+    let piece = find_tag(&doc, "Piece", img.content_start)
+        .ok_or_else(|| VolumeError::field(path, "Piece", "a <Piece> element", "none"))?;
     if let Some(pe) = piece.attr("Extent") {
         let pe: Vec<i64> = super::parse_n(path, "Piece Extent", pe, 6)?;
         if pe != ext {
-            return Err(VolumeError::unsupported(path, "an ImageData file of several pieces", "volstudio reads single-piece .vti files"));
+            return Err(VolumeError::unsupported(
+                path,
+                "an ImageData file of several pieces",
+                "volstudio reads single-piece .vti files",
+            ));
         }
     }
-    let pd = find_tag(&doc, "PointData", piece.content_start).ok_or_else(|| VolumeError::field(path, "PointData", "point data", "none"))?;
+    let pd = find_tag(&doc, "PointData", piece.content_start)
+        .ok_or_else(|| VolumeError::field(path, "PointData", "point data", "none"))?;
     let wanted = pd.attr("Scalars").map(str::to_string);
     let mut at = pd.content_start;
     let mut arr = None;
@@ -123,34 +160,68 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             break;
         }
     }
-    let arr = arr.ok_or_else(|| VolumeError::field(path, "DataArray", format!("the scalar array {:?}", wanted.unwrap_or_default()), "none"))?;
+    let arr = arr.ok_or_else(|| {
+        VolumeError::field(
+            path,
+            "DataArray",
+            format!("the scalar array {:?}", wanted.unwrap_or_default()),
+            "none",
+        )
+    })?;
     let ty = vti_type(path, arr.attr("type").unwrap_or(""))?;
     if let Some(c) = arr.attr("NumberOfComponents").filter(|c| *c != "1") {
-        return Err(VolumeError::unsupported(path, format!("a DataArray of {c} components"), "volstudio reads scalar volumes"));
+        return Err(VolumeError::unsupported(
+            path,
+            format!("a DataArray of {c} components"),
+            "volstudio reads scalar volumes",
+        ));
     }
     let nbytes = n * ty.size();
     let data = match arr.attr("format").unwrap_or("ascii") {
         "ascii" => {
             let end = find(&doc, b"</DataArray>", arr.content_start).unwrap_or(doc.len());
-            parse_ascii_samples(path, "DataArray", &String::from_utf8_lossy(&doc[arr.content_start..end]), ty, n)?
+            parse_ascii_samples(
+                path,
+                "DataArray",
+                &String::from_utf8_lossy(&doc[arr.content_start..end]),
+                ty,
+                n,
+            )?
         }
         "binary" => {
             let end = find(&doc, b"</DataArray>", arr.content_start).unwrap_or(doc.len());
-            let text: Vec<u8> = doc[arr.content_start..end].iter().copied().filter(|c| !c.is_ascii_whitespace()).collect();
+            let text: Vec<u8> = doc[arr.content_start..end]
+                .iter()
+                .copied()
+                .filter(|c| !c.is_ascii_whitespace())
+                .collect();
             decode_base64_array(path, &text, header64, compressed, endian, ty, n)?
         }
         "appended" => {
-            let offset: usize = arr.attr("offset").and_then(|s| s.trim().parse().ok()).ok_or_else(|| VolumeError::field(path, "offset", "a byte offset", arr.attr("offset").unwrap_or("nothing")))?;
-            let app = find_tag(&doc, "AppendedData", 0).ok_or_else(|| VolumeError::field(path, "AppendedData", "an <AppendedData> element", "none"))?;
-            let us = find(&doc, b"_", app.content_start).ok_or_else(|| VolumeError::field(path, "AppendedData", "`_` before the data", "none"))?;
+            let offset: usize = arr.attr("offset").and_then(|s| s.trim().parse().ok()).ok_or_else(|| {
+                VolumeError::field(path, "offset", "a byte offset", arr.attr("offset").unwrap_or("nothing"))
+            })?;
+            let app = find_tag(&doc, "AppendedData", 0)
+                .ok_or_else(|| VolumeError::field(path, "AppendedData", "an <AppendedData> element", "none"))?;
+            let us = find(&doc, b"_", app.content_start)
+                .ok_or_else(|| VolumeError::field(path, "AppendedData", "`_` before the data", "none"))?;
             let base = us + 1 + offset;
             if base > doc.len() {
-                return Err(VolumeError::field(path, "offset", format!("at most {}", doc.len() - us - 1), offset));
+                return Err(VolumeError::field(
+                    path,
+                    "offset",
+                    format!("at most {}", doc.len() - us - 1),
+                    offset,
+                ));
             }
             match app.attr("encoding") {
                 Some("base64") => {
                     let end = find(&doc, b"</AppendedData>", base).unwrap_or(doc.len());
-                    let text: Vec<u8> = doc[base..end].iter().copied().filter(|c| !c.is_ascii_whitespace()).collect();
+                    let text: Vec<u8> = doc[base..end]
+                        .iter()
+                        .copied()
+                        .filter(|c| !c.is_ascii_whitespace())
+                        .collect();
                     decode_base64_array(path, &text, header64, compressed, endian, ty, n)?
                 }
                 _ => decode_blocks(path, &doc[base..], header64, compressed, endian, ty, n, nbytes)?,
@@ -189,7 +260,15 @@ fn b64(path: &Path, text: &[u8]) -> Result<Vec<u8>, VolumeError> {
         .map_err(|e| VolumeError::invalid(path, format!("bad base64 in DataArray: {e}")))
 }
 
-fn decode_base64_array(path: &Path, text: &[u8], header64: bool, compressed: bool, endian: Endian, ty: VoxelType, n: usize) -> Result<VoxelData, VolumeError> {
+fn decode_base64_array(
+    path: &Path,
+    text: &[u8],
+    header64: bool,
+    compressed: bool,
+    endian: Endian,
+    ty: VoxelType,
+    n: usize,
+) -> Result<VoxelData, VolumeError> {
     let hsize = if header64 { 8 } else { 4 };
     if !compressed {
         let raw = b64(path, text)?;
@@ -199,11 +278,26 @@ fn decode_base64_array(path: &Path, text: &[u8], header64: bool, compressed: boo
     let first = b64(path, text.get(..((hsize + 2) / 3 * 4)).unwrap_or(text))?;
     let nblocks = read_uint(&first, 0, header64, endian) as usize;
     if nblocks > text.len() {
-        return Err(VolumeError::field(path, "DataArray header", "a block count the data can hold", nblocks));
+        return Err(VolumeError::field(
+            path,
+            "DataArray header",
+            "a block count the data can hold",
+            nblocks,
+        ));
     }
     let hbytes = (3 + nblocks) * hsize;
     let hchars = hbytes.div_ceil(3) * 4;
-    let header = b64(path, text.get(..hchars).ok_or_else(|| VolumeError::field(path, "DataArray", format!("a header of {hbytes} bytes"), "less (truncated)"))?)?;
+    let header = b64(
+        path,
+        text.get(..hchars).ok_or_else(|| {
+            VolumeError::field(
+                path,
+                "DataArray",
+                format!("a header of {hbytes} bytes"),
+                "less (truncated)",
+            )
+        })?,
+    )?;
     let body = b64(path, &text[hchars..])?;
     let mut all = header[..hbytes].to_vec();
     all.extend_from_slice(&body);
@@ -227,31 +321,77 @@ fn read_uint(b: &[u8], at: usize, header64: bool, endian: Endian) -> u64 {
 /// Decodes `[header][data]` bytes: an uncompressed `[nbytes][bytes]`, or a compressed
 /// `[nblocks][blocksize][lastsize][csize…][zlib blocks…]`.
 #[allow(clippy::too_many_arguments)]
-fn decode_blocks(path: &Path, b: &[u8], header64: bool, compressed: bool, endian: Endian, ty: VoxelType, n: usize, nbytes: usize) -> Result<VoxelData, VolumeError> {
+fn decode_blocks(
+    path: &Path,
+    b: &[u8],
+    header64: bool,
+    compressed: bool,
+    endian: Endian,
+    ty: VoxelType,
+    n: usize,
+    nbytes: usize,
+) -> Result<VoxelData, VolumeError> {
     let k = if header64 { 8 } else { 4 };
-    let mut data = super::alloc_checked(path, ty, n, if compressed { b.len() as u64 * super::MAX_DEFLATE_RATIO } else { b.len() as u64 })?;
+    let mut data = super::alloc_checked(
+        path,
+        ty,
+        n,
+        if compressed {
+            b.len() as u64 * super::MAX_DEFLATE_RATIO
+        } else {
+            b.len() as u64
+        },
+    )?;
     let out = data.as_bytes_mut();
     if !compressed {
         let declared = read_uint(b, 0, header64, endian) as usize;
         if declared != nbytes {
-            return Err(VolumeError::field(path, "DataArray size", format!("{nbytes} bytes (WholeExtent × {})", ty.name()), declared));
+            return Err(VolumeError::field(
+                path,
+                "DataArray size",
+                format!("{nbytes} bytes (WholeExtent × {})", ty.name()),
+                declared,
+            ));
         }
-        let src = b.get(k..k + nbytes).ok_or_else(|| VolumeError::field(path, "DataArray", format!("{nbytes} bytes"), format!("{} bytes (truncated)", b.len().saturating_sub(k))))?;
+        let src = b.get(k..k + nbytes).ok_or_else(|| {
+            VolumeError::field(
+                path,
+                "DataArray",
+                format!("{nbytes} bytes"),
+                format!("{} bytes (truncated)", b.len().saturating_sub(k)),
+            )
+        })?;
         out.copy_from_slice(src);
     } else {
         let nblocks = read_uint(b, 0, header64, endian) as usize;
         let bsize = read_uint(b, k, header64, endian) as usize;
         let last = read_uint(b, 2 * k, header64, endian) as usize;
-        let total = if nblocks == 0 { 0 } else { (nblocks - 1) * bsize + if last == 0 { bsize } else { last } };
+        let total = if nblocks == 0 {
+            0
+        } else {
+            (nblocks - 1) * bsize + if last == 0 { bsize } else { last }
+        };
         if total != nbytes {
-            return Err(VolumeError::field(path, "DataArray size", format!("{nbytes} bytes (WholeExtent × {})", ty.name()), format!("{total} bytes in {nblocks} blocks")));
+            return Err(VolumeError::field(
+                path,
+                "DataArray size",
+                format!("{nbytes} bytes (WholeExtent × {})", ty.name()),
+                format!("{total} bytes in {nblocks} blocks"),
+            ));
         }
         let mut src = (3 + nblocks) * k;
         let mut dst = 0;
         for i in 0..nblocks {
             let c = read_uint(b, (3 + i) * k, header64, endian) as usize;
             let usize_ = if i + 1 == nblocks && last != 0 { last } else { bsize };
-            let block = b.get(src..src + c).ok_or_else(|| VolumeError::field(path, "DataArray", format!("compressed block {i} of {c} bytes"), "less (truncated)"))?;
+            let block = b.get(src..src + c).ok_or_else(|| {
+                VolumeError::field(
+                    path,
+                    "DataArray",
+                    format!("compressed block {i} of {c} bytes"),
+                    "less (truncated)",
+                )
+            })?;
             flate2::read::ZlibDecoder::new(block)
                 .read_exact(&mut out[dst..dst + usize_])
                 .map_err(|e| VolumeError::invalid(path, format!("corrupted zlib block {i}: {e}")))?;

@@ -31,20 +31,32 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let len = file_len(path)?;
     let mut f = super::open(path)?;
     let mut head = Vec::new();
-    (&mut f).take(1 << 16).read_to_end(&mut head).map_err(|e| VolumeError::io(path, e))?;
+    (&mut f)
+        .take(1 << 16)
+        .read_to_end(&mut head)
+        .map_err(|e| VolumeError::io(path, e))?;
     let mut pos = 0usize;
     let next_line = |pos: &mut usize| -> Option<String> {
         if *pos >= head.len() {
             return None;
         }
-        let end = head[*pos..].iter().position(|&b| b == b'\n').map(|e| *pos + e).unwrap_or(head.len());
+        let end = head[*pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|e| *pos + e)
+            .unwrap_or(head.len());
         let l = String::from_utf8_lossy(&head[*pos..end]).trim().to_string();
         *pos = end + 1;
         Some(l)
     };
     let magic = next_line(&mut pos).unwrap_or_default();
     if !magic.to_ascii_lowercase().starts_with("# vtk datafile version") {
-        return Err(VolumeError::field(path, "header", "`# vtk DataFile Version x.x`", magic));
+        return Err(VolumeError::field(
+            path,
+            "header",
+            "`# vtk DataFile Version x.x`",
+            magic,
+        ));
     }
     let _title = next_line(&mut pos);
     // Version 1.0 writers leave blank lines between the header lines.
@@ -75,7 +87,11 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         match kw.as_str() {
             "DATASET" => {
                 if !rest.eq_ignore_ascii_case("STRUCTURED_POINTS") {
-                    return Err(VolumeError::unsupported(path, format!("DATASET {rest}"), "volstudio reads STRUCTURED_POINTS (image data)"));
+                    return Err(VolumeError::unsupported(
+                        path,
+                        format!("DATASET {rest}"),
+                        "volstudio reads STRUCTURED_POINTS (image data)",
+                    ));
                 }
             }
             "DIMENSIONS" => dims = Some(super::parse_n::<usize>(path, "DIMENSIONS", &rest, 3)?),
@@ -87,14 +103,30 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
                 let o: Vec<f64> = super::parse_n(path, "ORIGIN", &rest, 3)?;
                 origin = [o[0], o[1], o[2]];
             }
-            "POINT_DATA" => npoints = Some(rest.trim().parse::<usize>().map_err(|_| VolumeError::field(path, "POINT_DATA", "a point count", &rest))?),
-            "CELL_DATA" => return Err(VolumeError::unsupported(path, "CELL_DATA", "volstudio reads point data")),
+            "POINT_DATA" => {
+                npoints = Some(
+                    rest.trim()
+                        .parse::<usize>()
+                        .map_err(|_| VolumeError::field(path, "POINT_DATA", "a point count", &rest))?,
+                )
+            }
+            "CELL_DATA" => {
+                return Err(VolumeError::unsupported(
+                    path,
+                    "CELL_DATA",
+                    "volstudio reads point data",
+                ))
+            }
             "SCALARS" => {
                 let parts: Vec<&str> = rest.split_whitespace().collect();
                 ty = Some(vtk_type(path, parts.get(1).copied().unwrap_or("float"))?);
                 if let Some(c) = parts.get(2) {
                     if *c != "1" {
-                        return Err(VolumeError::unsupported(path, format!("SCALARS with {c} components"), "volstudio reads scalar volumes"));
+                        return Err(VolumeError::unsupported(
+                            path,
+                            format!("SCALARS with {c} components"),
+                            "volstudio reads scalar volumes",
+                        ));
                     }
                 }
                 // LOOKUP_TABLE is optional; the samples start after it.
@@ -106,7 +138,11 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
                 break;
             }
             "FIELD" | "VECTORS" | "NORMALS" | "TENSORS" | "COLOR_SCALARS" | "TEXTURE_COORDINATES" => {
-                return Err(VolumeError::unsupported(path, format!("{kw} before SCALARS"), "volstudio reads the first SCALARS array"))
+                return Err(VolumeError::unsupported(
+                    path,
+                    format!("{kw} before SCALARS"),
+                    "volstudio reads the first SCALARS array",
+                ))
             }
             _ => {}
         }
@@ -116,13 +152,28 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let n = checked_count(path, "DIMENSIONS", &dims)?;
     if let Some(np) = npoints {
         if np != n {
-            return Err(VolumeError::field(path, "POINT_DATA", format!("{n} (the DIMENSIONS product)"), np));
+            return Err(VolumeError::field(
+                path,
+                "POINT_DATA",
+                format!("{n} (the DIMENSIONS product)"),
+                np,
+            ));
         }
     }
     let start = pos as u64;
     f.seek(SeekFrom::Start(start)).map_err(|e| VolumeError::io(path, e))?;
     let data = if binary {
-        read_samples(path, "DIMENSIONS", f, len.saturating_sub(start), ty, n, Endian::Big, Encoding::Raw, false)?
+        read_samples(
+            path,
+            "DIMENSIONS",
+            f,
+            len.saturating_sub(start),
+            ty,
+            n,
+            Endian::Big,
+            Encoding::Raw,
+            false,
+        )?
     } else {
         let mut text = String::new();
         f.read_to_string(&mut text).map_err(|e| VolumeError::io(path, e))?;
