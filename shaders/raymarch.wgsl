@@ -1,5 +1,5 @@
 // The GPU ray marcher: one compute invocation per pixel, the same math as the CPU reference
-// (src/render/cpu.rs) in f32. Composed per feature set by src/gpu/compose.rs: lines between
+// (src/render/cpu/) in f32. Composed per feature set by src/gpu/compose.rs: lines between
 // `// #if NAME` and `// #endif` (with `// #else`) are kept only when NAME is enabled, so a variant
 // with a feature off contains none of its code. Everything but the compute entry point (under
 // RAYMARCH) is shared with the texture-slicing renderer, which appends shaders/slices.wgsl.
@@ -58,10 +58,10 @@ struct Uniforms {
 @group(0) @binding(0) var<uniform> u: Uniforms;
 @group(0) @binding(1) var values: texture_3d<f32>;
 // #if LUT_UNIFORM
-// Where the table fits a uniform buffer (src/gpu/mod.rs, `LUT_UNIFORM_ENTRIES`): on a CPU device
+// Where the table fits a uniform buffer (src/gpu/tables.rs, `LUT_UNIFORM_ENTRIES`): on a CPU device
 // (lavapipe) a storage-buffer load is a loop over the lanes with a bounds check per component;
-// a uniform-buffer one, going by gallivm's source, gathers without those branches, and measured
-// faster (README, "The classification table in a uniform buffer"). Keep 4096 in sync with it.
+// a uniform-buffer one, going by gallivm's source, gathers without those branches. Keep 4096 in
+// sync with it.
 @group(0) @binding(2) var<uniform> lut: array<vec4<f32>, 4096>;
 // #else
 @group(0) @binding(2) var<storage, read> lut: array<vec4<f32>>;
@@ -76,14 +76,14 @@ struct Uniforms {
 @group(0) @binding(5) var halos: texture_3d<f32>;
 // #endif
 // #if HW_FILTER
-// The texture units' trilinear filter, used only where the device proved it exact (src/gpu/mod.rs).
+// The texture units' trilinear filter, used only where the device proved it exact (src/gpu/context.rs).
 @group(0) @binding(7) var linear_clamp: sampler;
 // #endif
 
 // Lavapipe (Mesa's software Vulkan) compiles a shader again, with the uniforms' values folded
 // in, at every dispatch once any of its branch or loop conditions follows from uniform-buffer
-// loads and constants alone (`lvp_find_inlinable_uniforms`): every new camera cost a compilation,
-// 0.17–0.3 s a frame on a 2-core Xeon. `opaque(x)` is x plus a zero that the compiler cannot see
+// loads and constants alone (`lvp_find_inlinable_uniforms`): every new camera would cost an LLVM
+// compilation. `opaque(x)` is x plus a zero that the compiler cannot see
 // through (each entry point sets it from an input that is 0 at run time), so a condition on it
 // follows from the uniforms no longer. A test holds every composed variant to this.
 var<private> opaque_zero: u32;
@@ -221,7 +221,7 @@ fn tricubic(p: vec3<f32>) -> f32 {
 
 // #if PACKED
 // The values as one 32-bit word per voxel in a storage buffer, reconstructed by hand: on a CPU
-// device two to eight word loads cost less than a texture sample (src/gpu/mod.rs,
+// device two to eight word loads cost less than a texture sample (src/gpu/upload.rs,
 // `packed_values`). PACKED8: the 8-bit codes at (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1) of
 // slice z; PACKED16: the 16-bit codes at x and x + 1; neither: the f32 value. Neighbours past a
 // face repeat it. data = code·value_map.z + value_map.w.
@@ -285,10 +285,9 @@ fn gradient_at(x: vec3<f32>) -> vec3<f32> {
 }
 
 // The gradient (xyz) and the value (w) at x. The gradients texture carries the values in its w
-// (`Volumes::ensure` in src/gpu/mod.rs), so one trilinear sample gives both: on a CPU device
-// (lavapipe) each texture sample is a long software routine, and a shaded sample of the default
-// phantom took some 20 % less time with one sample instead of two. Tricubic values come from
-// their own reconstruction.
+// (`Volumes::ensure` in src/gpu/upload.rs), so one trilinear sample gives both: on a CPU device
+// (lavapipe) each texture sample is a long software routine. Tricubic values come from their own
+// reconstruction.
 fn value_and_gradient(x: vec3<f32>) -> vec4<f32> {
 // #if TRICUBIC
     return vec4<f32>(gradient_at(x), value_at(x));
@@ -304,7 +303,7 @@ fn halo_at(x: vec3<f32>) -> f32 {
 }
 // #endif
 
-// A knotted table of n cells from entry `base` (src/gpu/mod.rs, `knotted`) at x ∈ [0, 1]: the
+// A knotted table of n cells from entry `base` (src/transfer/lut.rs, `knotted`) at x ∈ [0, 1]: the
 // function at the n + 1 cell boundaries, then at the knot inside each cell (at its far boundary
 // where none is), then the knots' fractions of their cells, four to an entry. Linear between a
 // cell's boundaries and its knot, so a piecewise-linear transfer function comes out exact at
@@ -332,7 +331,7 @@ fn knotted(base: u32, n: u32, x: f32) -> vec4<f32> {
 // The transfer function: straight rgb and reference α at value v; a knotted table of
 // u.dims_lut.w cells, or with TF2D a table of u.dims_lut.w values by u.tf2d.x rows over
 // normalised |∇f| = g ∈ [0, 1], read bilinearly; with TF_SEPARABLE a knotted table of γ(g) in
-// u.tf2d.x cells follows the value table (src/gpu/mod.rs, `ClassTable`).
+// u.tf2d.x cells follows the value table (src/transfer/lut.rs, `ClassTable`).
 fn classify(v: f32, g: f32) -> vec4<f32> {
     let n = u32(u.dims_lut.w);
     let lo = u.lut_range.x;
@@ -869,7 +868,7 @@ fn segment(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> vec2<f32> {
 // #if SKIP
 // Empty-space skipping: one bit per BRICK³ voxels (brick k, x fastest, in bit k % 32 of word
 // k / 32), 0 where the transfer function gives no opacity anywhere in the brick's value range,
-// halo included (src/gpu/mod.rs, `occupancy_bits`, builds it per frame).
+// halo included (src/gpu/skip.rs, `occupancy_bits`, builds it per frame).
 // #if SKIP_UNIFORM
 // In a uniform buffer on a CPU device (`skip_uniform`): lavapipe loads from a storage buffer
 // lane by lane, and in a shaded frame of bench-ml that loop, one lookup a sample, was a tenth of
@@ -1097,9 +1096,9 @@ fn march(gid: vec3<u32>) {
     loop {
 // #if SKIP
         // Past the empty bricks first, in a loop of its own whose body is a brick lookup: on a
-        // software GPU (llvmpipe) a skip taken inside the sample loop cost about as much as a
-        // sample (as if both sides of the branch ran for every lane of a SIMD group), 5–10 % of
-        // a frame. The samples skipped would each add exactly nothing.
+        // software GPU (llvmpipe) a skip taken inside the sample loop costs about as much as a
+        // sample (as if both sides of the branch ran for every lane of a SIMD group). The
+        // samples skipped would each add exactly nothing.
         loop {
             if (j >= ns) {
                 break;

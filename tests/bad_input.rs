@@ -223,7 +223,7 @@ fn dicom_series_sorted_by_position_rescaled_to_hounsfield() {
     let d = tempfile::tempdir().unwrap();
     // Instances in reverse order of position; the reader must sort by ImagePositionPatient.
     for (k, z) in [(0u32, 4.0), (1, 2.0), (2, 0.0)] {
-        let px: Vec<i16> = (0..12).map(|i| (i + 100 * (2 - k as i16)) as i16).collect();
+        let px: Vec<i16> = (0..12).map(|i| i + 100 * (2 - k as i16)).collect();
         std::fs::write(d.path().join(format!("im{k}.dcm")), dicom(3, 4, z, k + 1, &px, "1")).unwrap();
     }
     let v = load(d.path().to_str().unwrap(), &LoadOptions::default()).unwrap();

@@ -1,6 +1,6 @@
 //! Derived fields: gradients (SPEC §8), histograms, the brick grid, bilateral and MLCA (SPEC §9).
 
-use crate::common::{assert_close, open};
+use crate::support::{assert_close, open};
 use volstudio::volume::bricks::BrickGrid;
 use volstudio::volume::filter::{self, Bilateral};
 use volstudio::volume::gradient::{self, GradientMethod};
@@ -346,15 +346,17 @@ fn downsampling_keeps_the_box_and_linear_fields_and_averages_away_detail_finer_t
         assert_close(d.value(x, 0, 0, 0), 0.0, 1e-6, "alternating detail averaged away");
     }
     // NaN samples stay out of a mean; a window of NaN alone is NaN.
-    let holes = f32_volume([9, 1, 1], [1.0; 3], |x, _, _| {
-        if x >= 6.0 {
-            f64::NAN
-        } else if x == 3.0 {
-            f64::NAN
-        } else {
-            5.0
-        }
-    });
+    let holes = f32_volume(
+        [9, 1, 1],
+        [1.0; 3],
+        |x, _, _| {
+            if x >= 6.0 || x == 3.0 {
+                f64::NAN
+            } else {
+                5.0
+            }
+        },
+    );
     let d = downsampled(&holes, 0, [5, 1, 1]);
     assert_close(d.value(1, 0, 0, 0), 5.0, 1e-6, "a NaN neighbour is left out");
     assert_eq!(d.value(2, 0, 0, 0), 5.0);

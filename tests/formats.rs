@@ -36,7 +36,7 @@ fn assert_field(v: &Volume) {
 }
 
 fn open(p: &Path) -> Volume {
-    load(p.to_str().unwrap(), &LoadOptions::default()).unwrap_or_else(|e| panic!("{}", e))
+    crate::support::open(&p.display().to_string())
 }
 
 fn le_bytes(v: &[u16]) -> Vec<u8> {

@@ -2,7 +2,7 @@
 //! (§2), Max's closed forms and opacity correction (§3), pre-integration tables (§4), phase
 //! functions and Blinn (§5), the illustration terms (§6), convergence orders.
 
-use crate::common::assert_close;
+use crate::support::assert_close;
 use volstudio::optics::illustration as il;
 use volstudio::optics::phase::Phase;
 use volstudio::optics::*;

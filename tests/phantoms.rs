@@ -1,6 +1,6 @@
 //! The built-in phantoms against their formulas.
 
-use crate::common::{assert_close, open};
+use crate::support::{assert_close, open};
 use volstudio::volume::synth::{self, marschner_lobb, marschner_lobb_gradient, SHEPP_LOGAN};
 use volstudio::volume::VoxelType;
 
@@ -69,7 +69,7 @@ fn shepp_logan_mass_equals_the_sum_of_its_ellipsoids() {
         .map(|(_, ax, _, rho)| rho * 4.0 / 3.0 * std::f64::consts::PI * ax[0] * ax[1] * ax[2])
         .sum();
     let h = v.spacing[0];
-    let sampled: f64 = crate::common::sum(&v) * h * h * h;
+    let sampled: f64 = crate::support::sum(&v) * h * h * h;
     assert_close(sampled, exact, 0.005 * exact, "mass");
     // Centre: skull (2) + brain (−0.98) = 1.02; the corner is air; the range is the skull's 2.
     assert_close(v.value(64, 64, 64, 0), 1.02, 1e-6, "centre");

@@ -2,7 +2,7 @@
 //! independently with a NumPy script that decodes the raw bytes itself (gzip/zlib/base64/RLE and
 //! byte order by hand), not with volstudio.
 
-use crate::common::{assert_close, need_data, open, sum};
+use crate::support::{assert_close, need_data, open, sum};
 use volstudio::volume::{load, Endian, LoadOptions, RawOptions, Volume, VoxelType};
 
 fn raw(ty: VoxelType, dims: &[usize], endian: Endian, spacing: Option<[f64; 3]>) -> LoadOptions {
@@ -183,7 +183,12 @@ fn nrrd_4d_dwi_gzip_detached_list_axis_becomes_timesteps() {
     // space directions: |(-2.49, 0.0015, 0.218)| = 2.5 mm; the first axis points left (RAS x < 0).
     assert_close(v.spacing[0], 2.5, 1e-6, "spacing from space directions");
     assert!(v.axes[0][0] < -0.99);
-    assert_close(v.origin[0], 9.1900975709163664, 1e-9, "space origin (RAS: as written)");
+    assert_close(
+        v.origin[0],
+        9.190_097_570_916_366,
+        1e-9,
+        "space origin (RAS: as written)",
+    );
 }
 
 #[test]

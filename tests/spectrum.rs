@@ -1,7 +1,7 @@
 //! The contour spectrum against SPEC §7.5's oracles, analytic fields, the coarea identities, a
 //! brute-force marching-tetrahedra area on real data, and component counts.
 
-use crate::common::{assert_close, need_data, open};
+use crate::support::{assert_close, need_data, open};
 use std::sync::Arc;
 use volstudio::spectrum::decomposition::CELL_TETS;
 use volstudio::spectrum::job::{SpectrumCache, SpectrumJob};

@@ -1,6 +1,11 @@
 //! The one integration-test binary of volstudio; one module per topic.
 
-mod common;
+// Test oracles index several arrays with one index, as the formulas they check do.
+#![allow(clippy::needless_range_loop)]
+// Tables of cases spell their tuples out where they are listed.
+#![allow(clippy::type_complexity)]
+
+mod support;
 
 mod bad_input;
 mod cli;

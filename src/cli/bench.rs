@@ -4,8 +4,8 @@
 
 use super::render::{parse_size, preset_with_overrides, Renderer};
 use super::VolumeArgs;
-use crate::render::cpu::Scene;
 use crate::render::params::RenderParams;
+use crate::render::scene::Scene;
 use clap::Args;
 
 #[derive(Debug, Args)]
@@ -45,9 +45,14 @@ pub struct BenchArgs {
     pub accuracy: bool,
 }
 
-fn feature_cost(a: &BenchArgs, vol: &crate::volume::Volume, base: &RenderParams) -> anyhow::Result<()> {
+fn feature_cost(
+    a: &BenchArgs,
+    vol: &crate::volume::Volume,
+    base: &RenderParams,
+    gpu: &crate::gpu::GpuOptions,
+) -> anyhow::Result<()> {
     let (w, h) = a.size;
-    let ctx = crate::gpu::GpuContext::new()?;
+    let ctx = crate::gpu::GpuContext::new(gpu)?;
     println!(
         "feature cost on {} ({:?}), {} at {w}×{h}, medians of {} frames each, in rotating order",
         ctx.adapter_info.name,
@@ -176,7 +181,7 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
     out
 }
 
-pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
+pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     if a.explain {
         for l in explain(&preset.params) {
@@ -186,7 +191,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     }
     if a.feature_cost {
         let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
-        return feature_cost(a, &vol, &preset.params);
+        return feature_cost(a, &vol, &preset.params, gpu);
     }
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     let (w, h) = a.size;
@@ -207,7 +212,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
                 crate::gpu::compose::Features::of(&p)?;
             }
             let t0 = std::time::Instant::now();
-            let ctx = crate::gpu::GpuContext::new()?;
+            let ctx = crate::gpu::GpuContext::new(gpu)?;
             let filter = if ctx.exact_filtering {
                 "texture units' trilinear filter (exact on this device)"
             } else {
@@ -228,7 +233,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
                 && crate::gpu::compose::Features::of(&p)
                     .is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
             let (lo, hi) = scene.value_range();
-            let table = crate::gpu::ClassTable::of(&p, lo, hi);
+            let table = crate::transfer::lut::ClassTable::of(&p, lo, hi);
             let layout = if table.two_d {
                 format!("{} × {} bilinear", table.nv, table.ng)
             } else {
@@ -253,7 +258,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
                 }
             );
             device = if packed {
-                let bits = crate::gpu::packed_values_bits(&scene, false);
+                let bits = crate::gpu::packed_values_bits(&scene, ctx.options.upload_f32);
                 format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}; {lut}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })
             } else {
                 format!("{name}; reconstruction: {filter}; values texture {format:?}; {lut}")
@@ -328,7 +333,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         println!("samples/s      ≤ {:.3e}", samples / med);
         if a.renderer == Renderer::Gpu {
             let (lo, hi) = scene.value_range();
-            let table = crate::gpu::ClassTable::of(&preset.params, lo, hi);
+            let table = crate::transfer::lut::ClassTable::of(&preset.params, lo, hi);
             let empty = crate::gpu::empty_fraction(&crate::gpu::occupancy(
                 &crate::gpu::skip_bricks(&scene),
                 &table.value_opacity(),

@@ -4,6 +4,7 @@ mod bench;
 mod info;
 pub mod render;
 mod spectrum;
+pub mod stress;
 pub mod trade;
 
 use crate::volume::{Endian, LoadOptions, RawOptions, VoxelType};
@@ -125,15 +126,17 @@ impl VolumeArgs {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    // The environment is read here, once, and nowhere below.
+    let gpu = crate::gpu::GpuOptions::from_env();
     match cli.command {
         Some(Command::Info(a)) => info::run(&a),
         Some(Command::Spectrum(a)) => spectrum::run(&a),
-        Some(Command::Render(a)) => render::run(&a),
+        Some(Command::Render(a)) => render::run(&a, &gpu),
         Some(Command::Preset(a)) => render::run_preset(&a),
-        Some(Command::Bench(a)) => bench::run(&a),
-        Some(Command::Trade(a)) => trade::run(&a),
+        Some(Command::Bench(a)) => bench::run(&a, &gpu),
+        Some(Command::Trade(a)) => trade::run(&a, &gpu),
         None => {
-            use crate::ui::memory::Memory;
+            use crate::session::Memory;
             const DEFAULT: &str = "synth:shepp-logan:128";
             let memory_path = Memory::default_path();
             let (memory, mut note) = memory_path.as_deref().map(Memory::load).unwrap_or_default();
@@ -178,7 +181,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 (None, Some(p)) => (p, "last-session.json".into()),
                 (None, None) => (crate::preset::studio_default(), "presets/default.json".into()),
             };
-            crate::ui::run(volume, &spec, preset, &path, memory_path.map(|p| (p, memory, note)))
+            crate::ui::run(
+                volume,
+                &spec,
+                preset,
+                &path,
+                memory_path.map(|p| (p, memory, note)),
+                gpu,
+            )
         }
     }
 }

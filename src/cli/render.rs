@@ -77,7 +77,7 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
     Ok(preset)
 }
 
-pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
+pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     // Refuse what a GPU renderer asked for by name cannot do, before loading the volume.
     match a.renderer {
@@ -104,18 +104,18 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     };
     let (img, used) = match a.renderer {
         Some(Renderer::Gpu) => (
-            noted(crate::gpu::render(&vol, a.timestep, &preset.params, w, h)?),
+            noted(crate::gpu::render(gpu, &vol, a.timestep, &preset.params, w, h)?),
             Renderer::Gpu,
         ),
         Some(Renderer::Slices) => (
-            noted(crate::gpu::slicer::render(&vol, a.timestep, &preset.params, w, h)?),
+            noted(crate::gpu::slicer::render(gpu, &vol, a.timestep, &preset.params, w, h)?),
             Renderer::Slices,
         ),
         Some(Renderer::Cpu) => (
             crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
             Renderer::Cpu,
         ),
-        None => match crate::gpu::render(&vol, a.timestep, &preset.params, w, h) {
+        None => match crate::gpu::render(gpu, &vol, a.timestep, &preset.params, w, h) {
             Ok(r) => (noted(r), Renderer::Gpu),
             Err(e) => {
                 eprintln!("note: rendering with the CPU reference: {e}");

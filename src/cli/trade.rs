@@ -107,13 +107,19 @@ pub fn order(points: &[(f64, f64)]) -> f64 {
 pub const STEPS: [f64; 5] = [2.0, 1.0, 0.5, 0.25, 0.125];
 
 /// Measures the trade for a volume and preset.
+/// Each step sweep's measured convergence order, by the sweep's name.
+pub type Orders = Vec<(String, f64)>;
+
+/// One knob changed from the preset: its label and the change.
+type Knob = (String, Box<dyn Fn(&mut RenderParams)>);
+
 pub fn measure(
     vol: &crate::volume::Volume,
     base: &RenderParams,
     w: usize,
     h: usize,
-    gpu: bool,
-) -> anyhow::Result<(Vec<Row>, Vec<(String, f64)>)> {
+    gpu: Option<&crate::gpu::GpuOptions>,
+) -> anyhow::Result<(Vec<Row>, Orders)> {
     let reference = crate::render::cpu::render(vol, 0, &base.converged(), w, h);
     let mut rows = Vec::new();
     let run = |label: String, p: &RenderParams, rows: &mut Vec<Row>| -> anyhow::Result<()> {
@@ -155,7 +161,7 @@ pub fn measure(
             order(&pts[pts.len() - 3..]),
         ));
     }
-    let knobs: Vec<(String, Box<dyn Fn(&mut RenderParams)>)> = vec![
+    let knobs: Vec<Knob> = vec![
         (
             "opacity correction off".into(),
             Box::new(|p: &mut RenderParams| p.optics.opacity_correction = false),
@@ -206,15 +212,15 @@ pub fn measure(
             )?;
         }
     }
-    if gpu && crate::gpu::compose::Features::of(base).is_ok() {
-        let ctx = crate::gpu::GpuContext::new()?;
+    if let Some(options) = gpu.filter(|_| crate::gpu::compose::Features::of(base).is_ok()) {
+        let ctx = crate::gpu::GpuContext::new(options)?;
         let mut rm = crate::gpu::RayMarcher::new();
         let mut sl = crate::gpu::slicer::Slicer::new();
         let slices = crate::gpu::compose::slices_features(base).is_ok();
         for s in STEPS {
             let mut p = base.clone();
             p.quality.step_voxels = s;
-            let scene = crate::render::cpu::Scene::new(vol, 0, &p, w, h);
+            let scene = crate::render::scene::Scene::new(vol, 0, &p, w, h);
             let mut time =
                 |label: &str, f: &mut dyn FnMut() -> Result<Image, crate::gpu::GpuError>| -> anyhow::Result<()> {
                     f()?; // warm: upload and pipeline
@@ -245,14 +251,14 @@ pub fn measure(
     Ok((rows, orders))
 }
 
-pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
+pub fn run(a: &TradeArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     if let Some(n) = a.stress {
-        return stress(a, n);
+        return stress(a, n, gpu);
     }
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     let (w, h) = a.size;
-    let (rows, orders) = measure(&vol, &preset.params, w, h, a.gpu)?;
+    let (rows, orders) = measure(&vol, &preset.params, w, h, a.gpu.then_some(gpu))?;
     if a.json {
         println!(
             "{}",
@@ -305,15 +311,15 @@ pub fn run(a: &TradeArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn stress(a: &TradeArgs, n: usize) -> anyhow::Result<()> {
+fn stress(a: &TradeArgs, n: usize, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     let t = std::time::Instant::now();
     let ctx = if a.gpu {
-        Some(crate::gpu::GpuContext::new()?)
+        Some(crate::gpu::GpuContext::new(gpu)?)
     } else {
         None
     };
     let mut rm = crate::gpu::RayMarcher::new();
-    let report = crate::render::stress::run(a.seed, n, 6, ctx.as_ref().map(|c| (c, &mut rm)));
+    let report = crate::cli::stress::run(a.seed, n, 6, ctx.as_ref().map(|c| (c, &mut rm)));
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -248,10 +248,8 @@ pub fn strip_feature(src: &str, name: &str) -> String {
                     continue;
                 }
             }
-        } else if t == "// #endif" {
-            if stack.pop().is_some_and(|(ours, _)| ours) {
-                continue;
-            }
+        } else if t == "// #endif" && stack.pop().is_some_and(|(ours, _)| ours) {
+            continue;
         }
         if kept {
             out.push_str(line);
@@ -310,8 +308,11 @@ pub fn feature_names() -> Vec<String> {
     v
 }
 
-/// The switchable shader features: (shader name, label, switch on).
-pub fn switchable() -> Vec<(&'static str, &'static str, fn(&mut RenderParams, bool))> {
+/// A switchable shader feature: its shader name, its label and what switches it on or off.
+pub type Switch = (&'static str, &'static str, fn(&mut RenderParams, bool));
+
+/// The switchable shader features.
+pub fn switchable() -> Vec<Switch> {
     use crate::render::params::ShadingModel;
     vec![
         ("BOUNDARY", "boundary enhancement", |p, on| p.illustration.boundary = on),

@@ -3,9 +3,9 @@
 //! frame and drawn as one quad over the viewport the pass has set, bilinearly scaled where it is
 //! smaller (a preview). Knows nothing of egui.
 //!
-//! Why not an egui texture: on lavapipe egui-wgpu's fragment shader measured 14 ms for a 920×500
-//! image against 2.2 ms for this one (`shaders/display.wgsl` explains why), and the window
-//! repaints on every pointer motion, on the cores the view's renderer needs.
+//! Why not an egui texture: on lavapipe egui-wgpu's fragment shader costs several times this one
+//! (`shaders/display.wgsl` explains why), and the window repaints on every pointer motion, on
+//! the cores the view's renderer needs.
 
 use crate::render::Image;
 

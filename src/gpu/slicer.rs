@@ -6,8 +6,8 @@
 use super::compose::{self, Features};
 use super::{GpuContext, GpuError, Volumes, MAX_TILE};
 use crate::render::camera::{dot, View, V3};
-use crate::render::cpu::Scene;
 use crate::render::params::{Compositing, Projection, RenderParams};
+use crate::render::scene::Scene;
 use crate::render::Image;
 use std::collections::HashMap;
 use wgpu::util::DeviceExt;
@@ -406,6 +406,7 @@ fn finish(blend: Blend, q: [f64; 4], bg: [f64; 3], transparent: bool) -> [f64; 4
 
 /// Renders with a fresh device by slicing; with the notice of a downsampling, if any.
 pub fn render(
+    options: &super::GpuOptions,
     vol: &crate::volume::Volume,
     t: usize,
     p: &RenderParams,
@@ -413,7 +414,7 @@ pub fn render(
     height: usize,
 ) -> Result<(Image, Option<String>), GpuError> {
     compose::slices_features(p)?;
-    let ctx = GpuContext::new()?;
+    let ctx = GpuContext::new(options)?;
     let (scene, notice) = super::gpu_scene(&ctx, vol, t, p, width, height);
     Ok((Slicer::new().render(&ctx, &scene, p, width, height)?, notice))
 }

@@ -1,8 +1,8 @@
 //! The uniform block of the ray marcher. Keep in sync with `struct Uniforms` in
 //! `shaders/raymarch.wgsl`; a test checks the size against naga's layout of the WGSL struct.
 
-use crate::render::cpu::Scene;
 use crate::render::params::{Projection, RenderParams};
+use crate::render::scene::Scene;
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]

@@ -34,12 +34,10 @@ impl Image {
         self.pixels.iter().all(|p| p.iter().all(|c| c.is_finite()))
     }
 
-    /// Writes a PNG atomically (temporary file, then rename), with text chunks.
+    /// Writes a PNG atomically ([`crate::atomic_write`]), with text chunks.
     pub fn save_png(&self, path: &Path, text: &[(&str, &str)]) -> std::io::Result<()> {
-        let tmp = path.with_extension("png.tmp");
-        {
-            let f = std::fs::File::create(&tmp)?;
-            let mut enc = png::Encoder::new(std::io::BufWriter::new(f), self.width as u32, self.height as u32);
+        crate::atomic_write::write_atomic(path, |f| {
+            let mut enc = png::Encoder::new(f, self.width as u32, self.height as u32);
             enc.set_color(png::ColorType::Rgba);
             enc.set_depth(png::BitDepth::Eight);
             for (k, v) in text {
@@ -48,9 +46,8 @@ impl Image {
             }
             let mut w = enc.write_header().map_err(std::io::Error::other)?;
             w.write_image_data(&self.to_rgba8()).map_err(std::io::Error::other)?;
-            w.finish().map_err(std::io::Error::other)?;
-        }
-        std::fs::rename(&tmp, path)
+            w.finish().map_err(std::io::Error::other)
+        })
     }
 }
 

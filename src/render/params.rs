@@ -367,7 +367,7 @@ pub struct Quality {
 }
 
 /// Named quality levels, each a point of the speed/accuracy front measured by `volstudio trade`
-/// on the shipped presets (README, "Quality levels"): the cheapest setting that reached the
+/// on the shipped presets (docs/accuracy.md, "Quality levels"): the cheapest setting that reached the
 /// level's PSNR against the converged reference on every measured scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]

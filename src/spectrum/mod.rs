@@ -8,6 +8,11 @@
 //! One pass over the cells, O(n + K): each tetrahedron adds its closed-form cubic (SPEC §7.1) at
 //! the few isovalues its value range spans; an interval spanning many isovalues is added once as
 //! polynomial coefficients to difference arrays instead, so the cost never grows as n·K.
+//!
+//! One algorithm in one file (over 700 lines, on purpose): the isovalue grid, the accumulators, the
+//! slab traversal and the batched evaluation are one pass whose parts share their invariants
+//! (which isovalues a span writes, in which bank); the closed forms, the decomposition and the
+//! component counts have files of their own.
 
 pub mod decomposition;
 pub mod job;
@@ -688,6 +693,8 @@ impl Batch {
     /// Queues tetrahedron values `v` (in any order) for the isovalues `from..to`. The first two
     /// slots are always written and then counted or not, so that spans of 0, 1 and 2 take the
     /// same path.
+    // Eight scalars, not a struct: this is the inner loop of the spectrum, inlined into it.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn push_span(&mut self, v: [f64; 4], from: usize, to: usize, tv: f64, g2: f64, acc: &mut Acc, grid: &Grid) {
         let last = grid.k - 1;
@@ -809,8 +816,7 @@ fn interval_cubic(grid: &Grid, v: [f64; 4], a: f64, b: f64) -> [f64; 4] {
     }
     // Newton form to monomials: p = d0 + (x−x0)(d1 + (x−x1)(d2 + (x−x2) d3)).
     let mut c = [d[3], 0.0, 0.0, 0.0];
-    let mut deg = 0;
-    for i in (0..3).rev() {
+    for (deg, i) in (0..3).rev().enumerate() {
         // c ← c·(x − xs[i]) + d[i]
         let mut nc = [0.0; 4];
         for e in 0..=deg {
@@ -819,7 +825,6 @@ fn interval_cubic(grid: &Grid, v: [f64; 4], a: f64, b: f64) -> [f64; 4] {
         }
         nc[0] += d[i];
         c = nc;
-        deg += 1;
     }
     c
 }

@@ -3,7 +3,9 @@
 //! curve whose opacities hold for a reference ray length `ds0` (SPEC §3), optionally modulated by
 //! gradient magnitude; a 2D function of widgets over (value, |∇f|). Both bake to lookup tables.
 
+pub mod lut;
 pub mod preintegration;
+pub mod widget_geometry;
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};

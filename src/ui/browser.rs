@@ -20,6 +20,9 @@ const COLUMNS: usize = 6;
 /// Monte Carlo samples per pixel at most in a thumbnail (multiple scattering is costly).
 const THUMB_SPP: u32 = 4;
 
+/// The thumbnails' worker: its results by file, and its stop flag.
+type ThumbnailJob = (mpsc::Receiver<(PathBuf, Image)>, Arc<AtomicBool>);
+
 /// One preset file.
 #[derive(Clone, Debug)]
 pub struct Entry {
@@ -49,7 +52,7 @@ pub struct Browser {
     /// Thumbnails by file, for the volume they were rendered on (by address).
     thumbs: HashMap<PathBuf, egui::TextureHandle>,
     thumbs_for: Option<(usize, bool)>,
-    job: Option<(mpsc::Receiver<(PathBuf, Image)>, Arc<AtomicBool>)>,
+    job: Option<ThumbnailJob>,
     /// How many thumbnails have arrived since the last scan.
     pub thumbnails: usize,
 }
@@ -105,7 +108,7 @@ impl Browser {
 
     /// Starts rendering the thumbnails of every loaded entry on `volume` (cancelling a run in
     /// progress).
-    fn start_thumbnails(&mut self, volume: &Arc<Volume>) {
+    fn start_thumbnails(&mut self, volume: &Arc<Volume>, gpu_options: crate::gpu::GpuOptions) {
         if let Some((_, cancel)) = self.job.take() {
             cancel.store(true, Ordering::Relaxed);
         }
@@ -125,12 +128,12 @@ impl Browser {
         std::thread::Builder::new()
             .name("volstudio-thumbnails".into())
             .spawn(move || {
-                let gpu = crate::gpu::GpuContext::new().ok();
+                let gpu = crate::gpu::GpuContext::new(&gpu_options).ok();
                 let mut rm = crate::gpu::RayMarcher::new();
                 let mut named: HashMap<String, Option<Arc<Volume>>> = HashMap::new();
                 // A prepared scene per volume, taking each preset's parameters in turn: the values,
                 // the gradients (per estimator) and the GPU's textures are made once.
-                let mut scenes: HashMap<usize, crate::render::cpu::Scene> = HashMap::new();
+                let mut scenes: HashMap<usize, crate::render::scene::Scene> = HashMap::new();
                 for (path, mut p) in items {
                     if stop.load(Ordering::Relaxed) {
                         return;
@@ -160,7 +163,7 @@ impl Browser {
                                     s
                                 }
                                 std::collections::hash_map::Entry::Vacant(e) => {
-                                    e.insert(crate::render::cpu::Scene::new(volume, 0, p, THUMB, THUMB))
+                                    e.insert(crate::render::scene::Scene::new(volume, 0, p, THUMB, THUMB))
                                 }
                             };
                             rm.render(ctx, scene, p, THUMB, THUMB).ok()
@@ -214,7 +217,7 @@ pub fn browser_ui(app: &mut StudioApp, ctx: &egui::Context) {
     }
     if app.browser.thumbs_for != Some((Arc::as_ptr(&app.volume) as usize, app.browser.on_named)) {
         let v = app.volume.clone();
-        app.browser.start_thumbnails(&v);
+        app.browser.start_thumbnails(&v, app.gpu_options);
     }
     app.browser.poll(ctx);
     let mut open = true;

@@ -3,8 +3,8 @@
 //! the colour strip under it (click to add a colour stop, drag to move it, right-click to remove
 //! it, the colour picker for the selected one), values in data units.
 
-use super::StudioApp;
 use crate::transfer::{ColorPoint, OpacityPoint, TransferFunction1D};
+use crate::volume::histogram::Histogram;
 use eframe::egui;
 
 /// How close (in points on screen) the pointer must be to grab a control point.
@@ -31,22 +31,28 @@ enum Drag {
     Draw(f64),
 }
 
-/// The editor: a header with the selected point's numbers and the colormaps, the opacity plot and
-/// the colour strip.
-pub fn transfer_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
-    let (lo, hi) = (app.histogram.lo, app.histogram.hi);
-    let ed = &mut app.tf_editor;
-    let tf = &mut app.preset.params.transfer.one_d;
+impl TfEditor {
+    /// The editor of `tf` over the volume's histogram `h`: a header with the selected point's
+    /// numbers and the colormaps, the opacity plot and the colour strip. Returns whether `tf`
+    /// changed.
+    pub fn ui(&mut self, ui: &mut egui::Ui, tf: &mut TransferFunction1D, h: &Histogram) -> bool {
+        let before = tf.clone();
+        transfer_ui(self, ui, tf, h);
+        *tf != before
+    }
+}
+
+fn transfer_ui(ed: &mut TfEditor, ui: &mut egui::Ui, tf: &mut TransferFunction1D, h: &Histogram) {
+    let (lo, hi) = (h.lo, h.hi);
     ed.opacity = ed.opacity.filter(|&i| i < tf.opacity.len());
     ed.color = ed.color.filter(|&i| i < tf.color.len());
     header_ui(ui, ed, tf, lo, hi);
     let strip_height = 22.0;
-    let h = &app.histogram;
     let max = h.counts.iter().copied().max().unwrap_or(1).max(1) as f64;
     let width = (h.hi - h.lo) / h.counts.len().max(1) as f64;
     // The histogram as one skyline mesh (two points per bin, no outlines): on a software GPU
     // every 4×4 pixel block a triangle touches costs, and 256 bars, each with an outline and
-    // anti-aliased edges, measured about 20 ms of CPU per repaint of the window.
+    // anti-aliased edges, cost many times this mesh per repaint of the window.
     let (mut xs, mut ys) = (
         Vec::with_capacity(2 * h.counts.len()),
         Vec::with_capacity(2 * h.counts.len()),
@@ -281,8 +287,7 @@ fn color_strip_ui(
     let painter = ui.painter_at(rect);
     let value_at = |x: f32| tr.value_from_position(egui::pos2(x, frame.center().y)).x;
     // One mesh of flat segments, without the anti-aliased edges a rectangle each would have: on a
-    // software GPU those thin edge triangles measured about 25 ms of CPU per repaint, the mesh
-    // about 1 ms.
+    // software GPU those thin edge triangles cost some 25 times the mesh per repaint.
     const SEGMENTS: usize = 128;
     let mut mesh = egui::Mesh::default();
     for k in 0..SEGMENTS {

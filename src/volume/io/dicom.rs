@@ -381,7 +381,7 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
     }
     let mut notes = Vec::new();
     if counts.len() > 1 {
-        counts.sort_by(|a, b| b.1.cmp(&a.1));
+        counts.sort_by_key(|b| std::cmp::Reverse(b.1));
         let keep = counts[0].0.clone();
         notes.push(format!(
             "the folder holds {} series; reading the largest ({} files, SeriesInstanceUID {keep})",

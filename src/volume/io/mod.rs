@@ -345,7 +345,7 @@ pub fn parse_ascii_samples(
         .split(|c: char| c.is_whitespace() || c == ',')
         .filter(|s| !s.is_empty());
     // Cheap upper bound first: each sample needs at least two bytes (a digit and a separator).
-    if (text.len() as u64 + 1) / 2 < n as u64 {
+    if (text.len() as u64).div_ceil(2) < n as u64 {
         return Err(VolumeError::field(
             path,
             field,

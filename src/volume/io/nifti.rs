@@ -139,7 +139,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     for i in 0..nd as usize {
         let d = h.dim[i + 1];
         if d < 1 {
-            return Err(VolumeError::field(path, &format!("dim[{}]", i + 1), "≥ 1", d));
+            return Err(VolumeError::field(path, format!("dim[{}]", i + 1), "≥ 1", d));
         }
         sizes[i] = d as usize;
     }

@@ -269,13 +269,13 @@ fn decode_base64_array(
     ty: VoxelType,
     n: usize,
 ) -> Result<VoxelData, VolumeError> {
-    let hsize = if header64 { 8 } else { 4 };
+    let hsize: usize = if header64 { 8 } else { 4 };
     if !compressed {
         let raw = b64(path, text)?;
         return decode_blocks(path, &raw, header64, false, endian, ty, n, n * ty.size());
     }
     // The block header is base64-encoded on its own: read its first word (the block count) first.
-    let first = b64(path, text.get(..((hsize + 2) / 3 * 4)).unwrap_or(text))?;
+    let first = b64(path, text.get(..(hsize.div_ceil(3) * 4)).unwrap_or(text))?;
     let nblocks = read_uint(&first, 0, header64, endian) as usize;
     if nblocks > text.len() {
         return Err(VolumeError::field(

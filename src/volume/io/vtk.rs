@@ -85,14 +85,12 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         let kw = words.next().unwrap_or("").to_ascii_uppercase();
         let rest: String = words.collect::<Vec<_>>().join(" ");
         match kw.as_str() {
-            "DATASET" => {
-                if !rest.eq_ignore_ascii_case("STRUCTURED_POINTS") {
-                    return Err(VolumeError::unsupported(
-                        path,
-                        format!("DATASET {rest}"),
-                        "volstudio reads STRUCTURED_POINTS (image data)",
-                    ));
-                }
+            "DATASET" if !rest.eq_ignore_ascii_case("STRUCTURED_POINTS") => {
+                return Err(VolumeError::unsupported(
+                    path,
+                    format!("DATASET {rest}"),
+                    "volstudio reads STRUCTURED_POINTS (image data)",
+                ));
             }
             "DIMENSIONS" => dims = Some(super::parse_n::<usize>(path, "DIMENSIONS", &rest, 3)?),
             "SPACING" | "ASPECT_RATIO" => {

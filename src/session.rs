@@ -50,14 +50,13 @@ impl Memory {
         }
     }
 
-    /// Writes the memory atomically (a temporary file renamed over the old one).
+    /// Writes the memory atomically ([`crate::atomic_write`]).
     pub fn save(&self, path: &Path) -> std::io::Result<()> {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir)?;
         }
-        let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self).map_err(std::io::Error::other)?)?;
-        std::fs::rename(&tmp, path)
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        crate::atomic_write::write_atomic(path, |w| w.write_all(text.as_bytes()))
     }
 
     /// Puts `entry` first in `list`, once, keeping at most [`RECENT`].

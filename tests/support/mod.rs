@@ -1,4 +1,9 @@
-//! Helpers shared by the test modules: the real-data folder, volume checks.
+//! Helpers shared by the test modules: the real-data folder, one volume opener, a GPU device,
+//! image comparison, the studio's test harness.
+
+pub mod device;
+pub mod images;
+pub mod studio;
 
 use std::path::PathBuf;
 use volstudio::volume::{load, LoadOptions, Volume};
@@ -23,7 +28,7 @@ pub fn data_dir() -> Option<PathBuf> {
 /// Returns from the test (skipping loudly) when the data folder is absent.
 macro_rules! need_data {
     () => {
-        match $crate::common::data_dir() {
+        match $crate::support::data_dir() {
             Some(d) => d,
             None => return,
         }
@@ -31,8 +36,14 @@ macro_rules! need_data {
 }
 pub(crate) use need_data;
 
+/// Opens a volume (a file, a folder or `synth:NAME[:N]`) as it is stored.
 pub fn open(spec: &str) -> Volume {
     load(spec, &LoadOptions::default()).unwrap_or_else(|e| panic!("{spec}: {e}"))
+}
+
+/// Opens a volume and reorients it to RAS+, as the renderers and the studio see it.
+pub fn open_ras(spec: &str) -> Volume {
+    open(spec).reoriented_to_ras()
 }
 
 /// Sum of all samples in data units (all timesteps).

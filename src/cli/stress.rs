@@ -135,7 +135,7 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
         r.chance(0.3),
         r.chance(0.4),
     );
-    for (i, (_, x, lo, hi)) in crate::preset::illustration_ranges(il).into_iter().enumerate() {
+    for (i, (_, x, lo, hi)) in crate::render::validate::illustration_ranges(il).into_iter().enumerate() {
         *x = r.extreme(lo, hi, bad == Some(i));
     }
     il.halo_radius_voxels = 1 + r.below(8) as u32;
@@ -228,7 +228,7 @@ pub fn run(
             params: p.clone(),
             ..Preset::default()
         };
-        if let Err((field, message)) = preset.validate() {
+        if let Err(crate::render::InvalidParam { field, message }) = preset.validate() {
             if field.is_empty() || message.is_empty() {
                 report.failures.push(format!(
                     "seed {seed}: refused without naming the field ({field:?}: {message:?})"
@@ -261,7 +261,7 @@ pub fn run(
                 continue;
             }
             let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                let scene = crate::render::cpu::Scene::new(&vol, 0, &p, size, size);
+                let scene = crate::render::scene::Scene::new(&vol, 0, &p, size, size);
                 rm.render(ctx, &scene, &p, size, size)
             }));
             match out {

@@ -1,0 +1,333 @@
+//! The prepared scene: what every renderer needs from a volume and a [`RenderParams`], computed
+//! once — the timestep's values in data units, gradients and the halo field when a term needs them,
+//! the box, the step, the view and the lights. The CPU reference (`render::cpu`) and the GPU
+//! renderers both start from it, so they cannot drift apart.
+
+use crate::render::camera::{normalize, View, V3};
+use crate::render::params::*;
+use crate::volume::gradient::{self, Gradients};
+use crate::volume::Volume;
+use rayon::prelude::*;
+
+/// The most samples one ray takes (a guard against absurd step settings; validation keeps
+/// normal presets far below it).
+pub const MAX_SAMPLES_PER_RAY: usize = 200_000;
+
+/// Tracking steps allowed per flight or shadow ray. Only reached where the majorant times the
+/// path length exceeds about 10⁶ (a nearly opaque medium at a tiny opacity unit distance), where
+/// a flight this long has essentially no chance of getting through; the bounded cost is the
+/// point (no hang), at the price of a bias there.
+pub const MAX_NULL_COLLISIONS: usize = 1 << 20;
+
+/// The most Monte Carlo samples per pixel taken (the preset's `samples_per_pixel` is clamped).
+pub const MAX_SAMPLES_PER_PIXEL: u32 = 1 << 16;
+
+/// What a render needs from the volume, prepared once.
+pub struct Scene {
+    pub params: RenderParams,
+    /// Unique per prepared scene (never reused), so GPU uploads can be cached by it.
+    pub(in crate::render) id: u64,
+    pub(in crate::render) dims: [usize; 3],
+    /// Data-unit values of the timestep; NaN/Inf voxels replaced by the lowest finite value.
+    pub(in crate::render) values: Vec<f32>,
+    /// The samples' stored width where it is 8 or 16 bits (so a GPU may keep them so).
+    pub(in crate::render) stored: Option<StoredWidth>,
+    pub(in crate::render) vmin: f64,
+    pub(in crate::render) vmax: f64,
+    pub(in crate::render) grads: Option<Gradients>,
+    /// |∇f| normaliser (data units per world unit of the normalised frame).
+    pub(in crate::render) gnorm: f64,
+    /// Per-voxel halo field, view dependent, when halos are on.
+    pub(in crate::render) halo: Option<Vec<f32>>,
+    /// Half extents of the box in the world frame.
+    pub(in crate::render) half: V3,
+    /// World units per voxel along each axis.
+    pub(in crate::render) voxel_world: V3,
+    /// Ray step in world units.
+    pub(in crate::render) ds: f64,
+    pub(in crate::render) view: View,
+    pub(in crate::render) lights: Vec<(V3, f64, V3)>,
+    /// (direction, intensity) of each light, as the tone-shading terms take them.
+    pub(in crate::render) light_dirs: Vec<(V3, f64)>,
+}
+
+/// A scene identity never used before, for the GPU's upload cache.
+fn next_id() -> u64 {
+    static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
+/// World units per physical unit: the volume's longest extent becomes 2 (the box [−1, 1]).
+fn world_scale(vol: &Volume) -> f64 {
+    let max_extent = vol.extent().iter().cloned().fold(0.0, f64::max);
+    if max_extent > 0.0 {
+        2.0 / max_extent
+    } else {
+        1.0
+    }
+}
+
+/// How integer samples of 8 or 16 bits were stored: data = (code − bias)·scale + offset, with
+/// code the unsigned sample (bias 2^(bits−1) for a signed type).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StoredWidth {
+    pub bits: u32,
+    pub signed: bool,
+    pub scale: f64,
+    pub offset: f64,
+}
+
+impl StoredWidth {
+    /// The largest code.
+    pub fn max_code(&self) -> f64 {
+        ((1u64 << self.bits) - 1) as f64
+    }
+
+    /// The bias of a signed type.
+    pub fn bias(&self) -> f64 {
+        if self.signed {
+            (1u64 << (self.bits - 1)) as f64
+        } else {
+            0.0
+        }
+    }
+
+    /// The unsigned code of a data-unit value of such a volume (exact: the value came from
+    /// one, and f32 holds 24 bits).
+    pub fn code(&self, v: f32) -> u32 {
+        (((v as f64 - self.offset) / self.scale).round() + self.bias()).clamp(0.0, self.max_code()) as u32
+    }
+
+    /// (a, b) with data = a·texel + b for a normalised texel code / max_code.
+    pub fn texel_map(&self) -> (f64, f64) {
+        (self.max_code() * self.scale, self.offset - self.bias() * self.scale)
+    }
+}
+
+impl Scene {
+    /// Prepares timestep `t` of `vol` for an image of `width × height`. Gradients and halo
+    /// fields are computed only when an enabled term needs them.
+    pub fn new(vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) -> Scene {
+        let n = vol.voxel_count();
+        let t = t.min(vol.timesteps.saturating_sub(1));
+        let lo = if vol.stats.min.is_finite() { vol.stats.min } else { 0.0 };
+        let values: Vec<f32> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let x = vol.to_data_units(vol.data.get_f64(t * n + i));
+                if x.is_finite() {
+                    x as f32
+                } else {
+                    lo as f32
+                }
+            })
+            .collect();
+        let stored = {
+            use crate::volume::VoxelData::*;
+            let (bits, signed) = match &vol.data {
+                U8(_) => (8, false),
+                I8(_) => (8, true),
+                U16(_) => (16, false),
+                I16(_) => (16, true),
+                _ => (0, false),
+            };
+            (bits > 0 && vol.value_scale != 0.0 && vol.value_scale.is_finite() && vol.value_offset.is_finite())
+                .then_some(StoredWidth {
+                    bits,
+                    signed,
+                    scale: vol.value_scale,
+                    offset: vol.value_offset,
+                })
+        };
+        let world_scale = world_scale(vol);
+        let half = vol.extent().map(|e| 0.5 * e * world_scale);
+        let mut s = Scene {
+            params: params.clone(),
+            id: next_id(),
+            dims: vol.dims,
+            values,
+            stored,
+            vmin: vol.stats.min,
+            vmax: vol.stats.max,
+            grads: None,
+            gnorm: 1.0,
+            halo: None,
+            half,
+            voxel_world: vol.spacing.map(|s| s * world_scale),
+            ds: 0.0,
+            view: View::new(&params.camera, width, height),
+            lights: Vec::new(),
+            light_dirs: Vec::new(),
+        };
+        // Everything that depends on the parameters (gradients only when an enabled term needs
+        // them, the halo field only when halos are on).
+        s.set_params(vol, t, params, width, height);
+        s
+    }
+
+    /// Takes new parameters for the same timestep of the same volume `vol` (the one this scene
+    /// was prepared from) without preparing it again: the values stay, the gradients stay unless
+    /// their estimator changed or they were not computed, and what depends on the parameters
+    /// (step, normaliser, view, lights, halo field) is redone. The scene keeps its identity, so
+    /// the GPU keeps its textures, unless the gradients were recomputed. The result equals
+    /// `Scene::new(vol, t, params, width, height)`.
+    pub fn set_params(&mut self, vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) {
+        let t = t.min(vol.timesteps.saturating_sub(1));
+        let regrad = params.needs_gradients()
+            && (self.grads.is_none() || params.quality.gradient != self.params.quality.gradient);
+        if regrad {
+            // Gradients of the (reoriented) volume in data units per physical unit, rescaled to
+            // the normalised world frame.
+            let mut g = gradient::compute(vol, t, params.quality.gradient);
+            let inv = 1.0 / world_scale(vol) as f32;
+            g.data.iter_mut().for_each(|v| *v = v.map(|c| c * inv));
+            g.max_magnitude *= inv;
+            self.grads = Some(g);
+            self.id = next_id();
+        } else if !params.needs_gradients() {
+            self.grads = None;
+        }
+        self.gnorm = params
+            .illustration
+            .gradient_normaliser
+            .filter(|g| g.is_finite() && *g > 0.0)
+            .or_else(|| self.grads.as_ref().map(|g| g.max_magnitude as f64))
+            .filter(|g| *g > 0.0)
+            .unwrap_or(1.0);
+        let min_voxel = self.voxel_world.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.ds = params.quality.step_voxels.clamp(1e-3, 1e3) * min_voxel;
+        self.params = params.clone();
+        self.halo = None;
+        self.set_camera(&params.camera, width, height);
+    }
+
+    /// Moves the camera (turntables, interaction) without preparing the volume again; the
+    /// view-dependent halo field is recomputed when halos are on.
+    pub fn set_camera(&mut self, camera: &Camera, width: usize, height: usize) {
+        self.set_camera_keeping_halos(camera, width, height);
+        if self.params.illustration.halos {
+            self.halo = Some(self.halo_field());
+        }
+    }
+
+    /// As [`Scene::set_camera`], but the halo field stays that of the previous view (it is
+    /// view-dependent and costs a (2r + 1)³ window per voxel): for previews while the camera
+    /// moves, refined with `set_camera` when it stops.
+    pub fn set_camera_keeping_halos(&mut self, camera: &Camera, width: usize, height: usize) {
+        self.view = View::new(camera, width, height);
+        self.lights = self
+            .params
+            .shading
+            .lights
+            .iter()
+            .map(|l| {
+                (
+                    if l.headlight {
+                        self.view.to_world(l.direction)
+                    } else {
+                        normalize(l.direction)
+                    },
+                    l.intensity,
+                    l.color,
+                )
+            })
+            .collect();
+        self.light_dirs = self.lights.iter().map(|l| (l.0, l.1)).collect();
+    }
+
+    /// This scene's identity: the same for its lifetime (camera moves included), never reused.
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// Data-unit values (x fastest), NaN/Inf replaced.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// The samples' stored width where it is 8 or 16 bits.
+    pub fn stored_width(&self) -> Option<StoredWidth> {
+        self.stored
+    }
+
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    pub fn value_range(&self) -> (f64, f64) {
+        (self.vmin, self.vmax)
+    }
+
+    /// Gradients in the normalised world frame, when a term needs them.
+    pub fn gradients(&self) -> Option<&Gradients> {
+        self.grads.as_ref()
+    }
+
+    pub fn gradient_normaliser(&self) -> f64 {
+        self.gnorm
+    }
+
+    /// The per-voxel halo field for this view, when halos are on.
+    pub fn halo(&self) -> Option<&[f32]> {
+        self.halo.as_deref()
+    }
+
+    pub fn half_extents(&self) -> V3 {
+        self.half
+    }
+
+    pub fn voxel_world(&self) -> V3 {
+        self.voxel_world
+    }
+
+    /// The ray step in world units.
+    pub fn step(&self) -> f64 {
+        self.ds
+    }
+
+    pub fn view(&self) -> &View {
+        &self.view
+    }
+
+    /// Lights in world space: (direction toward the light, intensity, colour).
+    pub fn lights(&self) -> &[(V3, f64, V3)] {
+        &self.lights
+    }
+
+    pub fn opacity_unit(&self) -> f64 {
+        self.opacity_unit_distance()
+    }
+
+    pub(in crate::render) fn opacity_unit_distance(&self) -> f64 {
+        let d = match self.params.transfer.kind {
+            TransferKind::OneD => self.params.transfer.one_d.opacity_unit_distance,
+            TransferKind::TwoD => self.params.transfer.two_d.opacity_unit_distance,
+        };
+        if d.is_finite() && d > 0.0 {
+            d
+        } else {
+            1.0
+        }
+    }
+
+    /// The majorant extinction of delta tracking, per world unit: from the transfer function's
+    /// largest opacity over the values the volume holds (its knots inside the data range and the
+    /// range's ends; it is piecewise linear), not over all values: a dense feature the data never
+    /// reaches would make every flight take millions of null collisions.
+    pub fn path_majorant(&self) -> f64 {
+        let p = &self.params;
+        let (lo, hi) = self.value_range();
+        let alpha_max = p
+            .transfer
+            .one_d
+            .opacity
+            .iter()
+            .map(|q| q.value)
+            .filter(|v| *v > lo && *v < hi)
+            .chain([lo, hi])
+            .map(|v| self.classify_value(v, 0.0).1)
+            .fold(0.0f64, f64::max)
+            .clamp(0.0, 1.0 - 1e-9);
+        -(1.0 - alpha_max).ln() / self.opacity_unit_distance()
+    }
+}

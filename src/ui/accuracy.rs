@@ -1,0 +1,120 @@
+//! The accuracy readout: the PSNR of the current settings against their converged reference,
+//! estimated on the CPU in the background after each frame has shown, and stopped within a pixel
+//! when the view changes, so it never takes the cores from the next frame.
+
+use super::*;
+
+/// The accuracy estimate's scene: the volume and timestep it was prepared from, and the scene.
+pub(super) type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize, crate::render::scene::Scene)>>>;
+
+impl StudioApp {
+    /// Stops an estimate for an older view at once (within a pixel of its render), so that it
+    /// never takes the cores from the frames of the view the user has moved to; while the camera
+    /// moves no new one starts ([`StudioApp::pump_accuracy`]).
+    pub(super) fn cancel_stale_accuracy(&mut self) {
+        if let Some((g, _, cancel)) = &self.accuracy_job {
+            if *g != self.generation {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Keeps the accuracy readout current: one background estimate at a time, at 64 pixels
+    /// across; an estimate for an older view has been stopped ([`StudioApp::cancel_stale_accuracy`],
+    /// before `pump`) and restarts for the current one once its frame has shown.
+    pub(super) fn pump_accuracy(&mut self, ctx: &egui::Context) {
+        use std::sync::atomic::AtomicBool;
+        if self.mode == RenderMode::Off || self.interacting {
+            return;
+        }
+        if let Some((g, rx, _)) = &self.accuracy_job {
+            match rx.try_recv() {
+                Ok(psnr) => {
+                    if *g == self.generation {
+                        self.accuracy = Some((*g, psnr));
+                    }
+                    self.accuracy_job = None;
+                }
+                Err(mpsc::TryRecvError::Disconnected) => self.accuracy_job = None,
+                Err(mpsc::TryRecvError::Empty) => return,
+            }
+        }
+        if self.accuracy.is_some_and(|(g, _)| g == self.generation) {
+            return;
+        }
+        // After the view's own frame: on a software GPU both compete for the same cores, and
+        // the frame is what the user waits for.
+        if self.mode == RenderMode::Background && self.displayed_generation != self.generation {
+            return;
+        }
+        let (vw, vh) = self.viewport_size;
+        let w = if self.mode == RenderMode::Synchronous { 12 } else { 64 };
+        let h = (w * vh / vw.max(1)).clamp(4, 2 * w);
+        let (vol, p, g, t) = (
+            self.volume.clone(),
+            self.preset.params.clone(),
+            self.generation,
+            self.timestep,
+        );
+        let cache = self.accuracy_scene.clone();
+        let estimate = move |cancel: &AtomicBool| -> Option<f64> {
+            // One estimate at a time holds the scene; a cancelled one still running stops
+            // within a pixel of its render (`render_unless`). Preparing the volume (gradients
+            // above all) took seconds at 256³ and shared the cores with the view's next frame.
+            let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
+            let scene = match &mut *cache {
+                Some((v, st, scene)) if Arc::ptr_eq(v, &vol) && *st == t => {
+                    scene.set_params(&vol, t, &p, w, h);
+                    scene
+                }
+                slot => {
+                    &mut slot
+                        .insert((vol.clone(), t, crate::render::scene::Scene::new(&vol, t, &p, w, h)))
+                        .2
+                }
+            };
+            let current = scene.render_unless(w, h, cancel)?;
+            scene.set_params(&vol, t, &p.converged(), w, h);
+            let reference = scene.render_unless(w, h, cancel)?;
+            Some(crate::render::image::compare(&current, &reference).psnr)
+        };
+        if self.mode == RenderMode::Synchronous {
+            self.accuracy = estimate(&AtomicBool::new(false)).map(|psnr| (g, psnr));
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let c = cancel.clone();
+        let wake = ctx.clone();
+        if std::thread::Builder::new()
+            .name("accuracy".into())
+            .spawn(move || {
+                if let Some(psnr) = estimate(&c) {
+                    let _ = tx.send(psnr);
+                }
+                // The window does not poll: done or cancelled, it looks again, to show the result
+                // or to start the estimate of the view it now shows. The sender goes first, so that
+                // a cancelled estimate reads as finished (disconnected), not as still running.
+                drop(tx);
+                wake.request_repaint();
+            })
+            .is_ok()
+        {
+            self.accuracy_job = Some((g, rx, cancel));
+        }
+    }
+
+    /// The readout's text: "≈ 43 dB vs converged", or that it is being estimated.
+    pub fn accuracy_text(&self) -> String {
+        match self.accuracy {
+            Some((g, psnr)) if g == self.generation => {
+                if psnr.is_finite() {
+                    format!("≈ {psnr:.0} dB vs converged")
+                } else {
+                    "= converged".into()
+                }
+            }
+            _ => "accuracy: estimating…".into(),
+        }
+    }
+}

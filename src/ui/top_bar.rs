@@ -1,0 +1,207 @@
+//! The top bar: the volume and preset paths with their dialogs and recent lists, the preset
+//! browser's switch, the screenshot and clipboard menus, undo and redo.
+
+use super::StudioApp;
+use eframe::egui;
+
+/// A menu of recent entries (disabled while empty); the one clicked, if any.
+fn recent_menu(ui: &mut egui::Ui, label: &str, entries: &[String]) -> Option<String> {
+    let mut chosen = None;
+    ui.add_enabled_ui(!entries.is_empty(), |ui| {
+        ui.menu_button(label, |ui| {
+            for e in entries {
+                if ui.button(e).clicked() {
+                    chosen = Some(e.clone());
+                    ui.close();
+                }
+            }
+        });
+    });
+    chosen
+}
+
+/// A menu of native file dialogs (disabled while one is open): (entry, dialog) pairs.
+fn dialog_menu(app: &mut StudioApp, ui: &mut egui::Ui, label: &str, entries: &[(&str, super::Dialog)]) {
+    ui.add_enabled_ui(!app.dialog_open(), |ui| {
+        ui.menu_button(label, |ui| {
+            for &(text, kind) in entries {
+                if ui.button(text).clicked() {
+                    app.open_dialog(kind);
+                    ui.close();
+                }
+            }
+        });
+    });
+}
+
+pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    egui::Panel::top("top")
+        .frame(super::unfilled(egui::Frame::side_top_panel(&ui.ctx().global_style())))
+        .show(ui, |ui| {
+            // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
+            ui.horizontal_wrapped(|ui| {
+                let l = ui.label("Volume");
+                ui.add(
+                    egui::TextEdit::singleline(&mut app.volume_path)
+                        .desired_width(140.0)
+                        .hint_text("file, folder or synth:NAME[:N]"),
+                )
+                .labelled_by(l.id);
+                if ui
+                    .button("Open volume")
+                    .on_hover_text("the path in the field")
+                    .clicked()
+                {
+                    let p = app.volume_path.clone();
+                    app.open_volume(&p);
+                }
+                dialog_menu(
+                    app,
+                    ui,
+                    "Browse…",
+                    &[
+                        ("a volume file…", super::Dialog::OpenVolume),
+                        ("a folder (DICOM series, slice stack)…", super::Dialog::OpenFolder),
+                    ],
+                );
+                if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
+                    app.volume_path = v.clone();
+                    app.open_volume(&v);
+                }
+                ui.separator();
+                let l = ui.label("Preset");
+                ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(140.0))
+                    .labelled_by(l.id);
+                if ui.button("Load preset").clicked() {
+                    let p = app.preset_path.clone();
+                    app.load_preset(&p);
+                }
+                if ui.button("Save preset").clicked() {
+                    let p = app.preset_path.clone();
+                    app.save_preset(&p);
+                }
+                dialog_menu(
+                    app,
+                    ui,
+                    "Preset files…",
+                    &[
+                        ("load a preset or screenshot…", super::Dialog::LoadPreset),
+                        ("save the preset as…", super::Dialog::SavePresetAs),
+                    ],
+                );
+                if ui
+                    .selectable_label(app.browser.open, "Preset browser")
+                    .on_hover_text("every shipped preset and yours, with thumbnails on the current volume")
+                    .clicked()
+                {
+                    app.browser.open = !app.browser.open;
+                    if app.browser.open {
+                        app.browser.rescan();
+                    }
+                }
+                if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
+                    app.preset_path = p.clone();
+                    app.load_preset(&p);
+                }
+                ui.separator();
+                if ui
+                    .add_enabled(app.can_undo(), egui::Button::new("Undo"))
+                    .on_hover_text("Ctrl+Z")
+                    .clicked()
+                {
+                    app.undo();
+                }
+                if ui
+                    .add_enabled(app.can_redo(), egui::Button::new("Redo"))
+                    .on_hover_text("Ctrl+Shift+Z")
+                    .clicked()
+                {
+                    app.redo();
+                }
+                ui.menu_button("Clipboard", |ui| {
+                    if ui.button("Copy preset as JSON").clicked() {
+                        ui.ctx().copy_text(app.preset_json());
+                        app.status = "preset copied to the clipboard as JSON".into();
+                        ui.close();
+                    }
+                    if ui
+                        .button("Paste preset")
+                        .on_hover_text("or Ctrl+V outside a text field")
+                        .clicked()
+                    {
+                        app.request_paste(ui.ctx());
+                        ui.close();
+                    }
+                });
+                ui.add_enabled_ui(!app.exporting(), |ui| {
+                    ui.menu_button("Screenshot", |ui| screenshot_menu_ui(app, ui));
+                });
+            });
+            if let Some(spec) = app.loading().map(str::to_string) {
+                ui.horizontal(|ui| {
+                    ui.spinner();
+                    ui.label(format!("opening {spec}… {:.1} s", app.loading_seconds()));
+                    if ui.button("Cancel opening").clicked() {
+                        app.cancel_loading();
+                    }
+                });
+            }
+            if let Some(e) = &app.error {
+                ui.colored_label(egui::Color32::from_rgb(220, 60, 60), e);
+            } else if !app.status.is_empty() && app.loading().is_none() {
+                ui.label(&app.status);
+            }
+        });
+}
+
+/// The screenshot export: file, size (the viewport's, a preset one or any), transparency.
+fn screenshot_menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    let (vw, vh) = app.viewport_pixels();
+    ui.horizontal(|ui| {
+        let l = ui.label("file");
+        ui.add(egui::TextEdit::singleline(&mut app.shot.path).desired_width(180.0))
+            .labelled_by(l.id);
+    });
+    ui.radio_value(&mut app.shot.viewport_size, true, format!("viewport size ({vw}×{vh})"));
+    ui.radio_value(&mut app.shot.viewport_size, false, "this size:");
+    ui.add_enabled_ui(!app.shot.viewport_size, |ui| {
+        ui.horizontal(|ui| {
+            for (w, h, name) in [(1920, 1080, "1080p"), (3840, 2160, "4K"), (7680, 4320, "8K")] {
+                if ui
+                    .selectable_label(app.shot.width == w && app.shot.height == h, name)
+                    .clicked()
+                {
+                    (app.shot.width, app.shot.height) = (w, h);
+                }
+            }
+        });
+        ui.horizontal(|ui| {
+            ui.add(
+                egui::DragValue::new(&mut app.shot.width)
+                    .range(1..=super::MAX_SHOT_EDGE)
+                    .suffix(" px"),
+            );
+            ui.label("×");
+            ui.add(
+                egui::DragValue::new(&mut app.shot.height)
+                    .range(1..=super::MAX_SHOT_EDGE)
+                    .suffix(" px"),
+            );
+        });
+    });
+    ui.checkbox(&mut app.shot.transparent, "transparent background");
+    if ui
+        .button("Save screenshot")
+        .on_hover_text("rendered off-screen at full quality; the preset and volume are embedded in the PNG")
+        .clicked()
+    {
+        let (w, h) = if app.shot.viewport_size {
+            (vw, vh)
+        } else {
+            (app.shot.width, app.shot.height)
+        };
+        let s = app.shot.clone();
+        app.screenshot(&s.path, w, h, s.transparent);
+        ui.close();
+    }
+}
