@@ -62,13 +62,13 @@ fn feature_cost(
     );
     println!("| feature | off | built without it | off / without | on | on / off | identical shader |");
     println!("|---|---|---|---|---|---|---|");
-    for (name, label, set) in crate::gpu::compose::switchable() {
+    for (name, label, set) in crate::gpu::features::switchable() {
         let (mut off, mut on) = (base.clone(), base.clone());
         set(&mut off, false);
         set(&mut on, true);
         let (Ok(f_off), Ok(_)) = (
-            crate::gpu::compose::Features::of(&off),
-            crate::gpu::compose::Features::of(&on),
+            crate::gpu::features::Features::of(&off),
+            crate::gpu::features::Features::of(&on),
         ) else {
             println!("| {label} | (the preset does not run on the GPU) | | | | | |");
             continue;
@@ -171,11 +171,8 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
             "pre-integration: off".into()
         },
     );
-    match crate::gpu::compose::Features::of(p) {
-        Ok(f) => out.push(format!(
-            "GPU shader variant: {}",
-            f.0.iter().cloned().collect::<Vec<_>>().join(" ")
-        )),
+    match crate::gpu::features::Features::of(p) {
+        Ok(f) => out.push(format!("GPU shader variant: {}", f.names().join(" "))),
         Err(e) => out.push(format!("GPU: {e}")),
     }
     out
@@ -207,9 +204,9 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
         Renderer::Gpu | Renderer::Slices => {
             let slices = a.renderer == Renderer::Slices;
             if slices {
-                crate::gpu::compose::slices_features(&p)?;
+                crate::gpu::features::slices_features(&p)?;
             } else {
-                crate::gpu::compose::Features::of(&p)?;
+                crate::gpu::features::Features::of(&p)?;
             }
             let t0 = std::time::Instant::now();
             let ctx = crate::gpu::GpuContext::new(gpu)?;
@@ -230,7 +227,7 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
             let mut scene = Scene::new(&vol, 0, &params, w, h);
             let format = crate::gpu::values_format(&ctx, &scene, false);
             let packed = !slices
-                && crate::gpu::compose::Features::of(&p)
+                && crate::gpu::features::Features::of(&p)
                     .is_ok_and(|f| crate::gpu::packed_applies(&ctx, &scene, &f, false));
             let (lo, hi) = scene.value_range();
             let table = crate::transfer::lut::ClassTable::of(&p, lo, hi);
@@ -340,7 +337,8 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
                 lo,
                 hi,
             ));
-            let applies = crate::gpu::compose::Features::of(&preset.params).is_ok_and(|f| crate::gpu::skip_applies(&f));
+            let applies =
+                crate::gpu::features::Features::of(&preset.params).is_ok_and(|f| crate::gpu::skip_applies(&f));
             let what = if a.no_skip {
                 "not skipped (--no-skip)"
             } else if !applies {

@@ -81,8 +81,8 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     // Refuse what a GPU renderer asked for by name cannot do, before loading the volume.
     match a.renderer {
-        Some(Renderer::Gpu) => drop(crate::gpu::compose::Features::of(&preset.params)?),
-        Some(Renderer::Slices) => drop(crate::gpu::compose::slices_features(&preset.params)?),
+        Some(Renderer::Gpu) => drop(crate::gpu::features::Features::of(&preset.params)?),
+        Some(Renderer::Slices) => drop(crate::gpu::features::slices_features(&preset.params)?),
         Some(Renderer::Cpu) | None => {}
     }
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();

@@ -257,7 +257,7 @@ pub fn run(
             Ok(_) => report.rendered += 1,
         }
         if let Some((ctx, rm)) = gpu.as_mut() {
-            if crate::gpu::compose::Features::of(&p).is_err() {
+            if crate::gpu::features::Features::of(&p).is_err() {
                 continue;
             }
             let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

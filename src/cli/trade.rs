@@ -212,11 +212,11 @@ pub fn measure(
             )?;
         }
     }
-    if let Some(options) = gpu.filter(|_| crate::gpu::compose::Features::of(base).is_ok()) {
+    if let Some(options) = gpu.filter(|_| crate::gpu::features::Features::of(base).is_ok()) {
         let ctx = crate::gpu::GpuContext::new(options)?;
         let mut rm = crate::gpu::RayMarcher::new();
         let mut sl = crate::gpu::slicer::Slicer::new();
-        let slices = crate::gpu::compose::slices_features(base).is_ok();
+        let slices = crate::gpu::features::slices_features(base).is_ok();
         for s in STEPS {
             let mut p = base.clone();
             p.quality.step_voxels = s;

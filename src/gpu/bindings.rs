@@ -1,7 +1,7 @@
 //! The bind-group layout and entries every GPU renderer shares (uniforms, values, classification
 //! table, gradients, halos, sampler), in the order the shaders' bindings declare.
 
-use super::compose::Features;
+use super::features::{Feature, Features};
 
 /// A bind-group-layout entry.
 pub(crate) fn layout_entry(
@@ -17,7 +17,7 @@ pub(crate) fn layout_entry(
     }
 }
 
-/// The bindings both renderers declare in shaders/raymarch.wgsl: 0 the uniforms (seen by
+/// The bindings both renderers declare in shaders/lib/common.wgsl: 0 the uniforms (seen by
 /// `uniform_stages`), 1 the values, 2 the LUT, and 4 the gradients and 5 the halo field when
 /// the features use them (seen by `stages`).
 pub(crate) fn shared_layout(
@@ -25,7 +25,7 @@ pub(crate) fn shared_layout(
     uniform_stages: wgpu::ShaderStages,
     stages: wgpu::ShaderStages,
 ) -> Vec<wgpu::BindGroupLayoutEntry> {
-    let filterable = f.has("HW_FILTER");
+    let filterable = f.has(Feature::HW_FILTER);
     let tex = |binding| {
         layout_entry(
             binding,
@@ -52,7 +52,7 @@ pub(crate) fn shared_layout(
             2,
             stages,
             wgpu::BindingType::Buffer {
-                ty: if f.has("LUT_UNIFORM") {
+                ty: if f.has(Feature::LUT_UNIFORM) {
                     wgpu::BufferBindingType::Uniform
                 } else {
                     wgpu::BufferBindingType::Storage { read_only: true }
@@ -62,15 +62,15 @@ pub(crate) fn shared_layout(
             },
         ),
     ];
-    if f.has("GRADIENTS") {
-        entries.push(tex(4));
+    if f.has(Feature::GRADIENTS) {
+        entries.push(tex(Feature::GRADIENTS.slot()));
     }
-    if f.has("HALOS") {
-        entries.push(tex(5));
+    if f.has(Feature::HALOS) {
+        entries.push(tex(Feature::HALOS.slot()));
     }
     if filterable {
         entries.push(layout_entry(
-            7,
+            Feature::HW_FILTER.slot(),
             stages,
             wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
         ));
@@ -103,19 +103,19 @@ pub(crate) fn shared_bindings<'a>(
     ];
     if let Some(g) = grads {
         entries.push(wgpu::BindGroupEntry {
-            binding: 4,
+            binding: Feature::GRADIENTS.slot(),
             resource: wgpu::BindingResource::TextureView(g),
         });
     }
     if let Some(h) = halos {
         entries.push(wgpu::BindGroupEntry {
-            binding: 5,
+            binding: Feature::HALOS.slot(),
             resource: wgpu::BindingResource::TextureView(h),
         });
     }
     if let Some(s) = linear {
         entries.push(wgpu::BindGroupEntry {
-            binding: 7,
+            binding: Feature::HW_FILTER.slot(),
             resource: wgpu::BindingResource::Sampler(s),
         });
     }

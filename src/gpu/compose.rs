@@ -1,195 +1,84 @@
-//! Shader composition: the WGSL in `shaders/` is specialised per feature set by a line-level
+//! Shader composition: the WGSL in `shaders/` is joined from a small library (`// #include
+//! "lib/NAME.wgsl"` lines, [`resolve_includes`]) and specialised per feature set by a line-level
 //! preprocessor (`// #if NAME`, `// #else`, `// #endif`, nestable), so a variant with a feature off
 //! contains none of its code, and each variant is one cached pipeline.
 
-use crate::render::params::*;
-use std::collections::BTreeSet;
+use super::features::{Feature, Features};
+use std::sync::LazyLock;
 
-/// The ray marcher's WGSL source, as shipped.
-pub const RAYMARCH_WGSL: &str = include_str!("../../shaders/raymarch.wgsl");
+/// The ray marcher's entry file, as shipped (its `// #include` lines unresolved).
+pub const RAYMARCH_ENTRY: &str = include_str!("../../shaders/raymarch.wgsl");
 /// The texture-slicing renderer's entry points, appended to the ray marcher's shared functions.
 pub const SLICES_WGSL: &str = include_str!("../../shaders/slices.wgsl");
 
-/// The features a frame needs: the names tested by `// #if` in the shader.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct Features(pub BTreeSet<&'static str>);
+/// The shader library: every file an `// #include` line may name, by its path under `shaders/`.
+pub const LIBRARY: &[(&str, &str)] = &[
+    ("lib/common.wgsl", include_str!("../../shaders/lib/common.wgsl")),
+    ("lib/sample.wgsl", include_str!("../../shaders/lib/sample.wgsl")),
+    ("lib/classify.wgsl", include_str!("../../shaders/lib/classify.wgsl")),
+    ("lib/shade.wgsl", include_str!("../../shaders/lib/shade.wgsl")),
+    ("lib/preint.wgsl", include_str!("../../shaders/lib/preint.wgsl")),
+    ("lib/phase.wgsl", include_str!("../../shaders/lib/phase.wgsl")),
+    ("lib/illustrate.wgsl", include_str!("../../shaders/lib/illustrate.wgsl")),
+    ("lib/box.wgsl", include_str!("../../shaders/lib/box.wgsl")),
+    ("lib/scatter.wgsl", include_str!("../../shaders/lib/scatter.wgsl")),
+    ("lib/path.wgsl", include_str!("../../shaders/lib/path.wgsl")),
+    ("lib/skip.wgsl", include_str!("../../shaders/lib/skip.wgsl")),
+];
 
-/// Why a frame cannot run on the GPU ray marcher (yet); never silently substituted.
-#[derive(Debug, thiserror::Error, PartialEq)]
-#[error("{0}")]
-pub struct Unsupported(pub String);
-
-impl Features {
-    /// The feature set of a frame.
-    pub fn of(p: &RenderParams) -> Result<Features, Unsupported> {
-        let mut f = BTreeSet::new();
-        let no = |what: &str| {
-            Err(Unsupported(format!(
-                "the GPU ray marcher does not support {what} yet; use --renderer cpu"
-            )))
-        };
-        match p.optics.model {
-            OpticalModel::EmissionAbsorption => {
-                f.insert("MODEL_INTEGRAL");
-                f.insert("MODEL_EA");
+/// `src` with every `// #include "PATH"` line replaced by that library file, itself resolved; an
+/// unknown path is an error naming it.
+pub fn resolve_includes(src: &str) -> Result<String, String> {
+    let mut out = String::with_capacity(2 * src.len());
+    for line in src.lines() {
+        match line.trim().strip_prefix("// #include ") {
+            Some(path) => {
+                let path = path.trim().trim_matches('"');
+                let (_, text) = LIBRARY
+                    .iter()
+                    .find(|(p, _)| *p == path)
+                    .ok_or_else(|| format!("#include of {path:?}, which is not in the shader library"))?;
+                out.push_str(&resolve_includes(text)?);
             }
-            OpticalModel::AbsorptionOnly => {
-                f.insert("MODEL_INTEGRAL");
-                f.insert("MODEL_ABSORPTION");
-            }
-            OpticalModel::EmissionOnly => {
-                f.insert("MODEL_INTEGRAL");
-                f.insert("MODEL_EMISSION");
-            }
-            OpticalModel::Mip => {
-                f.insert("MODEL_PROJECTION");
-                f.insert("MODEL_MIP");
-            }
-            OpticalModel::Minip => {
-                f.insert("MODEL_PROJECTION");
-                f.insert("MODEL_MINIP");
-            }
-            OpticalModel::Average => {
-                f.insert("MODEL_PROJECTION");
-                f.insert("MODEL_AVERAGE");
-            }
-            OpticalModel::Isosurface => {
-                f.insert("MODEL_ISO");
-            }
-            OpticalModel::SingleScattering | OpticalModel::SingleScatteringShadows => {
-                f.insert("MODEL_INTEGRAL");
-                f.insert("MODEL_EA");
-                f.insert("SCATTER");
-                if p.optics.model == OpticalModel::SingleScatteringShadows {
-                    f.insert("SHADOWS");
-                }
-            }
-            OpticalModel::MultipleScattering => {
-                // Delta tracking classifies post-interpolation values, whatever the order.
-                f.insert("MODEL_PATH");
-                f.insert("SCATTER");
+            None => {
+                out.push_str(line);
+                out.push('\n');
             }
         }
-        match p.optics.classification {
-            Classification::PostClassified => {}
-            Classification::PreSeparate => {
-                f.insert("CLASS_PRE");
-            }
-            Classification::PreOpacityWeighted => {
-                f.insert("CLASS_PRE");
-                f.insert("CLASS_OW");
-            }
-            Classification::PreIntegrated => {
-                f.insert("PREINT");
-            }
-        }
-        if f.contains("MODEL_PATH") {
-            for name in ["CLASS_PRE", "CLASS_OW", "PREINT"] {
-                f.remove(name);
-            }
-        }
-        let two_d = p.transfer.kind == TransferKind::TwoD || p.transfer.one_d.gradient_opacity.is_some();
-        if two_d {
-            if f.contains("PREINT") {
-                return no(
-                    "pre-integration with a 2D transfer function or gradient-opacity modulation (its table is 1D)",
-                );
-            }
-            f.insert("TF2D");
-            if p.transfer.kind == TransferKind::OneD {
-                // α(v)·γ(|∇f|): two 1D tables instead of one 2D one.
-                f.insert("TF_SEPARABLE");
-            }
-        }
-        match p.quality.reconstruction {
-            Reconstruction::Trilinear => {}
-            Reconstruction::TricubicBSpline => {
-                f.insert("TRICUBIC");
-            }
-            Reconstruction::CatmullRom => {
-                f.insert("TRICUBIC");
-                f.insert("CATMULL_ROM");
-            }
-        }
-        if p.shading.lights.len() > 4 {
-            return no("more than 4 lights");
-        }
-        let integral = f.contains("MODEL_INTEGRAL");
-        if !integral {
-            // The projections and the isosurface classify single values.
-            f.remove("PREINT");
-        }
-        if integral {
-            let il = &p.illustration;
-            for (on, name) in [
-                (il.boundary, "BOUNDARY"),
-                (il.silhouette, "SILHOUETTE"),
-                (il.oriented_fading, "FADING"),
-                (il.boundary_color, "BCOLOR"),
-                (il.distance_color, "DISTANCE"),
-                (il.halos, "HALOS"),
-                (il.tone, "TONE"),
-            ] {
-                if on {
-                    f.insert(name);
-                }
-            }
-            if p.shading.model == ShadingModel::BlinnPhong {
-                f.insert("PHONG");
-            }
-            // Tone shading takes precedence over the gaseous layer, as in the reference.
-            if p.shading.model == ShadingModel::BlinnGaseous && !il.tone {
-                f.insert("GASEOUS");
-            }
-            // A pre-integrated segment's opacity is always for its length.
-            if p.optics.opacity_correction || f.contains("PREINT") {
-                f.insert("OPACITY_CORRECTION");
-            }
-            if p.optics.compositing == Compositing::BackToFront && f.contains("MODEL_EA") {
-                f.insert("BTF");
-            }
-            if p.quality.early_termination > 0.0 && !f.contains("BTF") {
-                f.insert("EARLY_TERMINATION");
-            }
-        }
-        if f.contains("SCATTER") || f.contains("GASEOUS") {
-            f.insert("PHASE");
-        }
-        if p.quality.jitter && !f.contains("MODEL_PATH") {
-            f.insert("JITTER");
-        }
-        if p.needs_gradients() && (integral || f.contains("MODEL_ISO")) {
-            f.insert("GRADIENTS");
-        }
-        // Where the lights shade or scatter, their count is a constant of the variant (the
-        // shader's `light_count`): a loop to a count from the uniforms cost half of Blinn–Phong's
-        // time on lavapipe. At most 4 (refused above).
-        if ["PHONG", "TONE", "GASEOUS", "SCATTER", "MODEL_ISO"]
-            .iter()
-            .any(|n| f.contains(n))
-        {
-            if let Some(&name) =
-                ["LIGHTS_1", "LIGHTS_2", "LIGHTS_3", "LIGHTS_4"].get(p.shading.lights.len().wrapping_sub(1))
-            {
-                f.insert(name);
-            }
-        }
-        Ok(Features(f))
     }
+    Ok(out)
+}
 
-    pub fn has(&self, name: &str) -> bool {
-        self.0.contains(name)
-    }
+/// The constants the shaders share with the Rust side, as WGSL: written ahead of the library into
+/// every composed source from the Rust constants of the same names, so the two cannot drift apart.
+pub fn prelude() -> String {
+    format!(
+        "// Generated by src/gpu/compose.rs (`prelude`) from the Rust constants of the same names.\n\
+         const BRICK: f32 = {:.1};\n\
+         const LUT_UNIFORM_ENTRIES: u32 = {}u;\n\
+         const OCCUPANCY_UNIFORM_VECS: u32 = {}u;\n\
+         const MAX_NULL_COLLISIONS: u32 = {}u;\n",
+        super::BRICK as f64,
+        super::LUT_UNIFORM_ENTRIES,
+        super::SKIP_UNIFORM_WORDS / 4,
+        crate::render::scene::MAX_NULL_COLLISIONS,
+    )
+}
 
-    /// This set with feature `name` switched on or off (for what the device decides, such as
-    /// `HW_FILTER`, rather than the frame).
-    pub fn with(mut self, name: &'static str, on: bool) -> Features {
-        if on {
-            self.0.insert(name);
-        } else {
-            self.0.remove(name);
-        }
-        self
+/// The ray marcher's whole WGSL source before specialisation: the [`prelude`], then its entry file
+/// with the library included.
+pub static RAYMARCH_WGSL: LazyLock<String> = LazyLock::new(|| {
+    prelude() + &resolve_includes(RAYMARCH_ENTRY).expect("every #include of shaders/raymarch.wgsl is in the library")
+});
+
+/// Whether the shader name `name` is on in `f`, with the ray marcher's entry point (`RAYMARCH`) on
+/// where `raymarch`; a name that is no [`Feature`] is off (a test keeps the shaders' names and the
+/// enum in step).
+fn enabled(f: &Features, name: &str, raymarch: bool) -> bool {
+    match Feature::from_name(name) {
+        Some(Feature::RAYMARCH) => raymarch,
+        Some(x) => f.has(x),
+        None => false,
     }
 }
 
@@ -221,8 +110,7 @@ pub fn preprocess(src: &str, enabled: &dyn Fn(&str) -> bool) -> Result<String, S
 
 /// The WGSL of the ray marcher for a feature set.
 pub fn raymarch_source(f: &Features) -> String {
-    preprocess(RAYMARCH_WGSL, &|name| name == "RAYMARCH" || f.has(name))
-        .expect("shaders/raymarch.wgsl has balanced #if blocks")
+    preprocess(&RAYMARCH_WGSL, &|name| enabled(f, name, true)).expect("shaders/raymarch.wgsl has balanced #if blocks")
 }
 
 /// `src` with feature `name`'s code deleted: its `// #if name` blocks removed (their `#else`
@@ -260,39 +148,18 @@ pub fn strip_feature(src: &str, name: &str) -> String {
 }
 
 /// The ray marcher's WGSL for `f` from a source without feature `name` ([`strip_feature`]).
-pub fn raymarch_source_without(f: &Features, name: &str) -> String {
-    preprocess(&strip_feature(RAYMARCH_WGSL, name), &|n| n == "RAYMARCH" || f.has(n))
+pub fn raymarch_source_without(f: &Features, feature: Feature) -> String {
+    preprocess(&strip_feature(&RAYMARCH_WGSL, feature.name()), &|n| enabled(f, n, true))
         .expect("shaders/raymarch.wgsl has balanced #if blocks")
 }
 
 /// The WGSL of the texture-slicing renderer for a feature set: the ray marcher's classification
 /// and shading (without its compute entry point) followed by shaders/slices.wgsl.
 pub fn slices_source(f: &Features) -> String {
-    let enabled = |name: &str| name != "RAYMARCH" && f.has(name);
-    let mut s = preprocess(RAYMARCH_WGSL, &enabled).expect("shaders/raymarch.wgsl has balanced #if blocks");
+    let enabled = |name: &str| enabled(f, name, false);
+    let mut s = preprocess(&RAYMARCH_WGSL, &enabled).expect("shaders/raymarch.wgsl has balanced #if blocks");
     s.push_str(&preprocess(SLICES_WGSL, &enabled).expect("shaders/slices.wgsl has balanced #if blocks"));
     s
-}
-
-/// The feature set of a frame for the slicing renderer: the ray marcher's, less what slices
-/// cannot do (refused by name, never substituted).
-pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
-    let f = Features::of(p)?;
-    if !f.has("MODEL_INTEGRAL") {
-        return Err(Unsupported(format!("the slicing renderer composites emission and absorption; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
-    }
-    if f.has("SCATTER") {
-        return Err(Unsupported(format!("the slicing renderer does not scatter light; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
-    }
-    if f.has("PREINT") {
-        return Err(Unsupported("the slicing renderer classifies each slice on its own; it does not support pre-integrated classification (use --renderer gpu or cpu)".into()));
-    }
-    if f.has("GASEOUS") {
-        return Err(Unsupported(
-            "the slicing renderer does not support Blinn's gaseous shading (use --renderer gpu or cpu)".into(),
-        ));
-    }
-    Ok(f)
 }
 
 /// Every feature name the shader tests.
@@ -308,32 +175,44 @@ pub fn feature_names() -> Vec<String> {
     v
 }
 
-/// A switchable shader feature: its shader name, its label and what switches it on or off.
-pub type Switch = (&'static str, &'static str, fn(&mut RenderParams, bool));
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// The switchable shader features.
-pub fn switchable() -> Vec<Switch> {
-    use crate::render::params::ShadingModel;
-    vec![
-        ("BOUNDARY", "boundary enhancement", |p, on| p.illustration.boundary = on),
-        ("SILHOUETTE", "silhouettes", |p, on| p.illustration.silhouette = on),
-        ("FADING", "oriented fading", |p, on| p.illustration.oriented_fading = on),
-        ("BCOLOR", "boundary colour", |p, on| p.illustration.boundary_color = on),
-        ("DISTANCE", "distance colour", |p, on| {
-            p.illustration.distance_color = on
-        }),
-        ("HALOS", "halos", |p, on| p.illustration.halos = on),
-        ("TONE", "tone shading", |p, on| p.illustration.tone = on),
-        ("PHONG", "Blinn–Phong", |p, on| {
-            p.shading.model = if on {
-                ShadingModel::BlinnPhong
-            } else {
-                ShadingModel::None
-            }
-        }),
-        ("JITTER", "jitter", |p, on| p.quality.jitter = on),
-        ("EARLY_TERMINATION", "early termination", |p, on| {
-            p.quality.early_termination = if on { 0.02 } else { 0.0 }
-        }),
-    ]
+    #[test]
+    fn every_library_file_is_in_the_table_and_included_exactly_once() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders/lib");
+        let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| format!("lib/{}", e.unwrap().file_name().to_string_lossy()))
+            .collect();
+        on_disk.sort();
+        let mut listed: Vec<String> = LIBRARY.iter().map(|(p, _)| p.to_string()).collect();
+        listed.sort();
+        assert!(!listed.is_empty());
+        assert_eq!(on_disk, listed, "shaders/lib and compose::LIBRARY differ");
+        let mut includes = RAYMARCH_ENTRY.to_string() + SLICES_WGSL;
+        for (_, text) in LIBRARY {
+            includes.push_str(text);
+        }
+        for (path, _) in LIBRARY {
+            let n = includes.matches(&format!("// #include \"{path}\"")).count();
+            assert_eq!(n, 1, "{path} is included {n} times");
+        }
+        // Each file's first line says what it holds, and the resolved source keeps every line.
+        for (path, text) in LIBRARY {
+            assert!(
+                text.starts_with(&format!("// shaders/{path}: ")),
+                "{path} lacks its header"
+            );
+            assert!(RAYMARCH_WGSL.contains(text.lines().nth(1).unwrap()));
+        }
+    }
+
+    #[test]
+    fn an_include_outside_the_library_is_an_error_naming_it() {
+        let e = resolve_includes("a\n// #include \"lib/nothing.wgsl\"\nb\n").unwrap_err();
+        assert!(e.contains("lib/nothing.wgsl"), "{e}");
+        assert_eq!(resolve_includes("a\nb\n").unwrap(), "a\nb\n");
+    }
 }

@@ -7,6 +7,7 @@ mod bindings;
 pub mod compose;
 mod context;
 pub mod display;
+pub mod features;
 pub mod options;
 mod raymarcher;
 mod readback;
@@ -18,8 +19,8 @@ mod upload;
 
 use crate::transfer::lut::ClassTable;
 pub(crate) use bindings::*;
-pub use compose::{Features, Unsupported};
 pub use context::*;
+pub use features::{Feature, Features, Unsupported};
 pub use options::{AdapterChoice, FilterChoice, GpuOptions};
 pub use raymarcher::*;
 pub(crate) use readback::*;

@@ -1,7 +1,8 @@
 //! The compute ray marcher: a pipeline per shader variant (cached), the frame's uploads and tables,
 //! tiled dispatches with progressive passes for path tracing, and the readback of the image.
 
-use super::compose::{self, Features};
+use super::compose;
+use super::features::{Feature, Features};
 use super::*;
 use crate::render::params::RenderParams;
 use crate::render::scene::Scene;
@@ -16,7 +17,7 @@ pub struct RayMarcher {
     pub volumes: Volumes,
     /// A feature whose code is deleted from the WGSL before composition, as in a build that
     /// never had it (the feature-cost benchmark's baseline).
-    without: Option<String>,
+    without: Option<Feature>,
     /// Skip empty bricks where the frame allows it (on by default; off to measure or check it).
     pub skip_empty: bool,
     /// Whether the classification table goes in a uniform buffer where [`lut_uniform`] allows.
@@ -52,18 +53,18 @@ impl RayMarcher {
 
     /// A ray marcher built from a shader source with `feature`'s code deleted (its `// #if`
     /// blocks removed before composition): the renderer as if the feature had never been written.
-    pub fn without_feature(feature: &str) -> RayMarcher {
+    pub fn without_feature(feature: Feature) -> RayMarcher {
         RayMarcher {
-            without: Some(feature.to_string()),
+            without: Some(feature),
             ..RayMarcher::new()
         }
     }
 
     fn pipeline(&mut self, ctx: &GpuContext, f: &Features) -> &(wgpu::ComputePipeline, wgpu::BindGroupLayout) {
-        let without = self.without.clone();
+        let without = self.without;
         self.pipelines.entry(f.clone()).or_insert_with(|| {
-            let src = match &without {
-                Some(name) => compose::raymarch_source_without(f, name),
+            let src = match without {
+                Some(feature) => compose::raymarch_source_without(f, feature),
                 None => compose::raymarch_source(f),
             };
             let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -73,7 +74,7 @@ impl RayMarcher {
             let compute = wgpu::ShaderStages::COMPUTE;
             let mut entries = shared_layout(f, compute, compute);
             entries.push(layout_entry(
-                3,
+                Feature::RAYMARCH.slot(),
                 compute,
                 wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Storage { read_only: false },
@@ -81,14 +82,14 @@ impl RayMarcher {
                     min_binding_size: None,
                 },
             ));
-            if f.has("SKIP") {
-                let ty = if f.has("SKIP_UNIFORM") {
+            if f.has(Feature::SKIP) {
+                let ty = if f.has(Feature::SKIP_UNIFORM) {
                     wgpu::BufferBindingType::Uniform
                 } else {
                     wgpu::BufferBindingType::Storage { read_only: true }
                 };
                 entries.push(layout_entry(
-                    8,
+                    Feature::SKIP.slot(),
                     compute,
                     wgpu::BindingType::Buffer {
                         ty,
@@ -102,14 +103,14 @@ impl RayMarcher {
                 has_dynamic_offset: false,
                 min_binding_size: None,
             };
-            if f.has("PHASE") {
-                entries.push(layout_entry(9, compute, storage));
+            if f.has(Feature::PHASE) {
+                entries.push(layout_entry(Feature::PHASE.slot(), compute, storage));
             }
-            if f.has("PREINT") {
-                entries.push(layout_entry(10, compute, storage));
+            if f.has(Feature::PREINT) {
+                entries.push(layout_entry(Feature::PREINT.slot(), compute, storage));
             }
-            if f.has("PACKED") {
-                entries.push(layout_entry(11, compute, storage));
+            if f.has(Feature::PACKED) {
+                entries.push(layout_entry(Feature::PACKED.slot(), compute, storage));
             }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("raymarch"),
@@ -163,7 +164,7 @@ impl RayMarcher {
         height: usize,
         progress: &mut dyn FnMut(&Image, u32) -> bool,
     ) -> Result<Image, GpuError> {
-        let f = Features::of(p)?.with("HW_FILTER", ctx.exact_filtering);
+        let f = Features::of(p)?.with(Feature::HW_FILTER, ctx.exact_filtering);
         let (lo, hi) = scene.value_range();
         let table = ClassTable::of(p, lo, hi);
         // Skipping empty bricks changes no sample that counts (see `skip_applies`).
@@ -174,22 +175,22 @@ impl RayMarcher {
             })
             .flatten();
         let f = f
-            .with("SKIP", occupancy.is_some())
-            .with("SKIP_UNIFORM", occupancy.as_ref().is_some_and(|o| o.1));
+            .with(Feature::SKIP, occupancy.is_some())
+            .with(Feature::SKIP_UNIFORM, occupancy.as_ref().is_some_and(|o| o.1));
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let packed = self.volumes.packed(ctx, scene, &f);
         let f = match &packed {
             Some((_, bits, _)) => f
-                .with("PACKED", true)
-                .with("PACKED8", *bits == 8)
-                .with("PACKED16", *bits == 16),
+                .with(Feature::PACKED, true)
+                .with(Feature::PACKED8, *bits == 8)
+                .with(Feature::PACKED16, *bits == 16),
             None => f,
         };
         let f = f
-            .with("LUT_UNIFORM", self.lut_uniform && lut_uniform(ctx, &table))
-            .with("LUT_EVEN", table.even);
-        let lut_buf = lut_buffer(ctx, &table, f.has("LUT_UNIFORM"));
+            .with(Feature::LUT_UNIFORM, self.lut_uniform && lut_uniform(ctx, &table))
+            .with(Feature::LUT_EVEN, table.even);
+        let lut_buf = lut_buffer(ctx, &table, f.has(Feature::LUT_UNIFORM));
         let storage = |label: &str, bytes: &[u8]| {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(label),
@@ -197,8 +198,8 @@ impl RayMarcher {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
-        let path = f.has("MODEL_PATH");
-        let phase = f.has("PHASE").then(|| {
+        let path = f.has(Feature::MODEL_PATH);
+        let phase = f.has(Feature::PHASE).then(|| {
             let mut t = phase_table(p);
             if path {
                 t.extend(phase_inverse_cdf(p));
@@ -206,7 +207,7 @@ impl RayMarcher {
             storage("phase", bytemuck::cast_slice(&t))
         });
         let preint = f
-            .has("PREINT")
+            .has(Feature::PREINT)
             .then(|| storage("pre-integration", bytemuck::cast_slice(&preint_table(p, scene))));
         let (pipeline, bgl) = {
             let (pl, bgl) = self.pipeline(ctx, &f);
@@ -278,33 +279,33 @@ impl RayMarcher {
                     &lut_buf,
                     up.grads.as_ref(),
                     up.halos.as_ref(),
-                    f.has("HW_FILTER").then_some(&ctx.linear),
+                    f.has(Feature::HW_FILTER).then_some(&ctx.linear),
                 );
                 entries.push(wgpu::BindGroupEntry {
-                    binding: 3,
+                    binding: Feature::RAYMARCH.slot(),
                     resource: out.as_entire_binding(),
                 });
                 if let Some((o, _)) = &occupancy {
                     entries.push(wgpu::BindGroupEntry {
-                        binding: 8,
+                        binding: Feature::SKIP.slot(),
                         resource: o.as_entire_binding(),
                     });
                 }
                 if let Some(b) = &phase {
                     entries.push(wgpu::BindGroupEntry {
-                        binding: 9,
+                        binding: Feature::PHASE.slot(),
                         resource: b.as_entire_binding(),
                     });
                 }
                 if let Some(b) = &preint {
                     entries.push(wgpu::BindGroupEntry {
-                        binding: 10,
+                        binding: Feature::PREINT.slot(),
                         resource: b.as_entire_binding(),
                     });
                 }
                 if let Some((b, _, _)) = &packed {
                     entries.push(wgpu::BindGroupEntry {
-                        binding: 11,
+                        binding: Feature::PACKED.slot(),
                         resource: b.as_entire_binding(),
                     });
                 }

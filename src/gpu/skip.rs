@@ -1,12 +1,12 @@
 //! Empty-space skipping: which bricks a frame's transfer function leaves empty, as one bit a brick
 //! for the shader, and when skipping pays.
 
-use super::compose::Features;
+use super::features::{Feature, Features};
 use super::*;
 use crate::render::scene::Scene;
 
-/// Voxels per brick edge of the empty-space-skipping grid (keep in sync with `BRICK` in
-/// shaders/raymarch.wgsl).
+/// Voxels per brick edge of the empty-space-skipping grid (the shaders' `BRICK`, written into
+/// them by `compose::prelude`).
 pub const BRICK: usize = 8;
 
 /// Skipping pays for its one extra load a sample only where this fraction of the bricks
@@ -24,7 +24,7 @@ const ENTRY_MARGIN: f64 = 1.0 / 16.0;
 pub fn skip_applies(f: &Features) -> bool {
     // A pre-integrated segment reaches the next sample, which may lie outside the brick.
     // A tricubic sample reads two voxels around it, past the bricks' halo of one.
-    f.has("MODEL_INTEGRAL") && !f.has("HALOS") && !f.has("PREINT") && !f.has("TRICUBIC")
+    f.has(Feature::MODEL_INTEGRAL) && !f.has(Feature::HALOS) && !f.has(Feature::PREINT) && !f.has(Feature::TRICUBIC)
 }
 
 /// The min/max bricks of a scene for skipping, with a halo of one voxel: trilinear and
@@ -43,7 +43,7 @@ pub fn occupancy_bits(occupancy: &[u8]) -> Vec<u32> {
     words
 }
 
-/// Words of the occupancy bits in a uniform buffer (`SKIP_UNIFORM` in shaders/raymarch.wgsl):
+/// Words of the occupancy bits in a uniform buffer (`SKIP_UNIFORM` in shaders/lib/skip.wgsl):
 /// 64 KiB, 524 288 bricks (a volume of 512 × 512 × 1024 voxels).
 pub const SKIP_UNIFORM_WORDS: usize = 16384;
 

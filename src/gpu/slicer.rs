@@ -3,7 +3,8 @@
 //! into an Rgba16Float target (back to front: One, OneMinusSrcAlpha; front to back:
 //! OneMinusDstAlpha, One), with opacity corrected for the slice spacing along each ray.
 
-use super::compose::{self, Features};
+use super::compose;
+use super::features::{self, Feature, Features};
 use super::{GpuContext, GpuError, Volumes, MAX_TILE};
 use crate::render::camera::{dot, View, V3};
 use crate::render::params::{Compositing, Projection, RenderParams};
@@ -35,9 +36,9 @@ enum Blend {
 
 impl Blend {
     fn of(f: &Features, p: &RenderParams) -> Blend {
-        if f.has("MODEL_EMISSION") {
+        if f.has(Feature::MODEL_EMISSION) {
             Blend::Add
-        } else if f.has("MODEL_ABSORPTION") {
+        } else if f.has(Feature::MODEL_ABSORPTION) {
             Blend::Absorb
         } else if p.optics.compositing == Compositing::BackToFront {
             Blend::BackToFront
@@ -233,11 +234,11 @@ impl Slicer {
         width: usize,
         height: usize,
     ) -> Result<Image, GpuError> {
-        let f = compose::slices_features(p)?.with("HW_FILTER", ctx.exact_filtering);
+        let f = features::slices_features(p)?.with(Feature::HW_FILTER, ctx.exact_filtering);
         let blend = Blend::of(&f, p);
         let (lo, hi) = scene.value_range();
         let table = super::ClassTable::of(p, lo, hi);
-        let f = f.with("LUT_EVEN", table.even);
+        let f = f.with(Feature::LUT_EVEN, table.even);
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let lut_buf = super::lut_buffer(ctx, &table, false);
@@ -289,7 +290,7 @@ impl Slicer {
                     &lut_buf,
                     up.grads.as_ref(),
                     up.halos.as_ref(),
-                    f.has("HW_FILTER").then_some(&ctx.linear),
+                    f.has(Feature::HW_FILTER).then_some(&ctx.linear),
                 );
                 entries.push(wgpu::BindGroupEntry {
                     binding: 6,
@@ -413,7 +414,7 @@ pub fn render(
     width: usize,
     height: usize,
 ) -> Result<(Image, Option<String>), GpuError> {
-    compose::slices_features(p)?;
+    features::slices_features(p)?;
     let ctx = GpuContext::new(options)?;
     let (scene, notice) = super::gpu_scene(&ctx, vol, t, p, width, height);
     Ok((Slicer::new().render(&ctx, &scene, p, width, height)?, notice))

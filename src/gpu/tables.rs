@@ -72,7 +72,7 @@ pub fn phase_inverse_cdf(p: &RenderParams) -> Vec<f32> {
 }
 
 /// Entries of the classification table in a uniform buffer (`LUT_UNIFORM` in
-/// shaders/raymarch.wgsl): 64 KiB.
+/// shaders/lib/common.wgsl): 64 KiB.
 pub const LUT_UNIFORM_ENTRIES: usize = 4096;
 
 /// Whether `table` goes in a uniform buffer: where it fits, on a CPU device (lavapipe), whose

@@ -1,5 +1,5 @@
 //! The uniform block of the ray marcher. Keep in sync with `struct Uniforms` in
-//! `shaders/raymarch.wgsl`; a test checks the size against naga's layout of the WGSL struct.
+//! `shaders/lib/common.wgsl`; a test checks the size against naga's layout of the WGSL struct.
 
 use crate::render::params::{Projection, RenderParams};
 use crate::render::scene::Scene;

@@ -1,7 +1,7 @@
 //! A scene's data on the device: the values texture in the samples' own width where that is exact,
 //! the packed values buffer, gradients and halo field, each uploaded once per scene and kept.
 
-use super::compose::{Features, Unsupported};
+use super::features::{Feature, Features, Unsupported};
 use super::*;
 use crate::render::scene::Scene;
 use rayon::prelude::*;
@@ -80,7 +80,7 @@ pub fn values_format(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> wgpu::
 }
 
 /// A scene's samples as the ray marcher's packed values buffer holds them (`packed_value` in
-/// shaders/raymarch.wgsl), one 32-bit word per voxel, x fastest: for 8-bit samples the codes at
+/// shaders/lib/sample.wgsl), one 32-bit word per voxel, x fastest: for 8-bit samples the codes at
 /// (x, y), (x + 1, y), (x, y + 1) and (x + 1, y + 1) of the voxel's slice, low byte first, so
 /// that a trilinear sample takes two loads; for 16-bit samples the codes at x and x + 1 (four
 /// loads); otherwise the f32 value (eight loads). Neighbours past a face repeat the face's
@@ -154,8 +154,8 @@ pub fn packed_applies(ctx: &GpuContext, scene: &Scene, f: &Features, force_f32: 
         PackedUse::Always => true,
     };
     wanted
-        && !f.has("TRICUBIC")
-        && !f.has("CLASS_PRE")
+        && !f.has(Feature::TRICUBIC)
+        && !f.has(Feature::CLASS_PRE)
         && bytes <= limits.max_storage_buffer_binding_size
         && bytes <= limits.max_buffer_size
 }
@@ -193,13 +193,13 @@ impl Volumes {
             )
             .create_view(&wgpu::TextureViewDescriptor::default())
         };
-        let key = (scene.id(), f.has("GRADIENTS"), self.force_f32);
+        let key = (scene.id(), f.has(Feature::GRADIENTS), self.force_f32);
         if self.uploaded.as_ref().map(|u| u.0) != Some(key) {
             let (format, bytes, value_map) = values_texel(ctx, scene, self.force_f32);
             let values = make("values", format, &bytes);
             // The gradient in xyz and the value (data units) in w: a shaded sample reads both with
-            // one trilinear sample (`value_and_gradient` in shaders/raymarch.wgsl).
-            let grads = f.has("GRADIENTS").then(|| {
+            // one trilinear sample (`value_and_gradient` in shaders/lib/sample.wgsl).
+            let grads = f.has(Feature::GRADIENTS).then(|| {
                 let g = scene.gradients().map(|g| g.data.as_slice());
                 let texels: Vec<[f32; 4]> = scene
                     .values()
@@ -224,7 +224,7 @@ impl Volumes {
                 },
             ));
         }
-        let halos = f.has("HALOS").then(|| {
+        let halos = f.has(Feature::HALOS).then(|| {
             let h = scene
                 .halo()
                 .map(|h| h.to_vec())

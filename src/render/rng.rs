@@ -31,7 +31,7 @@ impl Pcg {
     }
 }
 
-/// The PCG hash of one 32-bit word (shared with `shaders/raymarch.wgsl`, which computes the same).
+/// The PCG hash of one 32-bit word (shared with `shaders/lib/common.wgsl`, which computes the same).
 #[inline]
 pub fn pcg_hash(v: u32) -> u32 {
     let state = v.wrapping_mul(747796405).wrapping_add(2891336453);

@@ -124,7 +124,7 @@ pub fn aligned_cells(knots: &[f64], lo: f64, hi: f64, least: usize, most: usize)
 /// gradient-opacity modulation it is `separable`, and a table of γ(|∇f|) over normalised |∇f| ∈
 /// [0, 1] in `ng` cells follows, in the α. Where every knot of both lies on a cell boundary
 /// ([`aligned_cells`]), each table is `even`: its n + 1 boundary values alone, read linearly
-/// (`LUT_EVEN` in shaders/raymarch.wgsl, two loads a read instead of three). A 2D function is `nv`
+/// (`LUT_EVEN` in shaders/lib/classify.wgsl, two loads a read instead of three). A 2D function is `nv`
 /// values by `ng` gradient magnitudes (read bilinearly, value fastest). For a plain 1D function
 /// `ng` is 0.
 #[derive(Clone, Debug, PartialEq)]

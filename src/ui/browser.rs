@@ -154,7 +154,7 @@ impl Browser {
                     let p = &p.params;
                     let on_gpu = gpu
                         .as_ref()
-                        .filter(|_| crate::gpu::compose::Features::of(p).is_ok())
+                        .filter(|_| crate::gpu::features::Features::of(p).is_ok())
                         .and_then(|ctx| {
                             let scene = match scenes.entry(Arc::as_ptr(volume) as usize) {
                                 std::collections::hash_map::Entry::Occupied(e) => {

@@ -6,7 +6,8 @@
 use crate::support::device::device;
 use crate::support::images::assert_images_close;
 use crate::support::open_ras as open;
-use volstudio::gpu::compose::{self, Features};
+use volstudio::gpu::compose;
+use volstudio::gpu::features::{self, Feature, Features};
 use volstudio::gpu::uniforms::Uniforms;
 use volstudio::gpu::{GpuContext, RayMarcher};
 use volstudio::preset::Preset;
@@ -211,7 +212,7 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
         } else {
             vec![false]
         };
-        let packs: &[u32] = if f.has("TRICUBIC") || f.has("CLASS_PRE") {
+        let packs: &[u32] = if f.has(Feature::TRICUBIC) || f.has(Feature::CLASS_PRE) {
             &[0]
         } else {
             &[0, 8, 16, 32]
@@ -223,17 +224,17 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
                     // values and with the texture units' filter, in a storage buffer otherwise;
                     // a 1D table even or knotted, each in either buffer.
                     let lut_uniform = bits == 8 || (bits == 0 && hw);
-                    let even = (hw != (bits == 8)) && (!f.has("TF2D") || f.has("TF_SEPARABLE"));
+                    let even = (hw != (bits == 8)) && (!f.has(Feature::TF2D) || f.has(Feature::TF_SEPARABLE));
                     seen.insert(
                         f.clone()
-                            .with("HW_FILTER", hw)
-                            .with("SKIP", skip)
-                            .with("SKIP_UNIFORM", skip && lut_uniform)
-                            .with("PACKED", bits > 0)
-                            .with("PACKED8", bits == 8)
-                            .with("PACKED16", bits == 16)
-                            .with("LUT_UNIFORM", lut_uniform)
-                            .with("LUT_EVEN", even),
+                            .with(Feature::HW_FILTER, hw)
+                            .with(Feature::SKIP, skip)
+                            .with(Feature::SKIP_UNIFORM, skip && lut_uniform)
+                            .with(Feature::PACKED, bits > 0)
+                            .with(Feature::PACKED8, bits == 8)
+                            .with(Feature::PACKED16, bits == 16)
+                            .with(Feature::LUT_UNIFORM, lut_uniform)
+                            .with(Feature::LUT_EVEN, even),
                     );
                 }
             }

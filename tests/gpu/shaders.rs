@@ -10,8 +10,10 @@ fn every_composed_shader_variant_parses_and_validates() {
         validate(&compose::raymarch_source(f));
     }
     // Every feature name in the shader is exercised by some variant.
-    let used: std::collections::BTreeSet<String> =
-        seen.iter().flat_map(|f| f.0.iter().map(|s| s.to_string())).collect();
+    let used: std::collections::BTreeSet<String> = seen
+        .iter()
+        .flat_map(|f| f.0.iter().map(|s| s.name().to_string()))
+        .collect();
     for name in compose::feature_names() {
         if name != "CLASS_PRE" || used.contains("CLASS_PRE") {
             assert!(used.contains(&name), "no variant enables {name}");
@@ -295,11 +297,11 @@ fn no_branch_of_any_shader_variant_is_decided_by_the_uniforms_alone() {
         .map(|f| (format!("{:?}", f.0), compose::raymarch_source(f)))
         .collect();
     for p in variants() {
-        if let Ok(f) = compose::slices_features(&p) {
+        if let Ok(f) = features::slices_features(&p) {
             for hw in [false, true] {
                 shaders.push((
                     format!("slices {:?}", f.0),
-                    compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw)),
+                    compose::slices_source(&f.clone().with(Feature::HW_FILTER, hw).with(Feature::LUT_EVEN, hw)),
                 ));
             }
         }
@@ -336,7 +338,7 @@ fn uniform_mirror_matches_nagas_layout() {
     assert_eq!(
         *span as usize,
         std::mem::size_of::<Uniforms>(),
-        "keep src/gpu/uniforms.rs in sync with shaders/raymarch.wgsl"
+        "keep src/gpu/uniforms.rs in sync with shaders/lib/common.wgsl"
     );
     assert_eq!(members.len(), 29);
     assert_eq!(
@@ -431,28 +433,28 @@ fn a_feature_off_composes_the_shader_of_a_build_without_it() {
     // The feature-cost benchmark's premise, checked for every switchable feature: the variant
     // with the feature off is byte for byte the shader composed from a source with the feature's
     // code deleted (and that source no longer mentions it).
-    for (name, label, set) in compose::switchable() {
+    for (feature, label, set) in features::switchable() {
         let mut p = RenderParams::default();
         set(&mut p, false);
         let f = Features::of(&p).unwrap();
-        let stripped = compose::strip_feature(compose::RAYMARCH_WGSL, name);
+        let stripped = compose::strip_feature(&compose::RAYMARCH_WGSL, feature.name());
         assert!(
-            !stripped.contains(&format!("#if {name}")),
+            !stripped.contains(&format!("#if {}", feature.name())),
             "{label}: still in the stripped source"
         );
         assert_eq!(
             compose::raymarch_source(&f),
-            compose::raymarch_source_without(&f, name),
+            compose::raymarch_source_without(&f, feature),
             "{label}: off ≠ built without"
         );
         set(&mut p, true);
         let on = Features::of(&p).unwrap();
         assert_ne!(
             compose::raymarch_source(&on),
-            compose::raymarch_source_without(&on, name),
+            compose::raymarch_source_without(&on, feature),
             "{label}: on must differ from without"
         );
-        validate(&compose::raymarch_source_without(&on, name));
+        validate(&compose::raymarch_source_without(&on, feature));
     }
 }
 
@@ -460,10 +462,11 @@ fn a_feature_off_composes_the_shader_of_a_build_without_it() {
 fn every_slicing_variant_parses_and_validates() {
     let mut count = 0;
     for p in variants() {
-        match compose::slices_features(&p) {
+        match features::slices_features(&p) {
             Ok(f) => {
                 for hw in [false, true] {
-                    let src = compose::slices_source(&f.clone().with("HW_FILTER", hw).with("LUT_EVEN", hw));
+                    let src =
+                        compose::slices_source(&f.clone().with(Feature::HW_FILTER, hw).with(Feature::LUT_EVEN, hw));
                     assert!(
                         !src.contains("@compute"),
                         "the slicer's shader carries the ray marcher's entry point"

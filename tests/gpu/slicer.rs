@@ -16,7 +16,7 @@ fn slicing_is_as_accurate_as_ray_marching() {
     let (w, h) = (40, 40);
     let mut count = 0;
     for (i, mut p) in variants().into_iter().enumerate() {
-        if compose::slices_features(&p).is_err() {
+        if features::slices_features(&p).is_err() {
             continue;
         }
         p.camera.distance = 5.0;

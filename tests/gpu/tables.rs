@@ -73,7 +73,7 @@ fn the_classification_table_in_a_uniform_buffer_changes_no_pixel() {
     let mut uniform = 0;
     for p in variants() {
         let Ok(f) = Features::of(&p) else { continue };
-        if f.has("MODEL_PATH") {
+        if f.has(Feature::MODEL_PATH) {
             continue; // Monte Carlo: compared statistically elsewhere
         }
         let scene = Scene::new(&v, 0, &p, 24, 20);
@@ -116,7 +116,7 @@ fn the_classification_table_in_a_uniform_buffer_changes_no_pixel() {
 }
 
 /// A 1D table of `n` cells from entry `base` read at x ∈ [0, 1] as the shader's `knotted`
-/// (shaders/raymarch.wgsl) reads it, from the layout `gpu::knotted` and `ClassTable` document,
+/// (shaders/lib/classify.wgsl) reads it, from the layout `gpu::knotted` and `ClassTable` document,
 /// in f64.
 fn read_table(t: &volstudio::transfer::lut::ClassTable, base: usize, n: usize, x: f64) -> [f64; 4] {
     let e = &t.entries;
