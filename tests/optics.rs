@@ -3,6 +3,7 @@
 //! functions and Blinn (§5), the illustration terms (§6), convergence orders.
 
 use crate::support::assert_close;
+use glam::DVec3;
 use volstudio::optics::illustration as il;
 use volstudio::optics::phase::Phase;
 use volstudio::optics::*;
@@ -350,26 +351,23 @@ fn illustration_terms_match_spec_values_and_identities() {
     );
     let c = il::distance_blend([1.0, 0.5, 0.0], [0.0, 0.0, 1.0], 1.0, 0.5, 0.25);
     assert_eq!(c, [0.5, 0.25, 0.5], "d = 0.25, k_ds 1, k_de 0.5 → half way");
-    let l = [0.0, 0.0, 1.0];
-    let t = |n| il::tone_light([0.0; 3], n, l, 1.0, 0.6, 0.3, 0.3);
+    let l = DVec3::new(0.0, 0.0, 1.0);
+    let t = |n: [f64; 3]| il::tone_light([0.0; 3], n.into(), l, 1.0, 0.6, 0.3, 0.3);
     assert_eq!(t([0.0, 0.0, 1.0]), [0.3, 0.3, 0.0], "n = L: warm");
     assert_eq!(t([0.0, 0.0, -1.0]), [0.0, 0.0, 0.3], "n = −L: cool");
     assert_eq!(t([1.0, 0.0, 0.0]), [0.15, 0.15, 0.15], "n ⟂ L: the mean");
     // Halo: one neighbour at distance 1, gradient pointing at P_i, ⟂ V, |∇f(P_i)| = 0 → 1.
     for (hpe, hse) in [(1.0, 2.0), (0.3, 7.0), (0.0, 0.0)] {
-        let h = il::halo(
-            il::halo_neighbour([1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], hpe, hse),
-            0.0,
-        );
+        let h = il::halo(il::halo_neighbour(DVec3::X, DVec3::X, DVec3::Z, hpe, hse), 0.0);
         assert_close(h, 1.0, 1e-12, "halo oracle");
     }
     assert_eq!(
-        il::halo_neighbour([1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1.0, 1.0),
+        il::halo_neighbour(DVec3::X, -DVec3::X, DVec3::Z, 1.0, 1.0),
         0.0,
         "pointing away"
     );
     assert_eq!(
-        il::halo_neighbour([1.0, 0.0, 0.0], [0.0; 3], [0.0, 0.0, 1.0], 1.0, 1.0),
+        il::halo_neighbour(DVec3::X, DVec3::ZERO, DVec3::Z, 1.0, 1.0),
         0.0,
         "never the sample itself"
     );

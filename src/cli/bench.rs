@@ -302,7 +302,7 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     let gpu_med = (!gpu_times.is_empty()).then(|| median(&mut gpu_times));
     // Samples per frame: rays × (diagonal / step), an upper bound for rays through the box.
     let scene = Scene::new(&vol, 0, &preset.params, w, h);
-    let diag = 2.0 * (scene.half_extents().iter().map(|x| x * x).sum::<f64>()).sqrt();
+    let diag = 2.0 * (scene.half_extents().to_array().iter().map(|x| x * x).sum::<f64>()).sqrt();
     let samples = (w * h) as f64 * diag / scene.step();
     // The first frame (the preset's own view) against the converged reference of that view.
     let accuracy = match (a.accuracy, &first_image) {

@@ -6,10 +6,11 @@
 use super::compose;
 use super::features::{self, Feature, Features};
 use super::{GpuContext, GpuError, Volumes, MAX_TILE};
-use crate::render::camera::{dot, View, V3};
+use crate::render::camera::{View, V3};
 use crate::render::params::{Compositing, Projection, RenderParams};
 use crate::render::scene::Scene;
 use crate::render::Image;
+use glam::DVec3;
 use std::collections::HashMap;
 use wgpu::util::DeviceExt;
 
@@ -77,9 +78,9 @@ pub struct Slicer {
 pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> Vec<[f32; 3]> {
     let f = view.forward;
     let corners: Vec<V3> = (0..8)
-        .map(|b| [0, 1, 2].map(|k| if b >> k & 1 == 1 { half[k] } else { -half[k] }))
+        .map(|b| DVec3::from([0, 1, 2].map(|k| if b >> k & 1 == 1 { half[k] } else { -half[k] })))
         .collect();
-    let depth = |x: V3| dot(f, x) - dot(f, view.eye);
+    let depth = |x: V3| f.dot(x) - f.dot(view.eye);
     let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| {
         (a.min(depth(c)), b.max(depth(c)))
     });
@@ -109,7 +110,9 @@ pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> V
             let (da, db) = (depth(corners[a]) - s, depth(corners[b]) - s);
             if (da <= 0.0) != (db <= 0.0) {
                 let t = da / (da - db);
-                poly.push([0, 1, 2].map(|k| corners[a][k] + (corners[b][k] - corners[a][k]) * t));
+                poly.push(DVec3::from(
+                    [0, 1, 2].map(|k| corners[a][k] + (corners[b][k] - corners[a][k]) * t),
+                ));
             }
         }
         if poly.len() < 3 {
@@ -120,13 +123,13 @@ pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> V
             .fold([0.0; 3], |acc, p| [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]])
             .map(|x| x / poly.len() as f64);
         let angle = |p: &V3| {
-            let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
-            dot(d, view.up).atan2(dot(d, view.right))
+            let d = DVec3::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+            d.dot(view.up).atan2(d.dot(view.right))
         };
         poly.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
         for k in 1..poly.len() - 1 {
             for p in [poly[0], poly[k], poly[k + 1]] {
-                tris.push(p.map(|x| x as f32));
+                tris.push(p.to_array().map(|x| x as f32));
             }
         }
     }

@@ -38,7 +38,8 @@ pub struct Uniforms {
     pub rows: [f32; 4],
 }
 
-fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
+fn v4(a: impl Into<[f64; 3]>, w: f64) -> [f32; 4] {
+    let a: [f64; 3] = a.into();
     [a[0] as f32, a[1] as f32, a[2] as f32, w as f32]
 }
 

@@ -3,10 +3,7 @@
 //! (toward the eye), `l` the unit light vector. Bases in [0, 1] are clamped before `safe_pow`.
 
 use super::safe_pow;
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
+use glam::DVec3;
 
 /// Boundary enhancement factor: k_gc + k_gs |∇f|^k_ge.
 pub fn boundary_factor(k_gc: f64, k_gs: f64, k_ge: f64, g: f64) -> f64 {
@@ -33,8 +30,8 @@ pub fn distance_blend(c: [f64; 3], c_b: [f64; 3], k_ds: f64, k_de: f64, d: f64) 
 /// Tone shading for one light of intensity `i` (SPEC §6.1): I_t + k_td I_o, with
 /// I_t = ((1 + n·L)/2) c_w + (1 − (1 + n·L)/2) c_c, c_w = (k_ty, k_ty, 0), c_c = (0, 0, k_tb),
 /// and I_o = i c_v (n·L) where n·L > 0. The gaseous term k_ta c_v is added once by [`tone`].
-pub fn tone_light(c_v: [f64; 3], n: [f64; 3], l: [f64; 3], i: f64, k_td: f64, k_ty: f64, k_tb: f64) -> [f64; 3] {
-    let nl = dot(n, l).clamp(-1.0, 1.0);
+pub fn tone_light(c_v: [f64; 3], n: DVec3, l: DVec3, i: f64, k_td: f64, k_ty: f64, k_tb: f64) -> [f64; 3] {
+    let nl = n.dot(l).clamp(-1.0, 1.0);
     let w = (1.0 + nl) / 2.0;
     let warm = [k_ty, k_ty, 0.0];
     let cool = [0.0, 0.0, k_tb];
@@ -43,15 +40,7 @@ pub fn tone_light(c_v: [f64; 3], n: [f64; 3], l: [f64; 3], i: f64, k_td: f64, k_
 }
 
 /// Tone shading over all lights: k_ta c_v + Σ (I_t + k_td I_o).
-pub fn tone(
-    c_v: [f64; 3],
-    n: [f64; 3],
-    lights: &[([f64; 3], f64)],
-    k_ta: f64,
-    k_td: f64,
-    k_ty: f64,
-    k_tb: f64,
-) -> [f64; 3] {
+pub fn tone(c_v: [f64; 3], n: DVec3, lights: &[(DVec3, f64)], k_ta: f64, k_td: f64, k_ty: f64, k_tb: f64) -> [f64; 3] {
     let mut c = c_v.map(|x| k_ta * x);
     for &(l, i) in lights {
         let t = tone_light(c_v, n, l, i, k_td, k_ty, k_tb);
@@ -74,14 +63,14 @@ pub fn boundary_hsv(c: [f64; 3], g: f64, k_bs: f64, k_bv: f64, k_be: f64) -> [f6
 
 /// The halo contribution of one neighbour at offset `d = P_i − P_n` (world units) with unit
 /// gradient `n_n`: (n_n · d/|d|)^k_hpe (1 − n_n·V)^k_hse / |d|², both bases clamped to [0, 1].
-pub fn halo_neighbour(n_n: [f64; 3], d: [f64; 3], v: [f64; 3], k_hpe: f64, k_hse: f64) -> f64 {
-    let r2 = dot(d, d);
+pub fn halo_neighbour(n_n: DVec3, d: DVec3, v: DVec3, k_hpe: f64, k_hse: f64) -> f64 {
+    let r2 = d.dot(d);
     if r2 <= 0.0 {
         return 0.0; // never the sample itself (SPEC §6.3)
     }
     let r = r2.sqrt();
-    let toward = (dot(n_n, d) / r).clamp(0.0, 1.0);
-    let view = (1.0 - dot(n_n, v)).clamp(0.0, 1.0);
+    let toward = (n_n.dot(d) / r).clamp(0.0, 1.0);
+    let view = (1.0 - n_n.dot(v)).clamp(0.0, 1.0);
     safe_pow(toward, k_hpe) * safe_pow(view, k_hse) / r2
 }
 

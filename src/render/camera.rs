@@ -1,48 +1,16 @@
 //! Camera rays from [`Camera`]: an orbit eye around the target with view-up +z.
 
 use super::params::{Camera, Projection};
+use glam::DVec3;
 
-pub type V3 = [f64; 3];
-
-#[inline]
-pub fn add(a: V3, b: V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-#[inline]
-pub fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-#[inline]
-pub fn scale(a: V3, s: f64) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-#[inline]
-pub fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-pub fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-#[inline]
-pub fn normalize(a: V3) -> V3 {
-    let n = dot(a, a).sqrt();
-    if n > 0.0 && n.is_finite() {
-        scale(a, 1.0 / n)
-    } else {
-        [0.0, 0.0, 1.0]
-    }
-}
+/// A point or direction in the world frame, in f64 (the CPU reference's precision).
+pub type V3 = DVec3;
 
 /// `n` turned toward the viewer direction `v` (two-sided lighting).
 #[inline]
 pub fn facing(n: V3, v: V3) -> V3 {
-    if dot(n, v) < 0.0 {
-        scale(n, -1.0)
+    if n.dot(v) < 0.0 {
+        n * -1.0
     } else {
         n
     }
@@ -67,16 +35,16 @@ impl View {
             c.azimuth_deg.to_radians(),
             c.elevation_deg.clamp(-89.999, 89.999).to_radians(),
         );
-        let dir = [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()];
+        let dir = DVec3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin());
         let distance = if c.distance.is_finite() && c.distance > 0.0 {
             c.distance
         } else {
             1.0
         };
-        let eye = add(c.target, scale(dir, distance));
-        let forward = scale(dir, -1.0);
-        let right = normalize(cross(forward, [0.0, 0.0, 1.0]));
-        let up = cross(right, forward);
+        let eye = DVec3::from(c.target) + dir * distance;
+        let forward = dir * -1.0;
+        let right = forward.cross(DVec3::Z).normalize_or(DVec3::Z);
+        let up = right.cross(forward);
         let half_height = match c.projection {
             Projection::Perspective => (c.fov_y_deg.clamp(1e-3, 179.0).to_radians() / 2.0).tan(),
             Projection::Orthographic => (c.ortho_height.abs().max(1e-9)) / 2.0,
@@ -99,23 +67,11 @@ impl View {
         let y = 1.0 - 2.0 * (py + 0.5) / height as f64;
         match self.projection {
             Projection::Perspective => {
-                let d = add(
-                    self.forward,
-                    add(
-                        scale(self.right, x * self.half_height),
-                        scale(self.up, y * self.half_height),
-                    ),
-                );
-                (self.eye, normalize(d))
+                let d = self.forward + ((self.right * (x * self.half_height)) + (self.up * (y * self.half_height)));
+                (self.eye, d.normalize_or(DVec3::Z))
             }
             Projection::Orthographic => {
-                let o = add(
-                    self.eye,
-                    add(
-                        scale(self.right, x * self.half_height),
-                        scale(self.up, y * self.half_height),
-                    ),
-                );
+                let o = self.eye + ((self.right * (x * self.half_height)) + (self.up * (y * self.half_height)));
                 (o, self.forward)
             }
         }
@@ -123,10 +79,7 @@ impl View {
 
     /// A view-space direction (x right, y up, z toward the eye) in world space.
     pub fn to_world(&self, d: V3) -> V3 {
-        normalize(add(
-            add(scale(self.right, d[0]), scale(self.up, d[1])),
-            scale(self.forward, -d[2]),
-        ))
+        (((self.right * d[0]) + (self.up * d[1])) + (self.forward * (-d[2]))).normalize_or(DVec3::Z)
     }
 }
 

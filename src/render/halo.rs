@@ -2,8 +2,9 @@
 //! the scene for every renderer.
 
 use crate::optics::{self, illustration as il};
-use crate::render::camera::{dot, scale, V3};
+use crate::render::camera::V3;
 use crate::render::scene::*;
+use glam::DVec3;
 use rayon::prelude::*;
 
 impl Scene {
@@ -16,7 +17,7 @@ impl Scene {
         };
         let [nx, ny, nz] = self.dims;
         let r = il.halo_radius_voxels.clamp(1, 8) as isize;
-        let v = scale(self.view.forward, -1.0);
+        let v = self.view.forward * -1.0;
         let gn = self.gnorm;
         let (k_hpe, k_hse) = (il.k_hpe, il.k_hse);
         // Per voxel as a neighbour: its unit gradient, normalised magnitude, and the factors of
@@ -26,18 +27,18 @@ impl Scene {
             .data
             .par_iter()
             .map(|q| {
-                let q = [q[0] as f64, q[1] as f64, q[2] as f64];
-                let m = dot(q, q).sqrt();
+                let q = DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64);
+                let m = q.dot(q).sqrt();
                 if m > 0.0 {
-                    let (n, gm) = (scale(q, 1.0 / m), (m / gn).clamp(0.0, 1.0));
+                    let (n, gm) = ((q * (1.0 / m)), (m / gn).clamp(0.0, 1.0));
                     let w = if gm > 0.0 {
-                        optics::safe_pow((1.0 - dot(n, v)).clamp(0.0, 1.0), k_hse) * gm
+                        optics::safe_pow((1.0 - n.dot(v)).clamp(0.0, 1.0), k_hse) * gm
                     } else {
                         0.0
                     };
                     (n, gm, w)
                 } else {
-                    ([0.0; 3], 0.0, 0.0)
+                    (DVec3::ZERO, 0.0, 0.0)
                 }
             })
             .collect();
@@ -49,16 +50,16 @@ impl Scene {
                     if (dx, dy, dz) == (0, 0, 0) {
                         continue;
                     }
-                    let d = [
+                    let d = DVec3::new(
                         -(dx as f64) * self.voxel_world[0],
                         -(dy as f64) * self.voxel_world[1],
                         -(dz as f64) * self.voxel_world[2],
-                    ];
-                    let r2 = dot(d, d);
+                    );
+                    let r2 = d.dot(d);
                     offsets.push((
                         [dx, dy, dz],
                         dx + nx as isize * (dy + ny as isize * dz),
-                        scale(d, 1.0 / r2.sqrt()),
+                        (d * (1.0 / r2.sqrt())),
                         1.0 / r2,
                     ));
                 }
@@ -82,7 +83,7 @@ impl Scene {
                     if w <= 0.0 {
                         continue;
                     }
-                    let toward = dot(nn, *dir);
+                    let toward = nn.dot(*dir);
                     if toward <= 0.0 && skip_away {
                         continue;
                     }

@@ -3,10 +3,11 @@
 //! the box, the step, the view and the lights. The CPU reference (`render::cpu`) and the GPU
 //! renderers both start from it, so they cannot drift apart.
 
-use crate::render::camera::{normalize, View, V3};
+use crate::render::camera::{View, V3};
 use crate::render::params::*;
 use crate::volume::gradient::{self, Gradients};
 use crate::volume::Volume;
+use glam::DVec3;
 use rayon::prelude::*;
 
 /// The most samples one ray takes (a guard against absurd step settings; validation keeps
@@ -46,7 +47,7 @@ pub struct Scene {
     /// Ray step in world units.
     pub(in crate::render) ds: f64,
     pub(in crate::render) view: View,
-    pub(in crate::render) lights: Vec<(V3, f64, V3)>,
+    pub(in crate::render) lights: Vec<(V3, f64, [f64; 3])>,
     /// (direction, intensity) of each light, as the tone-shading terms take them.
     pub(in crate::render) light_dirs: Vec<(V3, f64)>,
 }
@@ -152,8 +153,8 @@ impl Scene {
             grads: None,
             gnorm: 1.0,
             halo: None,
-            half,
-            voxel_world: vol.spacing.map(|s| s * world_scale),
+            half: half.into(),
+            voxel_world: vol.spacing.map(|s| s * world_scale).into(),
             ds: 0.0,
             view: View::new(&params.camera, width, height),
             lights: Vec::new(),
@@ -194,7 +195,7 @@ impl Scene {
             .or_else(|| self.grads.as_ref().map(|g| g.max_magnitude as f64))
             .filter(|g| *g > 0.0)
             .unwrap_or(1.0);
-        let min_voxel = self.voxel_world.iter().cloned().fold(f64::INFINITY, f64::min);
+        let min_voxel = self.voxel_world.to_array().into_iter().fold(f64::INFINITY, f64::min);
         self.ds = params.quality.step_voxels.clamp(1e-3, 1e3) * min_voxel;
         self.params = params.clone();
         self.halo = None;
@@ -223,9 +224,9 @@ impl Scene {
             .map(|l| {
                 (
                     if l.headlight {
-                        self.view.to_world(l.direction)
+                        self.view.to_world(l.direction.into())
                     } else {
-                        normalize(l.direction)
+                        DVec3::from(l.direction).normalize_or(DVec3::Z)
                     },
                     l.intensity,
                     l.color,
@@ -290,7 +291,7 @@ impl Scene {
     }
 
     /// Lights in world space: (direction toward the light, intensity, colour).
-    pub fn lights(&self) -> &[(V3, f64, V3)] {
+    pub fn lights(&self) -> &[(V3, f64, [f64; 3])] {
         &self.lights
     }
 

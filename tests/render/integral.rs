@@ -343,7 +343,7 @@ fn the_halo_field_is_the_sum_of_spec_neighbour_terms() {
                                 }
                                 let (n, gm) = unit(a as usize + nx * (b as usize + ny * c as usize));
                                 let d = [-(dx as f64) * vw[0], -(dy as f64) * vw[1], -(dz as f64) * vw[2]];
-                                sum += il::halo_neighbour(n, d, view, k_hpe, k_hse) * gm;
+                                sum += il::halo_neighbour(n.into(), d.into(), view, k_hpe, k_hse) * gm;
                             }
                         }
                     }

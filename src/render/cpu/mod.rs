@@ -17,12 +17,13 @@ mod scatter;
 mod shade;
 
 use crate::optics::{self, FrontToBack, Rgba};
-use crate::render::camera::{add, dot, intersect_box, normalize, scale, V3};
+use crate::render::camera::{intersect_box, V3};
 use crate::render::image::Image;
 use crate::render::params::*;
 use crate::render::rng::hash01;
 use crate::render::scene::*;
 use crate::volume::Volume;
+use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -97,7 +98,7 @@ impl Scene {
                     0usize,
                 );
                 for i in 0..n {
-                    let v = self.value(add(o, scale(d, sample_t(i))));
+                    let v = self.value(o + (d * sample_t(i)));
                     if self.classify_value(v, 0.0).1 <= 0.0 {
                         continue;
                     }
@@ -151,11 +152,11 @@ impl Scene {
                     // shading and scattering are at its middle. Pre-integration reads the values
                     // at both ends.
                     let tm = t + 0.5 * seg;
-                    let x = add(o, scale(d, tm));
+                    let x = o + (d * tm);
                     let dv = ((tm - t0) / len.max(1e-300)).clamp(0.0, 1.0);
                     let s = if p.optics.classification == Classification::PreIntegrated {
-                        let vf = prev_value.unwrap_or_else(|| self.value(add(o, scale(d, t))));
-                        let xb = add(o, scale(d, t + seg));
+                        let vf = prev_value.unwrap_or_else(|| self.value(o + (d * t)));
+                        let xb = o + (d * (t + seg));
                         let vb = self.value(xb);
                         prev_value = Some(vb);
                         self.preintegrated_segment(vf, vb, seg * r_unit, x, d, dv)
@@ -221,14 +222,14 @@ impl Scene {
         let mut prev: Option<(f64, f64)> = None;
         for i in 0..n {
             let t = sample_t(i);
-            let v = self.value(add(o, scale(d, t)));
+            let v = self.value(o + (d * t));
             if let Some((tp, vp)) = prev {
                 if (vp - iso) * (v - iso) <= 0.0 && vp != v {
                     // Refine by bisection.
                     let (mut a, mut b, mut va) = (tp, t, vp);
                     for _ in 0..24 {
                         let m = 0.5 * (a + b);
-                        let vm = self.value(add(o, scale(d, m)));
+                        let vm = self.value(o + (d * m));
                         if (va - iso) * (vm - iso) <= 0.0 {
                             b = m;
                         } else {
@@ -236,12 +237,12 @@ impl Scene {
                             va = vm;
                         }
                     }
-                    let x = add(o, scale(d, 0.5 * (a + b)));
+                    let x = o + (d * (0.5 * (a + b)));
                     let c = self.classify_color(iso);
-                    let v = scale(d, -1.0);
+                    let v = d * -1.0;
                     return Some(match self.gradient(x) {
                         // The isosurface is always lit (Blinn–Phong with the preset's coefficients).
-                        Some((gv, _)) if dot(gv, gv) > 0.0 => self.blinn_phong(c, normalize(gv), v),
+                        Some((gv, _)) if gv.dot(gv) > 0.0 => self.blinn_phong(c, gv.normalize_or(DVec3::Z), v),
                         _ => c,
                     });
                 }
@@ -256,8 +257,8 @@ impl Scene {
 /// where |∇f| vanishes).
 pub(in crate::render) fn unit_normal(grad: Option<(V3, f64)>) -> Option<V3> {
     grad.and_then(|(gv, gm)| {
-        let m = dot(gv, gv).sqrt();
-        (gm > 1e-6 && m > 0.0).then(|| scale(gv, 1.0 / m))
+        let m = gv.dot(gv).sqrt();
+        (gm > 1e-6 && m > 0.0).then(|| gv * (1.0 / m))
     })
 }
 

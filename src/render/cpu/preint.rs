@@ -3,7 +3,7 @@
 
 use super::unit_normal;
 use crate::optics::{opacity_correct, FrontToBack, Rgba};
-use crate::render::camera::{scale, V3};
+use crate::render::camera::V3;
 use crate::render::scene::*;
 
 impl Scene {
@@ -65,7 +65,7 @@ impl Scene {
             } else {
                 1.0 - (1.0 - a).powf(1.0 / r)
             };
-            let (cm, am) = self.modulate(x, scale(d, -1.0), grad, c, a_ref);
+            let (cm, am) = self.modulate(x, d * -1.0, grad, c, a_ref);
             c = cm;
             a = opacity_correct(am, r);
             if a <= 0.0 {
@@ -73,13 +73,7 @@ impl Scene {
             }
         }
         // Shading and colour terms act on the segment's straight colour.
-        let s = self.color_terms(
-            c,
-            unit_normal(grad),
-            scale(d, -1.0),
-            grad.map(|g| g.1).unwrap_or(0.0),
-            dv,
-        );
+        let s = self.color_terms(c, unit_normal(grad), d * -1.0, grad.map(|g| g.1).unwrap_or(0.0), dv);
         Rgba { c: s.map(|q| q * a), a }
     }
 }

@@ -3,15 +3,16 @@
 //! pre-classification).
 
 use super::blend_preclassified;
-use crate::render::camera::{dot, V3};
+use crate::render::camera::V3;
 use crate::render::params::*;
 use crate::render::scene::*;
+use glam::DVec3;
 
 impl Scene {
     /// Continuous voxel coordinates of a world point.
     #[inline]
     pub(in crate::render) fn voxel_coords(&self, x: V3) -> V3 {
-        [0, 1, 2].map(|k| (x[k] + self.half[k]) / self.voxel_world[k])
+        DVec3::from([0, 1, 2].map(|k| (x[k] + self.half[k]) / self.voxel_world[k]))
     }
 
     #[inline]
@@ -95,12 +96,12 @@ impl Scene {
     pub(in crate::render) fn gradient(&self, x: V3) -> Option<(V3, f64)> {
         let g = self.grads.as_ref()?;
         let p = self.voxel_coords(x);
-        let mut v = [0.0; 3];
+        let mut v = DVec3::ZERO;
         for (i, w) in self.corners(p) {
             let gi = g.data[i];
             (0..3).for_each(|k| v[k] += w * gi[k] as f64);
         }
-        let m = dot(v, v).sqrt();
+        let m = v.dot(v).sqrt();
         Some((v, (m / self.gnorm).clamp(0.0, 1.0)))
     }
 

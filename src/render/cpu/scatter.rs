@@ -2,20 +2,21 @@
 //! progressive Monte Carlo path tracing (delta tracking, ratio-tracked shadow rays).
 
 use crate::optics::{opacity_correct, Rgba};
-use crate::render::camera::{add, dot, intersect_box, normalize, scale, V3};
+use crate::render::camera::{intersect_box, V3};
 use crate::render::params::*;
 use crate::render::rng::Pcg;
 use crate::render::scene::*;
+use glam::DVec3;
 
 impl Scene {
     /// Single scattering of the lights toward the eye (SPEC §3): albedo · phase · transmittance to
     /// the light, plus ambient; the sample's associated colour is the scattering colour.
     pub(in crate::render) fn scatter(&self, x: V3, d: V3, s: Rgba) -> Rgba {
         let p = &self.params;
-        let v = scale(d, -1.0);
+        let v = d * -1.0;
         let mut c = s.c.map(|q| q * p.shading.ambient);
         for &(l, i, lc) in &self.lights {
-            let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
+            let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p((l * -1.0).dot(v));
             let t = if p.optics.model == OpticalModel::SingleScatteringShadows {
                 self.transmittance_to_light(x, l)
             } else {
@@ -36,7 +37,7 @@ impl Scene {
         let mut t = 1.0;
         let mut s = step;
         while s < t1 && t > 1e-6 {
-            let y = add(x, scale(l, s));
+            let y = x + (l * s);
             let (_, a) = self.classify_value(self.value(y), self.gradient(y).map(|g| g.1).unwrap_or(0.0));
             t *= 1.0 - opacity_correct(a, r);
             s += step;
@@ -67,7 +68,7 @@ impl Scene {
         let mut coverage = 0.0;
         for s in 0..spp {
             let mut rng = Pcg::new((py * w + px) as u64, s as u64);
-            let (mut x, mut dir) = (add(o, scale(d, t0)), d);
+            let (mut x, mut dir) = ((o + (d * t0)), d);
             let mut tmax = t1 - t0;
             let mut thr = [1.0; 3];
             let mut radiance = [0.0; 3];
@@ -82,7 +83,7 @@ impl Scene {
                         if t >= tmax {
                             break;
                         }
-                        let y = add(x, scale(dir, t));
+                        let y = x + (dir * t);
                         let (c, a) = self.classify_value(self.value(y), 0.0);
                         let tau = -(1.0 - a.min(1.0 - 1e-9)).ln() / ds0;
                         if rng.uniform() < tau / tau_max {
@@ -101,7 +102,7 @@ impl Scene {
                 // Next-event estimation.
                 for &(l, i, lc) in &self.lights {
                     // Light travels along −l, then back along −dir toward the eye: cos θ = l·dir.
-                    let ph = p.optics.phase.p(dot(l, dir));
+                    let ph = p.optics.phase.p(l.dot(dir));
                     let tr = self.ratio_tracking(y, l, tau_max, ds0, &mut rng);
                     (0..3).for_each(|k| radiance[k] += thr[k] * ph * 4.0 * std::f64::consts::PI * tr * i * lc[k]);
                 }
@@ -157,7 +158,7 @@ impl Scene {
             if t >= t1 || tr < 1e-6 {
                 return tr;
             }
-            let (_, a) = self.classify_value(self.value(add(x, scale(l, t))), 0.0);
+            let (_, a) = self.classify_value(self.value(x + (l * t)), 0.0);
             let tau = -(1.0 - a.min(1.0 - 1e-9)).ln() / ds0;
             tr *= 1.0 - tau / tau_max;
         }
@@ -169,15 +170,8 @@ impl Scene {
 /// A direction at angle acos(cos) from `d`, azimuth `phi`.
 pub(in crate::render) fn rotate_about(d: V3, cos: f64, phi: f64) -> V3 {
     let sin = (1.0 - cos * cos).max(0.0).sqrt();
-    let a = if d[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let u = normalize(crate::render::camera::cross(d, a));
-    let v = crate::render::camera::cross(d, u);
-    normalize(add(
-        add(scale(d, cos), scale(u, sin * phi.cos())),
-        scale(v, sin * phi.sin()),
-    ))
+    let a = if d[0].abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let u = d.cross(a).normalize_or(DVec3::Z);
+    let v = d.cross(u);
+    (((d * cos) + (u * (sin * phi.cos()))) + (v * (sin * phi.sin()))).normalize_or(DVec3::Z)
 }

@@ -3,9 +3,10 @@
 
 use super::unit_normal;
 use crate::optics::{self, illustration as il, opacity_correct, Rgba};
-use crate::render::camera::{add, dot, facing, normalize, scale, V3};
+use crate::render::camera::{facing, V3};
 use crate::render::params::*;
 use crate::render::scene::*;
+use glam::DVec3;
 
 impl Scene {
     /// One sample: associated colour and opacity for a step of `r` reference distances.
@@ -30,7 +31,7 @@ impl Scene {
     ) -> Rgba {
         let p = &self.params;
         let il = &p.illustration;
-        let v = scale(d, -1.0);
+        let v = d * -1.0;
         let normal = unit_normal(grad);
         let g = grad.map(|g| g.1).unwrap_or(0.0);
         (c, a) = self.modulate(x, v, grad, c, a);
@@ -42,8 +43,8 @@ impl Scene {
                 let tau = -(1.0 - ar.min(1.0 - 1e-12)).ln();
                 let (mut b, mut tr) = ([0.0; 3], 1.0);
                 for &(l, i, lc) in &self.lights {
-                    let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p(dot(scale(l, -1.0), v));
-                    let (bb, t) = optics::blinn_layer(p.optics.albedo, phase, dot(n, v), dot(n, l), tau);
+                    let phase = 4.0 * std::f64::consts::PI * p.optics.phase.p((l * -1.0).dot(v));
+                    let (bb, t) = optics::blinn_layer(p.optics.albedo, phase, n.dot(v), n.dot(l), tau);
                     (0..3).for_each(|k| b[k] += bb * i * lc[k] * c[k]);
                     tr = t;
                 }
@@ -83,13 +84,13 @@ impl Scene {
         }
         if il.silhouette {
             a *= match normal {
-                Some(n) => il::silhouette_factor(il.k_sc, il.k_ss, il.k_se, dot(n, v)),
+                Some(n) => il::silhouette_factor(il.k_sc, il.k_ss, il.k_se, n.dot(v)),
                 None => il.k_sc,
             };
         }
         if il.oriented_fading {
             if let Some(n) = normal {
-                a *= il::oriented_fading(il.k_oe, dot(n, v));
+                a *= il::oriented_fading(il.k_oe, n.dot(v));
             }
         }
         a = if a.is_finite() { a.clamp(0.0, 1.0) } else { 1.0 };
@@ -115,10 +116,10 @@ impl Scene {
         let n = facing(n, v);
         let mut out = c.map(|q| q * s.ambient);
         for &(l, i, lc) in &self.lights {
-            let nl = dot(n, l).max(0.0);
-            let h = normalize(add(l, v));
+            let nl = n.dot(l).max(0.0);
+            let h = (l + v).normalize_or(DVec3::Z);
             let spec = if nl > 0.0 {
-                optics::safe_pow(dot(n, h).max(0.0), s.specular_power)
+                optics::safe_pow(n.dot(h).max(0.0), s.specular_power)
             } else {
                 0.0
             };

@@ -7,8 +7,9 @@
 //! dicom-rs to keep the build lean; compressed pixel data (JPEG, JPEG 2000, RLE) is reported as
 //! unsupported with the transfer syntax named.
 
-use super::{cross, dot, lps_to_ras, unit};
+use super::{lps_to_ras, unit};
 use crate::volume::{Endian, Volume, VolumeError, VoxelData, VoxelType};
+use glam::DVec3;
 use std::path::{Path, PathBuf};
 
 type Tag = (u16, u16);
@@ -426,7 +427,7 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
         .ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "unit vectors", format!("{iop:?}")))?;
     let col_dir = unit([iop[3], iop[4], iop[5]])
         .ok_or_else(|| VolumeError::field(&f0.path, "ImageOrientationPatient", "unit vectors", format!("{iop:?}")))?;
-    let normal = unit(cross(row_dir, col_dir)).ok_or_else(|| {
+    let normal = unit(DVec3::from(row_dir).cross(col_dir.into()).to_array()).ok_or_else(|| {
         VolumeError::field(
             &f0.path,
             "ImageOrientationPatient",
@@ -493,7 +494,7 @@ pub fn read_series(paths: &[PathBuf], name: &str) -> Result<Volume, VolumeError>
                 file: fi,
                 frame: fr,
                 pos,
-                along: dot(pos, normal),
+                along: DVec3::from(pos).dot(normal.into()),
                 temporal,
                 instance,
             });

@@ -225,20 +225,9 @@ pub fn check_spacing(path: &Path, field: &str, s: &[f64]) -> Result<[f64; 3], Vo
 
 /// Normalises a direction vector; `None` if it is zero or not finite.
 pub fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
-    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    (n.is_finite() && n > 0.0).then(|| v.map(|c| c / n))
-}
-
-pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-pub fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    let v = glam::DVec3::from(v);
+    let n = v.length();
+    (n.is_finite() && n > 0.0).then(|| (v / n).to_array())
 }
 
 /// LPS (DICOM, ITK, NRRD `left-posterior-superior`) to RAS: negate x and y.
