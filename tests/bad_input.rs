@@ -1,4 +1,4 @@
-//! Bad input (issue: volume data, §7): each case gives an error naming the file and the field with
+//! Bad input: each case gives an error naming the file and the field with
 //! what was expected and what was found — no panic, no hang, no allocation beyond what the file
 //! can hold.
 

@@ -86,29 +86,16 @@ fn opaque(x: f32) -> f32 {
     return x + f32(opaque_zero);
 }
 
-// The number of lights, a constant of the variant where it shades or scatters (`LIGHTS_k`, see
-// `Features::of` in src/gpu/compose.rs). A loop to a count read from the uniforms, which must be
+// The number of lights, a constant of the pipeline where it shades or scatters: set from the
+// frame's `LIGHTS_k` feature when the pipeline is made (`Features::light_count` in
+// src/gpu/features.rs), 0 elsewhere. A loop to a count read from the uniforms, which must be
 // opaque to the compiler (above), ran on a CPU device (lavapipe) as a loop whose bound might
-// differ between lanes, reading each light's uniforms lane by lane: Blinn–Phong shading of one
-// light took a fifth of a shaded frame of bench-ml, and half of that went with the constant.
+// differ between lanes, reading each light's uniforms lane by lane; with the count a constant the
+// loop's bound is the same for every lane.
+override LIGHT_COUNT: u32 = 0u;
+
 fn light_count() -> u32 {
-// #if LIGHTS_1
-    return 1u;
-// #else
-// #if LIGHTS_2
-    return 2u;
-// #else
-// #if LIGHTS_3
-    return 3u;
-// #else
-// #if LIGHTS_4
-    return 4u;
-// #else
-    return 0u;
-// #endif
-// #endif
-// #endif
-// #endif
+    return LIGHT_COUNT;
 }
 
 // 0^0 := 1 and negative bases clamp to 0 (SPEC §0): WGSL's pow(0, 0) is undefined.

@@ -75,7 +75,8 @@ features! {
     HW_FILTER = 7,
     /// Per-pixel jitter of the first sample.
     JITTER,
-    /// One light (where lights shade or scatter, their count is a constant of the variant).
+    /// One light: where lights shade or scatter, their count is the pipeline constant
+    /// `LIGHT_COUNT` ([`Features::light_count`]), not a block of the shader.
     LIGHTS_1,
     /// Two lights.
     LIGHTS_2,
@@ -144,6 +145,14 @@ features! {
 }
 
 impl Feature {
+    /// The features that set a pipeline constant instead of naming a block of the shader.
+    pub const PIPELINE_CONSTANTS: [Feature; 4] = [
+        Feature::LIGHTS_1,
+        Feature::LIGHTS_2,
+        Feature::LIGHTS_3,
+        Feature::LIGHTS_4,
+    ];
+
     /// The feature a shader name stands for.
     pub fn from_name(name: &str) -> Option<Feature> {
         Feature::ALL.iter().copied().find(|f| f.name() == name)
@@ -349,6 +358,19 @@ impl Features {
         self
     }
 
+    /// The number of lights the pipeline's `LIGHT_COUNT` is set to: k for `LIGHTS_k`, else 0.
+    pub fn light_count(&self) -> u32 {
+        Feature::PIPELINE_CONSTANTS
+            .iter()
+            .position(|f| self.has(*f))
+            .map_or(0, |i| i as u32 + 1)
+    }
+
+    /// The pipeline-overridable constants of a pipeline of this set, as wgpu takes them.
+    pub fn pipeline_constants(&self) -> [(&'static str, f64); 1] {
+        [("LIGHT_COUNT", self.light_count() as f64)]
+    }
+
     /// The names of the features on, in order, as the shader spells them.
     pub fn names(&self) -> Vec<&'static str> {
         self.0.iter().map(|f| f.name()).collect()
@@ -453,9 +475,24 @@ mod tests {
             );
         }
         for f in Feature::ALL {
-            assert!(names.contains(f.name()), "no shader tests {}", f.name());
+            let constant = Feature::PIPELINE_CONSTANTS.contains(f);
+            assert_eq!(names.contains(f.name()), !constant, "{}: tested by a shader", f.name());
             assert_eq!(Feature::from_name(f.name()), Some(*f));
         }
+        assert!(RAYMARCH_WGSL.contains("override LIGHT_COUNT: u32"));
+    }
+
+    #[test]
+    fn the_light_count_is_the_lights_feature_of_the_set() {
+        let mut p = RenderParams::default();
+        p.shading.model = ShadingModel::BlinnPhong;
+        for n in 1..=4 {
+            p.shading.lights = vec![p.shading.lights[0].clone(); n];
+            assert_eq!(Features::of(&p).unwrap().light_count(), n as u32);
+        }
+        // Lights that neither shade nor scatter are no constant of the pipeline.
+        p.shading.model = ShadingModel::None;
+        assert_eq!(Features::of(&p).unwrap().light_count(), 0);
     }
 
     #[test]

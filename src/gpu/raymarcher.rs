@@ -126,7 +126,10 @@ impl RayMarcher {
                 layout: Some(&layout),
                 module: &module,
                 entry_point: Some("main"),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &f.pipeline_constants(),
+                    ..Default::default()
+                },
                 cache: None,
             });
             (pipeline, bgl)

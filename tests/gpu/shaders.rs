@@ -24,7 +24,7 @@ fn every_composed_shader_variant_parses_and_validates() {
 /// The branch and loop conditions of a shader that its uniforms decide alone: what lavapipe
 /// (Mesa's `lvp_find_inlinable_uniforms`) looks for. Where it finds one, it compiles the shader
 /// again at every dispatch with the uniforms' values folded in, so each new camera cost a
-/// compilation (0.17–0.3 s on a 2-core Xeon). An over-approximation of its search: a condition is
+/// compilation. An over-approximation of its search: a condition is
 /// flagged when it reads a uniform and every leaf it is computed from is a constant, a
 /// uniform-buffer load, a local or private variable only ever assigned such values (loop counters
 /// included), or an argument some call passes such a value (the calls are inlined).

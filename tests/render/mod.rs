@@ -1,4 +1,4 @@
-//! The CPU reference renderer against closed forms and properties (issue: optics §9, §10), and
+//! The CPU reference renderer against closed forms and properties, and
 //! every shipped preset loaded and rendered.
 
 use crate::support::open_ras as open;
