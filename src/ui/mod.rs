@@ -463,8 +463,16 @@ impl StudioApp {
                         self.tf_editor
                             .ui(ui, &mut self.preset.params.transfer.one_d, &self.histogram);
                     }
-                    BottomTab::TwoD => tf2d_editor::transfer_2d_ui(self, ui),
-                    BottomTab::Spectrum => spectrum_plot::spectrum_ui(self, ui),
+                    BottomTab::TwoD => {
+                        let over = tf2d_editor::Over {
+                            volume: &self.volume,
+                            timestep: self.timestep,
+                            range: (self.histogram.lo, self.histogram.hi),
+                            gradient: self.preset.params.quality.gradient,
+                        };
+                        self.tf2d_editor.ui(ui, &mut self.preset.params.transfer, &over);
+                    }
+                    BottomTab::Spectrum => self.spectrum_tab_ui(ui),
                 }
             });
         egui::CentralPanel::default()

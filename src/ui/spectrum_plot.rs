@@ -2,30 +2,70 @@
 //! isovalue (egui_plot), hover read-outs, and a click that places a feature at that isovalue.
 
 use super::StudioApp;
+use crate::spectrum::job::SpectrumJob;
+use crate::spectrum::Spectrum;
 use eframe::egui;
 
-/// The opacity curve over the log histogram: click to add a point, drag to move the nearest,
-/// right-click to delete it.
-/// The contour spectrum of the volume (computed in the background with a progress bar): area,
-/// volume below, gradient integral and — counted after them, cancellable — the isosurface's
-/// connected components against isovalue, each normalised to its maximum and switchable; hover
-/// shows the values; a click places a narrow opacity tent at that isovalue.
-pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
-    app.poll_spectrum();
-    if let Some(job) = &app.spectrum_job {
+impl StudioApp {
+    /// The Contour spectrum tab: the jobs polled, the plot, and a narrow opacity tent (or, with
+    /// the 2D function on, a triangle widget) placed where the plot is clicked.
+    pub(super) fn spectrum_tab_ui(&mut self, ui: &mut egui::Ui) {
+        self.poll_spectrum();
+        let plot = SpectrumPlot {
+            spectrum: self.spectrum.as_ref(),
+            job: self.spectrum_job.as_ref(),
+            components_job: self.components_job.as_ref(),
+            components_cancelled: &mut self.components_cancelled,
+            curves: &mut self.spectrum_curves,
+        };
+        if let Some(w) = plot.ui(ui) {
+            self.place_feature(w, 0.6);
+            let what = if self.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD {
+                "2D triangle widget"
+            } else {
+                "opacity feature"
+            };
+            self.status = format!("{what} placed at isovalue {w:.4}");
+        }
+    }
+}
+
+/// The contour spectrum plot and what it shows: the spectrum once computed, the jobs computing it
+/// (progress bars and Cancel), whether the component count was cancelled (a button starts it
+/// again), and which curves are on.
+pub struct SpectrumPlot<'a> {
+    pub spectrum: Option<&'a std::sync::Arc<Spectrum>>,
+    pub job: Option<&'a SpectrumJob>,
+    pub components_job: Option<&'a SpectrumJob>,
+    pub components_cancelled: &'a mut bool,
+    /// Area, volume below, gradient integral, components.
+    pub curves: &'a mut [bool; 4],
+}
+
+impl SpectrumPlot<'_> {
+    /// Area, volume below, gradient integral and — counted after them, cancellable — the
+    /// isosurface's connected components against isovalue, each normalised to its maximum and
+    /// switchable; hover shows the values. Returns the isovalue clicked, if any.
+    pub fn ui(self, ui: &mut egui::Ui) -> Option<f64> {
+        spectrum_ui(self, ui)
+    }
+}
+
+fn spectrum_ui(app: SpectrumPlot, ui: &mut egui::Ui) -> Option<f64> {
+    if let Some(job) = app.job {
         ui.add(egui::ProgressBar::new(job.progress()).text("computing the contour spectrum…"));
         if ui.button("Cancel spectrum").clicked() {
             job.cancel();
         }
         ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
-        return;
+        return None;
     }
-    let Some(s) = app.spectrum.clone() else { return };
+    let s = app.spectrum?.clone();
     ui.horizontal(|ui| {
-        ui.checkbox(&mut app.spectrum_curves[0], "area A(w)");
-        ui.checkbox(&mut app.spectrum_curves[1], "volume below V(w)");
-        ui.checkbox(&mut app.spectrum_curves[2], "gradient integral G(w)");
-        if let Some(job) = &app.components_job {
+        ui.checkbox(&mut app.curves[0], "area A(w)");
+        ui.checkbox(&mut app.curves[1], "volume below V(w)");
+        ui.checkbox(&mut app.curves[2], "gradient integral G(w)");
+        if let Some(job) = app.components_job {
             ui.add(
                 egui::ProgressBar::new(job.progress())
                     .desired_width(140.0)
@@ -36,12 +76,11 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             }
             ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
         } else if s.components.is_some() {
-            ui.checkbox(&mut app.spectrum_curves[3], "components β₀(w)")
-                .on_hover_text(
-                    "connected components of the isosurface {f = w}, from the contour tree's join and split sweeps",
-                );
-        } else if app.components_cancelled && ui.button("Count components").clicked() {
-            app.components_cancelled = false;
+            ui.checkbox(&mut app.curves[3], "components β₀(w)").on_hover_text(
+                "connected components of the isosurface {f = w}, from the contour tree's join and split sweeps",
+            );
+        } else if *app.components_cancelled && ui.button("Count components").clicked() {
+            *app.components_cancelled = false;
         }
         ui.label("— click to place an opacity feature at that isovalue");
     });
@@ -55,19 +94,19 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             norm(&s.area),
             "area",
             egui::Color32::from_rgb(90, 170, 250),
-            app.spectrum_curves[0],
+            app.curves[0],
         ),
         (
             norm(&s.volume_below),
             "volume below",
             egui::Color32::from_rgb(120, 220, 120),
-            app.spectrum_curves[1],
+            app.curves[1],
         ),
         (
             norm(&s.gradient_integral),
             "gradient integral",
             egui::Color32::from_rgb(250, 120, 90),
-            app.spectrum_curves[2],
+            app.curves[2],
         ),
     ];
     if let Some(c) = &counts {
@@ -75,7 +114,7 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             norm(c),
             "components",
             egui::Color32::from_rgb(200, 140, 240),
-            app.spectrum_curves[3],
+            app.curves[3],
         ));
     }
     let resp = egui_plot::Plot::new("spectrum")
@@ -112,15 +151,5 @@ pub fn spectrum_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             }
             pui.pointer_coordinate()
         });
-    if resp.response.clicked() {
-        if let Some(p) = resp.inner {
-            app.place_feature(p.x, 0.6);
-            let what = if app.preset.params.transfer.kind == crate::render::params::TransferKind::TwoD {
-                "2D triangle widget"
-            } else {
-                "opacity feature"
-            };
-            app.status = format!("{what} placed at isovalue {:.4}", p.x);
-        }
-    }
+    resp.response.clicked().then_some(resp.inner).flatten().map(|p| p.x)
 }

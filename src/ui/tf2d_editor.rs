@@ -4,8 +4,7 @@
 //! remove it; the selected widget's numbers, colour and opacity are in the header. The gradient
 //! axis is |∇f| normalised by its largest value, as the renderers classify it.
 
-use super::StudioApp;
-use crate::render::params::TransferKind;
+use crate::render::params::{Transfer, TransferKind};
 pub use crate::transfer::widget_geometry::{contains, drag, handles, new_widget, outline, Handle, Tool};
 use crate::transfer::{Widget, WidgetShape};
 use crate::volume::histogram::Histogram2d;
@@ -106,21 +105,38 @@ impl Tf2dEditor {
     }
 }
 
-/// The editor: a header (whether the 2D function renders, the shape to add, the selected
-/// widget's numbers) and the plot.
-pub fn transfer_2d_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
-    let (lo, hi) = (app.histogram.lo, app.histogram.hi);
+/// What the 2D editor draws over: a timestep of a volume, the value range of its axis, and the
+/// gradient estimator its value × |∇f| histogram is computed with.
+pub struct Over<'a> {
+    pub volume: &'a Arc<crate::volume::Volume>,
+    pub timestep: usize,
+    /// The value axis, in data units.
+    pub range: (f64, f64),
+    pub gradient: crate::volume::gradient::GradientMethod,
+}
+
+impl Tf2dEditor {
+    /// The editor of `transfer`'s 2D function: a header (whether the 2D function renders, the
+    /// shape to add, the selected widget's numbers) and the plot over `over`'s histogram, which is
+    /// computed in the background once per volume and timestep. Returns whether `transfer`
+    /// changed.
+    pub fn ui(&mut self, ui: &mut egui::Ui, transfer: &mut Transfer, over: &Over) -> bool {
+        let before = transfer.clone();
+        transfer_2d_ui(self, ui, transfer, over);
+        *transfer != before
+    }
+}
+
+fn transfer_2d_ui(ed: &mut Tf2dEditor, ui: &mut egui::Ui, t: &mut Transfer, over: &Over) {
+    let (lo, hi) = over.range;
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let estimator = app.preset.params.quality.gradient;
-    let hist = app.tf2d_editor.histogram_for(&app.volume, app.timestep, estimator);
-    let ed = &mut app.tf2d_editor;
-    let t = &mut app.preset.params.transfer;
+    let hist = ed.histogram_for(over.volume, over.timestep, over.gradient);
     ed.selected = ed.selected.filter(|&i| i < t.two_d.widgets.len());
     header_ui(ui, ed, t, span);
     let (x0, x1) = if hi > lo { (lo, hi) } else { (lo - 0.5, lo + 0.5) };
     let texture = hist
         .as_ref()
-        .map(|h| ed.texture(ui.ctx(), histogram_key(&app.volume, app.timestep), h));
+        .map(|h| ed.texture(ui.ctx(), histogram_key(over.volume, over.timestep), h));
     if hist.is_none() {
         ui.ctx().request_repaint_after(super::PROGRESS_REPAINT);
     }
@@ -189,7 +205,7 @@ pub fn transfer_2d_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     }
 }
 
-fn header_ui(ui: &mut egui::Ui, ed: &mut Tf2dEditor, t: &mut crate::render::params::Transfer, span: f64) {
+fn header_ui(ui: &mut egui::Ui, ed: &mut Tf2dEditor, t: &mut Transfer, span: f64) {
     let row = ui.spacing().interact_size.y + 4.0;
     ui.horizontal(|ui| {
         ui.set_height(row);
