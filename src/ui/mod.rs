@@ -28,7 +28,8 @@ pub use jobs::{Shot, MAX_SHOT_EDGE, PROGRESS_REPAINT};
 pub use launch::run;
 pub use preview::*;
 pub use viewport::DisplayImage;
-pub use worker::{after_preview, newest_until, Next, ViewRenderer};
+use worker::newest_until;
+pub use worker::ViewRenderer;
 
 use accuracy::AccuracyScene;
 use eframe::egui;

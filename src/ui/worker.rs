@@ -175,7 +175,7 @@ pub(super) fn newest_waiting<T>(rx: &mpsc::Receiver<T>) -> Option<T> {
 
 /// The newest of the messages that arrive on `rx` until one `is_wanted` arrives or `timeout`
 /// passes, and any waiting then (none: `None`).
-pub fn newest_until<T>(
+pub(super) fn newest_until<T>(
     rx: &mpsc::Receiver<T>,
     is_wanted: impl Fn(&T) -> bool,
     timeout: std::time::Duration,
@@ -203,7 +203,7 @@ pub fn newest_until<T>(
 
 /// What the window asked for while a preview rendered ([`after_preview`]).
 #[derive(Debug, PartialEq)]
-pub enum Next<T> {
+enum Next<T> {
     /// A full frame: the preview is not shown. On a software GPU every repaint of the window
     /// takes the cores the full frame needs, and the full frame replaces the preview soon.
     FullFrame(T),
@@ -215,7 +215,7 @@ pub enum Next<T> {
 
 /// The newest of the requests waiting after a preview (older ones are dropped, as the worker
 /// always renders the newest), and whether it supersedes the preview: a full frame does.
-pub fn after_preview<T>(rx: &mpsc::Receiver<T>, is_preview: impl Fn(&T) -> bool) -> Next<T> {
+fn after_preview<T>(rx: &mpsc::Receiver<T>, is_preview: impl Fn(&T) -> bool) -> Next<T> {
     match newest_waiting(rx) {
         Some(q) if !is_preview(&q) => Next::FullFrame(q),
         Some(q) => Next::Preview(q),
@@ -356,5 +356,84 @@ pub(super) fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>, gp
                 Err(mpsc::TryRecvError::Disconnected) => return,
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// While the camera moves the window waits for the preview of the view it just asked for: an
+    /// older preview arriving first does not end the wait (painting on it, the window would paint
+    /// while the newest renders), the wait is bounded, and what has arrived is shown either way.
+    #[test]
+    fn the_window_waits_for_the_newest_preview_not_the_one_before_it() {
+        use std::sync::mpsc;
+        use std::time::{Duration, Instant};
+        let (tx, rx) = mpsc::channel::<u32>();
+        let sender = std::thread::spawn(move || {
+            tx.send(1).unwrap();
+            std::thread::sleep(Duration::from_millis(60));
+            tx.send(2).unwrap();
+            std::thread::sleep(Duration::from_millis(400));
+            tx.send(3).unwrap();
+        });
+        let t = Instant::now();
+        assert_eq!(
+            newest_until(&rx, |&g| g >= 2, Duration::from_secs(5)),
+            Some(2),
+            "the older one does not end the wait"
+        );
+        assert!(
+            t.elapsed() >= Duration::from_millis(50),
+            "returned after {:?}, before the wanted one was sent",
+            t.elapsed()
+        );
+        let t = Instant::now();
+        assert_eq!(
+            newest_until(&rx, |&g| g >= 3, Duration::from_millis(30)),
+            None,
+            "nothing came within the bound"
+        );
+        assert!(
+            t.elapsed() < Duration::from_millis(300),
+            "the bound holds: {:?}",
+            t.elapsed()
+        );
+        assert_eq!(
+            newest_until(&rx, |&g| g >= 3, Duration::ZERO),
+            None,
+            "no wait: only what is waiting"
+        );
+        sender.join().unwrap();
+        assert_eq!(newest_until(&rx, |&g| g >= 3, Duration::ZERO), Some(3));
+    }
+
+    /// A preview that finishes after the camera has stopped is not shown when the full frame is
+    /// already asked for (the window would repaint for a view it is leaving, on the cores the full
+    /// frame needs); one followed by another preview is shown meanwhile. The worker renders the
+    /// newest request, so the older ones waiting are dropped either way.
+    #[test]
+    fn a_preview_overtaken_by_the_full_frame_is_dropped_and_one_overtaken_by_a_preview_is_shown() {
+        use std::sync::mpsc;
+        // (generation, is a preview)
+        let (tx, rx) = mpsc::channel::<(u32, bool)>();
+        let is_preview = |q: &(u32, bool)| q.1;
+        assert_eq!(after_preview(&rx, is_preview), Next::Nothing);
+        tx.send((2, true)).unwrap();
+        tx.send((3, false)).unwrap();
+        assert_eq!(
+            after_preview(&rx, is_preview),
+            Next::FullFrame((3, false)),
+            "the camera stopped"
+        );
+        tx.send((4, false)).unwrap();
+        tx.send((5, true)).unwrap();
+        assert_eq!(
+            after_preview(&rx, is_preview),
+            Next::Preview((5, true)),
+            "moving again: the newest is a preview"
+        );
+        assert_eq!(after_preview(&rx, is_preview), Next::Nothing, "nothing left waiting");
     }
 }

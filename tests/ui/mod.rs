@@ -11,7 +11,6 @@ use crate::support::studio::{harness, studio, WINDOW};
 
 mod editing;
 mod files;
-mod previews;
 mod views;
 
 /// Runs frames until `done` holds for the app (a background job finished), for at most 4 s.
