@@ -255,7 +255,7 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
                 }
             );
             device = if packed {
-                let bits = crate::gpu::packed_values_bits(&scene, ctx.options.upload_f32);
+                let bits = crate::gpu::packed_values_bits(&scene, ctx.uploads_f32(false));
                 format!("{name}; values from the packed buffer ({}, {} loads a sample); gradients and halos: {filter}; {lut}", if bits == 32 { "f32".to_string() } else { format!("{bits}-bit codes") }, match bits { 8 => 2, 16 => 4, _ => 8 })
             } else {
                 format!("{name}; reconstruction: {filter}; values texture {format:?}; {lut}")

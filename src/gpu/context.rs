@@ -44,6 +44,12 @@ pub enum PackedUse {
 }
 
 impl GpuContext {
+    /// Whether a volume goes to this device as 32-bit floats whatever its samples' width: where
+    /// the caller asks (`force_f32`) or the options do ([`GpuOptions::upload_f32`]).
+    pub fn uploads_f32(&self, force_f32: bool) -> bool {
+        force_f32 || self.options.upload_f32
+    }
+
     /// Prefers a hardware adapter and falls back to a software one (lavapipe);
     /// [`GpuOptions::adapter`] may force one.
     pub fn new(options: &GpuOptions) -> Result<GpuContext, GpuError> {

@@ -68,7 +68,7 @@ pub fn values_texel(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> (wgpu::
 
 /// The values texture's format for a scene on a device (see [`values_texel`]).
 pub fn values_format(ctx: &GpuContext, scene: &Scene, force_f32: bool) -> wgpu::TextureFormat {
-    let forced = force_f32 || ctx.options.upload_f32;
+    let forced = ctx.uploads_f32(force_f32);
     let filter_ok = |exact: bool| !ctx.exact_filtering || exact;
     match scene.stored_width() {
         Some(w) if !forced && w.bits == 8 && filter_ok(ctx.exact_unorm.0) => wgpu::TextureFormat::R8Unorm,
@@ -145,7 +145,7 @@ pub fn packed_values(scene: &Scene, force_f32: bool) -> PackedValues {
 /// texture), and where one word a voxel fits the device's storage-buffer limits. `force_f32` (or
 /// [`GpuOptions::upload_f32`]) as for [`packed_values_bits`].
 pub fn packed_applies(ctx: &GpuContext, scene: &Scene, f: &Features, force_f32: bool) -> bool {
-    let force_f32 = force_f32 || ctx.options.upload_f32;
+    let force_f32 = ctx.uploads_f32(force_f32);
     let bytes = 4 * scene.values().len() as u64;
     let limits = ctx.device.limits();
     let wanted = match ctx.packed_values {
@@ -245,7 +245,7 @@ impl Volumes {
         if !packed_applies(ctx, scene, f, self.force_f32) {
             return None;
         }
-        let force_f32 = self.force_f32 || ctx.options.upload_f32;
+        let force_f32 = ctx.uploads_f32(self.force_f32);
         let key = (scene.id(), packed_values_bits(scene, force_f32));
         if self.packed.as_ref().map(|q| q.0) != Some(key) {
             let q = packed_values(scene, force_f32);
