@@ -30,7 +30,9 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod atomic_write;
+#[cfg(feature = "studio")]
 pub mod cli;
+#[cfg(feature = "studio")]
 pub mod gpu;
 pub mod optics;
 pub mod preset;
@@ -38,5 +40,6 @@ pub mod render;
 pub mod session;
 pub mod spectrum;
 pub mod transfer;
+#[cfg(feature = "studio")]
 pub mod ui;
 pub mod volume;
