@@ -86,6 +86,7 @@ fn run_case(case: &str, raw: &Path, nrrd: &Path) {
             spacing: None,
             skip: 0,
         }),
+        ..Default::default()
     };
     let (secs, bytes) = match case {
         "raw" => {

@@ -299,3 +299,53 @@ fn bench_explain_lists_what_a_preset_computes() {
         "{s}"
     );
 }
+
+/// The case: `engine.nii.gz` with 256 bytes zeroed in the middle of its gzip stream
+/// (`dd if=/dev/zero … seek=400000 conv=notrunc`; `gzip -t` says "crc error") is refused.
+#[test]
+fn a_damaged_gzip_volume_exits_2_naming_the_checksum() {
+    let d = crate::support::need_data!();
+    let t = tempfile::tempdir().unwrap();
+    let p = t.path().join("engine.nii.gz");
+    let mut bytes = std::fs::read(d.join("vrd_engine/engine.nii.gz")).unwrap();
+    bytes[400_000..400_256].fill(0);
+    std::fs::write(&p, bytes).unwrap();
+    let out = volstudio(&["info", p.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("engine.nii.gz") && e.contains("checksum"), "{e}");
+}
+
+#[test]
+fn info_series_lists_a_folders_dicom_series() {
+    let d = crate::support::need_data!();
+    let t = tempfile::tempdir().unwrap();
+    for (src, name) in [
+        ("slicer_cthead_dicom/CTHead1.dcm", "a.dcm"),
+        ("slicer_cthead_dicom/CTHead2.dcm", "b.dcm"),
+        ("dcmqa_ge_epi_dicom/dicom/0001.dcm", "c.dcm"),
+    ] {
+        std::fs::copy(d.join(src), t.path().join(name)).unwrap();
+    }
+    let dir = t.path().to_str().unwrap();
+    let out = volstudio(&["info", dir, "--series", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = j.as_array().unwrap();
+    assert_eq!(list.len(), 2);
+    assert_eq!(
+        (list[0]["files"].as_u64(), list[0]["modality"].as_str()),
+        (Some(2), Some("CT"))
+    );
+    assert_eq!(
+        (list[1]["files"].as_u64(), list[1]["modality"].as_str()),
+        (Some(1), Some("MR"))
+    );
+    // --series UID opens the one named.
+    let uid = list[1]["uid"].as_str().unwrap();
+    let out = volstudio(&["info", dir, "--series", uid, "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["dims"], serde_json::json!([64, 64, 1]));
+    assert_eq!(v["value_unit"], serde_json::Value::Null, "the MR series, not the CT");
+}

@@ -315,6 +315,7 @@ fn raw_4d_file_with_skip() {
             spacing: None,
             skip: 7,
         }),
+        ..Default::default()
     };
     let v = load(p.to_str().unwrap(), &opt).unwrap();
     assert_eq!(v.timesteps, 2);

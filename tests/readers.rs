@@ -14,6 +14,7 @@ fn raw(ty: VoxelType, dims: &[usize], endian: Endian, spacing: Option<[f64; 3]>)
             spacing,
             skip: 0,
         }),
+        ..Default::default()
     }
 }
 

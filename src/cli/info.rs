@@ -14,11 +14,42 @@ pub struct InfoArgs {
 }
 
 pub fn run(a: &InfoArgs) -> anyhow::Result<()> {
+    if a.volume.series.as_deref() == Some("") {
+        return list_series(a);
+    }
     let v = a.volume.load(None)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&info_json(&v))?);
     } else {
         print!("{}", info_text(&v));
+    }
+    Ok(())
+}
+
+/// `info FOLDER --series`: the DICOM series (stacks) of a folder, largest first.
+fn list_series(a: &InfoArgs) -> anyhow::Result<()> {
+    let spec = a
+        .volume
+        .volume
+        .as_deref()
+        .ok_or_else(|| anyhow::anyhow!("--series lists the DICOM series of a VOLUME folder: give the folder"))?;
+    let series = crate::volume::dicom_series(spec)?;
+    if a.json {
+        let list: Vec<serde_json::Value> = series
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "uid": s.uid, "number": s.number, "description": s.description,
+                    "modality": s.modality, "rows": s.rows, "columns": s.cols,
+                    "files": s.files, "images": s.images, "first": s.first,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&list)?);
+    } else {
+        for s in &series {
+            println!("{s}");
+        }
     }
     Ok(())
 }

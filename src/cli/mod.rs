@@ -65,6 +65,10 @@ pub struct VolumeArgs {
     /// Bytes to skip at the start of each raw file.
     #[arg(long, value_name = "BYTES", default_value_t = 0)]
     pub skip: u64,
+    /// The DICOM series to open (its SeriesInstanceUID) where a folder holds several; with no
+    /// UID, `info` lists the folder's series.
+    #[arg(long, value_name = "UID", num_args = 0..=1, default_missing_value = "")]
+    pub series: Option<String>,
 }
 
 fn parse_type(s: &str) -> Result<VoxelType, String> {
@@ -107,7 +111,13 @@ impl VolumeArgs {
                 })
             }
         };
-        Ok(LoadOptions { raw })
+        let series = match self.series.as_deref() {
+            Some("") => {
+                anyhow::bail!("--series needs a SeriesInstanceUID here (`volstudio info FOLDER --series` lists them)")
+            }
+            other => other.map(str::to_string),
+        };
+        Ok(LoadOptions { raw, series })
     }
 
     /// The volume to load: VOLUME, else the one `preset` names, else the Shepp–Logan phantom.

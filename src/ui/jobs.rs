@@ -135,16 +135,38 @@ impl StudioApp {
     /// file is read on a worker thread while the window keeps drawing, with the time so far and
     /// a Cancel button; a newer open replaces a pending one.
     pub fn open_volume(&mut self, spec: &str) {
-        let load = |spec: &str| -> Result<(Volume, crate::volume::histogram::Histogram), String> {
-            let v = crate::volume::load(spec, &Default::default())
+        self.open_volume_series(spec, None);
+    }
+
+    /// Opens a volume, choosing the DICOM series `series` (a SeriesInstanceUID) where the folder
+    /// holds several; the series of the folder are listed for the top bar's Series menu.
+    pub fn open_volume_series(&mut self, spec: &str, series: Option<String>) {
+        let load = move |spec: &str| -> Result<Opened, String> {
+            let options = crate::volume::LoadOptions {
+                series: series.clone(),
+                ..Default::default()
+            };
+            let v = crate::volume::load(spec, &options)
                 .map_err(|e| e.to_string())?
                 .reoriented_to_ras();
-            let h = crate::volume::histogram::histogram_1d(&v, 0, 256);
-            Ok((v, h))
+            let histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
+            let path = std::path::Path::new(spec);
+            let dicom = path.is_dir() || crate::volume::io::dicom::is_dicom(path);
+            let all = if dicom {
+                crate::volume::dicom_series(spec).unwrap_or_default()
+            } else {
+                Vec::new()
+            };
+            Ok(Opened {
+                volume: v,
+                histogram,
+                series: if all.len() > 1 { all } else { Vec::new() },
+                chosen: series,
+            })
         };
         if !self.async_loading {
             match load(spec) {
-                Ok((v, h)) => self.install_volume(spec, v, h),
+                Ok(o) => self.install_volume(spec, o),
                 Err(e) => self.error = Some(e),
             }
             return;
@@ -189,7 +211,7 @@ impl StudioApp {
                 let spec = spec.clone();
                 self.load_job = None;
                 match r {
-                    Ok((v, h)) => self.install_volume(&spec, v, h),
+                    Ok(o) => self.install_volume(&spec, o),
                     Err(e) => {
                         self.error = Some(e);
                         self.status.clear();
@@ -205,9 +227,17 @@ impl StudioApp {
     }
 
     /// Puts a loaded volume in place.
-    pub(super) fn install_volume(&mut self, spec: &str, v: Volume, histogram: crate::volume::histogram::Histogram) {
+    pub(super) fn install_volume(&mut self, spec: &str, opened: Opened) {
+        let Opened {
+            volume: v,
+            histogram,
+            series,
+            chosen,
+        } = opened;
         self.histogram = histogram;
         self.volume = Arc::new(v);
+        self.dicom_series = series;
+        self.dicom_series_chosen = chosen;
         self.volume_spec = spec.to_string();
         // Dropping a job cancels it.
         self.spectrum_job = None;
@@ -441,4 +471,14 @@ impl StudioApp {
             }
         }
     }
+}
+
+/// A volume read by the loader, with what the studio shows beside it.
+pub(super) struct Opened {
+    volume: Volume,
+    histogram: crate::volume::histogram::Histogram,
+    /// The folder's DICOM series where it holds several (the top bar's Series menu).
+    series: Vec<crate::volume::io::dicom::SeriesInfo>,
+    /// The series asked for, if one was.
+    chosen: Option<String>,
 }

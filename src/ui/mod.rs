@@ -137,13 +137,13 @@ pub struct StudioApp {
     pub difference: difference::Difference,
     /// Open volumes on a worker thread (the studio; tests may choose).
     pub async_loading: bool,
+    /// The DICOM series of the open folder, where it holds several (largest first).
+    pub dicom_series: Vec<crate::volume::io::dicom::SeriesInfo>,
+    /// The series chosen from the Series menu; `None`: the largest.
+    pub dicom_series_chosen: Option<String>,
     /// A volume being opened: its spec, since when, and the reader's result.
     #[allow(clippy::type_complexity)]
-    load_job: Option<(
-        String,
-        std::time::Instant,
-        mpsc::Receiver<Result<(Volume, crate::volume::histogram::Histogram), String>>,
-    )>,
+    load_job: Option<(String, std::time::Instant, mpsc::Receiver<Result<jobs::Opened, String>>)>,
     /// The difference settings as of the last frame, to notice changes.
     last_difference: (bool, f64, Option<Preset>),
     /// "Paste preset" asked the window for the clipboard; the next paste is a preset.
@@ -252,6 +252,8 @@ impl StudioApp {
             difference: Default::default(),
             async_loading: mode == RenderMode::Background,
             load_job: None,
+            dicom_series: Vec::new(),
+            dicom_series_chosen: None,
             timestep: 0,
             playing: false,
             play_fps: 5.0,

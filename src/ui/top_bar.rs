@@ -34,6 +34,38 @@ fn dialog_menu(app: &mut StudioApp, ui: &mut egui::Ui, label: &str, entries: &[(
     });
 }
 
+/// The DICOM series of the open folder: the one shown is checked; another opens in its place.
+fn series_menu(app: &mut StudioApp, ui: &mut egui::Ui) {
+    let shown = app
+        .dicom_series_chosen
+        .clone()
+        .unwrap_or_else(|| app.dicom_series[0].uid.clone());
+    let mut pick = None;
+    ui.menu_button(format!("Series ({})", app.dicom_series.len()), |ui| {
+        for s in &app.dicom_series {
+            let label = format!(
+                "{}  {}  {}×{}, {} images  ({})",
+                s.modality.as_deref().unwrap_or("–"),
+                s.description.as_deref().unwrap_or("(no description)"),
+                s.cols,
+                s.rows,
+                s.images,
+                s.uid
+            );
+            if ui.selectable_label(s.uid == shown, label).clicked() {
+                pick = Some(s.uid.clone());
+                ui.close();
+            }
+        }
+    })
+    .response
+    .on_hover_text("this folder holds several DICOM series; choose the one to open");
+    if let Some(uid) = pick.filter(|u| *u != shown) {
+        let spec = app.volume_spec.clone();
+        app.open_volume_series(&spec, Some(uid));
+    }
+}
+
 pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     egui::Panel::top("top")
         .frame(super::unfilled(egui::Frame::side_top_panel(&ui.ctx().global_style())))
@@ -64,6 +96,9 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                         ("a folder (DICOM series, slice stack)…", super::Dialog::OpenFolder),
                     ],
                 );
+                if !app.dicom_series.is_empty() {
+                    series_menu(app, ui);
+                }
                 if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
                     app.volume_path = v.clone();
                     app.open_volume(&v);

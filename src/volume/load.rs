@@ -23,6 +23,8 @@ pub struct RawOptions {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LoadOptions {
     pub raw: Option<RawOptions>,
+    /// The DICOM series to open from a folder holding several (a SeriesInstanceUID).
+    pub series: Option<String>,
 }
 
 /// Opens a volume. `spec` is a path, a folder, a glob (`slices/*.png`) or `synth:NAME[:N]`.
@@ -48,14 +50,14 @@ pub fn load(spec: &str, opt: &LoadOptions) -> Result<Volume, VolumeError> {
     }
     if is_glob {
         let files = expand_glob(spec)?;
-        return read_file_list(&files, spec);
+        return read_file_list(&files, spec, opt);
     }
     if path.is_dir() {
         if path.join("index.json").is_file() {
             return io::vtkjs::read(path);
         }
         let files = list_dir(path)?;
-        return read_file_list(&files, spec);
+        return read_file_list(&files, spec, opt);
     }
     if !path.exists() {
         return Err(VolumeError::io(
@@ -63,7 +65,7 @@ pub fn load(spec: &str, opt: &LoadOptions) -> Result<Volume, VolumeError> {
             std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
         ));
     }
-    read_file(path)
+    read_file(path, opt)
 }
 
 /// The formats volstudio reads from a single file.
@@ -151,7 +153,7 @@ pub fn detect_format(path: &Path) -> Result<Format, VolumeError> {
     })
 }
 
-fn read_file(path: &Path) -> Result<Volume, VolumeError> {
+fn read_file(path: &Path, opt: &LoadOptions) -> Result<Volume, VolumeError> {
     match detect_format(path)? {
         Format::Nrrd => io::nrrd::read(path),
         Format::MetaImage => io::metaimage::read(path),
@@ -167,31 +169,30 @@ fn read_file(path: &Path) -> Result<Volume, VolumeError> {
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
-            let files: Vec<PathBuf> = list_dir(dir)?.into_iter().filter(|p| dicom::is_dicom(p)).collect();
-            dicom::read_series(&files, &io::raw::display_name(dir))
+            dicom::read_named(path, &list_dir(dir)?, opt.series.as_deref())
         }
     }
 }
 
-fn read_file_list(files: &[PathBuf], spec: &str) -> Result<Volume, VolumeError> {
+fn read_file_list(files: &[PathBuf], spec: &str, opt: &LoadOptions) -> Result<Volume, VolumeError> {
     let name = Path::new(spec.split(['*', '?', '[']).next().unwrap_or(spec));
     let name = io::raw::display_name(name);
     if files.iter().all(|p| dicom::is_dicom(p)) {
-        return dicom::read_series(files, &name);
+        return dicom::read_series(files, &name, opt.series.as_deref());
     }
     if files.iter().all(|p| stack::is_image(p)) {
         return stack::read(files, &name);
     }
     let dicoms: Vec<PathBuf> = files.iter().filter(|p| dicom::is_dicom(p)).cloned().collect();
     if !dicoms.is_empty() {
-        return dicom::read_series(&dicoms, &name);
+        return dicom::read_series(&dicoms, &name, opt.series.as_deref());
     }
     let images: Vec<PathBuf> = files.iter().filter(|p| stack::is_image(p)).cloned().collect();
     if images.len() > 1 {
         return stack::read(&images, &name);
     }
     if files.len() == 1 {
-        return read_file(&files[0]);
+        return read_file(&files[0], opt);
     }
     Err(VolumeError::unsupported(
         spec,
@@ -201,6 +202,28 @@ fn read_file_list(files: &[PathBuf], spec: &str) -> Result<Volume, VolumeError> 
         ),
         "for raw slices give --raw TYPE --dims X,Y [--endian big|little] [--spacing X,Y,Z] [--skip BYTES]",
     ))
+}
+
+/// The DICOM series (stacks of one size and orientation) that `spec` (a folder, a file of one, or a
+/// glob) holds, largest first: what `--series UID` chooses from.
+pub fn dicom_series(spec: &str) -> Result<Vec<dicom::SeriesInfo>, VolumeError> {
+    let path = Path::new(spec);
+    let files = if spec.contains(['*', '?', '[']) {
+        expand_glob(spec)?
+    } else if path.is_dir() {
+        list_dir(path)?
+    } else {
+        list_dir(
+            path.parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new(".")),
+        )?
+    };
+    let series = dicom::list_series(&files)?;
+    if series.is_empty() {
+        return Err(VolumeError::field(spec, "folder", "DICOM images", "none"));
+    }
+    Ok(series)
 }
 
 /// The regular, non-hidden files of a folder, sorted numerically; an empty folder is an error.

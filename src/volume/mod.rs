@@ -16,7 +16,7 @@ pub mod resample;
 pub mod synth;
 
 pub use error::VolumeError;
-pub use load::{load, LoadOptions, RawOptions};
+pub use load::{dicom_series, load, LoadOptions, RawOptions};
 
 use serde::Serialize;
 

@@ -386,3 +386,46 @@ fn opening_a_volume_runs_in_the_background_and_can_be_cancelled() {
     );
     assert_eq!(h.state().volume_spec, "synth:sphere:48");
 }
+
+/// A folder of two DICOM series opens the larger; the Series menu lists both and opens the other;
+/// a damaged file then leaves it in place with the reason shown.
+#[test]
+fn the_series_menu_chooses_among_a_folders_dicom_series() {
+    let d = crate::support::need_data!();
+    let t = tempfile::tempdir().unwrap();
+    for (src, name) in [
+        ("slicer_cthead_dicom/CTHead1.dcm", "a.dcm"),
+        ("slicer_cthead_dicom/CTHead2.dcm", "b.dcm"),
+        ("dcmqa_ge_epi_dicom/dicom/0001.dcm", "c.dcm"),
+    ] {
+        std::fs::copy(d.join(src), t.path().join(name)).unwrap();
+    }
+    let mut h = studio(StudioApp::with_defaults(RenderMode::Off));
+    h.state_mut().open_volume(t.path().to_str().unwrap());
+    h.run();
+    assert_eq!(h.state().volume.dims, [64, 64, 2], "the CT series, the larger");
+    assert_eq!(h.state().dicom_series.len(), 2);
+    h.get_by_label("Series (2)").click();
+    h.run();
+    let mr = h.state().dicom_series[1].uid.clone();
+    let entry = h
+        .get_all_by(|n| n.label().is_some_and(|l| l.contains(&mr)))
+        .next()
+        .expect("the MR series in the menu");
+    entry.click();
+    h.run();
+    assert_eq!(h.state().dicom_series_chosen.as_deref(), Some(mr.as_str()));
+    assert_eq!(h.state().volume.dims, [64, 64, 1], "the MR series, chosen");
+    assert_eq!(h.state().volume.value_unit, None);
+    // A damaged gzip volume: the error names the file and the checksum; the series stays.
+    let bad = t.path().join("bad.nii.gz");
+    let mut gz = std::fs::read(d.join("vrd_fuel/fuel.nii.gz")).unwrap();
+    let n = gz.len();
+    gz[n - 8] ^= 1;
+    std::fs::write(&bad, gz).unwrap();
+    h.state_mut().open_volume(bad.to_str().unwrap());
+    h.run();
+    let e = h.state().error.clone().unwrap_or_default();
+    assert!(e.contains("bad.nii.gz") && e.contains("checksum"), "{e}");
+    assert_eq!(h.state().volume.dims, [64, 64, 1], "the volume stays");
+}

@@ -134,9 +134,21 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
                 ));
             }
             let step = nums.get(2).copied().unwrap_or(1).max(1);
-            (nums[0]..=nums[1])
-                .step_by(step as usize)
-                .map(|i| dir.join(super::nrrd::format_c_int(parts[0], i)))
+            // Every file holds at least one sample: more files than samples is a lying header.
+            let count = nums[1]
+                .checked_sub(nums[0])
+                .map(|d| d / step + 1)
+                .filter(|&c| c >= 1 && c as u64 <= n as u64);
+            let Some(count) = count else {
+                return Err(VolumeError::field(
+                    path,
+                    "ElementDataFile",
+                    format!("`pattern min max [step]` naming 1 to {n} files (one per slice at most)"),
+                    &data_file,
+                ));
+            };
+            (0..count)
+                .map(|k| dir.join(super::nrrd::format_c_int(parts[0], nums[0] + k * step)))
                 .collect()
         } else {
             vec![dir.join(&data_file)]
@@ -153,14 +165,10 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         let mut parts = Vec::new();
         for p in &files {
             let plen = file_len(p)?;
-            let avail = if compressed {
-                get("CompressedDataSize")
-                    .and_then(|s| s.parse().ok())
-                    .unwrap_or(plen)
-                    .min(plen)
-            } else {
-                plen
-            };
+            // CompressedDataSize is not trusted: files VTK wrote understate it (frogtissue.mhd
+            // says 260020 bytes of a 262087-byte stream); the zlib stream's own end and Adler-32
+            // are what is checked.
+            let avail = plen;
             let fh = super::open(p)?;
             parts.push(read_samples(
                 p,

@@ -125,7 +125,7 @@ pub fn read_samples<R: Read>(
             format!("the data ends after {got} bytes (truncated file, or the header is wrong)"),
         )
     };
-    let corrupt = |e: std::io::Error| VolumeError::invalid(path, format!("corrupted {encoding:?} stream: {e}"));
+    let corrupt = |e: std::io::Error| corrupt_stream(path, encoding, e);
     {
         let buf = data.as_bytes_mut();
         let mut fill = |r: &mut dyn Read| -> Result<(), VolumeError> {
@@ -139,7 +139,19 @@ pub fn read_samples<R: Read>(
                     Err(e) => return Err(corrupt(e)),
                 }
             }
-            if exact {
+            if encoding != Encoding::Raw {
+                // Read a compressed stream to its end: only there are its checksum (gzip CRC-32 and
+                // ISIZE, zlib Adler-32) and what follows it checked.
+                let surplus = std::io::copy(r, &mut std::io::sink()).map_err(corrupt)?;
+                if exact && surplus > 0 {
+                    return Err(VolumeError::field(
+                        path,
+                        size_field,
+                        format!("exactly {need} bytes of samples ({n} × {})", ty.name()),
+                        format!("{surplus} bytes more than that in the stream (the header is wrong)"),
+                    ));
+                }
+            } else if exact {
                 let mut one = [0u8; 1];
                 match r.read(&mut one) {
                     Ok(0) => {}
@@ -151,8 +163,7 @@ pub fn read_samples<R: Read>(
                             "more data than that (the header is wrong)",
                         ))
                     }
-                    Err(e) if encoding == Encoding::Raw => return Err(VolumeError::io(path, e)),
-                    Err(e) => return Err(corrupt(e)),
+                    Err(e) => return Err(VolumeError::io(path, e)),
                 }
             }
             Ok(())
@@ -161,17 +172,116 @@ pub fn read_samples<R: Read>(
             Encoding::Raw => fill(&mut std::io::BufReader::with_capacity(1 << 20, reader).take(available))?,
             Encoding::Inflating => fill(&mut { reader })?,
             Encoding::Gzip => {
-                let mut d = flate2::read::MultiGzDecoder::new(std::io::BufReader::with_capacity(1 << 20, reader));
+                let r = std::io::BufReader::with_capacity(1 << 20, reader.take(available));
+                let mut d = Gunzip::new(r);
                 fill(&mut d)?
             }
             Encoding::Zlib => {
-                let mut d = flate2::read::ZlibDecoder::new(std::io::BufReader::with_capacity(1 << 20, reader));
-                fill(&mut d)?
+                let r = std::io::BufReader::with_capacity(1 << 20, reader.take(available));
+                let mut d = flate2::bufread::ZlibDecoder::new(r);
+                fill(&mut d)?;
+                // A zlib stream ends with its Adler-32; bytes after it are not part of the image.
+                let mut rest = d.into_inner();
+                let trailing = std::io::copy(&mut rest, &mut std::io::sink()).map_err(|e| VolumeError::io(path, e))?;
+                if trailing > 0 {
+                    return Err(VolumeError::invalid(
+                        path,
+                        format!("{trailing} bytes follow the end of the zlib stream (a damaged or concatenated file)"),
+                    ));
+                }
             }
         }
     }
     data.fix_endian(endian);
     Ok(data)
+}
+
+/// Bytes after the last gzip member that do not start another.
+#[derive(Debug)]
+struct TrailingData(u64);
+
+impl std::fmt::Display for TrailingData {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} bytes follow the end of the gzip stream (a damaged or padded file)",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for TrailingData {}
+
+/// A gzip stream: members back to back (RFC 1952 §2.2), each verified against its CRC-32 and
+/// length when read to its end. Data after the last member that is not another member is an
+/// error, not silently ignored.
+pub struct Gunzip<R: std::io::BufRead> {
+    member: Option<flate2::bufread::GzDecoder<R>>,
+}
+
+impl<R: std::io::BufRead> Gunzip<R> {
+    pub fn new(r: R) -> Self {
+        Gunzip {
+            member: Some(flate2::bufread::GzDecoder::new(r)),
+        }
+    }
+}
+
+impl<R: std::io::BufRead> Read for Gunzip<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        loop {
+            let Some(d) = self.member.as_mut() else { return Ok(0) };
+            let k = d.read(buf)?;
+            if k > 0 || buf.is_empty() {
+                return Ok(k);
+            }
+            let Some(mut r) = self.member.take().map(|d| d.into_inner()) else {
+                return Ok(0);
+            };
+            let rest = r.fill_buf()?;
+            if rest.is_empty() {
+                return Ok(0);
+            }
+            if rest[0] == 0x1f {
+                self.member = Some(flate2::bufread::GzDecoder::new(r));
+                continue;
+            }
+            let mut trailing = 0u64;
+            loop {
+                let n = r.fill_buf()?.len();
+                if n == 0 {
+                    break;
+                }
+                trailing += n as u64;
+                r.consume(n);
+            }
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                TrailingData(trailing),
+            ));
+        }
+    }
+}
+
+/// The error for a compressed stream that does not decode: its data or its checksum is damaged.
+pub fn corrupt_stream(path: &Path, encoding: Encoding, e: std::io::Error) -> VolumeError {
+    if let Some(t) = e.get_ref().and_then(|x| x.downcast_ref::<TrailingData>()) {
+        return VolumeError::invalid(path, t.to_string());
+    }
+    let (what, check) = match encoding {
+        Encoding::Gzip | Encoding::Inflating => ("gzip", "CRC-32 and length"),
+        Encoding::Zlib => ("zlib", "Adler-32"),
+        Encoding::Raw => return VolumeError::io(path, e),
+    };
+    let e = if e.kind() == std::io::ErrorKind::UnexpectedEof {
+        "the stream ends early (truncated)".to_string()
+    } else {
+        e.to_string()
+    };
+    VolumeError::invalid(
+        path,
+        format!("the {what} stream is damaged: its data or its checksum ({check}) does not verify: {e}"),
+    )
 }
 
 /// Parses whitespace-separated numbers of a header field.

@@ -116,7 +116,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let gz = is_gz(path);
     let file = super::open(path)?;
     let mut reader: Box<dyn Read> = if gz {
-        Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file)))
+        Box::new(super::Gunzip::new(std::io::BufReader::new(file)))
     } else {
         Box::new(std::io::BufReader::new(file))
     };
@@ -125,7 +125,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
             VolumeError::field(path, "header", "348 bytes", "a shorter file (truncated)")
         } else if gz {
-            VolumeError::invalid(path, format!("corrupted gzip stream: {e}"))
+            super::corrupt_stream(path, Encoding::Inflating, e)
         } else {
             VolumeError::io(path, e)
         }
@@ -201,7 +201,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         let ilen = file_len(&img)?;
         let f = super::open(&img)?;
         let mut r: Box<dyn Read> = if is_gz(&img) {
-            Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(f)))
+            Box::new(super::Gunzip::new(std::io::BufReader::new(f)))
         } else {
             Box::new(f)
         };
@@ -243,6 +243,14 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             }
         }
         v.origin = [h.srow[0][3] as f64, h.srow[1][3] as f64, h.srow[2][3] as f64];
+        if !v.origin.iter().all(|o| o.is_finite()) {
+            return Err(VolumeError::field(
+                path,
+                "srow_x/y/z[3]",
+                "a finite origin",
+                format!("{:?}", v.origin),
+            ));
+        }
     } else if h.qform_code > 0 {
         let [b, c, d] = h.quatern.map(|x| x as f64);
         let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
@@ -271,6 +279,14 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             }
         }
         v.origin = h.qoffset.map(|x| x as f64);
+        if !v.origin.iter().all(|o| o.is_finite()) {
+            return Err(VolumeError::field(
+                path,
+                "qoffset_x/y/z",
+                "a finite origin",
+                format!("{:?}", v.origin),
+            ));
+        }
     }
     v.spacing_unit = match h.xyzt_units & 0x07 {
         1 => Some("m".into()),

@@ -393,16 +393,21 @@ fn read_detached(
                     .parse()
                     .map_err(|_| VolumeError::field(path, "data file", "min max step", first))?,
             );
-            if step == 0 || (hi - lo) / step < 0 || (hi - lo) / step > 1_000_000 {
-                return Err(VolumeError::field(path, "data file", "a finite min max step", first));
-            }
-            let mut v = Vec::new();
-            let mut i = lo;
-            while (step > 0 && i <= hi) || (step < 0 && i >= hi) {
-                v.push(dir.join(format_c_int(parts[0], i)));
-                i += step;
-            }
-            v
+            let count = hi
+                .checked_sub(lo)
+                .and_then(|d| d.checked_div(step))
+                .filter(|&c| (0..=1_000_000).contains(&c));
+            let Some(count) = count else {
+                return Err(VolumeError::field(
+                    path,
+                    "data file",
+                    "min max step naming at most a million files",
+                    first,
+                ));
+            };
+            (0..=count)
+                .map(|k| dir.join(format_c_int(parts[0], lo + k * step)))
+                .collect()
         } else {
             vec![dir.join(first)]
         }

@@ -7,11 +7,13 @@ use base64::Engine;
 use std::io::Read;
 use std::path::Path;
 
-/// A start tag found in the document: its name, attributes and the byte range of its content.
+/// An element of the document's XML part: its name, its ancestors' names, attributes, and the
+/// byte range of its text content (inline arrays).
 struct Element {
+    name: String,
+    parent: Option<String>,
     attrs: Vec<(String, String)>,
-    /// Byte just after the `>` of the start tag.
-    content_start: usize,
+    content: std::ops::Range<usize>,
 }
 
 impl Element {
@@ -20,53 +22,92 @@ impl Element {
     }
 }
 
-/// Finds the first start tag `<name ...>` at or after `from`.
-fn find_tag(doc: &[u8], name: &str, from: usize) -> Option<Element> {
-    let pat = format!("<{name}");
-    let mut i = from;
-    while let Some(p) = find(doc, pat.as_bytes(), i) {
-        let after = p + pat.len();
-        if doc
-            .get(after)
-            .is_some_and(|c| c.is_ascii_whitespace() || *c == b'>' || *c == b'/')
-        {
-            let end = find(doc, b">", after)?;
-            let attrs = parse_attrs(&String::from_utf8_lossy(&doc[after..end]));
-            return Some(Element {
-                attrs,
-                content_start: end + 1,
-            });
-        }
-        i = after;
-    }
-    None
+/// The XML part of a `.vti`, parsed by quick-xml up to `<AppendedData>` (whose raw content is not
+/// XML), and the byte after the `_` that starts the appended data, if any.
+struct Document {
+    elements: Vec<Element>,
+    appended: Option<(Element, usize)>,
 }
 
-fn find(hay: &[u8], needle: &[u8], from: usize) -> Option<usize> {
-    if from >= hay.len() {
-        return None;
-    }
-    hay[from..]
-        .windows(needle.len())
-        .position(|w| w == needle)
-        .map(|p| p + from)
-}
-
-fn parse_attrs(s: &str) -> Vec<(String, String)> {
-    let mut out = Vec::new();
-    let mut rest = s;
-    while let Some(eq) = rest.find('=') {
-        let key = rest[..eq].trim().to_string();
-        let after = rest[eq + 1..].trim_start();
-        let Some(q) = after.chars().next().filter(|c| *c == '"' || *c == '\'') else {
-            break;
+impl Document {
+    fn parse(path: &Path, doc: &[u8]) -> Result<Document, VolumeError> {
+        use quick_xml::events::{BytesStart, Event};
+        let xml_error = |pos: u64, e: &dyn std::fmt::Display| {
+            VolumeError::invalid(path, format!("malformed XML at byte {pos}: {e}"))
         };
-        let body = &after[1..];
-        let Some(close) = body.find(q) else { break };
-        out.push((key, body[..close].to_string()));
-        rest = &body[close + 1..];
+        let mut reader = quick_xml::Reader::from_reader(doc);
+        let mut stack: Vec<usize> = Vec::new();
+        let mut elements: Vec<Element> = Vec::new();
+        let element = |e: &BytesStart, parent: Option<String>, at: usize| -> Result<Element, VolumeError> {
+            let mut attrs = Vec::new();
+            for a in e.attributes() {
+                let a = a.map_err(|err| xml_error(at as u64, &err))?;
+                let raw = String::from_utf8_lossy(&a.value);
+                let value = quick_xml::escape::unescape(&raw)
+                    .map_err(|err| xml_error(at as u64, &err))?
+                    .into_owned();
+                attrs.push((String::from_utf8_lossy(a.key.as_ref()).into_owned(), value));
+            }
+            Ok(Element {
+                name: String::from_utf8_lossy(e.name().as_ref()).into_owned(),
+                parent,
+                attrs,
+                content: at..at,
+            })
+        };
+        loop {
+            let before = reader.buffer_position() as usize;
+            let event = reader
+                .read_event()
+                .map_err(|e| xml_error(reader.error_position(), &e))?;
+            let at = reader.buffer_position() as usize;
+            let parent = stack.last().map(|&i| elements[i].name.clone());
+            match event {
+                Event::Start(e) => {
+                    let el = element(&e, parent, at)?;
+                    if el.name == "AppendedData" {
+                        let us = doc[at..]
+                            .iter()
+                            .position(|&c| c == b'_')
+                            .ok_or_else(|| VolumeError::field(path, "AppendedData", "`_` before the data", "none"))?;
+                        return Ok(Document {
+                            elements,
+                            appended: Some((el, at + us + 1)),
+                        });
+                    }
+                    stack.push(elements.len());
+                    elements.push(el);
+                }
+                Event::Empty(e) => elements.push(element(&e, parent, at)?),
+                Event::End(_) => {
+                    if let Some(i) = stack.pop() {
+                        elements[i].content.end = before;
+                    }
+                }
+                Event::Eof => break,
+                _ => {}
+            }
+        }
+        if let Some(&i) = stack.last() {
+            return Err(VolumeError::field(
+                path,
+                &elements[i].name,
+                format!("a closing </{}>", elements[i].name),
+                "the end of the file (truncated)",
+            ));
+        }
+        Ok(Document {
+            elements,
+            appended: None,
+        })
     }
-    out
+
+    /// The first element `name` whose parent is `parent`.
+    fn child(&self, parent: &str, name: &str) -> Option<&Element> {
+        self.elements
+            .iter()
+            .find(|e| e.name == name && e.parent.as_deref() == Some(parent))
+    }
 }
 
 fn vti_type(path: &Path, s: &str) -> Result<VoxelType, VolumeError> {
@@ -92,8 +133,12 @@ fn vti_type(path: &Path, s: &str) -> Result<VoxelType, VolumeError> {
 
 pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let doc = super::read_all(path)?;
-    let file = find_tag(&doc, "VTKFile", 0)
-        .ok_or_else(|| VolumeError::field(path, "VTKFile", "a <VTKFile> element", "none"))?;
+    let xml = Document::parse(path, &doc)?;
+    let file = xml
+        .elements
+        .first()
+        .filter(|e| e.name == "VTKFile")
+        .ok_or_else(|| VolumeError::field(path, "VTKFile", "a <VTKFile> root element", "none"))?;
     if file.attr("type") != Some("ImageData") {
         return Err(VolumeError::unsupported(
             path,
@@ -121,53 +166,65 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             ))
         }
     };
-    let img = find_tag(&doc, "ImageData", file.content_start)
+    let img = xml
+        .child("VTKFile", "ImageData")
         .ok_or_else(|| VolumeError::field(path, "ImageData", "an <ImageData> element", "none"))?;
     let ext: Vec<i64> = super::parse_n(path, "WholeExtent", img.attr("WholeExtent").unwrap_or(""), 6)?;
     let dims: Vec<usize> = (0..3)
         .map(|a| {
-            let d = ext[2 * a + 1] - ext[2 * a] + 1;
+            let d = ext[2 * a + 1]
+                .checked_sub(ext[2 * a])
+                .and_then(|d| d.checked_add(1))
+                .unwrap_or(-1);
             usize::try_from(d)
                 .map_err(|_| VolumeError::field(path, "WholeExtent", "min ≤ max on each axis", format!("{ext:?}")))
         })
         .collect::<Result<_, _>>()?;
     let n = checked_count(path, "WholeExtent", &dims)?;
-    let piece = find_tag(&doc, "Piece", img.content_start)
+    let pieces = xml.elements.iter().filter(|e| e.name == "Piece").count();
+    let piece = xml
+        .child("ImageData", "Piece")
         .ok_or_else(|| VolumeError::field(path, "Piece", "a <Piece> element", "none"))?;
+    let several = || {
+        VolumeError::unsupported(
+            path,
+            "an ImageData file of several pieces",
+            "volstudio reads single-piece .vti files",
+        )
+    };
+    if pieces > 1 {
+        return Err(several());
+    }
     if let Some(pe) = piece.attr("Extent") {
         let pe: Vec<i64> = super::parse_n(path, "Piece Extent", pe, 6)?;
         if pe != ext {
-            return Err(VolumeError::unsupported(
-                path,
-                "an ImageData file of several pieces",
-                "volstudio reads single-piece .vti files",
-            ));
+            return Err(several());
         }
     }
-    let pd = find_tag(&doc, "PointData", piece.content_start)
+    let pd = xml
+        .child("Piece", "PointData")
         .ok_or_else(|| VolumeError::field(path, "PointData", "point data", "none"))?;
     let wanted = pd.attr("Scalars").map(str::to_string);
-    let mut at = pd.content_start;
-    let mut arr = None;
-    while let Some(a) = find_tag(&doc, "DataArray", at) {
-        at = a.content_start;
-        let pick = match &wanted {
+    // Only the point data's arrays: a CellData array is not the volume's samples.
+    let arr = xml
+        .elements
+        .iter()
+        .filter(|e| e.name == "DataArray" && e.parent.as_deref() == Some("PointData"))
+        .find(|a| match &wanted {
             Some(w) => a.attr("Name") == Some(w.as_str()),
             None => true,
-        };
-        if pick {
-            arr = Some(a);
-            break;
-        }
-    }
-    let arr = arr.ok_or_else(|| {
-        VolumeError::field(
-            path,
-            "DataArray",
-            format!("the scalar array {:?}", wanted.unwrap_or_default()),
-            "none",
-        )
-    })?;
+        })
+        .ok_or_else(|| {
+            VolumeError::field(
+                path,
+                "PointData",
+                match &wanted {
+                    Some(w) => format!("the scalar array {w:?}"),
+                    None => "a DataArray".to_string(),
+                },
+                "none",
+            )
+        })?;
     let ty = vti_type(path, arr.attr("type").unwrap_or(""))?;
     if let Some(c) = arr.attr("NumberOfComponents").filter(|c| *c != "1") {
         return Err(VolumeError::unsupported(
@@ -178,19 +235,15 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     }
     let nbytes = n * ty.size();
     let data = match arr.attr("format").unwrap_or("ascii") {
-        "ascii" => {
-            let end = find(&doc, b"</DataArray>", arr.content_start).unwrap_or(doc.len());
-            parse_ascii_samples(
-                path,
-                "DataArray",
-                &String::from_utf8_lossy(&doc[arr.content_start..end]),
-                ty,
-                n,
-            )?
-        }
+        "ascii" => parse_ascii_samples(
+            path,
+            "DataArray",
+            &String::from_utf8_lossy(&doc[arr.content.clone()]),
+            ty,
+            n,
+        )?,
         "binary" => {
-            let end = find(&doc, b"</DataArray>", arr.content_start).unwrap_or(doc.len());
-            let text: Vec<u8> = doc[arr.content_start..end]
+            let text: Vec<u8> = doc[arr.content.clone()]
                 .iter()
                 .copied()
                 .filter(|c| !c.is_ascii_whitespace())
@@ -201,10 +254,11 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             let offset: usize = arr.attr("offset").and_then(|s| s.trim().parse().ok()).ok_or_else(|| {
                 VolumeError::field(path, "offset", "a byte offset", arr.attr("offset").unwrap_or("nothing"))
             })?;
-            let app = find_tag(&doc, "AppendedData", 0)
+            let (app, us) = xml
+                .appended
+                .as_ref()
                 .ok_or_else(|| VolumeError::field(path, "AppendedData", "an <AppendedData> element", "none"))?;
-            let us = find(&doc, b"_", app.content_start)
-                .ok_or_else(|| VolumeError::field(path, "AppendedData", "`_` before the data", "none"))?;
+            let us = *us - 1;
             let base = us + 1 + offset;
             if base > doc.len() {
                 return Err(VolumeError::field(
@@ -216,7 +270,10 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             }
             match app.attr("encoding") {
                 Some("base64") => {
-                    let end = find(&doc, b"</AppendedData>", base).unwrap_or(doc.len());
+                    let end = doc[base..]
+                        .windows(15)
+                        .position(|w| w == b"</AppendedData>")
+                        .map_or(doc.len(), |p| base + p);
                     let text: Vec<u8> = doc[base..end]
                         .iter()
                         .copied()
@@ -392,9 +449,24 @@ fn decode_blocks(
                     "less (truncated)",
                 )
             })?;
-            flate2::read::ZlibDecoder::new(block)
-                .read_exact(&mut out[dst..dst + usize_])
-                .map_err(|e| VolumeError::invalid(path, format!("corrupted zlib block {i}: {e}")))?;
+            let mut z = flate2::read::ZlibDecoder::new(block);
+            let damaged = |e: std::io::Error| {
+                VolumeError::invalid(
+                    path,
+                    format!("zlib block {i} is damaged: its data or its checksum (Adler-32) does not verify: {e}"),
+                )
+            };
+            z.read_exact(&mut out[dst..dst + usize_]).map_err(damaged)?;
+            // Read on to the stream's end, where its Adler-32 is checked.
+            let more = std::io::copy(&mut z, &mut std::io::sink()).map_err(damaged)?;
+            if more > 0 {
+                return Err(VolumeError::field(
+                    path,
+                    "DataArray",
+                    format!("compressed block {i} inflating to {usize_} bytes"),
+                    format!("{} bytes", usize_ as u64 + more),
+                ));
+            }
             src += c;
             dst += usize_;
         }

@@ -2,12 +2,13 @@
 //! `ASPECT_RATIO` keyword of version 1.0 as well as `SPACING`), with `POINT_DATA` `SCALARS`.
 
 use super::{check_spacing, checked_count, file_len, parse_ascii_samples, read_samples, Encoding};
-use crate::volume::{Endian, Volume, VolumeError, VoxelType};
+use crate::volume::{Endian, Volume, VolumeError, VoxelData, VoxelType};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 fn vtk_type(path: &Path, s: &str) -> Result<VoxelType, VolumeError> {
     Ok(match s {
+        // `bit` is unpacked to 0/1 bytes after reading (see `unpack_bits`).
         "unsigned_char" | "bit" => VoxelType::U8,
         "char" | "signed_char" => VoxelType::I8,
         "unsigned_short" => VoxelType::U16,
@@ -76,6 +77,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let mut spacing = [1.0; 3];
     let mut origin = [0.0; 3];
     let mut ty = None;
+    let mut bits = false;
     let mut npoints = None;
     while let Some(line) = next_line(&mut pos) {
         if line.is_empty() {
@@ -117,7 +119,9 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             }
             "SCALARS" => {
                 let parts: Vec<&str> = rest.split_whitespace().collect();
-                ty = Some(vtk_type(path, parts.get(1).copied().unwrap_or("float"))?);
+                let name = parts.get(1).copied().unwrap_or("float");
+                bits = name == "bit";
+                ty = Some(vtk_type(path, name)?);
                 if let Some(c) = parts.get(2) {
                     if *c != "1" {
                         return Err(VolumeError::unsupported(
@@ -160,7 +164,24 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     }
     let start = pos as u64;
     f.seek(SeekFrom::Start(start)).map_err(|e| VolumeError::io(path, e))?;
-    let data = if binary {
+    let data = if binary && bits {
+        // vtkBitArray: n bits packed into bytes, the first sample in the most significant bit.
+        let packed = read_samples(
+            path,
+            "DIMENSIONS",
+            f,
+            len.saturating_sub(start),
+            VoxelType::U8,
+            n.div_ceil(8),
+            Endian::Big,
+            Encoding::Raw,
+            false,
+        )?;
+        let VoxelData::U8(b) = packed else {
+            unreachable!("read as u8")
+        };
+        VoxelData::U8((0..n).map(|k| (b[k / 8] >> (7 - k % 8)) & 1).collect())
+    } else if binary {
         read_samples(
             path,
             "DIMENSIONS",
