@@ -12,6 +12,7 @@ mod cli;
 mod derived;
 mod dicom;
 mod formats;
+mod fuzz;
 mod gpu;
 mod optics;
 mod phantoms;

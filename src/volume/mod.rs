@@ -8,6 +8,7 @@
 pub mod bricks;
 mod error;
 pub mod filter;
+pub mod from_bytes;
 pub mod gradient;
 pub mod histogram;
 pub mod io;
