@@ -150,17 +150,10 @@ impl StudioApp {
                 .map_err(|e| e.to_string())?
                 .reoriented_to_ras();
             let histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
-            let path = std::path::Path::new(spec);
-            let dicom = path.is_dir() || crate::volume::io::dicom::is_dicom(path);
-            let all = if dicom {
-                crate::volume::dicom_series(spec).unwrap_or_default()
-            } else {
-                Vec::new()
-            };
             Ok(Opened {
                 volume: v,
                 histogram,
-                series: if all.len() > 1 { all } else { Vec::new() },
+                series: series_choices(spec),
                 chosen: series,
             })
         };
@@ -481,4 +474,19 @@ pub(super) struct Opened {
     series: Vec<crate::volume::io::dicom::SeriesInfo>,
     /// The series asked for, if one was.
     chosen: Option<String>,
+}
+
+/// The DICOM series `spec` (a folder, or a file in one) offers to choose from: empty unless there
+/// are several.
+pub(super) fn series_choices(spec: &str) -> Vec<crate::volume::io::dicom::SeriesInfo> {
+    let path = std::path::Path::new(spec);
+    if !(path.is_dir() || crate::volume::io::dicom::is_dicom(path)) {
+        return Vec::new();
+    }
+    let all = crate::volume::dicom_series(spec).unwrap_or_default();
+    if all.len() > 1 {
+        all
+    } else {
+        Vec::new()
+    }
 }

@@ -12,6 +12,7 @@ pub fn run(
     gpu_options: GpuOptions,
 ) -> anyhow::Result<()> {
     let mut app = StudioApp::with_gpu_options(volume, spec, preset, preset_path, RenderMode::Background, gpu_options);
+    app.dicom_series = jobs::series_choices(spec);
     let size = memory
         .as_ref()
         .and_then(|m| m.1.window)
