@@ -138,6 +138,199 @@ fn with_group_length(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     out.into()
 }
 
+const UNDEFINED: u32 = 0xFFFF_FFFF;
+
+/// Checks every defined value length against the bytes that follow it, before dicom-rs reads
+/// the file: it reserves a value's length before reading it, so a header that lies (a 3 GB
+/// length in a 2 kB file, found by the fuzzer) would allocate what the file cannot hold.
+/// `body` starts at `DICM` with a group length in place.
+fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
+    let lie = |at: usize, len: u64, left: usize| {
+        VolumeError::field(
+            path,
+            format!("value length at byte {}", at + 128),
+            format!("at most the {left} bytes that follow"),
+            len,
+        )
+    };
+    // The meta group: explicit VR little endian, its transfer syntax read on the way.
+    let mut p = 4;
+    let mut ts = String::new();
+    while body.get(p..p + 2) == Some(&[2, 0]) && p + 8 <= body.len() {
+        let vr = &body[p + 4..p + 6];
+        let (len, hdr) = if LONG_VRS.iter().any(|v| &v[..] == vr) {
+            match body.get(p + 8..p + 12) {
+                Some(l) => (u32::from_le_bytes([l[0], l[1], l[2], l[3]]), 12),
+                None => break,
+            }
+        } else {
+            (u16::from_le_bytes([body[p + 6], body[p + 7]]) as u32, 8)
+        };
+        let left = body.len() - (p + hdr).min(body.len());
+        if len as usize > left {
+            return Err(lie(p, len as u64, left));
+        }
+        if body[p + 2..p + 4] == [0x10, 0] {
+            ts = String::from_utf8_lossy(&body[p + hdr..p + hdr + len as usize])
+                .trim_end_matches(['\0', ' '])
+                .to_string();
+        }
+        p += hdr + len as usize;
+    }
+    let (explicit, big) = match ts.as_str() {
+        "1.2.840.10008.1.2" => (false, false),
+        "1.2.840.10008.1.2.2" => (true, true),
+        _ => (true, false),
+    };
+    if ts == "1.2.840.10008.1.2.1.99" {
+        // Deflated: walk the inflated data set (inflated within the deflate ratio's bound).
+        use std::io::Read;
+        let limit = (body.len() as u64).saturating_mul(super::super::MAX_DEFLATE_RATIO);
+        let mut inflated = Vec::new();
+        let _ = flate2::read::DeflateDecoder::new(&body[p.min(body.len())..])
+            .take(limit)
+            .read_to_end(&mut inflated);
+        let walker = Walker {
+            buf: &inflated,
+            explicit,
+            big,
+        };
+        return walker
+            .data_set(0, inflated.len(), 0)
+            .map(|_| ())
+            .map_err(|(at, len, left)| {
+                VolumeError::field(
+                    path,
+                    format!("value length at byte {at} of the inflated data set"),
+                    format!("at most the {left} bytes that follow"),
+                    len,
+                )
+            });
+    }
+    let walker = Walker {
+        buf: body,
+        explicit,
+        big,
+    };
+    walker
+        .data_set(p, body.len(), 0)
+        .map(|_| ())
+        .map_err(|(at, len, left)| lie(at, len, left))
+}
+
+/// Walks a data set's element headers without reading values (see [`check_lengths`]).
+struct Walker<'a> {
+    buf: &'a [u8],
+    explicit: bool,
+    big: bool,
+}
+
+/// A lying length: where, the length, the bytes left.
+type Lie = (usize, u64, usize);
+
+impl Walker<'_> {
+    fn u16(&self, p: usize) -> u16 {
+        let b = [self.buf[p], self.buf[p + 1]];
+        if self.big {
+            u16::from_be_bytes(b)
+        } else {
+            u16::from_le_bytes(b)
+        }
+    }
+    fn u32(&self, p: usize) -> u32 {
+        let b = [self.buf[p], self.buf[p + 1], self.buf[p + 2], self.buf[p + 3]];
+        if self.big {
+            u32::from_be_bytes(b)
+        } else {
+            u32::from_le_bytes(b)
+        }
+    }
+
+    /// Elements from `p` to `end`, or to an item or sequence delimiter; returns where it stopped.
+    fn data_set(&self, mut p: usize, end: usize, depth: u32) -> Result<usize, Lie> {
+        use dicom_core::dictionary::{DataDictionary, VirtualVr};
+        if depth > 32 {
+            return Ok(end);
+        }
+        while p + 8 <= end {
+            let (g, e) = (self.u16(p), self.u16(p + 2));
+            if g == 0xFFFE {
+                // An item or delimiter out of place: dicom-rs reports it; its length is 4 bytes.
+                if e == 0xE00D || e == 0xE0DD {
+                    return Ok(p + 8);
+                }
+                let len = self.u32(p + 4);
+                p += 8;
+                if len != UNDEFINED {
+                    if len as usize > end - p {
+                        return Err((p - 8, len as u64, end - p));
+                    }
+                    p += len as usize;
+                }
+                continue;
+            }
+            let (vr, len, hdr) = if self.explicit {
+                let vr = [self.buf[p + 4], self.buf[p + 5]];
+                if LONG_VRS.iter().any(|v| **v == vr) {
+                    if p + 12 > end {
+                        return Ok(end);
+                    }
+                    (vr, self.u32(p + 8), 12)
+                } else {
+                    (vr, self.u16(p + 6) as u32, 8)
+                }
+            } else {
+                let dict = dicom_dictionary_std::StandardDataDictionary;
+                let sq = dict
+                    .by_tag(Tag(g, e))
+                    .is_some_and(|d| matches!(d.vr, VirtualVr::Exact(dicom_core::VR::SQ)));
+                (if sq { *b"SQ" } else { *b"  " }, self.u32(p + 4), 8)
+            };
+            let at = p;
+            p += hdr;
+            let pixels = (g, e) == (0x7FE0, 0x0010);
+            if len == UNDEFINED {
+                // A sequence, or encapsulated pixel data: items up to a sequence delimiter.
+                p = self.items(p, end, depth, !pixels)?;
+                continue;
+            }
+            if len as usize > end - p {
+                return Err((at, len as u64, end - p));
+            }
+            if &vr == b"SQ" {
+                self.items(p, p + len as usize, depth, true)?;
+            }
+            p += len as usize;
+        }
+        Ok(end)
+    }
+
+    /// The items of a sequence (data sets when `nested`, else pixel fragments).
+    fn items(&self, mut p: usize, end: usize, depth: u32, nested: bool) -> Result<usize, Lie> {
+        while p + 8 <= end {
+            let (g, e, len) = (self.u16(p), self.u16(p + 2), self.u32(p + 4));
+            p += 8;
+            match (g, e) {
+                (0xFFFE, 0xE0DD) => return Ok(p),
+                (0xFFFE, 0xE000) if len == UNDEFINED && nested => p = self.data_set(p, end, depth + 1)?,
+                (0xFFFE, 0xE000) if len == UNDEFINED => return Ok(end),
+                (0xFFFE, 0xE000) => {
+                    if len as usize > end - p {
+                        return Err((p - 8, len as u64, end - p));
+                    }
+                    if nested {
+                        self.data_set(p, p + len as usize, depth + 1)?;
+                    }
+                    p += len as usize;
+                }
+                // Not an item: dicom-rs reports the malformed sequence.
+                _ => return Ok(end),
+            }
+        }
+        Ok(end)
+    }
+}
+
 /// Opens the file: all of it, or up to (not including) its pixel data.
 fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, VolumeError> {
     let bytes = super::super::read_all(path)?;
@@ -150,6 +343,7 @@ fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, VolumeErro
         ));
     }
     let body = with_group_length(&bytes);
+    check_lengths(path, &body)?;
     let options = OpenFileOptions::new().read_preamble(dicom_object::file::ReadPreamble::Never);
     let options = if header_only {
         // Float pixel data (7FE0,0008/0009) sits before PixelData: a header pass sees whether
