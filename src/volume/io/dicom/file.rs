@@ -104,10 +104,17 @@ fn parse_error(path: &Path, e: impl std::fmt::Display) -> VolumeError {
     VolumeError::invalid(path, format!("not a readable DICOM file: {e}"))
 }
 
-/// The long-length explicit VRs (a 2-byte reserved field and a 4-byte length).
-const LONG_VRS: [&[u8; 2]; 13] = [
-    b"OB", b"OD", b"OF", b"OL", b"OV", b"OW", b"SQ", b"SV", b"UC", b"UN", b"UR", b"UT", b"UV",
+/// The explicit VRs with a 2-byte length (PS3.5 Table 7.1-2); every other, an unknown or damaged
+/// one included, has a 2-byte reserved field and a 4-byte length (dicom-rs reads an unknown VR as
+/// UN), so the length checks below read headers as dicom-rs will.
+const SHORT_VRS: [&[u8; 2]; 21] = [
+    b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"PN", b"SH", b"SL", b"SS",
+    b"ST", b"TM", b"UI", b"UL", b"US",
 ];
+
+fn long_vr(vr: &[u8]) -> bool {
+    !SHORT_VRS.iter().any(|v| &v[..] == vr)
+}
 
 /// The file from its `DICM` on, with a FileMetaInformationGroupLength (0002,0000) put in where
 /// the writer left it out (dicom-rs needs it; older writers omit it).
@@ -119,7 +126,7 @@ fn with_group_length(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     let mut p = 4;
     while body.get(p..p + 2) == Some(&[2, 0]) && p + 8 <= body.len() {
         let vr = &body[p + 4..p + 6];
-        let (len, hdr) = if LONG_VRS.iter().any(|v| &v[..] == vr) {
+        let (len, hdr) = if long_vr(vr) {
             match body.get(p + 8..p + 12) {
                 Some(l) => (u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize, 12),
                 None => break,
@@ -146,6 +153,14 @@ const UNDEFINED: u32 = 0xFFFF_FFFF;
 /// `body` starts at `DICM` with a group length in place.
 fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
     let lie = |at: usize, len: u64, left: usize| {
+        if len == u64::MAX {
+            return VolumeError::field(
+                path,
+                "SQ",
+                format!("sequences nested at most {left} deep"),
+                format!("deeper at byte {}", at + 128),
+            );
+        }
         VolumeError::field(
             path,
             format!("value length at byte {}", at + 128),
@@ -158,7 +173,7 @@ fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
     let mut ts = String::new();
     while body.get(p..p + 2) == Some(&[2, 0]) && p + 8 <= body.len() {
         let vr = &body[p + 4..p + 6];
-        let (len, hdr) = if LONG_VRS.iter().any(|v| &v[..] == vr) {
+        let (len, hdr) = if long_vr(vr) {
             match body.get(p + 8..p + 12) {
                 Some(l) => (u32::from_le_bytes([l[0], l[1], l[2], l[3]]), 12),
                 None => break,
@@ -199,6 +214,9 @@ fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
             .data_set(0, inflated.len(), 0)
             .map(|_| ())
             .map_err(|(at, len, left)| {
+                if len == u64::MAX {
+                    return lie(at, len, left);
+                }
                 VolumeError::field(
                     path,
                     format!("value length at byte {at} of the inflated data set"),
@@ -225,7 +243,8 @@ struct Walker<'a> {
     big: bool,
 }
 
-/// A lying length: where, the length, the bytes left.
+/// A lying length: where, the length, the bytes left (a length of `u64::MAX`: nesting too deep,
+/// the limit in place of the bytes left).
 type Lie = (usize, u64, usize);
 
 impl Walker<'_> {
@@ -249,8 +268,9 @@ impl Walker<'_> {
     /// Elements from `p` to `end`, or to an item or sequence delimiter; returns where it stopped.
     fn data_set(&self, mut p: usize, end: usize, depth: u32) -> Result<usize, Lie> {
         use dicom_core::dictionary::{DataDictionary, VirtualVr};
-        if depth > 32 {
-            return Ok(end);
+        if depth > 64 {
+            // dicom-rs builds nested sequences by recursion: refuse what would exhaust the stack.
+            return Err((p, u64::MAX, 64));
         }
         while p + 8 <= end {
             let (g, e) = (self.u16(p), self.u16(p + 2));
@@ -271,7 +291,7 @@ impl Walker<'_> {
             }
             let (vr, len, hdr) = if self.explicit {
                 let vr = [self.buf[p + 4], self.buf[p + 5]];
-                if LONG_VRS.iter().any(|v| **v == vr) {
+                if long_vr(&vr) {
                     if p + 12 > end {
                         return Ok(end);
                     }
@@ -323,8 +343,8 @@ impl Walker<'_> {
                     }
                     p += len as usize;
                 }
-                // Not an item: dicom-rs reports the malformed sequence.
-                _ => return Ok(end),
+                // Not an item: the sequence ended without its delimiter; go on from there.
+                _ => return Ok(p - 8),
             }
         }
         Ok(end)
