@@ -168,10 +168,15 @@ fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
             len,
         )
     };
-    // The meta group: explicit VR little endian, its transfer syntax read on the way.
-    let mut p = 4;
+    // The meta group: explicit VR little endian, its transfer syntax read on the way. Like
+    // dicom-rs, read whole elements until the group length (0002,0000) is covered: the data set
+    // starts where they end, whatever their group.
+    let group = body
+        .get(12..16)
+        .map_or(0, |l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize);
+    let mut p = 16;
     let mut ts = String::new();
-    while body.get(p..p + 2) == Some(&[2, 0]) && p + 8 <= body.len() {
+    while p - 16 < group && p + 8 <= body.len() {
         let vr = &body[p + 4..p + 6];
         let (len, hdr) = if long_vr(vr) {
             match body.get(p + 8..p + 12) {
