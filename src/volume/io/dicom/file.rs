@@ -123,18 +123,13 @@ fn with_group_length(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     if body.get(4..8) == Some(&[2, 0, 0, 0]) {
         return body.into();
     }
+    let meta = Walker::meta(body);
     let mut p = 4;
     while body.get(p..p + 2) == Some(&[2, 0]) && p + 8 <= body.len() {
-        let vr = &body[p + 4..p + 6];
-        let (len, hdr) = if long_vr(vr) {
-            match body.get(p + 8..p + 12) {
-                Some(l) => (u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize, 12),
-                None => break,
-            }
-        } else {
-            (u16::from_le_bytes([body[p + 6], body[p + 7]]) as usize, 8)
+        let Some((_, len, hdr)) = meta.explicit_header(p, body.len()) else {
+            break;
         };
-        p = p.saturating_add(hdr).saturating_add(len);
+        p = p.saturating_add(hdr).saturating_add(len as usize);
     }
     let group = (p.min(body.len()) - 4) as u32;
     let mut out = Vec::with_capacity(body.len() + 12);
@@ -176,15 +171,10 @@ fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
         .map_or(0, |l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize);
     let mut p = 16;
     let mut ts = String::new();
+    let meta = Walker::meta(body);
     while p - 16 < group && p + 8 <= body.len() {
-        let vr = &body[p + 4..p + 6];
-        let (len, hdr) = if long_vr(vr) {
-            match body.get(p + 8..p + 12) {
-                Some(l) => (u32::from_le_bytes([l[0], l[1], l[2], l[3]]), 12),
-                None => break,
-            }
-        } else {
-            (u16::from_le_bytes([body[p + 6], body[p + 7]]) as u32, 8)
+        let Some((_, len, hdr)) = meta.explicit_header(p, body.len()) else {
+            break;
         };
         let left = body.len() - (p + hdr).min(body.len());
         if len as usize > left {
@@ -270,6 +260,26 @@ impl Walker<'_> {
         }
     }
 
+    /// The file meta group's reader: explicit VR little endian, whatever the data set's syntax.
+    fn meta(buf: &[u8]) -> Walker<'_> {
+        Walker {
+            buf,
+            explicit: true,
+            big: false,
+        }
+    }
+
+    /// The explicit-VR element header at `p` (with `p + 8 <= end`): its VR, value length and
+    /// header size; `None` where a long header runs past `end`.
+    fn explicit_header(&self, p: usize, end: usize) -> Option<([u8; 2], u32, usize)> {
+        let vr = [self.buf[p + 4], self.buf[p + 5]];
+        if long_vr(&vr) {
+            (p + 12 <= end).then(|| (vr, self.u32(p + 8), 12))
+        } else {
+            Some((vr, self.u16(p + 6) as u32, 8))
+        }
+    }
+
     /// Elements from `p` to `end`, or to an item or sequence delimiter; returns where it stopped.
     fn data_set(&self, mut p: usize, end: usize, depth: u32) -> Result<usize, Lie> {
         use dicom_core::dictionary::{DataDictionary, VirtualVr};
@@ -295,14 +305,9 @@ impl Walker<'_> {
                 continue;
             }
             let (vr, len, hdr) = if self.explicit {
-                let vr = [self.buf[p + 4], self.buf[p + 5]];
-                if long_vr(&vr) {
-                    if p + 12 > end {
-                        return Ok(end);
-                    }
-                    (vr, self.u32(p + 8), 12)
-                } else {
-                    (vr, self.u16(p + 6) as u32, 8)
+                match self.explicit_header(p, end) {
+                    Some(h) => h,
+                    None => return Ok(end),
                 }
             } else {
                 let dict = dicom_dictionary_std::StandardDataDictionary;
