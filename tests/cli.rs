@@ -319,14 +319,7 @@ fn a_damaged_gzip_volume_exits_2_naming_the_checksum() {
 #[test]
 fn info_series_lists_a_folders_dicom_series() {
     let d = crate::support::need_data!();
-    let t = tempfile::tempdir().unwrap();
-    for (src, name) in [
-        ("slicer_cthead_dicom/CTHead1.dcm", "a.dcm"),
-        ("slicer_cthead_dicom/CTHead2.dcm", "b.dcm"),
-        ("dcmqa_ge_epi_dicom/dicom/0001.dcm", "c.dcm"),
-    ] {
-        std::fs::copy(d.join(src), t.path().join(name)).unwrap();
-    }
+    let t = crate::support::two_series_folder(&d);
     let dir = t.path().to_str().unwrap();
     let out = volstudio(&["info", dir, "--series", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

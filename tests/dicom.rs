@@ -2,7 +2,7 @@
 //! dcmtk and gdcm from the Slicer CT head, `tests/data/dicom_fixtures.sh`), the stored-value
 //! rules (HighBit, MONOCHROME1, padding, float and 1-bit pixels), and the series rules.
 
-use crate::support::{need_data, open};
+use crate::support::{copy_into_folder as folder, need_data, open};
 use std::path::{Path, PathBuf};
 use volstudio::volume::{dicom_series, load, LoadOptions, Volume, VoxelData};
 
@@ -160,15 +160,6 @@ fn stored_values_follow_high_bit_monochrome1_and_padding() {
     for (&a, &b) in values(&pad).iter().zip(&eight) {
         assert_eq!(a, if b == 0.0 { floor } else { b });
     }
-}
-
-/// Copies files into a fresh folder under new names.
-fn folder(files: &[(&Path, &str)]) -> tempfile::TempDir {
-    let d = tempfile::tempdir().unwrap();
-    for (src, name) in files {
-        std::fs::copy(src, d.path().join(name)).unwrap();
-    }
-    d
 }
 
 #[test]

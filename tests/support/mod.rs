@@ -54,3 +54,22 @@ pub fn sum(v: &Volume) -> f64 {
 pub fn assert_close(a: f64, b: f64, tol: f64, what: &str) {
     assert!((a - b).abs() <= tol, "{what}: {a} vs {b} (tolerance {tol})");
 }
+
+/// Copies files into a fresh folder under new names.
+pub fn copy_into_folder(files: &[(&std::path::Path, &str)]) -> tempfile::TempDir {
+    let d = tempfile::tempdir().unwrap();
+    for (src, name) in files {
+        std::fs::copy(src, d.path().join(name)).unwrap();
+    }
+    d
+}
+
+/// A folder of two DICOM series from `shared/data`: two CT images (`a.dcm`, `b.dcm`) and one MR
+/// (`c.dcm`).
+pub fn two_series_folder(data: &std::path::Path) -> tempfile::TempDir {
+    copy_into_folder(&[
+        (&data.join("slicer_cthead_dicom/CTHead1.dcm"), "a.dcm"),
+        (&data.join("slicer_cthead_dicom/CTHead2.dcm"), "b.dcm"),
+        (&data.join("dcmqa_ge_epi_dicom/dicom/0001.dcm"), "c.dcm"),
+    ])
+}

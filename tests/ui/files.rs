@@ -392,14 +392,7 @@ fn opening_a_volume_runs_in_the_background_and_can_be_cancelled() {
 #[test]
 fn the_series_menu_chooses_among_a_folders_dicom_series() {
     let d = crate::support::need_data!();
-    let t = tempfile::tempdir().unwrap();
-    for (src, name) in [
-        ("slicer_cthead_dicom/CTHead1.dcm", "a.dcm"),
-        ("slicer_cthead_dicom/CTHead2.dcm", "b.dcm"),
-        ("dcmqa_ge_epi_dicom/dicom/0001.dcm", "c.dcm"),
-    ] {
-        std::fs::copy(d.join(src), t.path().join(name)).unwrap();
-    }
+    let t = crate::support::two_series_folder(&d);
     let mut h = studio(StudioApp::with_defaults(RenderMode::Off));
     h.state_mut().open_volume(t.path().to_str().unwrap());
     h.run();
