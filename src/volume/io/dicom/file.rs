@@ -148,6 +148,14 @@ const UNDEFINED: u32 = 0xFFFF_FFFF;
 /// `body` starts at `DICM` with a group length in place.
 fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
     let lie = |at: usize, len: u64, left: usize| {
+        if left > usize::MAX - 8 {
+            return VolumeError::field(
+                path,
+                format!("value length at byte {}", at + 128),
+                format!("a multiple of {} bytes (its VR's unit)", usize::MAX - left),
+                len,
+            );
+        }
         if len == u64::MAX {
             return VolumeError::field(
                 path,
@@ -209,7 +217,7 @@ fn check_lengths(path: &Path, body: &[u8]) -> Result<(), VolumeError> {
             .data_set(0, inflated.len(), 0)
             .map(|_| ())
             .map_err(|(at, len, left)| {
-                if len == u64::MAX {
+                if len == u64::MAX || left > usize::MAX - 8 {
                     return lie(at, len, left);
                 }
                 VolumeError::field(
@@ -239,7 +247,8 @@ struct Walker<'a> {
 }
 
 /// A lying length: where, the length, the bytes left (a length of `u64::MAX`: nesting too deep,
-/// the limit in place of the bytes left).
+/// the limit in place of the bytes left; bytes left of `usize::MAX - u`: a length that is not a
+/// multiple of the VR's unit `u`).
 type Lie = (usize, u64, usize);
 
 impl Walker<'_> {
@@ -310,13 +319,27 @@ impl Walker<'_> {
                     None => return Ok(end),
                 }
             } else {
-                let dict = dicom_dictionary_std::StandardDataDictionary;
-                let sq = dict
+                let vr = dicom_dictionary_std::StandardDataDictionary
                     .by_tag(Tag(g, e))
-                    .is_some_and(|d| matches!(d.vr, VirtualVr::Exact(dicom_core::VR::SQ)));
-                (if sq { *b"SQ" } else { *b"  " }, self.u32(p + 4), 8)
+                    .and_then(|d| match d.vr {
+                        VirtualVr::Exact(v) => Some(v.to_bytes()),
+                        _ => None,
+                    })
+                    .unwrap_or(*b"  ");
+                (vr, self.u32(p + 4), 8)
             };
             let at = p;
+            // dicom-rs reads numbers in whole units: a length that is not a multiple of the VR's
+            // unit makes it read past the value and out of step with the file.
+            let unit = match &vr {
+                b"US" | b"SS" | b"OW" => 2,
+                b"UL" | b"SL" | b"FL" | b"AT" | b"OF" | b"OL" => 4,
+                b"FD" | b"SV" | b"UV" | b"OD" | b"OV" => 8,
+                _ => 1,
+            };
+            if len != UNDEFINED && len % unit != 0 {
+                return Err((at, len as u64, usize::MAX - unit as usize));
+            }
             p += hdr;
             let pixels = (g, e) == (0x7FE0, 0x0010);
             if len == UNDEFINED {
