@@ -17,6 +17,8 @@
 //! - [`render`]: `RenderParams` and its validation, the prepared scene, the camera, images and the
 //!   CPU reference renderer.
 //! - [`preset`]: versioned JSON presets with warnings for unknown fields and atomic saves.
+//! - [`design`]: transfer functions from the data: following a volume's range, suggestions after
+//!   Kindlmann & Durkin and from the contour spectrum.
 //! - [`gpu`]: wgpu device and options, shader composition per feature set, the compute ray marcher,
 //!   the texture-slicing renderer, the viewport's display pipeline.
 //! - [`session`], [`atomic_write`]: what the studio remembers between runs; the one atomic save.
@@ -32,6 +34,7 @@
 pub mod atomic_write;
 #[cfg(feature = "studio")]
 pub mod cli;
+pub mod design;
 #[cfg(feature = "studio")]
 pub mod gpu;
 pub mod optics;

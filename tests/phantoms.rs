@@ -115,3 +115,32 @@ fn unknown_phantoms_and_sizes_are_refused() {
     assert!(e.contains("`N`") && e.contains("2 to 1024"), "{e}");
     assert!(synth::from_spec("sphere:100000").is_err());
 }
+
+#[test]
+fn the_ct_anatomy_head_has_its_tissues_where_its_description_puts_them() {
+    // The phantom in RAS (+x right, +y anterior, +z superior), in Hounsfield units; each point
+    // well inside its tissue (more than a voxel from an edge at N = 128: the edges are two-voxel smoothsteps).
+    let v = volstudio::volume::synth::from_spec("ct-anatomy:128").unwrap();
+    assert_eq!(v.value_unit.as_deref(), Some("HU"));
+    let n = 128;
+    let at = |x: f64, y: f64, z: f64| {
+        let i = |c: f64| ((c + 1.0) / 2.0 * (n - 1) as f64).round() as usize;
+        v.value(i(x), i(y), i(z), 0)
+    };
+    let cases = [
+        ("air outside", [0.9, 0.9, 0.9], -1000.0),
+        ("skull vault", [0.0, -0.02, 0.855], 1000.0),
+        ("brain", [0.25, -0.2, 0.1], 35.0),
+        ("right lateral ventricle", [0.1, -0.02, 0.3], 8.0),
+        ("left eye", [-0.2, 0.6, 0.12], 15.0),
+        ("nose", [0.0, 0.78, 0.05], 40.0),
+        ("spine", [0.0, -0.22, -0.8], 700.0),
+        ("neck", [0.2, -0.05, -0.8], 40.0),
+    ];
+    for (what, p, hu) in cases {
+        let f = at(p[0], p[1], p[2]);
+        assert!((f - hu).abs() < 1.0, "{what} at {p:?}: {f} HU, expected {hu}");
+    }
+    // The face is anterior: the nose tip is the volume's most anterior tissue.
+    assert!(at(0.0, 0.83, -0.05) > -500.0 && at(0.0, -0.83, -0.05) < -500.0);
+}

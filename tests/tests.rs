@@ -10,6 +10,7 @@ mod support;
 mod bad_input;
 mod cli;
 mod derived;
+mod design;
 mod dicom;
 mod formats;
 mod fuzz;

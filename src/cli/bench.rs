@@ -26,6 +26,9 @@ pub struct BenchArgs {
     pub renderer: Renderer,
     #[arg(long = "set", value_name = "PATH=JSON")]
     pub set: Vec<String>,
+    /// Fit the transfer functions to the volume's range first: `data` or `percentile` (1–99 %).
+    #[arg(long, value_enum, value_name = "data|percentile")]
+    pub fit_tf: Option<super::render::FitTf>,
     #[arg(long)]
     pub json: bool,
     /// List what this preset computes (derived data, shader features) and why, then exit.
@@ -179,7 +182,7 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
 }
 
 pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
-    let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    let mut preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     if a.explain {
         for l in explain(&preset.params) {
             println!("{l}");
@@ -188,9 +191,11 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     }
     if a.feature_cost {
         let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
+        super::render::fit_preset(&mut preset, &vol, a.fit_tf);
         return feature_cost(a, &vol, &preset.params, gpu);
     }
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
+    super::render::fit_preset(&mut preset, &vol, a.fit_tf);
     let (w, h) = a.size;
     let mut p = preset.params.clone();
     let mut times = Vec::new();

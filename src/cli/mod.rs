@@ -5,6 +5,7 @@ mod info;
 pub mod render;
 mod spectrum;
 pub mod stress;
+mod tf;
 pub mod trade;
 
 use crate::volume::{Endian, LoadOptions, RawOptions, VoxelType};
@@ -41,6 +42,8 @@ pub enum Command {
     /// Measure the speed/accuracy trade of a preset's quality knobs against its converged
     /// reference: a table with the Pareto front, convergence orders and an optional plot.
     Trade(trade::TradeArgs),
+    /// Transfer-function design: `tf suggest VOLUME` proposes a boundary-emphasising function.
+    Tf(tf::TfArgs),
 }
 
 /// The VOLUME argument every subcommand takes, with the options for headerless raw data.
@@ -145,6 +148,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Preset(a)) => render::run_preset(&a),
         Some(Command::Bench(a)) => bench::run(&a, &gpu),
         Some(Command::Trade(a)) => trade::run(&a, &gpu),
+        Some(Command::Tf(a)) => tf::run(&a),
         None => {
             use crate::session::Memory;
             const DEFAULT: &str = "synth:shepp-logan:128";

@@ -40,6 +40,42 @@ pub struct RenderArgs {
     /// Timestep of a 4D volume.
     #[arg(long, default_value_t = 0)]
     pub timestep: usize,
+    /// Map the transfer functions from the range they were designed on onto the volume's whole
+    /// value range (`data`) or its 1st to 99th percentile (`percentile`) before rendering.
+    #[arg(long, value_enum, value_name = "data|percentile")]
+    pub fit_tf: Option<FitTf>,
+}
+
+/// `--fit-tf`: which range the transfer functions are fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FitTf {
+    /// The volume's least to greatest value.
+    Data,
+    /// Its 1st to 99th percentile.
+    Percentile,
+}
+
+/// Applies `--fit-tf` to a preset for a volume, saying on stderr what moved.
+pub fn fit_preset(preset: &mut Preset, vol: &crate::volume::Volume, fit: Option<FitTf>) {
+    use crate::design::fit;
+    let Some(f) = fit else { return };
+    let target = match f {
+        FitTf::Data => fit::FitTarget::Data,
+        FitTf::Percentile => fit::FitTarget::Percentile,
+    };
+    let to = fit::target_range(vol, target);
+    match fit::fit_to(&mut preset.params, to, vol.value_unit.clone()) {
+        Some(m) => eprintln!(
+            "note: transfer function fitted from {}…{} to {}…{}",
+            fit::show(m.from.0),
+            fit::show(m.from.1),
+            fit::show(m.to.0),
+            fit::show(m.to.1)
+        ),
+        None => eprintln!(
+            "note: --fit-tf: the transfer function has no range to fit, or the volume is constant; left as it is"
+        ),
+    }
 }
 
 pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
@@ -78,7 +114,7 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
 }
 
 pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
-    let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    let mut preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     // Refuse what a GPU renderer asked for by name cannot do, before loading the volume.
     match a.renderer {
         Some(Renderer::Gpu) => drop(crate::gpu::features::Features::of(&preset.params)?),
@@ -86,6 +122,7 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
         Some(Renderer::Cpu) | None => {}
     }
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
+    fit_preset(&mut preset, &vol, a.fit_tf);
     if a.timestep >= vol.timesteps {
         anyhow::bail!(
             "--timestep {}: {} has {} timesteps",

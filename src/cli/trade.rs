@@ -22,6 +22,9 @@ pub struct TradeArgs {
     pub size: (usize, usize),
     #[arg(long = "set", value_name = "PATH=JSON")]
     pub set: Vec<String>,
+    /// Fit the transfer functions to the volume's range first: `data` or `percentile` (1–99 %).
+    #[arg(long, value_enum, value_name = "data|percentile")]
+    pub fit_tf: Option<super::render::FitTf>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -255,8 +258,9 @@ pub fn run(a: &TradeArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     if let Some(n) = a.stress {
         return stress(a, n, gpu);
     }
-    let preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    let mut preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
+    super::render::fit_preset(&mut preset, &vol, a.fit_tf);
     let (w, h) = a.size;
     let (rows, orders) = measure(&vol, &preset.params, w, h, a.gpu.then_some(gpu))?;
     if a.json {

@@ -7,7 +7,7 @@
 //! this frame, so presets carry over between volumes of any size.
 
 use crate::optics::phase::Phase;
-use crate::transfer::{TransferFunction1D, TransferFunction2D};
+use crate::transfer::{DataRange, TransferFunction1D, TransferFunction2D};
 use crate::volume::gradient::GradientMethod;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -99,6 +99,12 @@ pub struct Transfer {
     pub kind: TransferKind,
     pub one_d: TransferFunction1D,
     pub two_d: TransferFunction2D,
+    /// The value range the functions were designed on (the volume's, when the preset was
+    /// saved); `None` in presets older than the field, whose range is taken from their points.
+    /// Opening a volume of another range rescales the functions onto it, except where both
+    /// carry the same calibrated unit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_range: Option<DataRange>,
 }
 
 impl Default for Transfer {
@@ -107,6 +113,7 @@ impl Default for Transfer {
             kind: TransferKind::OneD,
             one_d: TransferFunction1D::default(),
             two_d: TransferFunction2D::default(),
+            data_range: None,
         }
     }
 }

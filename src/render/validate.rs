@@ -90,6 +90,22 @@ fn check(p: &RenderParams) -> Result<(), (String, String)> {
             )?;
         }
     }
+    if let Some(r) = &p.transfer.data_range {
+        finite("transfer.data_range.lo", r.lo)?;
+        finite("transfer.data_range.hi", r.hi)?;
+        if !(r.hi > r.lo) {
+            return Err((
+                "transfer.data_range.hi".into(),
+                format!("must be greater than lo ({}), found {}", r.lo, r.hi),
+            ));
+        }
+        if r.unit.as_ref().is_some_and(|u| u.is_empty() || u.len() > 32) {
+            return Err((
+                "transfer.data_range.unit".into(),
+                "must be 1 to 32 characters (e.g. \"HU\"), or absent".into(),
+            ));
+        }
+    }
     let t2 = &p.transfer.two_d;
     positive("transfer.two_d.opacity_unit_distance", t2.opacity_unit_distance)?;
     for (i, w) in t2.widgets.iter().enumerate() {

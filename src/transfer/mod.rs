@@ -451,3 +451,113 @@ pub fn srgb_to_linear(c: f64) -> f64 {
         ((c + 0.055) / 1.055).powf(2.4)
     }
 }
+
+/// The value range a transfer function was designed on, in data units, with the unit where it is
+/// calibrated (`"HU"` for CT in Hounsfield units). A preset records it so that the function can
+/// follow a volume of another range ([`crate::transfer::Remap`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct DataRange {
+    pub lo: f64,
+    pub hi: f64,
+    /// The values' unit where calibrated (`"HU"`), else `None`: a bare number.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit: Option<String>,
+}
+
+/// A linear map of data values from one range onto another, `to.0 + (v − from.0)·scale`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Remap {
+    pub from: (f64, f64),
+    pub to: (f64, f64),
+}
+
+impl Remap {
+    /// The map of `from` onto `to`; `None` where either range is empty or not finite.
+    pub fn new(from: (f64, f64), to: (f64, f64)) -> Option<Remap> {
+        let ok = |(a, b): (f64, f64)| a.is_finite() && b.is_finite() && b > a;
+        (ok(from) && ok(to)).then_some(Remap { from, to })
+    }
+
+    /// Data units of `to` per data unit of `from`.
+    pub fn scale(&self) -> f64 {
+        (self.to.1 - self.to.0) / (self.from.1 - self.from.0)
+    }
+
+    /// A value mapped.
+    pub fn value(&self, v: f64) -> f64 {
+        self.to.0 + (v - self.from.0) * self.scale()
+    }
+
+    /// A width (a distance along the value axis) mapped.
+    pub fn width(&self, w: f64) -> f64 {
+        w * self.scale()
+    }
+}
+
+impl TransferFunction1D {
+    /// The span of its colour and opacity points' values; `None` without two distinct values.
+    pub fn knot_span(&self) -> Option<(f64, f64)> {
+        let vals = self
+            .color
+            .iter()
+            .map(|p| p.value)
+            .chain(self.opacity.iter().map(|p| p.value));
+        span_of(vals)
+    }
+
+    /// Moves every colour and opacity point by `m` (the gradient factor is over normalised |∇f|,
+    /// which a value map does not change).
+    pub fn remap(&mut self, m: &Remap) {
+        for p in &mut self.color {
+            p.value = m.value(p.value);
+        }
+        for p in &mut self.opacity {
+            p.value = m.value(p.value);
+        }
+    }
+}
+
+impl TransferFunction2D {
+    /// The span of its widgets' value extents; `None` without widgets.
+    pub fn knot_span(&self) -> Option<(f64, f64)> {
+        span_of(self.widgets.iter().flat_map(|w| {
+            let (a, b) = match w.shape {
+                WidgetShape::Box {
+                    value_min, value_max, ..
+                } => (value_min, value_max),
+                WidgetShape::Triangle { value, half_width, .. } => (value - half_width, value + half_width),
+                WidgetShape::Gaussian { value, sigma_value, .. } => {
+                    (value - 2.0 * sigma_value, value + 2.0 * sigma_value)
+                }
+            };
+            [a, b]
+        }))
+    }
+
+    /// Moves and scales every widget along the value axis by `m` (the |∇f| axis is normalised).
+    pub fn remap(&mut self, m: &Remap) {
+        for w in &mut self.widgets {
+            match &mut w.shape {
+                WidgetShape::Box {
+                    value_min, value_max, ..
+                } => {
+                    (*value_min, *value_max) = (m.value(*value_min), m.value(*value_max));
+                }
+                WidgetShape::Triangle { value, half_width, .. } => {
+                    (*value, *half_width) = (m.value(*value), m.width(*half_width));
+                }
+                WidgetShape::Gaussian { value, sigma_value, .. } => {
+                    (*value, *sigma_value) = (m.value(*value), m.width(*sigma_value));
+                }
+            }
+        }
+    }
+}
+
+/// The least and greatest of finite values, where they differ.
+fn span_of(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (lo, hi) = vals
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    (hi > lo).then_some((lo, hi))
+}

@@ -30,6 +30,11 @@ pub const PHANTOMS: &[(&str, usize, &str)] = &[
         "the Shepp–Logan head in Hounsfield units: air −1000, brain 40, ventricles 10, lesions 80, skull 1000",
     ),
     (
+        "ct-anatomy",
+        160,
+        "a CT-like head in Hounsfield units, in RAS (+x right, +y anterior, +z superior): scalp 40, a skull shell 1000 with orbits, brain 35 under CSF 8, two lateral ventricles 8, eyes 15 in orbital fat −90, a nose with its airway, a neck with a spine 700",
+    ),
+    (
         "torus",
         128,
         "a pre-antialiased torus (R = 0.6, r = 0.25), 1 inside, 0 outside",
@@ -81,6 +86,7 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
         "marschner-lobb" | "marschner-lobb-u8" => Box::new(marschner_lobb),
         "shepp-logan" => Box::new(move |x, y, z| shepp_logan(x, y, z, h)),
         "ct-head" => Box::new(move |x, y, z| hounsfield(shepp_logan(x, y, z, h))),
+        "ct-anatomy" => Box::new(move |x, y, z| ct_anatomy(x, y, z, h)),
         "torus" => Box::new(move |x, y, z| {
             let q = (x * x + y * y).sqrt() - 0.6;
             smooth_inside((q * q + z * z).sqrt() - 0.25, h)
@@ -115,7 +121,7 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
     let mut v = Volume::new(format!("synth:{name}:{n}"), [n, n, n], 1, data);
     v.spacing = [h; 3];
     v.origin = [-1.0; 3];
-    if name == "ct-head" {
+    if name == "ct-head" || name == "ct-anatomy" {
         v.value_unit = Some("HU".into());
     }
     Some(v)
@@ -140,6 +146,64 @@ pub fn marschner_lobb_gradient(x: f64, y: f64, z: f64) -> [f64; 3] {
     let sinc = if r < 1e-12 { PI / 2.0 } else { (PI * r / 2.0).sin() / r };
     let k = ALPHA / (2.0 * (1.0 + ALPHA)) * PI * PI * FM * (2.0 * PI * FM * (PI * r / 2.0).cos()).sin() * sinc;
     [k * x, k * y, -(PI / 2.0) * (PI * z / 2.0).cos() / (2.0 * (1.0 + ALPHA))]
+}
+
+/// How far inside an axis-aligned ellipsoid (centre `c`, semi-axes `a`) a point is, as an
+/// approximate signed distance (negative inside): (|(p − c)/a| − 1) times the shortest semi-axis.
+fn ellipsoid(p: [f64; 3], c: [f64; 3], a: [f64; 3]) -> f64 {
+    let q = ((p[0] - c[0]) / a[0]).powi(2) + ((p[1] - c[1]) / a[1]).powi(2) + ((p[2] - c[2]) / a[2]).powi(2);
+    (q.sqrt() - 1.0) * a[0].min(a[1]).min(a[2])
+}
+
+/// The `ct-anatomy` phantom: tissues laid over each other from the outside in, each edge a
+/// two-voxel smoothstep, in Hounsfield units. Built so that every illustration technique has
+/// something to show: a skin surface with a nose and orbits for silhouettes and halos, a skull
+/// shell that a see-through skin reveals, a brain with ventricles inside it for boundary and
+/// distance colour.
+fn ct_anatomy(x: f64, y: f64, z: f64, h: f64) -> f64 {
+    let p = [x, y, z];
+    let inside = |d: f64| smooth_inside(d, h);
+    let mut f = -1000.0;
+    let over = |f: &mut f64, w: f64, v: f64| *f += (v - *f) * w;
+    // The neck below the head, with the spine in it.
+    let neck = {
+        let r = ((x / 0.3).powi(2) + ((y + 0.08) / 0.34).powi(2)).sqrt() - 1.0;
+        (r * 0.3).max(z + 0.35).max(-0.98 - z)
+    };
+    over(&mut f, inside(neck), 40.0);
+    let spine = {
+        let r = (x * x + (y + 0.22).powi(2)).sqrt() - 0.07;
+        r.max(z + 0.2).max(-0.98 - z)
+    };
+    over(&mut f, inside(spine), 700.0);
+    // The head: scalp and face.
+    let head = ellipsoid(p, [0.0, 0.0, 0.15], [0.6, 0.74, 0.78]);
+    over(&mut f, inside(head), 40.0);
+    // The nose, and its airway opening under it.
+    let nose = ellipsoid(p, [0.0, 0.7, -0.05], [0.075, 0.14, 0.2]);
+    over(&mut f, inside(nose), 40.0);
+    let airway = ellipsoid(p, [0.0, 0.66, -0.12], [0.035, 0.16, 0.09]);
+    over(&mut f, inside(airway), -1000.0);
+    // The skull: a shell between two ellipsoids, open where the orbits are.
+    let outer = ellipsoid(p, [0.0, -0.02, 0.2], [0.54, 0.66, 0.68]);
+    let inner = ellipsoid(p, [0.0, -0.02, 0.2], [0.49, 0.61, 0.63]);
+    over(&mut f, inside(outer), 1000.0);
+    over(&mut f, inside(inner), 8.0);
+    // Orbits (fat) with the eyes, breaking through the skull's front.
+    for s in [-1.0, 1.0] {
+        let orbit = ellipsoid(p, [0.2 * s, 0.55, 0.12], [0.13, 0.14, 0.11]);
+        over(&mut f, inside(orbit), -90.0);
+        let eye = ellipsoid(p, [0.2 * s, 0.6, 0.12], [0.085, 0.085, 0.085]);
+        over(&mut f, inside(eye), 15.0);
+    }
+    // The brain under a layer of CSF, and the lateral ventricles in it.
+    let brain = ellipsoid(p, [0.0, -0.02, 0.22], [0.46, 0.58, 0.59]);
+    over(&mut f, inside(brain), 35.0);
+    for s in [-1.0, 1.0] {
+        let v = ellipsoid(p, [0.1 * s, -0.02, 0.3], [0.055, 0.3, 0.11]);
+        over(&mut f, inside(v), 8.0);
+    }
+    f
 }
 
 /// 1 well inside, 0 well outside, a C1 smoothstep across `d = 0` of width two voxels `h`

@@ -1,0 +1,161 @@
+//! `volstudio tf suggest VOLUME [--from derivatives|spectrum] [--colormap NAME] [--preset BASE]
+//! [--out P.json] [--json]`: a suggested boundary-emphasising transfer function.
+
+use super::VolumeArgs;
+use crate::design::{fit, suggest};
+use crate::transfer::Colormap;
+use clap::{Args, Subcommand, ValueEnum};
+
+#[derive(Debug, Args)]
+pub struct TfArgs {
+    #[command(subcommand)]
+    pub command: TfCommand,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum TfCommand {
+    /// Suggest a transfer function that shows the volume's boundaries: one opacity tent per
+    /// boundary, after Kindlmann & Durkin 1998 (default) or from the contour spectrum.
+    Suggest(SuggestArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum From {
+    /// Kindlmann & Durkin: the position function p(v) = −σ² h(v) / g(v) from the mean first and
+    /// second derivative along the gradient per value.
+    Derivatives,
+    /// The peaks of the mean gradient on the isosurface, G(w) / A(w).
+    Spectrum,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Map {
+    Grey,
+    Viridis,
+    Inferno,
+    CoolWarm,
+    Bone,
+    Hot,
+}
+
+#[derive(Debug, Args)]
+pub struct SuggestArgs {
+    #[command(flatten)]
+    pub volume: VolumeArgs,
+    /// What the boundaries are found from.
+    #[arg(long, value_enum, default_value = "derivatives")]
+    pub from: From,
+    /// The colormap the boundaries take their colours from.
+    #[arg(long, value_enum, default_value = "viridis")]
+    pub colormap: Map,
+    /// The preset whose other settings (camera, optics, shading) the written preset keeps; the
+    /// built-in default if omitted.
+    #[arg(long)]
+    pub preset: Option<std::path::PathBuf>,
+    /// Write the preset with the suggested function here (atomically).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// Print the suggestion (method, σ, boundaries, the 1D function) as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Timestep of a 4D volume.
+    #[arg(long, default_value_t = 0)]
+    pub timestep: usize,
+}
+
+pub fn run(a: &TfArgs) -> anyhow::Result<()> {
+    match &a.command {
+        TfCommand::Suggest(s) => run_suggest(s),
+    }
+}
+
+fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
+    let mut preset = super::render::preset_with_overrides(a.preset.as_deref(), &[])?;
+    let spec = a.volume.spec(None);
+    let vol = a.volume.load(None)?.reoriented_to_ras();
+    if a.timestep >= vol.timesteps {
+        anyhow::bail!(
+            "--timestep {}: {} has {} timesteps",
+            a.timestep,
+            vol.name,
+            vol.timesteps
+        );
+    }
+    let s = match a.from {
+        From::Derivatives => suggest::kindlmann_durkin(&vol, a.timestep),
+        From::Spectrum => {
+            let p = crate::spectrum::SpectrumParams {
+                isovalues: 256,
+                range: None,
+                components: false,
+            };
+            suggest::from_spectrum(&crate::spectrum::compute(&vol, a.timestep, &p, &Default::default())?)
+        }
+    };
+    let map = match a.colormap {
+        Map::Grey => Colormap::Grey,
+        Map::Viridis => Colormap::Viridis,
+        Map::Inferno => Colormap::Inferno,
+        Map::CoolWarm => Colormap::CoolWarm,
+        Map::Bone => Colormap::Bone,
+        Map::Hot => Colormap::Hot,
+    };
+    let range = fit::data_range(&vol);
+    if !s.apply(&mut preset.params, map, range) {
+        anyhow::bail!(
+            "{spec}: no boundary found to suggest a transfer function from (a constant or nearly constant volume?)"
+        );
+    }
+    preset.params.transfer.data_range = Some(crate::transfer::DataRange {
+        lo: range.0,
+        hi: range.1,
+        unit: vol.value_unit.clone(),
+    });
+    preset.name = format!("suggested ({})", s.method);
+    preset.description = format!(
+        "boundaries of {spec} suggested by `volstudio tf suggest --from {:?}`",
+        a.from
+    )
+    .to_lowercase();
+    preset.volume = Some(spec.clone());
+    if a.json {
+        let out = serde_json::json!({
+            "volume": spec,
+            "method": s.method,
+            "sigma": s.sigma,
+            "boundaries": s.boundaries,
+            "one_d": preset.params.transfer.one_d,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        match s.sigma {
+            Some(sg) => println!(
+                "{spec}: {} boundaries ({}, σ = {} {})",
+                s.boundaries.len(),
+                s.method,
+                fit::show(sg),
+                vol.spacing_unit.as_deref().unwrap_or("(the spacing's length unit)")
+            ),
+            None => println!("{spec}: {} boundaries ({})", s.boundaries.len(), s.method),
+        }
+        for b in &s.boundaries {
+            println!(
+                "  at {:>10}  tent {}…{}  strength {}",
+                fit::show(b.value),
+                fit::show(b.lo),
+                fit::show(b.hi),
+                fit::show(b.strength)
+            );
+        }
+    }
+    if let Some(out) = &a.out {
+        preset
+            .validate()
+            .map_err(|e| anyhow::anyhow!("the suggested preset: {e}"))?;
+        preset.save(out)?;
+        if !a.json {
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
