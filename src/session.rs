@@ -21,6 +21,30 @@ pub struct Memory {
     /// Most recent first.
     pub recent_volumes: Vec<String>,
     pub recent_presets: Vec<String>,
+    /// The panels' sizes in points, as the user left them: the left panel's width and the
+    /// bottom panel's height.
+    pub panels: Option<[f32; 2]>,
+    /// What the view draws over the image.
+    pub overlay: Overlay,
+}
+
+/// What the view draws over the rendered image (the View menu).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Overlay {
+    /// The volume's bounding box.
+    pub bounding_box: bool,
+    /// Three axes at the box's corner, labelled R, A, S.
+    pub axes: bool,
+}
+
+impl Default for Overlay {
+    fn default() -> Self {
+        Overlay {
+            bounding_box: false,
+            axes: true,
+        }
+    }
 }
 
 impl Memory {

@@ -58,6 +58,13 @@ fn next_id() -> u64 {
     NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
+/// The half extents of the volume's box in the world frame (its longest side spans [−1, 1]).
+pub fn world_half_extents(vol: &Volume) -> V3 {
+    let s = world_scale(vol);
+    let e = vol.extent();
+    V3::new(0.5 * e[0] * s, 0.5 * e[1] * s, 0.5 * e[2] * s)
+}
+
 /// World units per physical unit: the volume's longest extent becomes 2 (the box [−1, 1]).
 fn world_scale(vol: &Volume) -> f64 {
     let max_extent = vol.extent().iter().cloned().fold(0.0, f64::max);

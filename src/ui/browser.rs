@@ -151,6 +151,8 @@ impl Browser {
                     let volume = own.as_ref().unwrap_or(&volume);
                     p.params.optics.samples_per_pixel = p.params.optics.samples_per_pixel.min(THUMB_SPP);
                     p.params.transparent_background = false;
+                    // As loading it would: the functions follow the volume's range.
+                    crate::design::fit::follow(&mut p.params, volume);
                     let p = &p.params;
                     let on_gpu = gpu
                         .as_ref()

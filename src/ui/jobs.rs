@@ -219,6 +219,22 @@ impl StudioApp {
         }
     }
 
+    /// Puts a volume already in memory in place as if it had been opened from `spec` (tests;
+    /// a tool that made the volume itself).
+    pub fn install_scan(&mut self, spec: &str, v: crate::volume::Volume) {
+        let v = v.reoriented_to_ras();
+        let histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
+        self.install_volume(
+            spec,
+            Opened {
+                volume: v,
+                histogram,
+                series: Vec::new(),
+                chosen: None,
+            },
+        );
+    }
+
     /// Puts a loaded volume in place.
     pub(super) fn install_volume(&mut self, spec: &str, opened: Opened) {
         let Opened {
@@ -242,6 +258,7 @@ impl StudioApp {
         self.generation += 1;
         self.error = None;
         self.status = format!("opened {spec}");
+        self.follow_loaded();
         self.remember_volume(spec);
     }
 
@@ -277,6 +294,7 @@ impl StudioApp {
                             self.open_volume(&spec);
                         }
                         self.replace_preset(l.preset);
+                        self.follow_loaded();
                         if self.error.is_none() {
                             self.status = format!("restored the preset of {shown}");
                         }

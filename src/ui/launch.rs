@@ -13,6 +13,8 @@ pub fn run(
 ) -> anyhow::Result<()> {
     let mut app = StudioApp::with_gpu_options(volume, spec, preset, preset_path, RenderMode::Background, gpu_options);
     app.dicom_series = jobs::series_choices(spec);
+    // A preset designed on another range follows the volume (one undo step, on the first frame).
+    app.follow_volume();
     let size = memory
         .as_ref()
         .and_then(|m| m.1.window)

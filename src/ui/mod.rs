@@ -13,9 +13,11 @@
 mod accuracy;
 pub mod browser;
 mod controls;
+mod design;
 pub mod difference;
 mod jobs;
 mod launch;
+mod menu;
 mod preview;
 mod spectrum_plot;
 pub mod tf2d_editor;
@@ -24,6 +26,7 @@ mod top_bar;
 mod viewport;
 mod worker;
 
+pub use design::SuggestFrom;
 pub use jobs::{Shot, MAX_SHOT_EDGE, PROGRESS_REPAINT};
 pub use launch::run;
 pub use preview::*;
@@ -41,6 +44,13 @@ use crate::render::Image;
 use crate::volume::Volume;
 use std::sync::mpsc;
 use std::sync::Arc;
+
+/// The left panel's width and the bottom panel's height, in points, until the user moves them.
+pub const LEFT_PANEL: f32 = 340.0;
+pub const BOTTOM_PANEL: f32 = 330.0;
+
+/// How long after an edit the session is written.
+pub const AUTOSAVE_AFTER: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// How the viewport is rendered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -119,6 +129,10 @@ pub struct StudioApp {
     pub spectrum_cache: crate::spectrum::job::SpectrumCache,
     /// Which curves the spectrum plot shows: area, volume below, gradient integral, components.
     pub spectrum_curves: [bool; 4],
+    /// Where the spectrum's opacity lane was drawn last frame (screen ↔ isovalue).
+    pub spectrum_transform: Option<egui_plot::PlotTransform>,
+    /// Where the spectrum's lanes were drawn last frame, all together.
+    pub spectrum_lanes: Option<egui::Rect>,
     /// The transfer-function editor's selection and drag.
     pub tf_editor: tf_editor::TfEditor,
     /// The 2D editor's selection, drag and histogram.
@@ -155,6 +169,17 @@ pub struct StudioApp {
     /// A native file dialog open on its own thread (so the window keeps drawing): what it is
     /// for, and the path chosen (`None`: cancelled, or no dialog on this desktop).
     dialog: Option<(Dialog, mpsc::Receiver<Option<std::path::PathBuf>>)>,
+    /// "Suggest from the contour spectrum" waits for the spectrum.
+    suggest_pending: bool,
+    /// The Help menu's windows.
+    pub help: menu::HelpWindows,
+    /// The quality settings of the preset as it was put in place: the quality-level menu names
+    /// them "as the preset" until a knob moves.
+    preset_quality: (crate::render::params::Quality, crate::render::params::Classification),
+    /// When the last edit not yet written to the session was made (autosave).
+    unsaved_since: Option<std::time::Instant>,
+    /// How long after an edit the session is written (a few seconds; tests shorten it).
+    pub autosave_after: std::time::Duration,
 }
 
 /// The bottom panel's tabs.
@@ -204,6 +229,7 @@ impl StudioApp {
         } else {
             (None, None)
         };
+        let quality = (preset.params.quality.clone(), preset.params.optics.classification);
         StudioApp {
             volume: Arc::new(volume),
             volume_spec: volume_spec.to_string(),
@@ -246,6 +272,8 @@ impl StudioApp {
             spectrum: None,
             spectrum_cache: Default::default(),
             spectrum_curves: [true, true, true, true],
+            spectrum_transform: None,
+            spectrum_lanes: None,
             tf_editor: Default::default(),
             tf2d_editor: Default::default(),
             browser: browser::Browser::with_dirs(None),
@@ -264,6 +292,11 @@ impl StudioApp {
             shot: Shot::default(),
             shot_job: None,
             dialog: None,
+            suggest_pending: false,
+            help: Default::default(),
+            preset_quality: quality,
+            unsaved_since: None,
+            autosave_after: AUTOSAVE_AFTER,
         }
     }
 
@@ -305,6 +338,7 @@ impl StudioApp {
 
     /// Puts a whole new preset in place as one undoable edit (a load or a drop).
     fn replace_preset(&mut self, p: Preset) {
+        self.preset_quality = (p.params.quality.clone(), p.params.optics.classification);
         self.undo.push(std::mem::replace(&mut self.preset, p));
         self.redo.clear();
         self.last = self.preset.clone();
@@ -324,9 +358,23 @@ impl StudioApp {
                     format!("loaded {path}; unknown fields ignored: {}", l.warnings.join(", "))
                 };
                 self.remember_preset(path);
+                self.follow_loaded();
             }
             Err(e) => self.error = Some(e.to_string()),
         }
+    }
+
+    /// After a preset is put in place: its functions follow the current volume, a second undo
+    /// step (so that Undo first reverts the rescale, then the load); the status line keeps what
+    /// was loaded and adds what moved.
+    fn follow_loaded(&mut self) {
+        let loaded = std::mem::take(&mut self.status);
+        self.follow_volume();
+        self.status = if self.status.is_empty() {
+            loaded
+        } else {
+            format!("{loaded}; {}", self.status)
+        };
     }
 
     /// Saves the preset atomically.
@@ -367,6 +415,7 @@ impl StudioApp {
                 self.replace_preset(l.preset);
                 self.error = None;
                 self.status = format!("pasted preset “{name}”");
+                self.follow_loaded();
             }
             Err(e) => self.error = Some(e.to_string()),
         }
@@ -395,6 +444,7 @@ impl StudioApp {
                     }
                     self.generation += 1;
                     self.error = None;
+                    self.unsaved_since.get_or_insert_with(std::time::Instant::now);
                 }
                 Err(e) => {
                     self.error = Some(format!("{e} (edit kept back)"));
@@ -407,11 +457,7 @@ impl StudioApp {
     /// The whole window's contents.
     pub fn ui_contents(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
-        if ctx.input(|i| i.modifiers.command && i.modifiers.shift && i.key_pressed(egui::Key::Z)) {
-            self.redo();
-        } else if ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::Z)) {
-            self.undo();
-        }
+        self.shortcuts(&ctx);
         // A paste outside a text field (or after "Paste preset") is a preset.
         let pasted: Vec<String> = ctx.input(|i| {
             i.events
@@ -435,6 +481,7 @@ impl StudioApp {
         self.poll_screenshot();
         self.poll_dialog();
         self.poll_loading(&ctx);
+        self.poll_suggestion();
         if self.dialog.is_some() {
             ctx.request_repaint_after(PROGRESS_REPAINT);
         }
@@ -444,22 +491,32 @@ impl StudioApp {
             self.drop_path(&path);
         }
         top_bar::top_bar_ui(self, ui);
-        egui::Panel::left("controls")
+        // The panels' sizes as the user left them (the session keeps them), else the defaults:
+        // at 1280×800 the bottom panel leaves the opacity plot and the spectrum over 200 points.
+        let [left_w, bottom_h] = self.memory.panels.unwrap_or([LEFT_PANEL, BOTTOM_PANEL]);
+        let left = egui::Panel::left("controls")
             .frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style())))
             .resizable(true)
-            .default_size(340.0)
+            .default_size(left_w)
+            .size_range(200.0..=900.0)
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| controls::controls_ui(self, ui));
             });
-        egui::Panel::bottom("transfer")
+        let bottom = egui::Panel::bottom("transfer")
             .frame(unfilled(egui::Frame::side_top_panel(&ctx.global_style())))
             .resizable(true)
-            .default_size(230.0)
+            .default_size(bottom_h)
+            .size_range(120.0..=900.0)
             .show(ui, |ui| {
+                // The panel keeps the size it was given whatever a tab draws (a resizable panel
+                // otherwise shrinks to its contents: a progress bar would collapse it).
+                ui.set_min_height(ui.available_height());
                 ui.horizontal(|ui| {
                     ui.selectable_value(&mut self.bottom, BottomTab::Opacity, "Opacity editor");
                     ui.selectable_value(&mut self.bottom, BottomTab::TwoD, "2D editor (value × gradient)");
                     ui.selectable_value(&mut self.bottom, BottomTab::Spectrum, "Contour spectrum");
+                    ui.separator();
+                    self.design_row_ui(ui);
                 });
                 match self.bottom {
                     BottomTab::Opacity => {
@@ -478,10 +535,18 @@ impl StudioApp {
                     BottomTab::Spectrum => self.spectrum_tab_ui(ui),
                 }
             });
+        let sizes = [left.response.rect.width(), bottom.response.rect.height()];
+        // Recorded once the pointer lets go of a border (not at every point of the drag).
+        let moved = self.memory.panels.is_some() || sizes != [LEFT_PANEL, BOTTOM_PANEL];
+        if moved && self.memory.panels != Some(sizes) && !ctx.input(|i| i.pointer.any_down()) {
+            self.memory.panels = Some(sizes);
+            self.unsaved_since.get_or_insert_with(std::time::Instant::now);
+        }
         egui::CentralPanel::default()
             .frame(unfilled(egui::Frame::central_panel(&ctx.global_style())))
             .show(ui, |ui| self.viewport_ui(ui));
         browser::browser_ui(self, &ctx);
+        menu::help_ui(self, &ctx);
         // A drag, or a zoom until the wheel settles, is one undo step.
         let held = ctx.input(|i| i.pointer.any_down()) || self.interacting;
         self.after_edits(held);
@@ -491,10 +556,31 @@ impl StudioApp {
             self.last_difference = now;
             self.generation += 1;
         }
+        self.autosave(held);
         // Before `pump`, which may wait for a preview: a stale estimate must not run meanwhile.
         self.cancel_stale_accuracy();
         self.pump(&ctx);
         self.pump_accuracy(&ctx);
+    }
+
+    /// Whether the quality settings are the preset's as it was put in place (no knob moved).
+    pub fn quality_as_loaded(&self) -> bool {
+        let p = &self.preset.params;
+        self.preset_quality.0 == p.quality && self.preset_quality.1 == p.optics.classification
+    }
+
+    /// The quality level's name as the left panel shows it: a level where the knobs are one's,
+    /// the preset's own settings until a knob moves, else "custom".
+    pub fn quality_name(&self) -> String {
+        let p = &self.preset.params;
+        match crate::render::params::QualityLevel::ALL
+            .into_iter()
+            .find(|l| l.matches(p))
+        {
+            Some(l) => l.name().to_string(),
+            None if self.quality_as_loaded() => "the preset's".into(),
+            None => "custom".into(),
+        }
     }
 
     /// Whether the camera is moving (the view shows previews).
@@ -517,6 +603,18 @@ impl StudioApp {
         self.memory.preset = serde_json::from_str(&self.preset.to_json()).ok();
         if let Err(e) = self.memory.save(&path) {
             self.status = format!("{}: not saved ({e})", path.display());
+        }
+    }
+
+    /// Writes the session [`StudioApp::autosave_after`] after the last edit (not while the
+    /// pointer is held), so that a crash or a `kill -9` loses at most those seconds: the
+    /// volume, the preset with its camera, the panels. Atomic, like every save.
+    fn autosave(&mut self, held: bool) {
+        if let Some(t) = self.unsaved_since {
+            if !held && t.elapsed() >= self.autosave_after {
+                self.unsaved_since = None;
+                self.persist();
+            }
         }
     }
 

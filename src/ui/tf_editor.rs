@@ -11,7 +11,7 @@ use eframe::egui;
 const GRAB_RADIUS: f32 = 10.0;
 
 /// What the editor has selected and what a drag is doing.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct TfEditor {
     /// The selected opacity point (an index into `opacity`).
     pub opacity: Option<usize>,
@@ -21,6 +21,21 @@ pub struct TfEditor {
     /// Where the opacity plot was drawn last frame (screen ↔ data values), and the colour strip.
     pub plot: Option<egui_plot::PlotTransform>,
     pub strip: Option<egui::Rect>,
+    /// The colormap chosen last (viridis until one is): suggestions colour their boundaries from it.
+    pub colormap: crate::transfer::Colormap,
+}
+
+impl Default for TfEditor {
+    fn default() -> Self {
+        TfEditor {
+            opacity: None,
+            color: None,
+            drag: None,
+            plot: None,
+            strip: None,
+            colormap: crate::transfer::Colormap::Viridis,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -157,6 +172,7 @@ fn header_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, 
                 if ui.selectable_label(false, m.name()).clicked() {
                     m.apply(tf, lo, hi);
                     ed.color = None;
+                    ed.colormap = m;
                 }
             }
         });

@@ -1,38 +1,8 @@
-//! The top bar: the volume and preset paths with their dialogs and recent lists, the preset
-//! browser's switch, the screenshot and clipboard menus, undo and redo.
+//! The top bar: the menu bar ([`super::menu`]), the volume and preset paths, the Series menu of
+//! a DICOM folder, the preset browser's switch, undo and redo; the status line under it.
 
 use super::StudioApp;
 use eframe::egui;
-
-/// A menu of recent entries (disabled while empty); the one clicked, if any.
-fn recent_menu(ui: &mut egui::Ui, label: &str, entries: &[String]) -> Option<String> {
-    let mut chosen = None;
-    ui.add_enabled_ui(!entries.is_empty(), |ui| {
-        ui.menu_button(label, |ui| {
-            for e in entries {
-                if ui.button(e).clicked() {
-                    chosen = Some(e.clone());
-                    ui.close();
-                }
-            }
-        });
-    });
-    chosen
-}
-
-/// A menu of native file dialogs (disabled while one is open): (entry, dialog) pairs.
-fn dialog_menu(app: &mut StudioApp, ui: &mut egui::Ui, label: &str, entries: &[(&str, super::Dialog)]) {
-    ui.add_enabled_ui(!app.dialog_open(), |ui| {
-        ui.menu_button(label, |ui| {
-            for &(text, kind) in entries {
-                if ui.button(text).clicked() {
-                    app.open_dialog(kind);
-                    ui.close();
-                }
-            }
-        });
-    });
-}
 
 /// The DICOM series of the open folder: the one shown is checked; another opens in its place.
 fn series_menu(app: &mut StudioApp, ui: &mut egui::Ui) {
@@ -72,71 +42,58 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         .show(ui, |ui| {
             // Wraps onto a second row where the window is narrow, rather than cutting buttons off.
             ui.horizontal_wrapped(|ui| {
+                super::menu::menu_bar_ui(app, ui);
+                ui.separator();
                 let l = ui.label("Volume");
-                ui.add(
-                    egui::TextEdit::singleline(&mut app.volume_path)
-                        .desired_width(140.0)
-                        .hint_text("file, folder or synth:NAME[:N]"),
-                )
-                .labelled_by(l.id);
+                let field = ui
+                    .add(
+                        egui::TextEdit::singleline(&mut app.volume_path)
+                            .desired_width(250.0)
+                            .hint_text("file, folder or synth:NAME[:N]"),
+                    )
+                    .labelled_by(l.id)
+                    .on_hover_text(
+                        "type a path and press Enter or Open volume; File ▸ Open volume… (Ctrl+O) for the file dialog",
+                    );
+                let entered = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
                 if ui
                     .button("Open volume")
                     .on_hover_text("the path in the field")
                     .clicked()
+                    || entered
                 {
                     let p = app.volume_path.clone();
                     app.open_volume(&p);
                 }
-                dialog_menu(
-                    app,
-                    ui,
-                    "Browse…",
-                    &[
-                        ("a volume file…", super::Dialog::OpenVolume),
-                        ("a folder (DICOM series, slice stack)…", super::Dialog::OpenFolder),
-                    ],
-                );
                 if !app.dicom_series.is_empty() {
                     series_menu(app, ui);
                 }
-                if let Some(v) = recent_menu(ui, "Recent volumes", &app.memory.recent_volumes) {
-                    app.volume_path = v.clone();
-                    app.open_volume(&v);
-                }
                 ui.separator();
                 let l = ui.label("Preset");
-                ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(140.0))
+                ui.add(egui::TextEdit::singleline(&mut app.preset_path).desired_width(150.0))
                     .labelled_by(l.id);
-                if ui.button("Load preset").clicked() {
+                if ui
+                    .button("Load preset")
+                    .on_hover_text("the preset file in the field")
+                    .clicked()
+                {
                     let p = app.preset_path.clone();
                     app.load_preset(&p);
                 }
-                if ui.button("Save preset").clicked() {
+                if ui
+                    .button("Save preset")
+                    .on_hover_text("to the path in the field, atomically (Ctrl+S)")
+                    .clicked()
+                {
                     let p = app.preset_path.clone();
                     app.save_preset(&p);
                 }
-                dialog_menu(
-                    app,
-                    ui,
-                    "Preset files…",
-                    &[
-                        ("load a preset or screenshot…", super::Dialog::LoadPreset),
-                        ("save the preset as…", super::Dialog::SavePresetAs),
-                    ],
-                );
                 if ui
                     .selectable_label(app.browser.open, "Preset browser")
                     .on_hover_text("every shipped preset and yours, with thumbnails on the current volume")
                     .clicked()
                 {
-                    app.browser.open = !app.browser.open;
-                    if app.browser.open {
-                        app.browser.rescan();
-                    }
-                }
-                if let Some(p) = recent_menu(ui, "Recent presets", &app.memory.recent_presets) {
-                    app.preset_path = p.clone();
-                    app.load_preset(&p);
+                    app.toggle_browser();
                 }
                 ui.separator();
                 if ui
@@ -148,29 +105,11 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 }
                 if ui
                     .add_enabled(app.can_redo(), egui::Button::new("Redo"))
-                    .on_hover_text("Ctrl+Shift+Z")
+                    .on_hover_text("Ctrl+Shift+Z or Ctrl+Y")
                     .clicked()
                 {
                     app.redo();
                 }
-                ui.menu_button("Clipboard", |ui| {
-                    if ui.button("Copy preset as JSON").clicked() {
-                        ui.ctx().copy_text(app.preset_json());
-                        app.status = "preset copied to the clipboard as JSON".into();
-                        ui.close();
-                    }
-                    if ui
-                        .button("Paste preset")
-                        .on_hover_text("or Ctrl+V outside a text field")
-                        .clicked()
-                    {
-                        app.request_paste(ui.ctx());
-                        ui.close();
-                    }
-                });
-                ui.add_enabled_ui(!app.exporting(), |ui| {
-                    ui.menu_button("Screenshot", |ui| screenshot_menu_ui(app, ui));
-                });
             });
             if let Some(spec) = app.loading().map(str::to_string) {
                 ui.horizontal(|ui| {
@@ -190,7 +129,7 @@ pub fn top_bar_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
 }
 
 /// The screenshot export: file, size (the viewport's, a preset one or any), transparency.
-fn screenshot_menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+pub(super) fn screenshot_menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let (vw, vh) = app.viewport_pixels();
     ui.horizontal(|ui| {
         let l = ui.label("file");

@@ -4,6 +4,9 @@
 
 use super::*;
 
+/// Points along the view's edges left to the panels' resize handles.
+const BORDER_GRIP: f32 = 6.0;
+
 impl StudioApp {
     /// The viewport's size in pixels.
     pub fn viewport_pixels(&self) -> (usize, usize) {
@@ -71,8 +74,14 @@ impl StudioApp {
             self.volume_spec
         ));
         self.timestep_ui(ui);
-        let (rect, response) =
-            ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::click_and_drag());
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(size.0 as f32, size.1 as f32), egui::Sense::hover());
+        // The camera takes drags a few points inside the image, so that the panels' borders
+        // stay theirs: a drag on a border resizes the panel rather than orbiting.
+        let response = ui.interact(
+            rect.shrink(BORDER_GRIP),
+            egui::Id::unique("viewport-camera"),
+            egui::Sense::click_and_drag(),
+        );
         if let Some(d) = &self.display {
             ui.painter().add(eframe::egui_wgpu::Callback::new_paint_callback(
                 rect,
@@ -86,6 +95,7 @@ impl StudioApp {
                 egui::Color32::WHITE,
             );
         }
+        self.overlay_ui(ui, rect);
         if ui.ctx().input(|i| !i.raw.hovered_files.is_empty()) {
             ui.painter()
                 .rect_filled(rect, 0.0, egui::Color32::from_black_alpha(160));
@@ -127,6 +137,78 @@ impl StudioApp {
             self.interacting = false;
             self.last_wheel = None;
             self.generation += 1;
+        }
+    }
+
+    /// The View menu's overlay on the image: the volume's bounding box and the R, A, S axes at
+    /// its corner (the volume is shown in RAS), projected with the view's camera.
+    fn overlay_ui(&self, ui: &egui::Ui, rect: egui::Rect) {
+        let o = self.memory.overlay;
+        if !(o.bounding_box || o.axes) {
+            return;
+        }
+        let (w, h) = (rect.width() as usize, rect.height() as usize);
+        let view = crate::render::camera::View::new(&self.preset.params.camera, w.max(1), h.max(1));
+        let half = crate::render::scene::world_half_extents(&self.volume);
+        let project = |p: glam::DVec3| -> Option<egui::Pos2> {
+            let d = p - view.eye;
+            let z = d.dot(view.forward);
+            let (x, y) = (d.dot(view.right), d.dot(view.up));
+            let (nx, ny) = match view.projection {
+                crate::render::params::Projection::Perspective => {
+                    if z <= 1e-6 {
+                        return None;
+                    }
+                    (x / (z * view.half_height * view.aspect), y / (z * view.half_height))
+                }
+                crate::render::params::Projection::Orthographic => {
+                    (x / (view.half_height * view.aspect), y / view.half_height)
+                }
+            };
+            Some(egui::pos2(
+                rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
+                rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
+            ))
+        };
+        let painter = ui.painter().with_clip_rect(rect);
+        let corner = |i: usize| {
+            glam::DVec3::new(
+                if i & 1 == 0 { -half.x } else { half.x },
+                if i & 2 == 0 { -half.y } else { half.y },
+                if i & 4 == 0 { -half.z } else { half.z },
+            )
+        };
+        if o.bounding_box {
+            let stroke = egui::Stroke::new(1.0, egui::Color32::from_gray(170));
+            for i in 0..8usize {
+                for bit in [1usize, 2, 4] {
+                    if i & bit == 0 {
+                        if let (Some(a), Some(b)) = (project(corner(i)), project(corner(i | bit))) {
+                            painter.line_segment([a, b], stroke);
+                        }
+                    }
+                }
+            }
+        }
+        if o.axes {
+            let origin = corner(0);
+            let len = 0.35 * half.min_element().max(0.2 * half.max_element());
+            for (axis, name, color) in [
+                (glam::DVec3::X, "R", egui::Color32::from_rgb(230, 80, 80)),
+                (glam::DVec3::Y, "A", egui::Color32::from_rgb(90, 210, 90)),
+                (glam::DVec3::Z, "S", egui::Color32::from_rgb(100, 140, 250)),
+            ] {
+                if let (Some(a), Some(b)) = (project(origin), project(origin + axis * len)) {
+                    painter.line_segment([a, b], egui::Stroke::new(2.0, color));
+                    painter.text(
+                        b,
+                        egui::Align2::CENTER_CENTER,
+                        name,
+                        egui::FontId::proportional(14.0),
+                        color,
+                    );
+                }
+            }
         }
     }
 

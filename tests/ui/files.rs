@@ -116,7 +116,9 @@ fn recent_files_and_the_last_session_are_remembered() {
         "most recent first"
     );
     // The Recent volumes menu reopens one.
-    h.get_by_label("Recent volumes").click();
+    h.get_by_label("File").click();
+    h.run();
+    h.get_by_label("Open recent").hover();
     h.run();
     h.get_by_label("synth:sphere:8").click();
     h.run();
@@ -155,7 +157,7 @@ fn copy_the_preset_as_json_and_paste_it_back() {
     h.run();
     h.state_mut().preset.params.illustration.silhouette = true;
     h.run();
-    h.get_by_label("Clipboard").click();
+    h.get_by_label("Edit").click();
     h.run();
     h.get_by_label("Copy preset as JSON").click();
     h.step();
@@ -288,6 +290,14 @@ fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
         volstudio::preset::Preset::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/ct-bone.json"))
             .unwrap()
             .preset;
+    // Its functions follow the sphere's range (0.08…1.73, no unit; the preset is in Hounsfield
+    // units): rescaled, said on the status line; one Undo gives the preset as its file has it.
+    let stats = h.state().volume.stats;
+    let r = h.state().preset.params.transfer.data_range.clone().unwrap();
+    assert_eq!((r.lo, r.hi, r.unit), (stats.min, stats.max, None));
+    assert!(h.state().status.contains("rescaled"), "{}", h.state().status);
+    h.state_mut().undo();
+    h.run();
     assert_eq!(h.state().preset.params, want.params);
     // Save the current preset into the user's folder: it appears under "Mine".
     h.get_by_role_and_label(

@@ -11,6 +11,7 @@ use crate::support::studio::{harness, studio, WINDOW};
 
 mod editing;
 mod files;
+mod story;
 mod views;
 
 /// Runs frames until `done` holds for the app (a background job finished), for at most 4 s.
