@@ -342,3 +342,64 @@ fn info_series_lists_a_folders_dicom_series() {
     assert_eq!(v["dims"], serde_json::json!([64, 64, 1]));
     assert_eq!(v["value_unit"], serde_json::Value::Null, "the MR series, not the CT");
 }
+
+#[test]
+fn tf_suggest_writes_a_preset_with_a_tent_per_boundary_and_fit_tf_rescales() {
+    let d = tempfile::tempdir().unwrap();
+    let out_p = d.path().join("s.json");
+    let out = volstudio(&[
+        "tf",
+        "suggest",
+        "synth:tissue-bone:48",
+        "--json",
+        "--out",
+        out_p.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["method"], "kindlmann-durkin");
+    let b: Vec<f64> = j["boundaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["value"].as_f64().unwrap())
+        .collect();
+    assert!(
+        b.len() == 2 && (b[0] - 0.15).abs() < 0.05 && (b[1] - 0.65).abs() < 0.05,
+        "{b:?}"
+    );
+    let p = volstudio::preset::Preset::load(&out_p).unwrap().preset;
+    assert_eq!(p.volume.as_deref(), Some("synth:tissue-bone:48"));
+    assert_eq!(
+        p.params.transfer.one_d,
+        serde_json::from_value(j["one_d"].clone()).unwrap()
+    );
+    // The same from the spectrum.
+    let out = volstudio(&["tf", "suggest", "synth:tissue-bone:48", "--from", "spectrum"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("2 boundaries (contour-spectrum)"));
+    // A constant volume has no boundary: exit 2 with the volume named.
+    let out = volstudio(&["tf", "suggest", "synth:constant:8"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("synth:constant:8"));
+    // --fit-tf data maps the suggestion (designed on 0…1) onto the ct-head's range (air at
+    // −1000 HU; at 16³ the thin skull is smoothed below 1000).
+    let png = d.path().join("r.png");
+    let out = volstudio(&[
+        "render",
+        "synth:ct-head:16",
+        "--preset",
+        out_p.to_str().unwrap(),
+        "--fit-tf",
+        "data",
+        "--renderer",
+        "cpu",
+        "--size",
+        "8x8",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("fitted from 0…1.000 to -1000…"), "{err}");
+}

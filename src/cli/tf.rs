@@ -5,6 +5,7 @@ use super::VolumeArgs;
 use crate::design::{fit, suggest};
 use crate::transfer::Colormap;
 use clap::{Args, Subcommand, ValueEnum};
+use std::io::Write;
 
 #[derive(Debug, Args)]
 pub struct TfArgs {
@@ -118,6 +119,9 @@ fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
     )
     .to_lowercase();
     preset.volume = Some(spec.clone());
+    // Written, not printed: a closed pipe (`… | head`) is an error `main` takes as the reader's
+    // choice, where `println!` would panic.
+    let mut o = std::io::stdout().lock();
     if a.json {
         let out = serde_json::json!({
             "volume": spec,
@@ -126,26 +130,28 @@ fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
             "boundaries": s.boundaries,
             "one_d": preset.params.transfer.one_d,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        writeln!(o, "{}", serde_json::to_string_pretty(&out)?)?;
     } else {
         match s.sigma {
-            Some(sg) => println!(
+            Some(sg) => writeln!(
+                o,
                 "{spec}: {} boundaries ({}, σ = {} {})",
                 s.boundaries.len(),
                 s.method,
                 fit::show(sg),
                 vol.spacing_unit.as_deref().unwrap_or("(the spacing's length unit)")
-            ),
-            None => println!("{spec}: {} boundaries ({})", s.boundaries.len(), s.method),
+            )?,
+            None => writeln!(o, "{spec}: {} boundaries ({})", s.boundaries.len(), s.method)?,
         }
         for b in &s.boundaries {
-            println!(
+            writeln!(
+                o,
                 "  at {:>10}  tent {}…{}  strength {}",
                 fit::show(b.value),
                 fit::show(b.lo),
                 fit::show(b.hi),
                 fit::show(b.strength)
-            );
+            )?;
         }
     }
     if let Some(out) = &a.out {
@@ -154,7 +160,7 @@ fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("the suggested preset: {e}"))?;
         preset.save(out)?;
         if !a.json {
-            println!("wrote {}", out.display());
+            writeln!(o, "wrote {}", out.display())?;
         }
     }
     Ok(())

@@ -196,7 +196,9 @@ pub fn kindlmann_durkin(vol: &Volume, t: usize) -> Suggestion {
 }
 
 /// As [`kindlmann_durkin`], from derivative histograms already computed.
-pub fn kindlmann_durkin_of(d: &Derivatives) -> Suggestion {
+pub fn kindlmann_durkin_of(raw: &Derivatives) -> Suggestion {
+    let smoothed = smooth(raw);
+    let d = &smoothed;
     let total: u64 = d.count.iter().sum();
     // Bins this sparse carry noise, not a boundary.
     let min_count = ((total as f64 * 1e-5) as u64).max(4);
@@ -363,6 +365,39 @@ pub fn from_spectrum(s: &Spectrum) -> Suggestion {
     }
 }
 
+/// g(v) and h(v) averaged over five neighbouring bins, weighted 1, 2, 3, 2, 1 by each bin's voxel
+/// count (so a sparse bin counts little): σ comes from the extremes of h, which a single noisy
+/// bin of a small or integer-valued volume would otherwise set.
+fn smooth(d: &Derivatives) -> Derivatives {
+    let n = d.g.len();
+    let mut out = d.clone();
+    for i in 0..n {
+        let (mut g, mut h, mut w) = (0.0, 0.0, 0.0);
+        let mut c = 0u64;
+        for (k, wk) in [(-2isize, 1.0), (-1, 2.0), (0, 3.0), (1, 2.0), (2, 1.0)] {
+            let j = i as isize + k;
+            if j < 0 || j >= n as isize {
+                continue;
+            }
+            let j = j as usize;
+            if d.count[j] == 0 || !d.g[j].is_finite() || !d.h[j].is_finite() {
+                continue;
+            }
+            let wj = wk * d.count[j] as f64;
+            g += wj * d.g[j];
+            h += wj * d.h[j];
+            w += wj;
+            c += d.count[j];
+        }
+        if d.count[i] == 0 || w == 0.0 {
+            (out.g[i], out.h[i], out.count[i]) = (f64::NAN, f64::NAN, 0);
+        } else {
+            (out.g[i], out.h[i], out.count[i]) = (g / w, h / w, c.max(d.count[i]));
+        }
+    }
+    out
+}
+
 /// The strongest [`MAX_BOUNDARIES`], back in value order.
 fn strongest(mut b: Vec<Boundary>) -> Vec<Boundary> {
     b.sort_by(|x, y| y.strength.total_cmp(&x.strength));
@@ -374,7 +409,7 @@ fn strongest(mut b: Vec<Boundary>) -> Vec<Boundary> {
 impl Suggestion {
     /// The 1D function of this suggestion: one tent per boundary, rising from 0 at its interval's
     /// low end (at most a tenth of `range` away) to its peak opacity at its centre and back to 0,
-    /// coloured by `map` at the boundary's place in `range` (so neighbouring boundaries differ). The peak opacities rise
+    /// each coloured from `map`, spread evenly along it in value order (so neighbours differ). The peak opacities rise
     /// with value from 0.2 to 0.8: the outer boundaries of a CT or an MRI (air to skin) stay
     /// see-through and the inner, denser ones show. `None` without boundaries.
     pub fn transfer(&self, map: Colormap, range: (f64, f64), unit_distance: f64) -> Option<TransferFunction1D> {
@@ -408,8 +443,14 @@ impl Suggestion {
             } else {
                 0.2 + 0.6 * k as f64 / (n - 1) as f64
             };
-            // The map's darkest third is left out: the boundaries must show on a dark background.
-            let c = ramp.color_at(0.35 + 0.65 * ((b.value - range.0) / span).clamp(0.0, 1.0));
+            // Evenly along the map in value order, so that neighbours differ however close their
+            // values; the map's darkest 30 % is left out, to show on a dark background.
+            let t = if n == 1 {
+                0.65
+            } else {
+                0.3 + 0.7 * k as f64 / (n - 1) as f64
+            };
+            let c = ramp.color_at(t);
             for (v, a) in [(lo, 0.0), (b.value, peak), (hi, 0.0)] {
                 if tf.opacity.last().is_some_and(|q: &OpacityPoint| q.value >= v) {
                     continue;
