@@ -556,7 +556,7 @@ impl StudioApp {
             self.last_difference = now;
             self.generation += 1;
         }
-        self.autosave(held);
+        self.autosave(held, &ctx);
         // Before `pump`, which may wait for a preview: a stale estimate must not run meanwhile.
         self.cancel_stale_accuracy();
         self.pump(&ctx);
@@ -609,11 +609,14 @@ impl StudioApp {
     /// Writes the session [`StudioApp::autosave_after`] after the last edit (not while the
     /// pointer is held), so that a crash or a `kill -9` loses at most those seconds: the
     /// volume, the preset with its camera, the panels. Atomic, like every save.
-    fn autosave(&mut self, held: bool) {
+    fn autosave(&mut self, held: bool, ctx: &egui::Context) {
         if let Some(t) = self.unsaved_since {
             if !held && t.elapsed() >= self.autosave_after {
                 self.unsaved_since = None;
                 self.persist();
+            } else {
+                // egui draws only on input: a frame must come when the save is due.
+                ctx.request_repaint_after(self.autosave_after.saturating_sub(t.elapsed()));
             }
         }
     }

@@ -253,3 +253,75 @@ fn an_edit_is_on_disk_seconds_later_without_a_clean_exit() {
     let restored = saved(&path).unwrap();
     assert_eq!(restored.params, p.params);
 }
+
+#[test]
+fn the_studio_killed_with_sigkill_comes_back_with_its_last_edit() {
+    // The real window under Xvfb: the studio opens a u8 volume (0…255) with the default preset
+    // (designed on 0…2), whose function it rescales on the first frame, an edit; two seconds
+    // later the session is on disk; then the process is killed (SIGKILL, no exit hook) and the
+    // file it left must restore that edit.
+    use std::process::{Command, Stdio};
+    let Some(xvfb) = ["/usr/bin/Xvfb", "/usr/local/bin/Xvfb"]
+        .into_iter()
+        .find(|p| std::path::Path::new(p).exists())
+    else {
+        if std::env::var_os("CI").is_some() {
+            panic!("CI is set but Xvfb is missing (apt-get install xvfb)");
+        }
+        eprintln!("SKIPPED: this test needs Xvfb (apt-get install xvfb)");
+        return;
+    };
+    let d = tempfile::tempdir().unwrap();
+    let display = format!(":{}", 300 + std::process::id() % 400);
+    let mut x = Command::new(xvfb)
+        .args([display.as_str(), "-screen", "0", "1280x800x24", "-nolisten", "tcp"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start Xvfb");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let state = d.path().join("state.json");
+    let runtime = d.path().join("xdg");
+    std::fs::create_dir_all(&runtime).unwrap();
+    let mut studio = Command::new(env!("CARGO_BIN_EXE_volstudio"))
+        .arg("synth:marschner-lobb-u8:16")
+        .env("DISPLAY", &display)
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .env("VOLSTUDIO_STATE", &state)
+        .env_remove("WAYLAND_DISPLAY")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the studio");
+    let rescaled = |m: &Memory| {
+        m.preset
+            .clone()
+            .and_then(|v| volstudio::preset::Preset::from_value(v, "state").ok())
+            .and_then(|l| l.preset.params.transfer.data_range)
+            .is_some_and(|r| r.lo == 0.0 && r.hi == 255.0)
+    };
+    let t0 = std::time::Instant::now();
+    let mut written = false;
+    while t0.elapsed() < std::time::Duration::from_secs(60) {
+        if let Ok(Some(status)) = studio.try_wait() {
+            let mut err = String::new();
+            std::io::Read::read_to_string(studio.stderr.as_mut().unwrap(), &mut err).ok();
+            let _ = x.kill();
+            panic!("the studio exited ({status}) before it was killed: {err}");
+        }
+        if state.exists() && rescaled(&Memory::load(&state).0) {
+            written = true;
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    studio.kill().unwrap(); // SIGKILL
+    let _ = studio.wait();
+    let _ = x.kill();
+    let _ = x.wait();
+    assert!(written, "no session with the rescaled function within 60 s");
+    let (m, note) = Memory::load(&state);
+    assert!(note.is_none(), "{note:?}");
+    assert_eq!(m.volume.as_deref(), Some("synth:marschner-lobb-u8:16"));
+    assert!(rescaled(&m), "the edit survived the kill");
+}
