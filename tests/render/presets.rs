@@ -276,3 +276,38 @@ fn a_presets_relative_volume_path_is_taken_from_its_folder() {
     p.volume = Some("synth:sphere:16".into());
     assert_eq!(save(&p, "c.json").as_deref(), Some("synth:sphere:16"));
 }
+
+#[test]
+fn every_illustration_preset_shows_its_technique_on_its_volume() {
+    // Switching a preset's technique off must change its image plainly (the CT presets on the
+    // Shepp–Logan head showed an opaque ball whatever the technique). PSNR of the image with the
+    // technique against without it, both on the CPU reference at 32×32 on the head at 48³: the
+    // same comparison at 200×200 on the GPU gave 15 to 30 dB.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    for (name, technique) in [
+        ("illustration-boundary", "boundary"),
+        ("illustration-silhouette-boundary", "silhouette"),
+        ("illustration-distance", "distance_color"),
+        ("illustration-halos", "halos"),
+        ("illustration-tone", "tone"),
+        ("illustration-boundary-color-up", "boundary_color"),
+        ("illustration-boundary-color-down", "boundary_color"),
+        ("illustration-sketch", "silhouette"),
+    ] {
+        let p = Preset::load(&dir.join(format!("{name}.json"))).unwrap().preset;
+        assert_eq!(p.volume.as_deref(), Some("synth:ct-anatomy:128"), "{name}");
+        let vol = open("synth:ct-anatomy:48");
+        let mut on = p.params.clone();
+        on.optics.samples_per_pixel = on.optics.samples_per_pixel.min(4);
+        let off = p
+            .set(&format!("illustration.{technique}"), "false", name)
+            .unwrap()
+            .params;
+        let mut off = off;
+        off.optics.samples_per_pixel = on.optics.samples_per_pixel;
+        let (a, b) = (render(&vol, 0, &on, 32, 32), render(&vol, 0, &off, 32, 32));
+        let e = volstudio::render::image::compare(&a, &b);
+        eprintln!("{name}: with against without {technique}: {:.1} dB", e.psnr);
+        assert!(e.psnr < 35.0, "{name}: {technique} barely shows ({:.1} dB)", e.psnr);
+    }
+}
