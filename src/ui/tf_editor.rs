@@ -23,6 +23,36 @@ pub struct TfEditor {
     pub strip: Option<egui::Rect>,
     /// The colormap chosen last (viridis until one is): suggestions colour their boundaries from it.
     pub colormap: crate::transfer::Colormap,
+    /// The opacity axis is logarithmic ([`LOG_DECADES`] decades down from 1), for functions whose
+    /// opacities are far below 1 (a see-through illustration preset's 1e-4).
+    pub log_opacity: bool,
+}
+
+/// Decades the logarithmic opacity axis spans: 1e-5 to 1 (below 1e-5 sits on the axis's floor).
+pub const LOG_DECADES: f64 = 5.0;
+
+impl TfEditor {
+    /// Where opacity `a` is drawn on the plot's vertical axis (0 to 1 either way).
+    pub fn opacity_to_plot(&self, a: f64) -> f64 {
+        if self.log_opacity {
+            ((a.max(0.0).log10() + LOG_DECADES) / LOG_DECADES).clamp(0.0, 1.0)
+        } else {
+            a
+        }
+    }
+
+    /// The opacity at height `y` of the plot's vertical axis (the floor of the log axis is 0).
+    pub fn opacity_from_plot(&self, y: f64) -> f64 {
+        if self.log_opacity {
+            if y <= 0.0 {
+                0.0
+            } else {
+                10f64.powf(LOG_DECADES * (y.min(1.0) - 1.0))
+            }
+        } else {
+            y.clamp(0.0, 1.0)
+        }
+    }
 }
 
 impl Default for TfEditor {
@@ -34,6 +64,7 @@ impl Default for TfEditor {
             plot: None,
             strip: None,
             colormap: crate::transfer::Colormap::Viridis,
+            log_opacity: false,
         }
     }
 }
@@ -79,12 +110,29 @@ fn transfer_ui(ed: &mut TfEditor, ui: &mut egui::Ui, tf: &mut TransferFunction1D
         ys.extend([y, y]);
     }
     let zeros = vec![0.0; xs.len()];
-    let pts: Vec<[f64; 2]> = tf.opacity.iter().map(|q| [q.value, q.opacity]).collect();
+    let pts: Vec<[f64; 2]> = tf
+        .opacity
+        .iter()
+        .map(|q| [q.value, ed.opacity_to_plot(q.opacity)])
+        .collect();
+    // The curve as the renderer sees it: linear in opacity between the points, so on the log axis
+    // it is drawn through samples, not as straight segments between them.
+    let curve: Vec<[f64; 2]> = if ed.log_opacity && hi > lo {
+        (0..=512)
+            .map(|i| {
+                let v = lo + (hi - lo) * i as f64 / 512.0;
+                [v, ed.opacity_to_plot(crate::transfer::opacity_at(&tf.opacity, v))]
+            })
+            .collect()
+    } else {
+        pts.clone()
+    };
+    let log = ed.log_opacity;
     let selected: Vec<[f64; 2]> = ed.opacity.map(|i| vec![pts[i]]).unwrap_or_default();
     // Fixed bounds (the data range, opacity 0 to 1), so that the axes hold still while a point
     // moves; a new range (another volume) is a new plot.
     let (x0, x1) = if hi > lo { (lo, hi) } else { (lo - 0.5, lo + 0.5) };
-    let resp = egui_plot::Plot::new(("tf1d", x0.to_bits(), x1.to_bits()))
+    let mut plot = egui_plot::Plot::new(("tf1d", x0.to_bits(), x1.to_bits()))
         // Exactly the room left above the strip: any less and the panel shrinks frame by frame.
         .height((ui.available_height() - strip_height - ui.spacing().item_spacing.y).max(60.0))
         .allow_drag(false)
@@ -93,27 +141,40 @@ fn transfer_ui(ed: &mut TfEditor, ui: &mut egui::Ui, tf: &mut TransferFunction1D
         .allow_boxed_zoom(false)
         .allow_double_click_reset(false)
         .default_x_bounds(x0, x1)
-        .default_y_bounds(-0.02, 1.05)
-        .show(ui, |pui| {
-            pui.add(
-                egui_plot::FilledArea::new("histogram", &xs, &zeros, &ys)
-                    .fill_color(egui::Color32::from_gray(80))
-                    .allow_hover(false),
-            );
-            pui.line(egui_plot::Line::new("opacity", pts.clone()).color(egui::Color32::from_rgb(240, 170, 60)));
-            pui.points(
-                egui_plot::Points::new("points", pts.clone())
-                    .radius(4.0)
-                    .color(egui::Color32::from_rgb(250, 200, 80)),
-            );
-            pui.points(
-                egui_plot::Points::new("selected", selected)
-                    .radius(6.0)
-                    .filled(false)
-                    .color(egui::Color32::WHITE),
-            );
-            pui.pointer_coordinate()
-        });
+        .default_y_bounds(-0.02, 1.05);
+    if log {
+        // A line and a label per decade.
+        plot = plot
+            .y_grid_spacer(|_| {
+                (0..=LOG_DECADES as usize)
+                    .map(|k| egui_plot::GridMark {
+                        value: k as f64 / LOG_DECADES,
+                        step_size: 1.0 / LOG_DECADES,
+                    })
+                    .collect()
+            })
+            .y_axis_formatter(|m, _| format!("1e{:.0}", LOG_DECADES * (m.value - 1.0)));
+    }
+    let resp = plot.show(ui, |pui| {
+        pui.add(
+            egui_plot::FilledArea::new("histogram", &xs, &zeros, &ys)
+                .fill_color(egui::Color32::from_gray(80))
+                .allow_hover(false),
+        );
+        pui.line(egui_plot::Line::new("opacity", curve).color(egui::Color32::from_rgb(240, 170, 60)));
+        pui.points(
+            egui_plot::Points::new("points", pts.clone())
+                .radius(4.0)
+                .color(egui::Color32::from_rgb(250, 200, 80)),
+        );
+        pui.points(
+            egui_plot::Points::new("selected", selected)
+                .radius(6.0)
+                .filled(false)
+                .color(egui::Color32::WHITE),
+        );
+        pui.pointer_coordinate()
+    });
     let tr = resp.transform;
     ed.plot = Some(tr);
     opacity_interaction(ui, ed, tf, &resp.response, resp.inner, &tr);
@@ -167,6 +228,8 @@ fn header_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, 
                 tf.color[i].color = c.map(|x| x as f64);
             }
         }
+        ui.checkbox(&mut ed.log_opacity, "log opacity")
+            .on_hover_text("a logarithmic opacity axis, 1e-5 to 1: for see-through functions whose opacities lie far below 1");
         egui::ComboBox::from_label("colormap").selected_text("set…").show_ui(ui, |ui| {
             for m in crate::transfer::Colormap::ALL {
                 if ui.selectable_label(false, m.name()).clicked() {
@@ -209,7 +272,7 @@ fn opacity_interaction(
     let screen: Vec<egui::Pos2> = tf
         .opacity
         .iter()
-        .map(|q| tr.position_from_point(&egui_plot::PlotPoint::new(q.value, q.opacity)))
+        .map(|q| tr.position_from_point(&egui_plot::PlotPoint::new(q.value, ed.opacity_to_plot(q.opacity))))
         .collect();
     let pointer = r.interact_pointer_pos().or(r.hover_pos());
     let near = pointer.and_then(|p| grab(screen.iter().copied(), p));
@@ -232,10 +295,10 @@ fn opacity_interaction(
                 Some(Drag::Opacity(i)) if i < tf.opacity.len() => {
                     let (a, b) = neighbours(tf.opacity.iter().map(|q| q.value), i);
                     tf.opacity[i].value = p.x.clamp(a, b);
-                    tf.opacity[i].opacity = p.y.clamp(0.0, 1.0);
+                    tf.opacity[i].opacity = ed.opacity_from_plot(p.y);
                 }
                 Some(Drag::Draw(last)) => {
-                    draw_opacity(tf, last, p.x, p.y.clamp(0.0, 1.0));
+                    draw_opacity(tf, last, p.x, ed.opacity_from_plot(p.y));
                     ed.drag = Some(Drag::Draw(p.x));
                     ed.opacity = None;
                 }
@@ -251,7 +314,8 @@ fn opacity_interaction(
             Some(i) => (ed.opacity, ed.color) = (Some(i), None),
             None => {
                 if let Some(p) = at {
-                    ed.opacity = Some(add_opacity_point(tf, p.x, p.y.clamp(0.0, 1.0)));
+                    let a = ed.opacity_from_plot(p.y);
+                    ed.opacity = Some(add_opacity_point(tf, p.x, a));
                     ed.color = None;
                 }
             }

@@ -325,3 +325,41 @@ fn the_studio_killed_with_sigkill_comes_back_with_its_last_edit() {
     assert_eq!(m.volume.as_deref(), Some("synth:marschner-lobb-u8:16"));
     assert!(rescaled(&m), "the edit survived the kill");
 }
+
+#[test]
+fn a_see_through_function_is_edited_on_the_log_opacity_axis() {
+    // The silhouette preset's opacities are 5e-5 to 3e-3: on the linear axis they lie on the
+    // floor, on the log axis (1e-5 to 1) they spread over its lower half and can be grabbed.
+    let p = volstudio::preset::Preset::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/illustration-silhouette-boundary.json"),
+    )
+    .unwrap()
+    .preset;
+    let v = volstudio::volume::synth::from_spec("ct-anatomy:24").unwrap();
+    let mut h = studio(StudioApp::new(v, "synth:ct-anatomy:24", p, "p.json", RenderMode::Off));
+    h.run();
+    h.get_by_label("log opacity").click();
+    h.run();
+    h.run();
+    let pos = |h: &Harness<'static, StudioApp>, i: usize| {
+        let app = h.state();
+        let q = &app.preset.params.transfer.one_d.opacity[i];
+        app.tf_editor
+            .plot
+            .as_ref()
+            .unwrap()
+            .position_from_point(&egui_plot::PlotPoint::new(
+                q.value,
+                app.tf_editor.opacity_to_plot(q.opacity),
+            ))
+    };
+    let frame = *h.state().tf_editor.plot.unwrap().frame();
+    // Point 3 (80 HU, 1e-4) is a fifth of the axis above its floor, well clear of the zeros.
+    let p3 = pos(&h, 3);
+    assert!(frame.bottom() - p3.y > 0.15 * frame.height(), "{p3:?} in {frame:?}");
+    // Drag it up by one decade (a fifth of the axis): 1e-4 → 1e-3.
+    let to = egui::pos2(p3.x, p3.y - 0.2 * frame.height() * (1.0 / 1.07));
+    drag_from_to(&mut h, p3, to);
+    let a = h.state().preset.params.transfer.one_d.opacity[3].opacity;
+    assert!(a > 5e-4 && a < 2e-3, "dragged to {a}");
+}
