@@ -137,6 +137,14 @@ impl VolumeArgs {
     }
 }
 
+/// Refuses a `--timestep` past the volume's last.
+pub fn check_timestep(vol: &crate::volume::Volume, t: usize) -> anyhow::Result<()> {
+    if t >= vol.timesteps {
+        anyhow::bail!("--timestep {t}: {} has {} timesteps", vol.name, vol.timesteps);
+    }
+    Ok(())
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     // The environment is read here, once, and nowhere below.

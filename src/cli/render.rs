@@ -123,14 +123,7 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     }
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     fit_preset(&mut preset, &vol, a.fit_tf);
-    if a.timestep >= vol.timesteps {
-        anyhow::bail!(
-            "--timestep {}: {} has {} timesteps",
-            a.timestep,
-            vol.name,
-            vol.timesteps
-        );
-    }
+    super::check_timestep(&vol, a.timestep)?;
     let (w, h) = a.size;
     let t0 = std::time::Instant::now();
     let noted = |(img, notice): (crate::render::image::Image, Option<String>)| {

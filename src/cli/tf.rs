@@ -29,14 +29,13 @@ pub enum From {
     Spectrum,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Map {
-    Grey,
-    Viridis,
-    Inferno,
-    CoolWarm,
-    Bone,
-    Hot,
+/// A colormap by its name (`cool-warm` for cool–warm).
+fn parse_colormap(s: &str) -> Result<Colormap, String> {
+    let plain = |n: &str| n.replace('–', "-");
+    Colormap::ALL.into_iter().find(|m| plain(m.name()) == s).ok_or_else(|| {
+        let names: Vec<String> = Colormap::ALL.iter().map(|m| plain(m.name())).collect();
+        format!("unknown colormap {s:?}: expected one of {}", names.join(", "))
+    })
 }
 
 #[derive(Debug, Args)]
@@ -46,9 +45,10 @@ pub struct SuggestArgs {
     /// What the boundaries are found from.
     #[arg(long, value_enum, default_value = "derivatives")]
     pub from: From,
-    /// The colormap the boundaries take their colours from.
-    #[arg(long, value_enum, default_value = "viridis")]
-    pub colormap: Map,
+    /// The colormap the boundaries take their colours from: grey, viridis, inferno, cool-warm,
+    /// bone or hot.
+    #[arg(long, default_value = "viridis", value_parser = parse_colormap)]
+    pub colormap: Colormap,
     /// The preset whose other settings (camera, optics, shading) the written preset keeps; the
     /// built-in default if omitted.
     #[arg(long)]
@@ -74,14 +74,7 @@ fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
     let mut preset = super::render::preset_with_overrides(a.preset.as_deref(), &[])?;
     let spec = a.volume.spec(None);
     let vol = a.volume.load(None)?.reoriented_to_ras();
-    if a.timestep >= vol.timesteps {
-        anyhow::bail!(
-            "--timestep {}: {} has {} timesteps",
-            a.timestep,
-            vol.name,
-            vol.timesteps
-        );
-    }
+    super::check_timestep(&vol, a.timestep)?;
     let s = match a.from {
         From::Derivatives => suggest::kindlmann_durkin(&vol, a.timestep),
         From::Spectrum => {
@@ -93,14 +86,7 @@ fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
             suggest::from_spectrum(&crate::spectrum::compute(&vol, a.timestep, &p, &Default::default())?)
         }
     };
-    let map = match a.colormap {
-        Map::Grey => Colormap::Grey,
-        Map::Viridis => Colormap::Viridis,
-        Map::Inferno => Colormap::Inferno,
-        Map::CoolWarm => Colormap::CoolWarm,
-        Map::Bone => Colormap::Bone,
-        Map::Hot => Colormap::Hot,
-    };
+    let map = a.colormap;
     let range = fit::data_range(&vol);
     if !s.apply(&mut preset.params, map, range) {
         anyhow::bail!(
