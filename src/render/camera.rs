@@ -77,6 +77,20 @@ impl View {
         }
     }
 
+    /// Where world point `p` appears: normalised device coordinates (x right, y up, each −1 to 1
+    /// across the image), the inverse of [`View::ray`]; `None` at or behind a perspective eye.
+    pub fn project(&self, p: V3) -> Option<[f64; 2]> {
+        let d = p - self.eye;
+        let (x, y) = (d.dot(self.right), d.dot(self.up));
+        match self.projection {
+            Projection::Perspective => {
+                let z = d.dot(self.forward);
+                (z > 1e-9).then(|| [x / (z * self.half_height * self.aspect), y / (z * self.half_height)])
+            }
+            Projection::Orthographic => Some([x / (self.half_height * self.aspect), y / self.half_height]),
+        }
+    }
+
     /// A view-space direction (x right, y up, z toward the eye) in world space.
     pub fn to_world(&self, d: V3) -> V3 {
         (((self.right * d[0]) + (self.up * d[1])) + (self.forward * (-d[2]))).normalize_or(DVec3::Z)

@@ -148,7 +148,7 @@ impl Scene {
                 })
         };
         let world_scale = world_scale(vol);
-        let half = vol.extent().map(|e| 0.5 * e * world_scale);
+        let half = world_half_extents(vol);
         let mut s = Scene {
             params: params.clone(),
             id: next_id(),
@@ -160,7 +160,7 @@ impl Scene {
             grads: None,
             gnorm: 1.0,
             halo: None,
-            half: half.into(),
+            half,
             voxel_world: vol.spacing.map(|s| s * world_scale).into(),
             ds: 0.0,
             view: View::new(&params.camera, width, height),

@@ -150,25 +150,13 @@ impl StudioApp {
         let (w, h) = (rect.width() as usize, rect.height() as usize);
         let view = crate::render::camera::View::new(&self.preset.params.camera, w.max(1), h.max(1));
         let half = crate::render::scene::world_half_extents(&self.volume);
-        let project = |p: glam::DVec3| -> Option<egui::Pos2> {
-            let d = p - view.eye;
-            let z = d.dot(view.forward);
-            let (x, y) = (d.dot(view.right), d.dot(view.up));
-            let (nx, ny) = match view.projection {
-                crate::render::params::Projection::Perspective => {
-                    if z <= 1e-6 {
-                        return None;
-                    }
-                    (x / (z * view.half_height * view.aspect), y / (z * view.half_height))
-                }
-                crate::render::params::Projection::Orthographic => {
-                    (x / (view.half_height * view.aspect), y / view.half_height)
-                }
-            };
-            Some(egui::pos2(
-                rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
-                rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
-            ))
+        let project = |p: glam::DVec3| {
+            view.project(p).map(|[nx, ny]| {
+                egui::pos2(
+                    rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
+                    rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
+                )
+            })
         };
         let painter = ui.painter().with_clip_rect(rect);
         let corner = |i: usize| {

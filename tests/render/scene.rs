@@ -164,3 +164,36 @@ fn trade_marks_the_pareto_front_and_measures_convergence_orders() {
         .1;
     assert_close(pre, 2.0, 0.15, "pre-integrated asymptotic step order");
 }
+
+#[test]
+fn projecting_a_point_on_a_pixels_ray_gives_back_that_pixel() {
+    // `View::project` (the view's overlay) is the inverse of `View::ray` (every renderer's rays):
+    // a point anywhere along the ray through a pixel's centre lands on that centre, in
+    // normalised device coordinates, for both projections and a non-square image.
+    use volstudio::render::camera::View;
+    let (w, h) = (40usize, 25usize);
+    for projection in [Projection::Perspective, Projection::Orthographic] {
+        let c = Camera {
+            azimuth_deg: 20.0,
+            elevation_deg: -35.0,
+            target: [0.1, -0.2, 0.3],
+            projection,
+            ..Camera::default()
+        };
+        let v = View::new(&c, w, h);
+        for (px, py) in [(0.0, 0.0), (17.0, 3.0), (39.0, 24.0)] {
+            let (o, d) = v.ray(px, py, w, h);
+            let want = [2.0 * (px + 0.5) / w as f64 - 1.0, 1.0 - 2.0 * (py + 0.5) / h as f64];
+            for t in [0.5, 3.0, 9.0] {
+                let got = v.project(o + d * t).expect("in front of the eye");
+                assert!(
+                    (got[0] - want[0]).abs() < 1e-9 && (got[1] - want[1]).abs() < 1e-9,
+                    "{projection:?} pixel ({px}, {py}) at t = {t}: {got:?}, want {want:?}"
+                );
+            }
+        }
+        if projection == Projection::Perspective {
+            assert!(v.project(v.eye - v.forward).is_none(), "behind the eye");
+        }
+    }
+}
