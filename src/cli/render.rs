@@ -63,14 +63,11 @@ pub fn fit_preset(preset: &mut Preset, vol: &crate::volume::Volume, fit: Option<
         FitTf::Data => fit::FitTarget::Data,
         FitTf::Percentile => fit::FitTarget::Percentile,
     };
-    let to = fit::target_range(vol, target);
-    match fit::fit_to(&mut preset.params, to, vol.value_unit.clone()) {
+    match fit::fit_volume(&mut preset.params, vol, target) {
         Some(m) => eprintln!(
-            "note: transfer function fitted from {}…{} to {}…{}",
-            fit::show(m.from.0),
-            fit::show(m.from.1),
-            fit::show(m.to.0),
-            fit::show(m.to.1)
+            "note: transfer function fitted from {} to {}",
+            fit::show_range(m.from),
+            fit::show_range(m.to)
         ),
         None => eprintln!(
             "note: --fit-tf: the transfer function has no range to fit, or the volume is constant; left as it is"

@@ -79,25 +79,17 @@ fn run_suggest(a: &SuggestArgs) -> anyhow::Result<()> {
         From::Derivatives => suggest::kindlmann_durkin(&vol, a.timestep),
         From::Spectrum => {
             let p = crate::spectrum::SpectrumParams {
-                isovalues: 256,
-                range: None,
                 components: false,
+                ..Default::default()
             };
             suggest::from_spectrum(&crate::spectrum::compute(&vol, a.timestep, &p, &Default::default())?)
         }
     };
-    let map = a.colormap;
-    let range = fit::data_range(&vol);
-    if !s.apply(&mut preset.params, map, range) {
+    if !s.apply(&mut preset.params, a.colormap, &vol) {
         anyhow::bail!(
             "{spec}: no boundary found to suggest a transfer function from (a constant or nearly constant volume?)"
         );
     }
-    preset.params.transfer.data_range = Some(crate::transfer::DataRange {
-        lo: range.0,
-        hi: range.1,
-        unit: vol.value_unit.clone(),
-    });
     preset.name = format!("suggested ({})", s.method);
     preset.description = format!(
         "boundaries of {spec} suggested by `volstudio tf suggest --from {:?}`",

@@ -100,12 +100,31 @@ pub fn apply(p: &mut RenderParams, m: &Remap, unit: Option<String>) {
     });
 }
 
-/// Maps the functions from their design range onto `to` (a "Fit" button, `--fit-tf`); the
-/// map, or `None` where either range is empty.
+/// Maps the functions from their design range onto `to`; the map, or `None` where either range
+/// is empty.
 pub fn fit_to(p: &mut RenderParams, to: (f64, f64), unit: Option<String>) -> Option<Remap> {
     let m = Remap::new(design_range(p)?, to)?;
     apply(p, &m, unit);
     Some(m)
+}
+
+/// Fits the functions to `vol`'s range that `target` names, recording its unit (a "Fit" button,
+/// `--fit-tf`); the map, or `None` where either range is empty.
+pub fn fit_volume(p: &mut RenderParams, vol: &Volume, target: FitTarget) -> Option<Remap> {
+    fit_to(p, target_range(vol, target), vol.value_unit.clone())
+}
+
+/// Records `vol`'s range and unit as the functions' design range (a function made on it:
+/// followed, or suggested); a constant volume records nothing.
+pub fn record(p: &mut RenderParams, vol: &Volume) {
+    let (lo, hi) = data_range(vol);
+    if hi > lo {
+        p.transfer.data_range = Some(DataRange {
+            lo,
+            hi,
+            unit: vol.value_unit.clone(),
+        });
+    }
 }
 
 /// Makes the functions follow a volume just opened (or a preset just loaded onto one): rescaled
@@ -114,25 +133,14 @@ pub fn fit_to(p: &mut RenderParams, to: (f64, f64), unit: Option<String>) -> Opt
 /// function was designed on.
 pub fn follow(p: &mut RenderParams, vol: &Volume) -> Followed {
     let to = data_range(vol);
-    let unit = vol.value_unit.clone();
-    let record = |p: &mut RenderParams| {
-        if to.1 > to.0 {
-            p.transfer.data_range = Some(DataRange {
-                lo: to.0,
-                hi: to.1,
-                unit: unit.clone(),
-            });
-        }
-    };
-    if let (Some(r), Some(u)) = (&p.transfer.data_range, &unit) {
+    if let (Some(r), Some(u)) = (&p.transfer.data_range, &vol.value_unit) {
         if r.unit.as_deref() == Some(u.as_str()) {
-            let u = u.clone();
-            record(p);
-            return Followed::SameUnit(u);
+            record(p, vol);
+            return Followed::SameUnit(u.clone());
         }
     }
     let Some(from) = design_range(p) else {
-        record(p);
+        record(p, vol);
         return Followed::NoRange;
     };
     let Some(m) = Remap::new(from, to) else {
@@ -140,11 +148,16 @@ pub fn follow(p: &mut RenderParams, vol: &Volume) -> Followed {
     };
     let span = to.1 - to.0;
     if (from.0 - to.0).abs() <= SAME_RANGE * span && (from.1 - to.1).abs() <= SAME_RANGE * span {
-        record(p);
+        record(p, vol);
         return Followed::Fits;
     }
-    apply(p, &m, unit);
+    apply(p, &m, vol.value_unit.clone());
     Followed::Rescaled(m)
+}
+
+/// A range for the status line: `lo…hi`, each as [`show`] writes it.
+pub fn show_range((lo, hi): (f64, f64)) -> String {
+    format!("{}…{}", show(lo), show(hi))
 }
 
 /// A value for the status line: four significant digits, no exponent for everyday ranges.
@@ -164,11 +177,9 @@ impl Followed {
     pub fn describe(&self) -> Option<String> {
         match self {
             Followed::Rescaled(m) => Some(format!(
-                "transfer function rescaled from {}…{} (the preset's range) to {}…{} (this volume's); Undo reverts it",
-                show(m.from.0),
-                show(m.from.1),
-                show(m.to.0),
-                show(m.to.1)
+                "transfer function rescaled from {} (the preset's range) to {} (this volume's); Undo reverts it",
+                show_range(m.from),
+                show_range(m.to)
             )),
             Followed::SameUnit(u) => Some(format!(
                 "transfer function kept in place: the preset and the volume are both in {u}"

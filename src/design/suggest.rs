@@ -409,25 +409,26 @@ fn strongest(mut b: Vec<Boundary>) -> Vec<Boundary> {
 impl Suggestion {
     /// The 1D function of this suggestion: one tent per boundary, rising from 0 at its interval's
     /// low end (at most a tenth of `range` away) to its peak opacity at its centre and back to 0,
-    /// each coloured from `map`, spread evenly along it in value order (so neighbours differ). The peak opacities rise
-    /// with value from 0.2 to 0.8: the outer boundaries of a CT or an MRI (air to skin) stay
-    /// see-through and the inner, denser ones show. `None` without boundaries.
+    /// each coloured from `map`, spread evenly along it in value order (so neighbours differ).
+    /// The peak opacities rise with value from 0.2 to 0.8: the outer boundaries of a CT or an
+    /// MRI (air to skin) stay see-through and the inner, denser ones show. `None` without
+    /// boundaries.
     pub fn transfer(&self, map: Colormap, range: (f64, f64), unit_distance: f64) -> Option<TransferFunction1D> {
         if self.boundaries.is_empty() {
             return None;
         }
         let span = (range.1 - range.0).max(1e-300);
         let n = self.boundaries.len();
+        // The map over [0, 1], read at each boundary's place along it.
+        let mut ramp = TransferFunction1D::default();
+        map.apply(&mut ramp, 0.0, 1.0);
         let mut tf = TransferFunction1D {
             color: Vec::new(),
-            color_space: crate::transfer::ColorSpace::Rgb,
+            color_space: ramp.color_space,
             opacity: Vec::new(),
             opacity_unit_distance: unit_distance,
             gradient_opacity: None,
         };
-        let mut ramp = TransferFunction1D::default();
-        map.apply(&mut ramp, 0.0, 1.0);
-        tf.color_space = ramp.color_space;
         let mut last_hi = f64::NEG_INFINITY;
         for (k, b) in self.boundaries.iter().enumerate() {
             // Tents never overlap (a foot stops halfway to the neighbour's centre) and reach at
@@ -462,15 +463,17 @@ impl Suggestion {
         Some(tf)
     }
 
-    /// Puts this suggestion's 1D function in place of `p`'s (switching to the 1D function; the
-    /// rest of the preset stays); whether there was one to put.
-    pub fn apply(&self, p: &mut RenderParams, map: Colormap, range: (f64, f64)) -> bool {
+    /// Puts this suggestion for `vol` in place of `p`'s 1D function (switching to the 1D function;
+    /// the rest of the preset stays) and records `vol`'s range as its design range; whether there
+    /// was one to put.
+    pub fn apply(&self, p: &mut RenderParams, map: Colormap, vol: &Volume) -> bool {
         let ud = p.transfer.one_d.opacity_unit_distance;
-        let Some(tf) = self.transfer(map, range, ud) else {
+        let Some(tf) = self.transfer(map, crate::design::fit::data_range(vol), ud) else {
             return false;
         };
         p.transfer.one_d = tf;
         p.transfer.kind = crate::render::params::TransferKind::OneD;
+        crate::design::fit::record(p, vol);
         true
     }
 }

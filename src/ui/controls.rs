@@ -89,31 +89,26 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     if app.renderer != before {
         app.request_render();
     }
-    let as_loaded = app.quality_as_loaded();
-    let p = &mut app.preset.params;
     // The measured levels (docs/accuracy.md, "Quality levels"); the preset's own settings until a
-    // knob moves, "custom" after.
-    let current = QualityLevel::ALL.into_iter().find(|l| l.matches(p));
-    let name = |l: Option<QualityLevel>| match l {
-        Some(l) => l.name().to_string(),
-        None => "custom".into(),
-    };
-    let shown = match (current, as_loaded) {
-        (Some(l), _) => name(Some(l)),
-        (None, true) => format!(
-            "the preset's ({} voxel{})",
-            crate::design::fit::show(p.quality.step_voxels),
-            if p.quality.jitter { ", jittered" } else { "" }
-        ),
-        (None, false) => name(None),
-    };
+    // knob moves (with what they are), "custom" after.
+    let current = app.quality_level();
+    let mut shown = app.quality_name();
+    if current.is_none() && app.quality_as_loaded() {
+        let q = &app.preset.params.quality;
+        shown = format!(
+            "{shown} ({} voxel{})",
+            crate::design::fit::show(q.step_voxels),
+            if q.jitter { ", jittered" } else { "" }
+        );
+    }
+    let p = &mut app.preset.params;
     egui::ComboBox::from_label("quality level")
         .selected_text(shown)
         .show_ui(ui, |ui| {
             for l in QualityLevel::ALL {
                 let target = l.target_psnr().map(|t| format!(" (≥ {t:.0} dB)")).unwrap_or_default();
                 if ui
-                    .selectable_label(current == Some(l), format!("{}{target}", name(Some(l))))
+                    .selectable_label(current == Some(l), format!("{}{target}", l.name()))
                     .clicked()
                 {
                     l.apply(p);

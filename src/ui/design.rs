@@ -27,20 +27,16 @@ impl StudioApp {
 
     /// Fits the transfer functions to the volume's whole range or its 1–99 % range.
     pub fn fit_transfer(&mut self, target: fit::FitTarget) {
-        let to = fit::target_range(&self.volume, target);
-        let unit = self.volume.value_unit.clone();
-        match fit::fit_to(&mut self.preset.params, to, unit) {
+        match fit::fit_volume(&mut self.preset.params, &self.volume, target) {
             Some(m) => {
                 let what = match target {
                     fit::FitTarget::Data => "the data range",
                     fit::FitTarget::Percentile => "the 1–99 % range",
                 };
                 self.status = format!(
-                    "transfer function fitted to {what}: {}…{} onto {}…{}",
-                    fit::show(m.from.0),
-                    fit::show(m.from.1),
-                    fit::show(m.to.0),
-                    fit::show(m.to.1)
+                    "transfer function fitted to {what}: {} onto {}",
+                    fit::show_range(m.from),
+                    fit::show_range(m.to)
                 );
             }
             None => self.error = Some("the transfer function has no range to fit (fewer than two distinct point values), or the volume is constant".into()),
@@ -69,13 +65,7 @@ impl StudioApp {
             },
         };
         let (s, took) = s;
-        let range = fit::data_range(&self.volume);
-        if s.apply(&mut self.preset.params, self.tf_editor.colormap, range) {
-            self.preset.params.transfer.data_range = Some(crate::transfer::DataRange {
-                lo: range.0,
-                hi: range.1,
-                unit: self.volume.value_unit.clone(),
-            });
+        if s.apply(&mut self.preset.params, self.tf_editor.colormap, &self.volume) {
             self.tf_editor.opacity = None;
             self.tf_editor.color = None;
             let at: Vec<String> = s.boundaries.iter().map(|b| fit::show(b.value)).collect();

@@ -146,16 +146,8 @@ impl StudioApp {
                 series: series.clone(),
                 ..Default::default()
             };
-            let v = crate::volume::load(spec, &options)
-                .map_err(|e| e.to_string())?
-                .reoriented_to_ras();
-            let histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
-            Ok(Opened {
-                volume: v,
-                histogram,
-                series: series_choices(spec),
-                chosen: series,
-            })
+            let v = crate::volume::load(spec, &options).map_err(|e| e.to_string())?;
+            Ok(Opened::of(v, series_choices(spec), series.clone()))
         };
         if !self.async_loading {
             match load(spec) {
@@ -222,17 +214,7 @@ impl StudioApp {
     /// Puts a volume already in memory in place as if it had been opened from `spec` (tests;
     /// a tool that made the volume itself).
     pub fn install_scan(&mut self, spec: &str, v: crate::volume::Volume) {
-        let v = v.reoriented_to_ras();
-        let histogram = crate::volume::histogram::histogram_1d(&v, 0, 256);
-        self.install_volume(
-            spec,
-            Opened {
-                volume: v,
-                histogram,
-                series: Vec::new(),
-                chosen: None,
-            },
-        );
+        self.install_volume(spec, Opened::of(v, Vec::new(), None));
     }
 
     /// Puts a loaded volume in place.
@@ -492,6 +474,20 @@ pub(super) struct Opened {
     series: Vec<crate::volume::io::dicom::SeriesInfo>,
     /// The series asked for, if one was.
     chosen: Option<String>,
+}
+
+impl Opened {
+    /// A volume as read, made ready to install: reoriented to RAS, with its histogram.
+    fn of(v: Volume, series: Vec<crate::volume::io::dicom::SeriesInfo>, chosen: Option<String>) -> Opened {
+        let volume = v.reoriented_to_ras();
+        let histogram = crate::volume::histogram::histogram_1d(&volume, 0, 256);
+        Opened {
+            volume,
+            histogram,
+            series,
+            chosen,
+        }
+    }
 }
 
 /// The DICOM series `spec` (a folder, or a file in one) offers to choose from: empty unless there

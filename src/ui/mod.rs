@@ -569,14 +569,17 @@ impl StudioApp {
         self.preset_quality.0 == p.quality && self.preset_quality.1 == p.optics.classification
     }
 
+    /// The measured quality level whose knobs the preset's are, if any.
+    pub fn quality_level(&self) -> Option<crate::render::params::QualityLevel> {
+        crate::render::params::QualityLevel::ALL
+            .into_iter()
+            .find(|l| l.matches(&self.preset.params))
+    }
+
     /// The quality level's name as the left panel shows it: a level where the knobs are one's,
     /// the preset's own settings until a knob moves, else "custom".
     pub fn quality_name(&self) -> String {
-        let p = &self.preset.params;
-        match crate::render::params::QualityLevel::ALL
-            .into_iter()
-            .find(|l| l.matches(p))
-        {
+        match self.quality_level() {
             Some(l) => l.name().to_string(),
             None if self.quality_as_loaded() => "the preset's".into(),
             None => "custom".into(),

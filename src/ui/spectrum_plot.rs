@@ -11,22 +11,13 @@ impl StudioApp {
     /// the 2D function on, a triangle widget) placed where the plot is clicked.
     pub(super) fn spectrum_tab_ui(&mut self, ui: &mut egui::Ui) {
         self.poll_spectrum();
-        let opacity: Vec<[f64; 2]> = self
-            .preset
-            .params
-            .transfer
-            .one_d
-            .opacity
-            .iter()
-            .map(|q| [q.value, q.opacity])
-            .collect();
         let plot = SpectrumPlot {
             spectrum: self.spectrum.as_ref(),
             job: self.spectrum_job.as_ref(),
             components_job: self.components_job.as_ref(),
             components_cancelled: &mut self.components_cancelled,
             curves: &mut self.spectrum_curves,
-            opacity: &opacity,
+            opacity: &self.preset.params.transfer.one_d.opacity,
             transform: &mut self.spectrum_transform,
             area: &mut self.spectrum_lanes,
         };
@@ -52,8 +43,8 @@ pub struct SpectrumPlot<'a> {
     pub components_cancelled: &'a mut bool,
     /// Area, volume below, gradient integral, components.
     pub curves: &'a mut [bool; 4],
-    /// The 1D opacity points (value, opacity).
-    pub opacity: &'a [[f64; 2]],
+    /// The 1D opacity points.
+    pub opacity: &'a [crate::transfer::OpacityPoint],
     /// Where the opacity lane was drawn (screen ↔ isovalue), for tests and clicks.
     pub transform: &'a mut Option<egui_plot::PlotTransform>,
     /// Where the lanes were drawn, all together.
@@ -117,17 +108,6 @@ fn spectrum_ui(app: SpectrumPlot, ui: &mut egui::Ui) -> Option<f64> {
     let hover_id = egui::Id::unique("spectrum-hover");
     let hovered: Option<f64> = ui.ctx().data(|d| d.get_temp(hover_id)).flatten();
     let index = |w: f64| (((w - lo) / (hi - lo) * (n - 1) as f64).round().max(0.0) as usize).min(n - 1);
-    let opacity_at = |w: f64| {
-        let pts: Vec<crate::transfer::OpacityPoint> = app
-            .opacity
-            .iter()
-            .map(|p| crate::transfer::OpacityPoint {
-                value: p[0],
-                opacity: p[1],
-            })
-            .collect();
-        crate::transfer::opacity_at(&pts, w)
-    };
     ui.label(match hovered {
         Some(w) => {
             let i = index(w);
@@ -142,7 +122,7 @@ fn spectrum_ui(app: SpectrumPlot, ui: &mut egui::Ui) -> Option<f64> {
                 show(s.area[i]),
                 show(s.volume_below[i]),
                 show(s.gradient_integral[i]),
-                opacity_at(w)
+                crate::transfer::opacity_at(app.opacity, w)
             )
         }
         None => "hover for A, V, G and β₀ at an isovalue".to_string(),
@@ -216,7 +196,7 @@ fn spectrum_ui(app: SpectrumPlot, ui: &mut egui::Ui) -> Option<f64> {
         });
     }
     // The opacity function beneath, over the same isovalues: where a click would add a tent.
-    let mut op: Vec<[f64; 2]> = app.opacity.to_vec();
+    let mut op: Vec<[f64; 2]> = app.opacity.iter().map(|q| [q.value, q.opacity]).collect();
     if let (Some(f), Some(l)) = (op.first().copied(), op.last().copied()) {
         op.insert(0, [lo.min(f[0]), f[1]]);
         op.push([hi.max(l[0]), l[1]]);
