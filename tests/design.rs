@@ -4,7 +4,7 @@
 
 use volstudio::design::{fit, suggest};
 use volstudio::preset::Preset;
-use volstudio::transfer::{Colormap, DataRange};
+use volstudio::transfer::{colormap, DataRange};
 
 /// The phantom's materials: air 0, soft tissue 0.3 (r < 0.8), bone 1.0 (r < 0.4), each edge a
 /// two-voxel smoothstep; its two boundaries' mid-values are 0.15 and 0.65.
@@ -46,7 +46,7 @@ fn kindlmann_durkin_finds_one_peak_per_boundary_of_the_tissue_bone_phantom() {
         assert!(at(v) < 0.05, "opacity {} inside the material at {v}", at(v));
     }
     // The transfer function made from it: zero inside the materials, a tent on each boundary.
-    let tf = s.transfer(Colormap::Viridis, (0.0, 1.0), 1.0 / 64.0).unwrap();
+    let tf = s.transfer(colormap::default_map(), (0.0, 1.0), 1.0 / 64.0).unwrap();
     for v in [0.0, 0.3, 1.0] {
         assert!(tf.eval(v).1 < 0.05, "opacity {} at {v}", tf.eval(v).1);
     }

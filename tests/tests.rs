@@ -16,6 +16,7 @@ mod formats;
 mod fuzz;
 mod gpu;
 mod optics;
+mod peers;
 mod phantoms;
 mod readers;
 mod render;

@@ -2,6 +2,7 @@
 
 mod bench;
 mod info;
+mod preset;
 pub mod render;
 mod spectrum;
 pub mod stress;
@@ -34,8 +35,9 @@ pub enum Command {
     Spectrum(spectrum::SpectrumArgs),
     /// Render a volume with a preset to PNG.
     Render(render::RenderArgs),
-    /// Print the default preset or the preset JSON Schema, or check a preset file.
-    Preset(render::PresetArgs),
+    /// Presets: the default, the schema, a check; the built-in presets and colour maps; import
+    /// from 3D Slicer and ParaView, export for them.
+    Preset(preset::PresetArgs),
     /// Time frames of a preset on the GPU (or CPU) with the camera turning; --explain lists what
     /// the preset computes.
     Bench(bench::BenchArgs),
@@ -153,7 +155,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Info(a)) => info::run(&a),
         Some(Command::Spectrum(a)) => spectrum::run(&a),
         Some(Command::Render(a)) => render::run(&a, &gpu),
-        Some(Command::Preset(a)) => render::run_preset(&a),
+        Some(Command::Preset(a)) => preset::run(&a),
         Some(Command::Bench(a)) => bench::run(&a, &gpu),
         Some(Command::Trade(a)) => trade::run(&a, &gpu),
         Some(Command::Tf(a)) => tf::run(&a),

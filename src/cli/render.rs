@@ -1,5 +1,5 @@
 //! `volstudio render VOLUME --preset P --out F.png [--size WxH] [--renderer gpu|slices|cpu]
-//! [--set PATH=JSON]...` and `volstudio preset --default | --schema | --check P`.
+//! [--set PATH=JSON]...` (`volstudio preset` is in `preset.rs`).
 
 use super::VolumeArgs;
 use crate::preset::Preset;
@@ -169,39 +169,5 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
         preset.name,
         a.out.display()
     );
-    Ok(())
-}
-
-#[derive(Debug, Args)]
-#[command(group(clap::ArgGroup::new("what").required(true).args(["default", "schema", "check"])))]
-pub struct PresetArgs {
-    /// Print the default preset.
-    #[arg(long)]
-    pub default: bool,
-    /// Print the JSON Schema of the preset format.
-    #[arg(long)]
-    pub schema: bool,
-    /// Load, validate and report on a preset file.
-    #[arg(long, value_name = "FILE")]
-    pub check: Option<std::path::PathBuf>,
-}
-
-pub fn run_preset(a: &PresetArgs) -> anyhow::Result<()> {
-    if a.default {
-        println!("{}", crate::preset::studio_default().to_json());
-    } else if a.schema {
-        println!("{}", serde_json::to_string_pretty(&Preset::schema())?);
-    } else if let Some(p) = &a.check {
-        let l = Preset::load(p)?;
-        for w in &l.warnings {
-            println!("warning: unknown field `{w}` ignored");
-        }
-        println!(
-            "{}: valid preset {:?} (version {})",
-            p.display(),
-            l.preset.name,
-            l.preset.version
-        );
-    }
     Ok(())
 }

@@ -145,18 +145,9 @@ pub fn case(seed: u64) -> (Volume, RenderParams) {
     let w = if r.chance(0.3) { span * 1e-6 } else { span * 0.3 };
     let mid = lo + span * r.unit();
     p.transfer.one_d.opacity = vec![
-        crate::transfer::OpacityPoint {
-            value: mid - w,
-            opacity: 0.0,
-        },
-        crate::transfer::OpacityPoint {
-            value: mid,
-            opacity: r.extreme(0.0, 1.0, bad == Some(19)),
-        },
-        crate::transfer::OpacityPoint {
-            value: mid + w,
-            opacity: 0.0,
-        },
+        crate::transfer::OpacityPoint::new(mid - w, 0.0),
+        crate::transfer::OpacityPoint::new(mid, r.extreme(0.0, 1.0, bad == Some(19))),
+        crate::transfer::OpacityPoint::new(mid + w, 0.0),
     ];
     p.transfer.one_d.opacity_unit_distance = [1e-6, 1.0, 1e6, 0.01][r.below(4)];
     p.optics.model = [

@@ -3,7 +3,7 @@
 
 use super::VolumeArgs;
 use crate::design::{fit, suggest};
-use crate::transfer::Colormap;
+use crate::transfer::{colormap, Colormap};
 use clap::{Args, Subcommand, ValueEnum};
 use std::io::Write;
 
@@ -29,12 +29,14 @@ pub enum From {
     Spectrum,
 }
 
-/// A colormap by its name (`cool-warm` for cool–warm).
-fn parse_colormap(s: &str) -> Result<Colormap, String> {
-    let plain = |n: &str| n.replace('–', "-");
-    Colormap::ALL.into_iter().find(|m| plain(m.name()) == s).ok_or_else(|| {
-        let names: Vec<String> = Colormap::ALL.iter().map(|m| plain(m.name())).collect();
-        format!("unknown colormap {s:?}: expected one of {}", names.join(", "))
+/// A built-in colour map by its name, compared without case, spaces or punctuation
+/// (`cool-to-warm` for ParaView's "Cool to Warm").
+fn parse_colormap(s: &str) -> Result<&'static Colormap, String> {
+    colormap::by_name(s).ok_or_else(|| {
+        format!(
+            "unknown colormap {s:?}: `volstudio preset --colormaps` lists the {} built in",
+            colormap::all().len()
+        )
     })
 }
 
@@ -45,10 +47,10 @@ pub struct SuggestArgs {
     /// What the boundaries are found from.
     #[arg(long, value_enum, default_value = "derivatives")]
     pub from: From,
-    /// The colormap the boundaries take their colours from: grey, viridis, inferno, cool-warm,
-    /// bone or hot.
+    /// The colour map the boundaries take their colours from, by name: grey, viridis, inferno,
+    /// magma, plasma, cividis, turbo or any of ParaView's (`cool-to-warm`).
     #[arg(long, default_value = "viridis", value_parser = parse_colormap)]
-    pub colormap: Colormap,
+    pub colormap: &'static Colormap,
     /// The preset whose other settings (camera, optics, shading) the written preset keeps; the
     /// built-in default if omitted.
     #[arg(long)]

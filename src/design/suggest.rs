@@ -413,18 +413,15 @@ impl Suggestion {
     /// The peak opacities rise with value from 0.2 to 0.8: the outer boundaries of a CT or an
     /// MRI (air to skin) stay see-through and the inner, denser ones show. `None` without
     /// boundaries.
-    pub fn transfer(&self, map: Colormap, range: (f64, f64), unit_distance: f64) -> Option<TransferFunction1D> {
+    pub fn transfer(&self, map: &Colormap, range: (f64, f64), unit_distance: f64) -> Option<TransferFunction1D> {
         if self.boundaries.is_empty() {
             return None;
         }
         let span = (range.1 - range.0).max(1e-300);
         let n = self.boundaries.len();
-        // The map over [0, 1], read at each boundary's place along it.
-        let mut ramp = TransferFunction1D::default();
-        map.apply(&mut ramp, 0.0, 1.0);
         let mut tf = TransferFunction1D {
             color: Vec::new(),
-            color_space: ramp.color_space,
+            color_space: map.space,
             opacity: Vec::new(),
             opacity_unit_distance: unit_distance,
             gradient_opacity: None,
@@ -451,13 +448,13 @@ impl Suggestion {
             } else {
                 0.3 + 0.7 * k as f64 / (n - 1) as f64
             };
-            let c = ramp.color_at(t);
+            let c = map.at(t);
             for (v, a) in [(lo, 0.0), (b.value, peak), (hi, 0.0)] {
                 if tf.opacity.last().is_some_and(|q: &OpacityPoint| q.value >= v) {
                     continue;
                 }
-                tf.opacity.push(OpacityPoint { value: v, opacity: a });
-                tf.color.push(ColorPoint { value: v, color: c });
+                tf.opacity.push(OpacityPoint::new(v, a));
+                tf.color.push(ColorPoint::new(v, c));
             }
         }
         Some(tf)
@@ -466,7 +463,7 @@ impl Suggestion {
     /// Puts this suggestion for `vol` in place of `p`'s 1D function (switching to the 1D function;
     /// the rest of the preset stays) and records `vol`'s range as its design range; whether there
     /// was one to put.
-    pub fn apply(&self, p: &mut RenderParams, map: Colormap, vol: &Volume) -> bool {
+    pub fn apply(&self, p: &mut RenderParams, map: &Colormap, vol: &Volume) -> bool {
         let ud = p.transfer.one_d.opacity_unit_distance;
         let Some(tf) = self.transfer(map, crate::design::fit::data_range(vol), ud) else {
             return false;

@@ -3,6 +3,11 @@
 //! unknown fields are reported as warnings with their dotted path; validation names the field and
 //! the allowed range; saves are atomic (temporary file, then rename).
 
+pub mod paraview;
+pub mod peer;
+pub mod shipped;
+pub mod slicer;
+
 use crate::render::params::*;
 use crate::render::InvalidParam;
 use schemars::JsonSchema;
@@ -111,6 +116,9 @@ impl Preset {
     /// folder, where a file is there (a shipped preset names `../../shared/data/…` from
     /// `presets/`), else as it stands (relative to the working directory).
     pub fn load(path: &Path) -> Result<Loaded, PresetError> {
+        if let Some(name) = path.to_str().filter(|s| s.starts_with(shipped::PREFIX)) {
+            return shipped::load(name);
+        }
         let text = std::fs::read_to_string(path).map_err(|e| PresetError::Io {
             path: path.display().to_string(),
             source: e,

@@ -105,6 +105,10 @@ pub struct Transfer {
     /// carry the same calibrated unit.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_range: Option<DataRange>,
+    /// The colour a ParaView colour map gives NaN samples (display RGB), kept so that exporting
+    /// the preset gives it back; volstudio's renderers show NaN samples as empty space.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nan_color: Option<[f64; 3]>,
 }
 
 impl Default for Transfer {
@@ -114,6 +118,7 @@ impl Default for Transfer {
             one_d: TransferFunction1D::default(),
             two_d: TransferFunction2D::default(),
             data_range: None,
+            nan_color: None,
         }
     }
 }

@@ -63,10 +63,14 @@ fn check(p: &RenderParams) -> Result<(), (String, String)> {
     for (i, q) in t1.color.iter().enumerate() {
         finite(&format!("transfer.one_d.color.{i}.value"), q.value)?;
         color(&format!("transfer.one_d.color.{i}.color"), q.color)?;
+        range(&format!("transfer.one_d.color.{i}.midpoint"), q.midpoint, 0.0, 1.0)?;
+        range(&format!("transfer.one_d.color.{i}.sharpness"), q.sharpness, 0.0, 1.0)?;
     }
     for (i, q) in t1.opacity.iter().enumerate() {
         finite(&format!("transfer.one_d.opacity.{i}.value"), q.value)?;
         range(&format!("transfer.one_d.opacity.{i}.opacity"), q.opacity, 0.0, 1.0)?;
+        range(&format!("transfer.one_d.opacity.{i}.midpoint"), q.midpoint, 0.0, 1.0)?;
+        range(&format!("transfer.one_d.opacity.{i}.sharpness"), q.sharpness, 0.0, 1.0)?;
     }
     for (name, pts) in [
         ("color", t1.color.iter().map(|q| q.value).collect::<Vec<_>>()),
@@ -87,6 +91,18 @@ fn check(p: &RenderParams) -> Result<(), (String, String)> {
                 q.opacity,
                 0.0,
                 1e3,
+            )?;
+            range(
+                &format!("transfer.one_d.gradient_opacity.{i}.midpoint"),
+                q.midpoint,
+                0.0,
+                1.0,
+            )?;
+            range(
+                &format!("transfer.one_d.gradient_opacity.{i}.sharpness"),
+                q.sharpness,
+                0.0,
+                1.0,
             )?;
         }
     }

@@ -3,7 +3,7 @@
 //! boundary), a gradient-opacity factor's own table, a 2D function's value × gradient table. The
 //! layout is what `knotted` and `classify` in the ray marcher's shaders read.
 
-use super::{ColorSpace, TransferFunction1D, TransferFunction2D};
+use super::{TransferFunction1D, TransferFunction2D};
 
 /// Gradient-magnitude entries of a 2D classification table, over normalised |∇f| ∈ [0, 1].
 pub const GRADIENT_ENTRIES: usize = 256;
@@ -157,12 +157,16 @@ impl ClassTable {
             .collect();
         let gk: Vec<f64> = tf.gradient_opacity.iter().flatten().map(|k| k.value).collect();
         let separable = tf.gradient_opacity.is_some();
-        // CIELAB colour is curved between knots: only its knotted table has a cell's knot.
-        let rgb = tf.color_space == ColorSpace::Rgb;
-        let even_v = rgb
+        // Colour in another space than linear RGB, or a segment VTK-shaped (midpoint, sharpness),
+        // is curved between knots: only its knotted table has a cell's knot.
+        let linear = tf.linear_between_knots();
+        let even_v = linear
             .then(|| aligned_cells(&vk, lo, hi, n, n.saturating_mul(2).min(MAX_LUT_CELLS)))
             .flatten();
-        let even_g = if separable {
+        let g_linear = super::all_linear(tf.gradient_opacity.iter().flatten().map(|k| (k.midpoint, k.sharpness)));
+        let even_g = if !g_linear {
+            None
+        } else if separable {
             aligned_cells(&gk, 0.0, 1.0, GRADIENT_ENTRIES, 2 * GRADIENT_ENTRIES)
         } else {
             Some(0)

@@ -3,34 +3,156 @@
 //! curve whose opacities hold for a reference ray length `ds0` (SPEC §3), optionally modulated by
 //! gradient magnitude; a 2D function of widgets over (value, |∇f|). Both bake to lookup tables.
 
+pub mod colormap;
 pub mod lut;
 pub mod preintegration;
+pub mod vtk_color;
 pub mod widget_geometry;
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-/// A colour control point: linear RGB at a data value.
+/// A colour control point: linear RGB at a data value. `midpoint` and `sharpness` shape the
+/// segment to the next point as VTK's do (3D Slicer's and ParaView's): the fraction of the
+/// segment where the colour is halfway, and 0 (linear) to 1 (a step).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ColorPoint {
     pub value: f64,
     pub color: [f64; 3],
+    #[serde(default = "half", skip_serializing_if = "is_half")]
+    pub midpoint: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub sharpness: f64,
 }
 
-/// An opacity control point: opacity per reference distance `ds0` at a data value.
+/// An opacity control point: opacity per reference distance `ds0` at a data value, with VTK's
+/// segment shape to the next point ([`ColorPoint`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct OpacityPoint {
     pub value: f64,
     pub opacity: f64,
+    #[serde(default = "half", skip_serializing_if = "is_half")]
+    pub midpoint: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub sharpness: f64,
 }
 
+fn half() -> f64 {
+    0.5
+}
+
+fn is_half(x: &f64) -> bool {
+    *x == 0.5
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+impl ColorPoint {
+    /// A point on a linear segment.
+    pub fn new(value: f64, color: [f64; 3]) -> ColorPoint {
+        ColorPoint {
+            value,
+            color,
+            midpoint: 0.5,
+            sharpness: 0.0,
+        }
+    }
+}
+
+impl OpacityPoint {
+    /// A point on a linear segment.
+    pub fn new(value: f64, opacity: f64) -> OpacityPoint {
+        OpacityPoint {
+            value,
+            opacity,
+            midpoint: 0.5,
+            sharpness: 0.0,
+        }
+    }
+}
+
+/// How colours are interpolated between points. `Rgb` and `Lab` are exact and work on linear RGB;
+/// the `vtk-` spaces are VTK's, on the display (sRGB-encoded) colour with `vtkMath`'s conversions
+/// ([`vtk_color`]): what 3D Slicer and ParaView show for the same points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ColorSpace {
-    /// Interpolate the RGB components linearly.
+    /// Interpolate the linear RGB components linearly.
     Rgb,
     /// Interpolate in CIELAB (perceptually even ramps), converting back to linear RGB.
     Lab,
+    /// VTK's RGB: the sRGB-encoded components linearly (Slicer's and ParaView's "RGB").
+    VtkRgb,
+    /// VTK's CIELAB (ParaView's "Lab").
+    VtkLab,
+    /// VTK's HSV, hue the short way round (ParaView's "HSV").
+    VtkHsv,
+    /// Moreland's diverging Msh interpolation as VTK implements it (ParaView's "Diverging").
+    VtkDiverging,
+}
+
+impl ColorSpace {
+    pub const ALL: [ColorSpace; 6] = [
+        ColorSpace::Rgb,
+        ColorSpace::Lab,
+        ColorSpace::VtkRgb,
+        ColorSpace::VtkLab,
+        ColorSpace::VtkHsv,
+        ColorSpace::VtkDiverging,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ColorSpace::Rgb => "linear RGB",
+            ColorSpace::Lab => "CIELAB",
+            ColorSpace::VtkRgb => "sRGB (VTK)",
+            ColorSpace::VtkLab => "Lab (VTK)",
+            ColorSpace::VtkHsv => "HSV (VTK)",
+            ColorSpace::VtkDiverging => "diverging Msh (VTK)",
+        }
+    }
+
+    /// The colour of a segment from `a` to `b` (linear RGB) at shape `s`.
+    fn between(self, a: [f64; 3], b: [f64; 3], s: vtk_color::Shaped) -> [f64; 3] {
+        use vtk_color as v;
+        let hermite = matches!(s, v::Shaped::Hermite { .. });
+        let display = |c: [f64; 3]| c.map(v::encode);
+        let out = match self {
+            ColorSpace::Rgb => s.triple(a, b),
+            ColorSpace::Lab => lab_to_rgb(s.triple(rgb_to_lab(a), rgb_to_lab(b))),
+            ColorSpace::VtkRgb => s.triple(display(a), display(b)).map(|c| v::decode(clamp_if(c, true))),
+            ColorSpace::VtkLab => v::lab_to_rgb(s.triple(v::rgb_to_lab(display(a)), v::rgb_to_lab(display(b))))
+                .map(|c| v::decode(clamp_if(c, hermite))),
+            ColorSpace::VtkHsv => {
+                let (h1, h2) = v::hsv_pair(display(a), display(b));
+                v::hsv_back(s.triple(h1, h2)).map(|c| v::decode(clamp_if(c, hermite)))
+            }
+            ColorSpace::VtkDiverging => {
+                let at = match s {
+                    v::Shaped::Linear(t) | v::Shaped::Hermite { s: t, .. } => t,
+                    v::Shaped::Step(second) => return if second { b } else { a },
+                };
+                v::diverging(at, display(a), display(b)).map(|c| v::decode(clamp_if(c, hermite)))
+            }
+        };
+        if hermite && matches!(self, ColorSpace::Rgb | ColorSpace::Lab) {
+            out.map(|c| c.clamp(0.0, 1.0))
+        } else {
+            out
+        }
+    }
+}
+
+/// VTK clamps a display component to [0, 1] after a Hermite segment; a linear one stays as its
+/// space gives it (VTK's RGB never leaves the range between its two points, which are in it).
+fn clamp_if(c: f64, clamp: bool) -> f64 {
+    if clamp {
+        c.clamp(0.0, 1.0)
+    } else {
+        c
+    }
 }
 
 /// A 1D transfer function.
@@ -53,65 +175,59 @@ impl Default for TransferFunction1D {
     /// Grey ramp over [0, 1], opacity ramp from 0.1 to 0.9.
     fn default() -> Self {
         TransferFunction1D {
-            color: vec![
-                ColorPoint {
-                    value: 0.0,
-                    color: [0.0; 3],
-                },
-                ColorPoint {
-                    value: 1.0,
-                    color: [1.0; 3],
-                },
-            ],
+            color: vec![ColorPoint::new(0.0, [0.0; 3]), ColorPoint::new(1.0, [1.0; 3])],
             color_space: ColorSpace::Rgb,
-            opacity: vec![
-                OpacityPoint {
-                    value: 0.1,
-                    opacity: 0.0,
-                },
-                OpacityPoint {
-                    value: 0.9,
-                    opacity: 0.8,
-                },
-            ],
+            opacity: vec![OpacityPoint::new(0.1, 0.0), OpacityPoint::new(0.9, 0.8)],
             opacity_unit_distance: 1.0 / 64.0,
             gradient_opacity: None,
         }
     }
 }
 
-/// Piecewise-linear interpolation over sorted points (`x_of`, `y_of` read a point), constant
-/// beyond the ends; no allocation (it runs for every sample of every ray).
+/// The segment of sorted points (`x_of` reads a point's value) that holds `x`: `Err(i)` beyond
+/// the ends (point `i`'s value holds), else `Ok((i, t))` from point `i` to `i + 1` at fraction
+/// `t`. A value on a point starts the segment after it. No allocation (it runs for every sample of
+/// every ray).
 #[inline]
-fn piecewise<P, T: Copy>(
-    pts: &[P],
-    x_of: impl Fn(&P) -> f64,
-    y_of: impl Fn(&P) -> T,
-    x: f64,
-    lerp: impl Fn(T, T, f64) -> T,
-    zero: T,
-) -> T {
+fn segment<P>(pts: &[P], x_of: impl Fn(&P) -> f64, x: f64) -> Option<Result<(usize, f64), usize>> {
     match pts.len() {
-        0 => zero,
-        1 => y_of(&pts[0]),
+        0 => None,
+        1 => Some(Err(0)),
         n => {
             if !(x > x_of(&pts[0])) {
-                return y_of(&pts[0]);
+                return Some(Err(0));
             }
             if x >= x_of(&pts[n - 1]) {
-                return y_of(&pts[n - 1]);
+                return Some(Err(n - 1));
             }
             let i = pts.partition_point(|p| x_of(p) <= x).clamp(1, n - 1);
             let (x0, x1) = (x_of(&pts[i - 1]), x_of(&pts[i]));
             let t = if x1 > x0 { (x - x0) / (x1 - x0) } else { 1.0 };
-            lerp(y_of(&pts[i - 1]), y_of(&pts[i]), t)
+            Some(Ok((i - 1, t)))
         }
     }
 }
 
-/// Evaluates an opacity curve.
+/// Evaluates an opacity curve: piecewise linear, or VTK's curve where a point's midpoint or
+/// sharpness says so (`vtkPiecewiseFunction`); constant beyond the ends.
 pub fn opacity_at(points: &[OpacityPoint], x: f64) -> f64 {
-    piecewise(points, |p| p.value, |p| p.opacity, x, |a, b, t| a + (b - a) * t, 0.0)
+    match segment(points, |p| p.value, x) {
+        None => 0.0,
+        Some(Err(i)) => points[i].opacity,
+        Some(Ok((i, t))) => {
+            let (a, b) = (&points[i], &points[i + 1]);
+            if vtk_color::Shaped::is_curved(a.midpoint, a.sharpness) {
+                vtk_color::opacity_shape(t, a.midpoint, a.sharpness).scalar(a.opacity, b.opacity)
+            } else {
+                a.opacity + (b.opacity - a.opacity) * t
+            }
+        }
+    }
+}
+
+/// Whether every segment of these points is linear (midpoint ½, sharpness 0).
+pub fn all_linear<'a>(shapes: impl IntoIterator<Item = (f64, f64)> + 'a) -> bool {
+    shapes.into_iter().all(|(m, s)| !vtk_color::Shaped::is_curved(m, s))
 }
 
 impl TransferFunction1D {
@@ -121,17 +237,34 @@ impl TransferFunction1D {
     }
 
     pub fn color_at(&self, value: f64) -> [f64; 3] {
-        match self.color_space {
-            ColorSpace::Rgb => piecewise(&self.color, |p| p.value, |p| p.color, value, lerp3, [0.0; 3]),
-            ColorSpace::Lab => lab_to_rgb(piecewise(
-                &self.color,
-                |p| p.value,
-                |p| rgb_to_lab(p.color),
-                value,
-                lerp3,
-                [0.0; 3],
-            )),
+        let n = self.color.len();
+        // On the last point VTK ends its last segment (at fraction 1, through the colour space's
+        // conversions) rather than returning the point's colour as beyond it.
+        let seg = if n >= 2 && value == self.color[n - 1].value && self.color[n - 2].value < value {
+            Some(Ok((n - 2, 1.0)))
+        } else {
+            segment(&self.color, |p| p.value, value)
+        };
+        match seg {
+            None => [0.0; 3],
+            Some(Err(i)) => self.color[i].color,
+            Some(Ok((i, t))) => {
+                let (a, b) = (&self.color[i], &self.color[i + 1]);
+                if self.color_space == ColorSpace::Rgb && !vtk_color::Shaped::is_curved(a.midpoint, a.sharpness) {
+                    return lerp3(a.color, b.color, t);
+                }
+                let s = vtk_color::color_shape(t, a.midpoint, a.sharpness);
+                self.color_space.between(a.color, b.color, s)
+            }
         }
+    }
+
+    /// Whether colour and opacity are linear between their points (a table of boundaries read
+    /// linearly is exact where every point lies on one).
+    pub fn linear_between_knots(&self) -> bool {
+        self.color_space == ColorSpace::Rgb
+            && all_linear(self.color.iter().map(|p| (p.midpoint, p.sharpness)))
+            && all_linear(self.opacity.iter().map(|p| (p.midpoint, p.sharpness)))
     }
 
     /// The gradient-magnitude factor at normalised |∇f| (1 when off).
@@ -348,100 +481,7 @@ impl TransferFunction2D {
     }
 }
 
-/// Colormaps for the colour points, from their published sRGB stops (8-bit), stored as linear
-/// RGB: matplotlib's viridis and inferno (van der Walt & Smith 2015), Moreland's cool–warm
-/// diverging map (2009, interpolated in CIELAB as he recommends), grey, bone and hot.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Colormap {
-    Grey,
-    Viridis,
-    Inferno,
-    CoolWarm,
-    Bone,
-    Hot,
-}
-
-impl Colormap {
-    pub const ALL: [Colormap; 6] = [
-        Colormap::Grey,
-        Colormap::Viridis,
-        Colormap::Inferno,
-        Colormap::CoolWarm,
-        Colormap::Bone,
-        Colormap::Hot,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Colormap::Grey => "grey",
-            Colormap::Viridis => "viridis",
-            Colormap::Inferno => "inferno",
-            Colormap::CoolWarm => "cool–warm",
-            Colormap::Bone => "bone",
-            Colormap::Hot => "hot",
-        }
-    }
-
-    /// The published stops: (position in [0, 1], sRGB 8-bit).
-    pub fn stops(self) -> &'static [(f64, [u8; 3])] {
-        match self {
-            Colormap::Grey => &[(0.0, [0, 0, 0]), (1.0, [255, 255, 255])],
-            Colormap::Viridis => &[
-                (0.0, [68, 1, 84]),
-                (0.125, [71, 45, 123]),
-                (0.25, [59, 82, 139]),
-                (0.375, [44, 114, 142]),
-                (0.5, [33, 145, 140]),
-                (0.625, [40, 174, 128]),
-                (0.75, [94, 201, 98]),
-                (0.875, [173, 220, 48]),
-                (1.0, [253, 231, 37]),
-            ],
-            Colormap::Inferno => &[
-                (0.0, [0, 0, 4]),
-                (0.125, [31, 12, 72]),
-                (0.25, [85, 15, 109]),
-                (0.375, [136, 34, 106]),
-                (0.5, [186, 54, 85]),
-                (0.625, [227, 89, 51]),
-                (0.75, [249, 140, 10]),
-                (0.875, [249, 201, 50]),
-                (1.0, [252, 255, 164]),
-            ],
-            Colormap::CoolWarm => &[(0.0, [59, 76, 192]), (0.5, [221, 221, 221]), (1.0, [180, 4, 38])],
-            Colormap::Bone => &[
-                (0.0, [0, 0, 0]),
-                (0.375, [84, 84, 116]),
-                (0.75, [166, 199, 199]),
-                (1.0, [255, 255, 255]),
-            ],
-            Colormap::Hot => &[
-                (0.0, [11, 0, 0]),
-                (0.375, [255, 0, 0]),
-                (0.75, [255, 255, 0]),
-                (1.0, [255, 255, 255]),
-            ],
-        }
-    }
-
-    /// Sets `tf`'s colour points to this map over data values [lo, hi] (and its colour space).
-    pub fn apply(self, tf: &mut TransferFunction1D, lo: f64, hi: f64) {
-        let span = if hi > lo { hi - lo } else { 1.0 };
-        tf.color = self
-            .stops()
-            .iter()
-            .map(|&(t, c)| ColorPoint {
-                value: lo + span * t,
-                color: c.map(|x| srgb_to_linear(x as f64 / 255.0)),
-            })
-            .collect();
-        tf.color_space = if self == Colormap::CoolWarm {
-            ColorSpace::Lab
-        } else {
-            ColorSpace::Rgb
-        };
-    }
-}
+pub use colormap::Colormap;
 
 /// The sRGB transfer function, decoded (IEC 61966-2-1).
 pub fn srgb_to_linear(c: f64) -> f64 {

@@ -23,12 +23,23 @@ const THUMB_SPP: u32 = 4;
 /// The thumbnails' worker: its results by file, and its stop flag.
 type ThumbnailJob = (mpsc::Receiver<(PathBuf, Image)>, Arc<AtomicBool>);
 
+/// The browser's groups.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Group {
+    /// The shipped presets (the `presets/` folder, else those built into the binary).
+    Shipped,
+    /// The user's own.
+    Mine,
+    /// Converted from 3D Slicer's and ParaView's presets.
+    Imported,
+}
+
 /// One preset file.
 #[derive(Clone, Debug)]
 pub struct Entry {
+    /// The file, or `builtin:NAME.json` for a preset built into the binary.
     pub path: PathBuf,
-    /// In the user's folder (else shipped).
-    pub user: bool,
+    pub group: Group,
     /// The preset, or why it did not load (named by file and field).
     pub preset: Result<Preset, String>,
 }
@@ -58,7 +69,7 @@ pub struct Browser {
 }
 
 /// The `.json` files of `dir`, sorted by name.
-fn presets_in(dir: &Path, user: bool) -> Vec<Entry> {
+fn presets_in(dir: &Path, group: Group) -> Vec<Entry> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
@@ -72,7 +83,7 @@ fn presets_in(dir: &Path, user: bool) -> Vec<Entry> {
         .map(|path| Entry {
             preset: Preset::load(&path).map(|l| l.preset).map_err(|e| e.to_string()),
             path,
-            user,
+            group,
         })
         .collect()
 }
@@ -94,14 +105,30 @@ impl Browser {
         }
     }
 
-    /// Reads both folders again and renders the thumbnails anew.
+    /// Where imported presets are kept: `imported/` in the user's folder.
+    pub fn imported_dir(&self) -> Option<PathBuf> {
+        self.user_dir.as_ref().map(|d| d.join("imported"))
+    }
+
+    /// Reads the folders again (the built-in presets where no `presets/` folder is found) and
+    /// renders the thumbnails anew.
     pub fn rescan(&mut self) {
         self.entries.clear();
-        if let Some(d) = &self.shipped_dir {
-            self.entries.extend(presets_in(d, false));
+        match &self.shipped_dir {
+            Some(d) => self.entries.extend(presets_in(d, Group::Shipped)),
+            None => self
+                .entries
+                .extend(crate::preset::shipped::all().into_iter().map(|(path, preset)| Entry {
+                    path: PathBuf::from(path),
+                    group: Group::Shipped,
+                    preset,
+                })),
         }
         if let Some(d) = &self.user_dir {
-            self.entries.extend(presets_in(d, true));
+            self.entries.extend(presets_in(d, Group::Mine));
+        }
+        if let Some(d) = self.imported_dir() {
+            self.entries.extend(presets_in(&d, Group::Imported));
         }
         self.thumbs_for = None;
     }
@@ -263,18 +290,30 @@ pub fn browser_ui(app: &mut StudioApp, ctx: &egui::Context) {
             });
             ui.separator();
             egui::ScrollArea::vertical().show(ui, |ui| {
-                for (user, heading) in [
+                let imported = b.imported_dir();
+                for (group, heading) in [
                     (
-                        false,
-                        b.shipped_dir.as_ref().map(|d| format!("Shipped ({})", d.display())),
+                        Group::Shipped,
+                        Some(b.shipped_dir.as_ref().map_or_else(
+                            || "Shipped (built in)".to_string(),
+                            |d| format!("Shipped ({})", d.display()),
+                        )),
                     ),
-                    (true, b.user_dir.as_ref().map(|d| format!("Mine ({})", d.display()))),
+                    (Group::Mine, b.user_dir.as_ref().map(|d| format!("Mine ({})", d.display()))),
+                    (
+                        Group::Imported,
+                        imported.as_ref().map(|d| format!("Imported from 3D Slicer and ParaView ({})", d.display())),
+                    ),
                 ] {
                     let Some(heading) = heading else { continue };
                     ui.strong(heading);
-                    let entries: Vec<&Entry> = b.entries.iter().filter(|e| e.user == user).collect();
+                    let entries: Vec<&Entry> = b.entries.iter().filter(|e| e.group == group).collect();
                     if entries.is_empty() {
-                        ui.label(if user { "none yet: save one above" } else { "none" });
+                        ui.label(match group {
+                            Group::Mine => "none yet: save one above",
+                            Group::Imported => "none yet: drop a Slicer presets.xml or .vp, or a ParaView colour-map .json, on the window",
+                            Group::Shipped => "none",
+                        });
                     }
                     for row in entries.chunks(COLUMNS) {
                         ui.horizontal(|ui| {

@@ -417,27 +417,16 @@ pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::Transfer
         .on_hover_text("α(v) · γ(|grad f|), γ piecewise linear over |grad f| normalised to [0, 1]")
         .changed()
     {
-        tf.gradient_opacity = on.then(|| {
-            vec![
-                OpacityPoint {
-                    value: 0.0,
-                    opacity: 1.0,
-                },
-                OpacityPoint {
-                    value: 1.0,
-                    opacity: 1.0,
-                },
-            ]
-        });
+        tf.gradient_opacity = on.then(|| vec![OpacityPoint::new(0.0, 1.0), OpacityPoint::new(1.0, 1.0)]);
     }
     let Some(points) = &mut tf.gradient_opacity else { return };
     ui.horizontal(|ui| {
         if ui.button("suppress boundaries").on_hover_text("γ = 1 in homogeneous regions, falling to 0 at |grad f| ≥ 0.12 (as the default preset): thin shells at material boundaries vanish").clicked() {
             // Knots on the GPU table's rows (k/255), where its bilinear reading is exact.
-            *points = vec![OpacityPoint { value: 0.0, opacity: 1.0 }, OpacityPoint { value: 10.0 / 255.0, opacity: 1.0 }, OpacityPoint { value: 31.0 / 255.0, opacity: 0.0 }];
+            *points = vec![OpacityPoint::new(0.0, 1.0), OpacityPoint::new(10.0 / 255.0, 1.0), OpacityPoint::new(31.0 / 255.0, 0.0)];
         }
         if ui.button("emphasise boundaries").on_hover_text("γ rising from 0 to 1 over |grad f| in [0, 0.1] (Levoy 1988): homogeneous regions vanish").clicked() {
-            *points = vec![OpacityPoint { value: 0.0, opacity: 0.0 }, OpacityPoint { value: 0.1, opacity: 1.0 }];
+            *points = vec![OpacityPoint::new(0.0, 0.0), OpacityPoint::new(0.1, 1.0)];
         }
     });
     let mut remove = None;
@@ -465,10 +454,7 @@ pub fn gradient_opacity_ui(ui: &mut egui::Ui, tf: &mut crate::transfer::Transfer
     }
     if ui.small_button("add point").clicked() {
         let last = points.last().map(|q| (q.value, q.opacity)).unwrap_or((0.0, 1.0));
-        points.push(OpacityPoint {
-            value: (last.0 + 0.1).min(1.0),
-            opacity: last.1,
-        });
+        points.push(OpacityPoint::new((last.0 + 0.1).min(1.0), last.1));
     }
     // Evaluated over sorted points: sorted once a drag ends (not during it, which would hand
     // the drag to another row).

@@ -126,7 +126,7 @@ impl StudioApp {
         let tf = &mut self.preset.params.transfer.one_d;
         tf.opacity.retain(|q| (q.value - w).abs() > d);
         for (v, a) in [(w - d, 0.0), (w, peak.clamp(0.0, 1.0)), (w + d, 0.0)] {
-            tf.opacity.push(crate::transfer::OpacityPoint { value: v, opacity: a });
+            tf.opacity.push(crate::transfer::OpacityPoint::new(v, a));
         }
         tf.opacity.sort_by(|a, b| a.value.total_cmp(&b.value));
     }
@@ -254,7 +254,14 @@ impl StudioApp {
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase())
             .unwrap_or_default();
+        let peer_json = ext == "json"
+            && std::fs::read_to_string(path)
+                .ok()
+                .and_then(|t| crate::preset::peer::Format::detect(path, &t))
+                .is_some();
         match ext.as_str() {
+            "xml" | "vp" => self.import_peer(path),
+            "json" if peer_json => self.import_peer(path),
             "json" => self.load_preset(&shown),
             "png" => {
                 let text = match crate::render::image::png_text(path) {
@@ -405,13 +412,21 @@ impl StudioApp {
                     .pick_file(),
                 Dialog::OpenFolder => d.set_title("Open a DICOM series or slice stack").pick_folder(),
                 Dialog::LoadPreset => d
-                    .set_title("Load a preset")
-                    .add_filter("presets and screenshots", &["json", "png"])
+                    .set_title("Load or import a preset")
+                    .add_filter(
+                        "presets, screenshots, Slicer's and ParaView's presets",
+                        &["json", "png", "xml", "vp"],
+                    )
                     .pick_file(),
                 Dialog::SavePresetAs => d
                     .set_title("Save the preset as")
                     .add_filter("presets", &["json"])
                     .set_file_name(preset_name)
+                    .save_file(),
+                Dialog::Export(f) => d
+                    .set_title("Export the preset")
+                    .add_filter(f.extension(), &[f.extension()])
+                    .set_file_name(format!("{}.{}", preset_name.trim_end_matches(".json"), f.extension()))
                     .save_file(),
             };
             let _ = tx.send(chosen);
@@ -447,6 +462,14 @@ impl StudioApp {
                     p
                 };
                 self.save_preset(&p);
+            }
+            Dialog::Export(f) => {
+                let path = if path.extension().is_none() {
+                    path.with_extension(f.extension())
+                } else {
+                    path
+                };
+                self.export_peer(f, &path);
             }
         }
     }

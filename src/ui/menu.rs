@@ -188,13 +188,33 @@ fn file_menu(app: &mut StudioApp, ui: &mut egui::Ui) {
             app.open_dialog(Dialog::SavePresetAs);
             ui.close();
         }
-        if entry(ui, "Import preset (volstudio JSON or screenshot PNG)…", None) {
+        if entry(
+            ui,
+            "Import preset (volstudio, 3D Slicer .xml/.vp, ParaView .json, screenshot PNG)…",
+            None,
+        ) {
             app.open_dialog(Dialog::LoadPreset);
             ui.close();
         }
         if entry(ui, "Export preset as JSON…", None) {
             app.open_dialog(Dialog::SavePresetAs);
             ui.close();
+        }
+        for (label, f) in [
+            ("Export for 3D Slicer (.vp)…", super::peers::ExportFormat::SlicerVp),
+            (
+                "Export for 3D Slicer (presets.xml)…",
+                super::peers::ExportFormat::SlicerXml,
+            ),
+            (
+                "Export for ParaView and vtk.js (.json)…",
+                super::peers::ExportFormat::ParaView,
+            ),
+        ] {
+            if entry(ui, label, None) {
+                app.open_dialog(Dialog::Export(f));
+                ui.close();
+            }
         }
     });
     ui.add_enabled_ui(!app.exporting(), |ui| {

@@ -18,6 +18,7 @@ pub mod difference;
 mod jobs;
 mod launch;
 mod menu;
+pub mod peers;
 mod preview;
 mod spectrum_plot;
 pub mod tf2d_editor;
@@ -199,6 +200,8 @@ pub enum Dialog {
     OpenFolder,
     LoadPreset,
     SavePresetAs,
+    /// Export the preset in a peer's format.
+    Export(peers::ExportFormat),
 }
 
 impl StudioApp {

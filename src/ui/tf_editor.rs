@@ -22,10 +22,12 @@ pub struct TfEditor {
     pub plot: Option<egui_plot::PlotTransform>,
     pub strip: Option<egui::Rect>,
     /// The colormap chosen last (viridis until one is): suggestions colour their boundaries from it.
-    pub colormap: crate::transfer::Colormap,
+    pub colormap: &'static crate::transfer::Colormap,
     /// The opacity axis is logarithmic ([`LOG_DECADES`] decades down from 1), for functions whose
     /// opacities are far below 1 (a see-through illustration preset's 1e-4).
     pub log_opacity: bool,
+    /// The name typed into the colour-map menu's search field.
+    pub colormap_filter: String,
 }
 
 /// Decades the logarithmic opacity axis spans: 1e-5 to 1 (below 1e-5 sits on the axis's floor).
@@ -63,8 +65,9 @@ impl Default for TfEditor {
             drag: None,
             plot: None,
             strip: None,
-            colormap: crate::transfer::Colormap::Viridis,
+            colormap: crate::transfer::colormap::default_map(),
             log_opacity: false,
+            colormap_filter: String::new(),
         }
     }
 }
@@ -117,7 +120,8 @@ fn transfer_ui(ed: &mut TfEditor, ui: &mut egui::Ui, tf: &mut TransferFunction1D
         .collect();
     // The curve as the renderer sees it: linear in opacity between the points, so on the log axis
     // it is drawn through samples, not as straight segments between them.
-    let curve: Vec<[f64; 2]> = if ed.log_opacity && hi > lo {
+    let curved = !crate::transfer::all_linear(tf.opacity.iter().map(|q| (q.midpoint, q.sharpness)));
+    let curve: Vec<[f64; 2]> = if (ed.log_opacity || curved) && hi > lo {
         (0..=512)
             .map(|i| {
                 let v = lo + (hi - lo) * i as f64 / 512.0;
@@ -208,6 +212,10 @@ fn header_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, 
                 ui.add(egui::DragValue::new(&mut tf.opacity[i].value).range(a..=b).speed(speed).max_decimals(6)).labelled_by(l.id);
                 let l = ui.label("opacity");
                 ui.add(egui::DragValue::new(&mut tf.opacity[i].opacity).range(0.0..=1.0).speed(0.005).max_decimals(4)).labelled_by(l.id);
+                if i + 1 < tf.opacity.len() {
+                    let q = &mut tf.opacity[i];
+                    segment_menu(ui, &mut q.midpoint, &mut q.sharpness);
+                }
             }
             None => {
                 // Short, so that the header never widens the panel (which would move the plot
@@ -227,18 +235,77 @@ fn header_ui(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, 
             if ui.color_edit_button_rgb(&mut c).labelled_by(l.id).on_hover_text("the stop's colour (linear RGB)").changed() {
                 tf.color[i].color = c.map(|x| x as f64);
             }
+            if i + 1 < tf.color.len() {
+                let q = &mut tf.color[i];
+                segment_menu(ui, &mut q.midpoint, &mut q.sharpness);
+            }
         }
         ui.checkbox(&mut ed.log_opacity, "log opacity")
             .on_hover_text("a logarithmic opacity axis, 1e-5 to 1: for see-through functions whose opacities lie far below 1");
-        egui::ComboBox::from_label("colormap").selected_text("set…").show_ui(ui, |ui| {
-            for m in crate::transfer::Colormap::ALL {
-                if ui.selectable_label(false, m.name()).clicked() {
+        colormap_menu(ui, ed, tf, lo, hi);
+    });
+}
+
+/// The shape of the segment after a point, as 3D Slicer and ParaView shape theirs: the midpoint
+/// (where it is halfway) and the sharpness (0 linear, 1 a step).
+fn segment_menu(ui: &mut egui::Ui, midpoint: &mut f64, sharpness: &mut f64) {
+    ui.menu_button("shape…", |ui| {
+        ui.label("the segment to the next point");
+        ui.add(egui::Slider::new(midpoint, 0.0..=1.0).text("midpoint"))
+            .on_hover_text("where along the segment the value is halfway (0.5: the middle)");
+        ui.add(egui::Slider::new(sharpness, 0.0..=1.0).text("sharpness"))
+            .on_hover_text("0: linear; towards 1 a steeper S-curve; above 0.99 a step (VTK's shaping)");
+        if ui.button("linear").clicked() {
+            (*midpoint, *sharpness) = (0.5, 0.0);
+        }
+    });
+}
+
+/// The built-in colour maps, each with its swatch, filtered by a name typed in; and the colour
+/// space the stops interpolate in.
+fn colormap_menu(ui: &mut egui::Ui, ed: &mut TfEditor, tf: &mut TransferFunction1D, lo: f64, hi: f64) {
+    ui.menu_button("colormap…", |ui| {
+        ui.set_min_width(300.0);
+        let l = ui.label("find");
+        ui.add(egui::TextEdit::singleline(&mut ed.colormap_filter).hint_text("name, e.g. viridis, cool to warm"))
+            .labelled_by(l.id);
+        let filter = crate::transfer::colormap::plain(&ed.colormap_filter);
+        egui::ScrollArea::vertical().max_height(360.0).show(ui, |ui| {
+            for m in crate::transfer::colormap::all() {
+                if !filter.is_empty() && !crate::transfer::colormap::plain(&m.name).contains(&filter) {
+                    continue;
+                }
+                let r = ui.horizontal(|ui| {
+                    let (rect, _) = ui.allocate_exact_size(egui::vec2(96.0, 14.0), egui::Sense::hover());
+                    let mut mesh = egui::Mesh::default();
+                    const N: usize = 48;
+                    for k in 0..N {
+                        let c = m.at((k as f64 + 0.5) / N as f64);
+                        let x0 = rect.left() + rect.width() * k as f32 / N as f32;
+                        let x1 = rect.left() + rect.width() * (k + 1) as f32 / N as f32;
+                        let col: egui::Color32 = egui::Rgba::from_rgb(c[0] as f32, c[1] as f32, c[2] as f32).into();
+                        mesh.add_colored_rect(egui::Rect::from_x_y_ranges(x0..=x1, rect.y_range()), col);
+                    }
+                    ui.painter().add(egui::Shape::mesh(mesh));
+                    ui.selectable_label(std::ptr::eq(ed.colormap, m), &m.name)
+                        .on_hover_text(format!("{} points, {}; {}", m.points.len(), m.space.name(), m.source))
+                });
+                if r.inner.clicked() {
                     m.apply(tf, lo, hi);
                     ed.color = None;
                     ed.colormap = m;
+                    ui.close();
                 }
             }
         });
+        ui.separator();
+        egui::ComboBox::from_label("interpolate in")
+            .selected_text(tf.color_space.name())
+            .show_ui(ui, |ui| {
+                for s in crate::transfer::ColorSpace::ALL {
+                    ui.selectable_value(&mut tf.color_space, s, s.name());
+                }
+            });
     });
 }
 
@@ -340,7 +407,7 @@ pub fn draw_opacity(tf: &mut TransferFunction1D, from: f64, to: f64, opacity: f6
 /// Adds an opacity point at a data value, keeping the points sorted; its index.
 pub fn add_opacity_point(tf: &mut TransferFunction1D, value: f64, opacity: f64) -> usize {
     let i = tf.opacity.partition_point(|q| q.value <= value);
-    tf.opacity.insert(i, OpacityPoint { value, opacity });
+    tf.opacity.insert(i, OpacityPoint::new(value, opacity));
     i
 }
 
@@ -348,7 +415,7 @@ pub fn add_opacity_point(tf: &mut TransferFunction1D, value: f64, opacity: f64) 
 pub fn add_color_stop(tf: &mut TransferFunction1D, value: f64) -> usize {
     let color = tf.eval(value).0;
     let i = tf.color.partition_point(|c| c.value <= value);
-    tf.color.insert(i, ColorPoint { value, color });
+    tf.color.insert(i, ColorPoint::new(value, color));
     i
 }
 

@@ -122,7 +122,12 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
     v.spacing = [h; 3];
     v.origin = [-1.0; 3];
     if name == "ct-head" || name == "ct-anatomy" {
+        // A CT of a head: Hounsfield units over 220 mm, so that presets made for real CTs (3D
+        // Slicer's hold their opacity per millimetre) look on the phantom as on a scan.
         v.value_unit = Some("HU".into());
+        v.spacing = [220.0 / (n - 1).max(1) as f64; 3];
+        v.origin = [-110.0; 3];
+        v.spacing_unit = Some("mm".into());
     }
     Some(v)
 }

@@ -10,24 +10,12 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
     let v = open("synth:tissue-bone:24");
     let smooth = |p: &mut RenderParams| {
         p.transfer.one_d.color = vec![
-            volstudio::transfer::ColorPoint {
-                value: 0.0,
-                color: [0.2, 0.3, 0.9],
-            },
-            volstudio::transfer::ColorPoint {
-                value: 1.0,
-                color: [1.0, 0.8, 0.5],
-            },
+            volstudio::transfer::ColorPoint::new(0.0, [0.2, 0.3, 0.9]),
+            volstudio::transfer::ColorPoint::new(1.0, [1.0, 0.8, 0.5]),
         ];
         p.transfer.one_d.opacity = vec![
-            volstudio::transfer::OpacityPoint {
-                value: 0.0,
-                opacity: 0.0,
-            },
-            volstudio::transfer::OpacityPoint {
-                value: 1.0,
-                opacity: 0.3,
-            },
+            volstudio::transfer::OpacityPoint::new(0.0, 0.0),
+            volstudio::transfer::OpacityPoint::new(1.0, 0.3),
         ];
     };
     for (i, mut p) in variants().into_iter().enumerate() {
@@ -38,14 +26,8 @@ fn gpu_matches_the_cpu_reference_for_each_model_term_and_blend_mode() {
         if p.transfer.one_d.gradient_opacity.is_some() {
             // Opacity rising with |∇f| (knots off the table's entries).
             p.transfer.one_d.gradient_opacity = Some(vec![
-                volstudio::transfer::OpacityPoint {
-                    value: 0.03,
-                    opacity: 0.2,
-                },
-                volstudio::transfer::OpacityPoint {
-                    value: 0.61,
-                    opacity: 1.3,
-                },
+                volstudio::transfer::OpacityPoint::new(0.03, 0.2),
+                volstudio::transfer::OpacityPoint::new(0.61, 1.3),
             ]);
         }
         if p.transfer.kind == TransferKind::TwoD {

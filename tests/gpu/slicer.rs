@@ -72,11 +72,8 @@ fn a_constant_medium_absorbs_exactly_through_both_gpu_renderers_at_every_step() 
         distance: 4.5,
         ..Default::default()
     };
-    p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint {
-        value: 0.0,
-        color: [0.3, 0.6, 0.9],
-    }];
-    p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint { value: 0.0, opacity: a }];
+    p.transfer.one_d.color = vec![volstudio::transfer::ColorPoint::new(0.0, [0.3, 0.6, 0.9])];
+    p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint::new(0.0, a)];
     p.transfer.one_d.opacity_unit_distance = ds0;
     p.optics.model = OpticalModel::AbsorptionOnly;
     let (w, h) = (40, 32);

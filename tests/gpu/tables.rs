@@ -249,21 +249,12 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
         }
         values.sort_by(f64::total_cmp);
         let mut q = RenderParams::default();
-        q.transfer.one_d.opacity = values
-            .iter()
-            .map(|&v| OpacityPoint {
-                value: v,
-                opacity: rnd(),
-            })
-            .collect();
+        q.transfer.one_d.opacity = values.iter().map(|&v| OpacityPoint::new(v, rnd())).collect();
         q.transfer.one_d.color = values
             .iter()
             .rev()
             .step_by(2)
-            .map(|&v| ColorPoint {
-                value: v + 1.5,
-                color: [rnd(), rnd(), rnd()],
-            })
+            .map(|&v| ColorPoint::new(v + 1.5, [rnd(), rnd(), rnd()]))
             .rev()
             .collect();
         let t = ClassTable::of(&q, lo, hi);
@@ -298,14 +289,8 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     let mut q = RenderParams::default();
     q.transfer.one_d.color_space = ColorSpace::Lab;
     q.transfer.one_d.color = vec![
-        ColorPoint {
-            value: 0.0,
-            color: [0.0, 0.0, 1.0],
-        },
-        ColorPoint {
-            value: 1.0,
-            color: [1.0, 1.0, 0.0],
-        },
+        ColorPoint::new(0.0, [0.0, 0.0, 1.0]),
+        ColorPoint::new(1.0, [1.0, 1.0, 0.0]),
     ];
     let e = table_error(&ClassTable::of(&q, 0.0, 1.0), &q.transfer.one_d, 0.0, 1.0);
     assert!(e < 1e-4, "CIELAB read off by {e}");
@@ -326,18 +311,9 @@ fn the_classification_table_is_exact_at_every_knot_of_the_transfer_function() {
     // Past the cap a cell keeps the knot farthest from its chord, exact there.
     let mut q = RenderParams::default();
     q.transfer.one_d.opacity = vec![
-        OpacityPoint {
-            value: 0.5,
-            opacity: 0.0,
-        },
-        OpacityPoint {
-            value: 0.5 + 1e-9,
-            opacity: 0.01,
-        },
-        OpacityPoint {
-            value: 0.5 + 2e-9,
-            opacity: 1.0,
-        },
+        OpacityPoint::new(0.5, 0.0),
+        OpacityPoint::new(0.5 + 1e-9, 0.01),
+        OpacityPoint::new(0.5 + 2e-9, 1.0),
     ];
     let t = ClassTable::of(&q, 0.0, 1.0);
     assert_eq!(t.nv, MAX_LUT_CELLS);
@@ -374,18 +350,9 @@ fn skipping_empty_bricks_changes_no_pixel() {
     slab.update_stats();
     let ramp = |lo: f64, peak: f64| {
         vec![
-            volstudio::transfer::OpacityPoint {
-                value: 0.0,
-                opacity: 0.0,
-            },
-            volstudio::transfer::OpacityPoint {
-                value: lo,
-                opacity: 0.0,
-            },
-            volstudio::transfer::OpacityPoint {
-                value: 1.0,
-                opacity: peak,
-            },
+            volstudio::transfer::OpacityPoint::new(0.0, 0.0),
+            volstudio::transfer::OpacityPoint::new(lo, 0.0),
+            volstudio::transfer::OpacityPoint::new(1.0, peak),
         ]
     };
     // One with skipping, one without, and one skipping with the occupancy bits in a storage
@@ -422,14 +389,8 @@ fn skipping_empty_bricks_changes_no_pixel() {
             p.transfer.one_d.opacity = opacity.clone();
             if p.transfer.one_d.gradient_opacity.is_some() {
                 p.transfer.one_d.gradient_opacity = Some(vec![
-                    volstudio::transfer::OpacityPoint {
-                        value: 0.0,
-                        opacity: 0.5,
-                    },
-                    volstudio::transfer::OpacityPoint {
-                        value: 0.5,
-                        opacity: 1.0,
-                    },
+                    volstudio::transfer::OpacityPoint::new(0.0, 0.5),
+                    volstudio::transfer::OpacityPoint::new(0.5, 1.0),
                 ]);
             }
             // A 2D function with the same empty range: a box and a triangle over the top values.

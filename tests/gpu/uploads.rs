@@ -59,24 +59,12 @@ fn eight_and_sixteen_bit_volumes_upload_in_their_own_width_with_the_same_image()
                 let mut p = p;
                 // A smooth ramp over the data range, in data units.
                 p.transfer.one_d.opacity = vec![
-                    volstudio::transfer::OpacityPoint {
-                        value: lo,
-                        opacity: 0.0,
-                    },
-                    volstudio::transfer::OpacityPoint {
-                        value: hi,
-                        opacity: 0.4,
-                    },
+                    volstudio::transfer::OpacityPoint::new(lo, 0.0),
+                    volstudio::transfer::OpacityPoint::new(hi, 0.4),
                 ];
                 p.transfer.one_d.color = vec![
-                    volstudio::transfer::ColorPoint {
-                        value: lo,
-                        color: [0.1, 0.2, 0.9],
-                    },
-                    volstudio::transfer::ColorPoint {
-                        value: hi,
-                        color: [1.0, 0.9, 0.3],
-                    },
+                    volstudio::transfer::ColorPoint::new(lo, [0.1, 0.2, 0.9]),
+                    volstudio::transfer::ColorPoint::new(hi, [1.0, 0.9, 0.3]),
                 ];
                 p.camera.distance = 5.0;
                 let scene = Scene::new(v, 0, &p, 40, 32);
@@ -151,24 +139,12 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
         // f64 rounding would decide which samples a projection counts.
         let start = lo + 0.05 * (hi - lo);
         base.transfer.one_d.opacity = vec![
-            volstudio::transfer::OpacityPoint {
-                value: start,
-                opacity: 0.0,
-            },
-            volstudio::transfer::OpacityPoint {
-                value: hi,
-                opacity: 0.6,
-            },
+            volstudio::transfer::OpacityPoint::new(start, 0.0),
+            volstudio::transfer::OpacityPoint::new(hi, 0.6),
         ];
         base.transfer.one_d.color = vec![
-            volstudio::transfer::ColorPoint {
-                value: lo,
-                color: [0.1, 0.2, 0.9],
-            },
-            volstudio::transfer::ColorPoint {
-                value: hi,
-                color: [1.0, 0.9, 0.3],
-            },
+            volstudio::transfer::ColorPoint::new(lo, [0.1, 0.2, 0.9]),
+            volstudio::transfer::ColorPoint::new(hi, [1.0, 0.9, 0.3]),
         ];
         base.camera.distance = 4.0;
         base.camera.elevation_deg = 35.0;

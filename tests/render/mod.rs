@@ -19,11 +19,11 @@ fn tf(colors: &[(f64, [f64; 3])], opacity: &[(f64, f64)], ds0: f64) -> volstudio
     volstudio::transfer::TransferFunction1D {
         color: colors
             .iter()
-            .map(|&(value, color)| ColorPoint { value, color })
+            .map(|&(value, color)| ColorPoint::new(value, color))
             .collect(),
         opacity: opacity
             .iter()
-            .map(|&(value, opacity)| OpacityPoint { value, opacity })
+            .map(|&(value, opacity)| OpacityPoint::new(value, opacity))
             .collect(),
         opacity_unit_distance: ds0,
         ..Default::default()

@@ -44,14 +44,8 @@ fn a_scene_takes_new_parameters_as_a_freshly_prepared_one_would() {
             "gradient-opacity modulation",
             |p| {
                 p.transfer.one_d.gradient_opacity = Some(vec![
-                    volstudio::transfer::OpacityPoint {
-                        value: 0.0,
-                        opacity: 1.0,
-                    },
-                    volstudio::transfer::OpacityPoint {
-                        value: 0.3,
-                        opacity: 0.2,
-                    },
+                    volstudio::transfer::OpacityPoint::new(0.0, 1.0),
+                    volstudio::transfer::OpacityPoint::new(0.3, 0.2),
                 ])
             },
             false,

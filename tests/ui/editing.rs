@@ -180,18 +180,28 @@ fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() 
 fn choosing_a_colormap_sets_the_colour_points_over_the_data_range() {
     let mut h = harness(RenderMode::Off);
     h.run();
-    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "colormap")
-        .click();
+    h.get_by_label("colormap…").click();
     h.run();
     h.get_by_label("viridis").click();
     h.run();
     let (lo, hi) = (h.state().histogram.lo, h.state().histogram.hi);
     let tf = &h.state().preset.params.transfer.one_d;
-    assert_eq!(tf.color.len(), 9, "viridis has nine stops");
-    assert!((tf.color[0].value - lo).abs() < 1e-9 && (tf.color[8].value - hi).abs() < 1e-9);
+    assert_eq!(tf.color.len(), 256, "viridis's 256 published entries");
+    assert!((tf.color[0].value - lo).abs() < 1e-9 && (tf.color[255].value - hi).abs() < 1e-9);
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run();
-    assert_ne!(h.state().preset.params.transfer.one_d.color.len(), 9, "undone");
+    assert_ne!(h.state().preset.params.transfer.one_d.color.len(), 256, "undone");
+    // The search field finds one of ParaView's 124 maps by name; it keeps its colour space.
+    h.get_by_label("colormap…").click();
+    h.run();
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "find")
+        .type_text("cool to warm");
+    h.run();
+    h.get_by_label("Cool to Warm").click();
+    h.run();
+    let tf = &h.state().preset.params.transfer.one_d;
+    assert_eq!(tf.color_space, volstudio::transfer::ColorSpace::VtkDiverging);
+    assert_eq!(tf.color.len(), 3);
 }
 
 #[test]
@@ -379,18 +389,7 @@ fn gradient_opacity_modulation_is_switched_and_shaped_in_the_window() {
     h.run();
     assert_eq!(
         h.state().preset.params.transfer.one_d.gradient_opacity.as_deref(),
-        Some(
-            &[
-                OpacityPoint {
-                    value: 0.0,
-                    opacity: 1.0
-                },
-                OpacityPoint {
-                    value: 1.0,
-                    opacity: 1.0
-                }
-            ][..]
-        ),
+        Some(&[OpacityPoint::new(0.0, 1.0), OpacityPoint::new(1.0, 1.0)][..]),
         "on: γ = 1, the image as before"
     );
     h.get_by_label("suppress boundaries").click();

@@ -269,7 +269,13 @@ fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
     h.run();
     h.get_by_label("Preset browser").click();
     h.run();
-    let shipped = h.state().browser.entries.iter().filter(|e| !e.user).count();
+    let shipped = h
+        .state()
+        .browser
+        .entries
+        .iter()
+        .filter(|e| e.group == volstudio::ui::browser::Group::Shipped)
+        .count();
     assert!(shipped >= 20, "the shipped presets are listed: {shipped}");
     assert!(
         h.state().browser.entries.iter().all(|e| e.preset.is_ok()),
@@ -316,7 +322,12 @@ fn the_preset_browser_shows_thumbnails_loads_and_saves_presets() {
     h.run();
     let saved = user.path().join("presets/my look.json");
     assert!(saved.exists(), "{:?} / {:?}", h.state().error, h.state().status);
-    assert!(h.state().browser.entries.iter().any(|e| e.user && e.path == saved));
+    assert!(h
+        .state()
+        .browser
+        .entries
+        .iter()
+        .any(|e| e.group == volstudio::ui::browser::Group::Mine && e.path == saved));
     assert_eq!(
         volstudio::preset::Preset::load(&saved).unwrap().preset.params,
         h.state().preset.params
