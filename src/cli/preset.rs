@@ -3,7 +3,7 @@
 //! presets.xml or .vp, ParaView's colour-map JSON), `--export slicer|slicer-vp|paraview P
 //! [--volume V] --out FILE`.
 
-use crate::preset::{paraview, peer, shipped, slicer, Preset};
+use crate::preset::{peer, shipped, Preset};
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -177,22 +177,12 @@ pub fn run(a: &PresetArgs) -> anyhow::Result<()> {
     } else if let (Some(format), Some(src), Some(dst)) = (a.export, &a.preset, &a.out) {
         let p = Preset::load(src)?.preset;
         let t = target(&a.volume)?;
-        let mut notes = Vec::new();
-        let text = match format {
-            PeerFormat::Slicer | PeerFormat::SlicerVp => {
-                let vp = slicer::VolumeProperty::from_preset(&p, t.as_ref(), &mut notes).map_err(anyhow::Error::msg)?;
-                if format == PeerFormat::SlicerVp {
-                    vp.to_vp()
-                } else {
-                    slicer::to_xml(&[vp])
-                }
-            }
-            PeerFormat::Paraview => {
-                let (text, n) = paraview::export(&[&p], t.as_ref()).map_err(anyhow::Error::msg)?;
-                notes = n;
-                text
-            }
+        let f = match format {
+            PeerFormat::Slicer => peer::ExportFormat::SlicerXml,
+            PeerFormat::SlicerVp => peer::ExportFormat::SlicerVp,
+            PeerFormat::Paraview => peer::ExportFormat::ParaView,
         };
+        let (text, notes) = peer::export(f, &p, t.as_ref()).map_err(anyhow::Error::msg)?;
         for n in &notes {
             eprintln!("note: {n}");
         }

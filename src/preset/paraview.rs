@@ -199,13 +199,13 @@ fn entry(
         }
         // A colour map alone keeps base's opacity.
     }
-    p.params.transfer.data_range = match (absolute, target) {
-        (_, Some(t)) => Some(DataRange {
+    p.params.transfer.data_range = match target {
+        Some(t) => Some(DataRange {
             lo: t.range.0,
             hi: t.range.1,
             unit: t.unit.clone(),
         }),
-        (_, None) => p
+        None => p
             .params
             .transfer
             .one_d
@@ -331,8 +331,7 @@ pub fn export(presets: &[&Preset], target: Option<&Target>) -> Result<(String, V
                 tf.color_at(v)
             };
             rgb.push(json!(v));
-            // Rounded to 1e-12 so that a decoded 1 is written as 1 again.
-            rgb.extend(c.map(|x| json!((vtk_color::encode(x.clamp(0.0, 1.0)) * 1e12).round() / 1e12)));
+            rgb.extend(c.map(|x| json!(vtk_color::written(x))));
         }
         let unit = match target {
             Some(t) => t.cell_length * t.world_per_unit,

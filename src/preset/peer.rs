@@ -139,6 +139,44 @@ pub fn import_file(path: &Path, base: &Preset, target: Option<&Target>) -> Resul
     }
 }
 
+/// The peer formats volstudio writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExportFormat {
+    /// 3D Slicer's presets.xml (one VolumeProperty).
+    SlicerXml,
+    /// 3D Slicer's single-property .vp file.
+    SlicerVp,
+    /// ParaView's (and vtk.js's) colour-map preset JSON.
+    ParaView,
+}
+
+impl ExportFormat {
+    pub fn extension(self) -> &'static str {
+        match self {
+            ExportFormat::SlicerVp => "vp",
+            ExportFormat::SlicerXml => "xml",
+            ExportFormat::ParaView => "json",
+        }
+    }
+}
+
+/// A preset in a peer's format for `target`: the file's text and notes on what had to change.
+pub fn export(format: ExportFormat, p: &Preset, target: Option<&Target>) -> Result<(String, Vec<String>), String> {
+    match format {
+        ExportFormat::SlicerVp | ExportFormat::SlicerXml => {
+            let mut notes = Vec::new();
+            let vp = super::slicer::VolumeProperty::from_preset(p, target, &mut notes)?;
+            let text = if format == ExportFormat::SlicerVp {
+                vp.to_vp()
+            } else {
+                super::slicer::to_xml(&[vp])
+            };
+            Ok((text, notes))
+        }
+        ExportFormat::ParaView => super::paraview::export(&[p], target),
+    }
+}
+
 /// Notes that a conversion needed the volume and had none.
 pub fn no_volume_note(what: &str) -> String {
     format!("no volume is open: {what}")

@@ -285,7 +285,7 @@ impl VolumeProperty {
             tf.color
                 .iter()
                 .map(|c| {
-                    let [r, g, b] = c.color.map(display);
+                    let [r, g, b] = c.color.map(vtk_color::written);
                     [c.value, r, g, b]
                 })
                 .collect()
@@ -298,7 +298,7 @@ impl VolumeProperty {
             resample_at(tf.color.iter().map(|c| c.value), RESAMPLE)
                 .into_iter()
                 .map(|v| {
-                    let c = tf.color_at(v).map(display);
+                    let c = tf.color_at(v).map(vtk_color::written);
                     [v, c[0], c[1], c[2]]
                 })
                 .collect()
@@ -400,12 +400,6 @@ pub fn to_xml(props: &[VolumeProperty]) -> String {
     }
     s.push_str("</MRML>\n");
     s
-}
-
-/// A linear colour component as the display value Slicer writes: encoded, and rounded to 1e-12
-/// so that a decoded 1 is written as 1 again (not 0.9999999999999999).
-fn display(c: f64) -> f64 {
-    (vtk_color::encode(c.clamp(0.0, 1.0)) * 1e12).round() / 1e12
 }
 
 /// Gradient-opacity points over absolute |∇f| as points over |∇f| / `scale`, cut at 1 (the

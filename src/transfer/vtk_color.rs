@@ -22,6 +22,12 @@ pub fn decode(c: f64) -> f64 {
     }
 }
 
+/// A linear colour component as the display value a peer's file gets: clamped, encoded, and
+/// rounded to 1e-12 so that a decoded 1 is written as 1 again (not 0.9999999999999999).
+pub fn written(c: f64) -> f64 {
+    (encode(c.clamp(0.0, 1.0)) * 1e12).round() / 1e12
+}
+
 /// sRGB encoding, as `vtkMath::XYZToRGB` does it (no clipping).
 pub fn encode(c: f64) -> f64 {
     if c > 0.0031308 {
@@ -325,7 +331,8 @@ impl Shaped {
         }
     }
 
-    /// Whether this is the plain linear fraction `t` (midpoint ½, sharpness 0).
+    /// Whether a point's midpoint and sharpness shape its segment (anything but ½ and 0, the
+    /// plain linear fraction).
     pub fn is_curved(midpoint: f64, sharpness: f64) -> bool {
         midpoint != 0.5 || sharpness != 0.0
     }

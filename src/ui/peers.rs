@@ -7,23 +7,7 @@ use super::StudioApp;
 use crate::preset::peer::{self, Target};
 use std::path::Path;
 
-/// The peer formats the studio writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ExportFormat {
-    SlicerVp,
-    SlicerXml,
-    ParaView,
-}
-
-impl ExportFormat {
-    pub fn extension(self) -> &'static str {
-        match self {
-            ExportFormat::SlicerVp => "vp",
-            ExportFormat::SlicerXml => "xml",
-            ExportFormat::ParaView => "json",
-        }
-    }
-}
+pub use crate::preset::peer::ExportFormat;
 
 impl StudioApp {
     /// The current volume as the peers' conversions need it.
@@ -94,23 +78,10 @@ impl StudioApp {
     /// Writes the current preset in a peer's format (atomically).
     pub fn export_peer(&mut self, format: ExportFormat, path: &Path) {
         let target = self.peer_target();
-        let mut notes = Vec::new();
-        let text = match format {
-            ExportFormat::SlicerVp | ExportFormat::SlicerXml => {
-                match crate::preset::slicer::VolumeProperty::from_preset(&self.preset, Some(&target), &mut notes) {
-                    Ok(vp) if format == ExportFormat::SlicerVp => Ok(vp.to_vp()),
-                    Ok(vp) => Ok(crate::preset::slicer::to_xml(&[vp])),
-                    Err(e) => Err(e),
-                }
-            }
-            ExportFormat::ParaView => crate::preset::paraview::export(&[&self.preset], Some(&target)).map(|(t, n)| {
-                notes = n;
-                t
-            }),
-        };
+        let text = peer::export(format, &self.preset, Some(&target));
         match text {
             Err(e) => self.error = Some(e),
-            Ok(text) => match crate::atomic_write::write_atomic(path, |w| w.write_all(text.as_bytes())) {
+            Ok((text, notes)) => match crate::atomic_write::write_atomic(path, |w| w.write_all(text.as_bytes())) {
                 Ok(()) => {
                     self.error = None;
                     self.status = format!(
