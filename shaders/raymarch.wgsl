@@ -193,9 +193,9 @@ fn march(gid: vec3<u32>) {
             }
 // #if BTF
             let si = ns - 1u - j;
-            let skip = empty_samples(o, d, o + d * segment_middle(si, t0, t1, off, ds), si, t0, off, ds, ns, true);
+            let skip = empty_samples(o, d, o + d * segment_middle(si, t0, t1, off, ds), si, t0, t1, off, ds, ns, true);
 // #else
-            let skip = empty_samples(o, d, o + d * segment_middle(j, t0, t1, off, ds), j, t0, off, ds, ns, false);
+            let skip = empty_samples(o, d, o + d * segment_middle(j, t0, t1, off, ds), j, t0, t1, off, ds, ns, false);
 // #endif
             if (skip == 0u) {
                 break;
@@ -218,7 +218,7 @@ fn march(gid: vec3<u32>) {
         let sg = segment(i, t0, t1, off, ds);
         let t = sg.x;
         let seg = sg.y;
-        let tm = t + 0.5 * seg;
+        let tm = t + sample_fraction(i, sg, t1) * seg;
         let x = o + d * tm;
         let dv = clamp((tm - t0) / max(len, 1e-30), 0.0, 1.0);
 // #if PREINT
@@ -242,7 +242,7 @@ fn march(gid: vec3<u32>) {
         s = scatter(x, d, s);
 // #endif
 // #if MODEL_EMISSION
-        c += s.rgb;
+        c += s.rgb * depth_per_opacity(s.a);
 // #endif
 // #if MODEL_ABSORPTION
         trans *= 1.0 - s.a;

@@ -68,17 +68,8 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     let along = su.forward_ds.w / max(dot(d, u.forward.xyz), 1e-6);
     let tp = dot(x - o, d);
     var t = tp;
-// #if JITTER
-    // The ray marcher's per-pixel offset, as a fraction of this ray's slice spacing.
-    let px = u32(i.clip.x + su.tile.x);
-    let py = u32(i.clip.y + su.tile.y);
-    let h = pcg_hash(px + pcg_hash(py + pcg_hash(0u)));
-    t += f32(h >> 8u) / 16777216.0 * along;
-// #endif
-    let xs = o + d * t;
     let tt = intersect_box(o, d);
     let len = max(tt.y - tt.x, 1e-30);
-    let dv = clamp((t - tt.x) / len, 0.0, 1.0);
     // Whether the planes before and after this one cut the ray inside the box (jitter moves the
     // samples, not the planes). A plane that cuts it within `eps` of a face stands for nothing and
     // its neighbour reaches to the face instead: the rasteriser may or may not make a fragment of
@@ -91,12 +82,23 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     if (tp < tt.x + eps || tp > tt.y - eps) {
         seg = 0.0;
     }
+// #if JITTER
+    // The ray marcher's per-pixel offset places the sample anywhere in the slice's segment of
+    // the ray, uniformly, so that the mean over the offsets is the exact integral (SPEC §11.4;
+    // moved from the plane by up to a spacing, the samples covered the ray half a spacing late).
+    let px = u32(i.clip.x + su.tile.x);
+    let py = u32(i.clip.y + su.tile.y);
+    let h = pcg_hash(px + pcg_hash(py + pcg_hash(0u)));
+    t = max(ta, tt.x) + f32(h >> 8u) / 16777216.0 * seg;
+// #endif
+    let xs = o + d * t;
+    let dv = clamp((t - tt.x) / len, 0.0, 1.0);
     let s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
 // #if MODEL_ABSORPTION
     return vec4<f32>(0.0, 0.0, 0.0, s.a);
 // #else
 // #if MODEL_EMISSION
-    return vec4<f32>(s.rgb, 0.0);
+    return vec4<f32>(s.rgb * depth_per_opacity(s.a), 0.0);
 // #else
     return s;
 // #endif

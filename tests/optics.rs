@@ -1,6 +1,6 @@
 //! Optics as plain functions against SPEC's oracles: compositing (§1), Wittenbrink's worked example
-//! (§2), Max's closed forms and opacity correction (§3), pre-integration tables (§4), phase
-//! functions and Blinn (§5), the illustration terms (§6), convergence orders.
+//! (§2), opacity correction (§3), pre-integration tables (§4), phase functions and Blinn (§5), the
+//! illustration terms (§6). Max's closed forms go through the renderers (tests/render/oracles.rs).
 
 use crate::support::assert_close;
 use glam::DVec3;
@@ -94,72 +94,6 @@ fn opacity_correction_values_and_precision() {
     }
     assert_eq!(safe_pow(0.0, 0.0), 1.0, "0^0 := 1");
     assert_eq!(safe_pow(-0.5, 0.5), 0.0, "negative bases clamp to 0");
-}
-
-#[test]
-fn max_closed_forms() {
-    // SPEC §3.4.
-    assert_close(
-        transmittance_linear(1.0, 1.0, 1.0),
-        0.3678794412,
-        1e-10,
-        "constant τ = 1",
-    );
-    assert_close(
-        transmittance_linear(0.0, 2.0, 1.0),
-        0.3678794412,
-        1e-10,
-        "linear τ 0 → 2",
-    );
-    assert_close(
-        emission_absorption_constant(0.9, 1.0, 0.4, 1.0),
-        0.5839397206,
-        1e-10,
-        "g = Cτ, τ = 1",
-    );
-    assert_close(
-        emission_absorption_constant(1.0, 1e-12, 2.0, 1.0),
-        3.0,
-        1e-9,
-        "constant g = 2, τ → 0",
-    );
-    assert_close(phi(0.0), 1.0, 0.0, "φ(0)");
-    // g = Cτ with τ(s) = 1 + 3 sin²(5s): I = I0 T + C(1 − T) = 0.4378263115 (ODE solution).
-    let tau = |s: f64| 1.0 + 3.0 * (5.0 * s).sin().powi(2);
-    let n = 200_000;
-    let big_t = (-(0..n).map(|i| tau((i as f64 + 0.5) / n as f64)).sum::<f64>() / n as f64).exp();
-    assert_close(
-        0.9 * big_t + 0.4 * (1.0 - big_t),
-        0.4378263115,
-        1e-9,
-        "varying τ, g = Cτ",
-    );
-    let ri = ray_integral(tau, |_| 0.4, 1.0, 4000, Quadrature::Midpoint);
-    assert_close(ri + 0.9 * big_t, 0.4378263115, 1e-6, "the same by compositing");
-}
-
-#[test]
-fn quadrature_convergence_orders() {
-    // SPEC §4.4: τ = 4s² + 1, c = s, s ∈ [0, 1]: I = 0.42383405336518637.
-    let exact = 0.42383405336518637;
-    let (tau, c) = (|s: f64| 4.0 * s * s + 1.0, |s: f64| s);
-    let err = |q, n| ray_integral(tau, c, 1.0, n, q) - exact;
-    assert_close(err(Quadrature::LeftRiemann, 8), -5.722e-2, 1e-5, "left Riemann, N = 8");
-    assert_close(
-        err(Quadrature::LeftRiemann, 256),
-        -1.775e-3,
-        1e-6,
-        "left Riemann, N = 256",
-    );
-    assert_close(err(Quadrature::Trapezoid, 256), -2.065e-7, 1e-9, "trapezoid, N = 256");
-    for (q, order) in [
-        (Quadrature::LeftRiemann, 1.0),
-        (Quadrature::Midpoint, 2.0),
-        (Quadrature::Trapezoid, 2.0),
-    ] {
-        let slope = (err(q, 32).abs() / err(q, 256).abs()).log2() / 3.0;
-        assert_close(slope, order, 0.15, &format!("{q:?} order"));
-    }
 }
 
 #[test]

@@ -112,6 +112,17 @@ fn pcg_hash(v: u32) -> u32 {
     return (word >> 22u) ^ word;
 }
 
+// −ln(1 − α)/α, a segment's optical depth per unit of its opacity (1 at α = 0; α capped at
+// 1 − 2⁻²⁴), by its series where 1 − α would round: emission-only adds C·τ·ds, the source term
+// integrated over the segment, as `optics::depth_per_opacity` in the CPU reference.
+fn depth_per_opacity(a: f32) -> f32 {
+    let aa = clamp(a, 0.0, 1.0 - 1.0 / 16777216.0);
+    if (aa < 0.03) {
+        return 1.0 + aa * (0.5 + aa * (1.0 / 3.0 + aa * (0.25 + aa * (0.2 + aa / 6.0))));
+    }
+    return -log(1.0 - aa) / aa;
+}
+
 fn opacity_correct(a: f32, r: f32) -> f32 {
     let aa = clamp(a, 0.0, 1.0);
     if (opaque(r) <= 0.0) {
@@ -120,6 +131,18 @@ fn opacity_correct(a: f32, r: f32) -> f32 {
     if (aa >= 1.0) {
         return 1.0;
     }
-    // 1 − (1 − α)^r; in f32 the direct form is accurate enough at the opacities images use.
-    return clamp(1.0 - exp(r * log(1.0 - aa)), 0.0, 1.0);
+    // 1 − (1 − α)^r = −expm1(r·ln1p(−α)), each by its series where the direct form would round
+    // (1 − α and e^y near 1 hold 2⁻²⁴ absolutely: for α = 5e-4 the direct form was off by 1e-4
+    // relative, 6.5e-5 of e⁻¹ after four segments of a linear τ at step 8).
+    var l = 0.0;
+    if (aa < 0.03) {
+        l = -aa * (1.0 + aa * (0.5 + aa * (1.0 / 3.0 + aa * (0.25 + aa * (0.2 + aa / 6.0)))));
+    } else {
+        l = log(1.0 - aa);
+    }
+    let y = r * l;
+    if (y > -0.03) {
+        return clamp(-y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))), 0.0, 1.0);
+    }
+    return clamp(1.0 - exp(y), 0.0, 1.0);
 }

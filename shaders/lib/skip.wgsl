@@ -12,6 +12,19 @@ fn segment(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> vec2<f32> {
     }
     return vec2<f32>(a, clamp(t1 - a, 0.0, ds));
 }
+
+// Where segment k (start and length `s`) is sampled, as a fraction of its length: its middle,
+// but 3/8 of their length in from the entry and the exit for a jittered ray's two partial
+// segments, so that the mean over the offsets is the exact integral (`sample_fraction` in the
+// CPU reference, src/render/cpu/mod.rs, says why).
+fn sample_fraction(k: u32, s: vec2<f32>, t1: f32) -> f32 {
+// #if JITTER
+    // Selects, not branches: `empty_samples` asks for segment 0 by a constant index.
+    return select(select(0.5, 0.625, s.x + s.y >= t1), 0.375, k == 0u);
+// #else
+    return 0.5;
+// #endif
+}
 // #endif
 
 // #if SKIP
@@ -35,19 +48,18 @@ fn occupancy_word(w: u32) -> u32 {
 }
 // #endif
 
-// The ray parameter of segment k's sample, the segment's middle.
+// The ray parameter of segment k's sample (`sample_fraction`).
 fn segment_middle(k: u32, t0: f32, t1: f32, off: f32, ds: f32) -> f32 {
     let s = segment(k, t0, t1, off, ds);
-    return s.x + 0.5 * s.y;
+    return s.x + sample_fraction(k, s, t1) * s.y;
 }
 
 // How many samples from sample i on (towards lower indices when `backward`) lie in the empty
 // brick that holds x, sample i's position; 0 when that brick is occupied. Every sample but the
-// first and last (`segment`) lies at t0 + (k + off + ½)·ds; the last, at most that far, lies
-// between the one before it and that point, so it is in the brick (an interval along the ray)
-// when both are; a jittered ray's first lies at or past that point and before the second, and
-// is counted in only by its own lookup or when that point is in the brick too.
-fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, off: f32, ds: f32, n: u32, backward: bool) -> u32 {
+// first and last (`segment`) lies at t0 + (k + off + ½)·ds. The first and the last lie in
+// their partial segments (`sample_fraction`), not always on the near side of that point: each
+// is counted in from another sample's lookup only where its own position is in the brick too.
+fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, t1: f32, off: f32, ds: f32, n: u32, backward: bool) -> u32 {
     let nb = vec3<i32>(ceil(u.dims_lut.xyz / BRICK));
     let b = clamp(vec3<i32>(floor(voxel_coords(x) / BRICK)), vec3<i32>(0), nb - vec3<i32>(1));
     let k = u32(b.x + nb.x * (b.y + nb.y * b.z));
@@ -64,13 +76,19 @@ fn empty_samples(o: vec3<f32>, d: vec3<f32>, x: vec3<f32>, i: u32, t0: f32, off:
     if (backward) {
         // Samples first..=i are inside, first being the first at or past the entry.
         let t_entry = max(max(min(ta.x, tb.x), min(ta.y, tb.y)), min(ta.z, tb.z));
-        let first = clamp(ceil((t_entry - t0) / ds - off - 0.5), 0.0, f32(i));
-        return i + 1u - u32(first);
+        var first = u32(clamp(ceil((t_entry - t0) / ds - off - 0.5), 0.0, f32(i)));
+        if (first == 0u && i > 0u && segment_middle(0u, t0, t1, off, ds) < t_entry) {
+            first = 1u;
+        }
+        return i + 1u - first;
     }
     // Samples i..next are inside, next being the first at or past the exit.
     let t_exit = min(min(max(ta.x, tb.x), max(ta.y, tb.y)), max(ta.z, tb.z));
-    let next = clamp(ceil((t_exit - t0) / ds - off - 0.5), f32(i + 1u), f32(n));
-    return u32(next) - i;
+    var next = u32(clamp(ceil((t_exit - t0) / ds - off - 0.5), f32(i + 1u), f32(n)));
+    if (next == n && i + 1u < n && segment_middle(n - 1u, t0, t1, off, ds) >= t_exit) {
+        next = n - 1u;
+    }
+    return next - i;
 }
 // #endif
 

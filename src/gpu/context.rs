@@ -91,6 +91,7 @@ impl GpuContext {
             required_limits: limits,
             required_features: adapter.features()
                 & (wgpu::Features::FLOAT32_FILTERABLE
+                    | wgpu::Features::FLOAT32_BLENDABLE
                     | wgpu::Features::TEXTURE_FORMAT_16BIT_NORM
                     | wgpu::Features::TIMESTAMP_QUERY),
             ..Default::default()

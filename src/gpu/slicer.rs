@@ -1,7 +1,8 @@
 //! The lecture's texture-based volume renderer: view-aligned proxy slices through the volume's
 //! box, each fragment classified and shaded as a ray-marcher sample, composited by the blender
-//! into an Rgba16Float target (back to front: One, OneMinusSrcAlpha; front to back:
-//! OneMinusDstAlpha, One), with opacity corrected for the slice spacing along each ray.
+//! into a float target, 32-bit where the device blends it, else 16-bit (back to front: One,
+//! OneMinusSrcAlpha; front to back: OneMinusDstAlpha, One), with opacity corrected for the slice
+//! spacing along each ray.
 
 use super::compose;
 use super::features::{self, Feature, Features};
@@ -63,8 +64,16 @@ impl Blend {
     }
 }
 
-/// The render target: 16-bit float, blendable everywhere (32-bit float blending is optional).
-pub const TARGET: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+/// The render target: 32-bit float where the device blends it (`FLOAT32_BLENDABLE`), else
+/// 16-bit float, blendable everywhere. In 16 bits every blend rounds to 2⁻¹¹ relative, and
+/// lavapipe rounds toward zero: an emission-only ray of 32 slices summing to 2 came out 1.979.
+pub fn target(ctx: &GpuContext) -> wgpu::TextureFormat {
+    if ctx.device.features().contains(wgpu::Features::FLOAT32_BLENDABLE) {
+        wgpu::TextureFormat::Rgba32Float
+    } else {
+        wgpu::TextureFormat::Rgba16Float
+    }
+}
 
 /// The slicing renderer: pipelines cached per feature set and blend, textures per scene.
 #[derive(Default)]
@@ -219,7 +228,7 @@ impl Slicer {
                         ..Default::default()
                     },
                     targets: &[Some(wgpu::ColorTargetState {
-                        format: TARGET,
+                        format: target(ctx),
                         blend: Some(blend.state()),
                         write_mask: wgpu::ColorWrites::ALL,
                     })],
@@ -251,6 +260,8 @@ impl Slicer {
         let view = scene.view();
         let tris = slice_triangles(view, scene.half_extents(), scene.step(), blend == Blend::BackToFront);
         let mut pixels = vec![[0f64; 4]; width * height];
+        let format = target(ctx);
+        let texel = format.block_copy_size(None).unwrap_or(8) as usize;
         let bg = p.background;
         let transparent = p.transparent_background;
         let (pipeline, bgl) = {
@@ -317,12 +328,12 @@ impl Slicer {
                     mip_level_count: 1,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D2,
-                    format: TARGET,
+                    format,
                     usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
                     view_formats: &[],
                 });
                 let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
-                let row = (tw * 8).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize);
+                let row = (tw * texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize);
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("readback"),
                     size: (row * th) as u64,
@@ -377,10 +388,18 @@ impl Slicer {
                         .get_mapped_range()
                         .map_err(|e| GpuError::Readback(e.to_string()))?;
                     for y in 0..th {
-                        let texels: &[u16] = bytemuck::cast_slice(&data[row * y..row * y + tw * 8]);
+                        let bytes = &data[row * y..row * y + tw * texel];
                         for x in 0..tw {
                             // Not sanitised: a NaN here is a bug the tests must see.
-                            let q: [f64; 4] = std::array::from_fn(|k| f16_to_f32(texels[4 * x + k]) as f64);
+                            let q: [f64; 4] = std::array::from_fn(|k| {
+                                if texel == 16 {
+                                    let b = &bytes[16 * x + 4 * k..16 * x + 4 * k + 4];
+                                    f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
+                                } else {
+                                    let b = &bytes[8 * x + 2 * k..8 * x + 2 * k + 2];
+                                    f16_to_f32(u16::from_le_bytes([b[0], b[1]])) as f64
+                                }
+                            });
                             pixels[(x0 + x) + width * (y0 + y)] = finish(blend, q, bg, transparent);
                         }
                     }

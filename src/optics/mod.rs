@@ -1,6 +1,7 @@
 //! Optical models as plain functions (SPEC §1, §3, §5, §6): opacity correction, compositing of
-//! associated colours, Max's closed forms, Blinn's gaseous layer, the phase functions and the
-//! volume-illustration terms. f64 throughout; every function is total (no NaN for any finite
+//! associated colours, emission-only weighting, Blinn's gaseous layer, the phase functions and
+//! the volume-illustration terms (Max's closed forms are tested through the renderers,
+//! tests/render/oracles.rs). f64 throughout; every function is total (no NaN for any finite
 //! input, `safe_pow` defines 0^0 = 1).
 
 pub mod illustration;
@@ -19,6 +20,25 @@ pub fn opacity_correct(alpha: f64, r: f64) -> f64 {
         return 1.0;
     }
     (-(r * (-a).ln_1p()).exp_m1()).clamp(0.0, 1.0)
+}
+
+/// The optical depth of a segment of opacity α per unit of α, −ln(1 − α)/α (1 at α = 0), with α
+/// clamped to [0, 1 − 2⁻²⁴] (an opaque segment's depth is infinite; this caps it near 16.6).
+/// Emission-only compositing weights a segment's associated colour Cα by it, so that it adds
+/// C·τ·ds, Max's source term g = Cτ integrated over the segment, exactly at any step (Cα alone is
+/// C(1 − e^{−τ ds}), which saturates as the step grows: the image darkened with coarser steps).
+#[inline]
+pub fn depth_per_opacity(alpha: f64) -> f64 {
+    let a = if alpha.is_nan() {
+        0.0
+    } else {
+        alpha.clamp(0.0, 1.0 - 1.0 / 16_777_216.0)
+    };
+    if a < 1e-8 {
+        1.0 + 0.5 * a
+    } else {
+        -(-a).ln_1p() / a
+    }
 }
 
 /// `x^e` with the base clamped to ≥ 0 and 0^0 := 1 (SPEC §0 rule 3), never NaN for finite e ≥ 0.
@@ -107,28 +127,6 @@ pub fn composite_front_to_back(samples: &[Rgba]) -> Rgba {
     acc.result()
 }
 
-/// φ(x) = (1 − e^{−x})/x with φ(0) = 1 (SPEC §3.3).
-#[inline]
-pub fn phi(x: f64) -> f64 {
-    if x.abs() < 1e-12 {
-        1.0 - 0.5 * x
-    } else {
-        -(-x).exp_m1() / x
-    }
-}
-
-/// Emission–absorption over length D with constant extinction τ and constant source g, seen
-/// through background I0: I = I0 e^{−τD} + g D φ(τD) (Max 1995).
-pub fn emission_absorption_constant(i0: f64, tau: f64, g: f64, d: f64) -> f64 {
-    let x = tau * d;
-    i0 * (-x).exp() + g * d * phi(x)
-}
-
-/// Transmittance for extinction varying linearly from τ0 to τD over D: exp(−D(τ0 + τD)/2).
-pub fn transmittance_linear(tau0: f64, tau_d: f64, d: f64) -> f64 {
-    (-d * 0.5 * (tau0 + tau_d)).exp()
-}
-
 /// Blinn 1982's single-scattering brightness of a layer of optical depth τ: albedo ω0, phase Φ
 /// (sphere-average 1), μ = cos(normal, eye), μ0 = cos(normal, light), both clamped ≥ 1e-4:
 /// B = ω0 Φ μ0/(μ + μ0) (1 − exp(−τ(1/μ + 1/μ0))); also the transparency exp(−τ/μ).
@@ -136,35 +134,4 @@ pub fn blinn_layer(omega0: f64, phase: f64, mu: f64, mu0: f64, tau: f64) -> (f64
     let (mu, mu0) = (mu.abs().max(1e-4), mu0.abs().max(1e-4));
     let b = omega0 * phase * mu0 / (mu + mu0) * -(-(tau * (1.0 / mu + 1.0 / mu0))).exp_m1();
     (b, (-tau / mu).exp())
-}
-
-/// A ray integral I = ∫₀ᴰ c(s) τ(s) exp(−∫₀ˢ τ) ds (front at s = 0, no background) by N steps of
-/// a quadrature scheme (SPEC §4.1), for measuring convergence orders.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Quadrature {
-    /// Sample at each segment's front end: α = 1 − e^{−τ ds}, Ĉ = c α (first order).
-    LeftRiemann,
-    /// Sample at each segment's midpoint (second order).
-    Midpoint,
-    /// Average τ and c of both segment ends (second order).
-    Trapezoid,
-}
-
-pub fn ray_integral(tau: impl Fn(f64) -> f64, c: impl Fn(f64) -> f64, d: f64, n: usize, q: Quadrature) -> f64 {
-    let ds = d / n as f64;
-    let mut acc = FrontToBack::default();
-    for i in 0..n {
-        let (s0, s1) = (i as f64 * ds, (i + 1) as f64 * ds);
-        let (t, col) = match q {
-            Quadrature::LeftRiemann => (tau(s0), c(s0)),
-            Quadrature::Midpoint => {
-                let m = 0.5 * (s0 + s1);
-                (tau(m), c(m))
-            }
-            Quadrature::Trapezoid => (0.5 * (tau(s0) + tau(s1)), 0.5 * (c(s0) + c(s1))),
-        };
-        let a = -(-t * ds).exp_m1();
-        acc.add(Rgba { c: [col * a; 3], a });
-    }
-    acc.c[0]
 }

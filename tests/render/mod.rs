@@ -11,6 +11,7 @@ use volstudio::transfer::{ColorPoint, OpacityPoint};
 use volstudio::volume::{Volume, VoxelData};
 
 mod integral;
+mod oracles;
 mod presets;
 mod robustness;
 mod scene;

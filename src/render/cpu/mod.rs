@@ -151,7 +151,7 @@ impl Scene {
                     // step; a sample at the segment's start is first order): a segment's sample,
                     // shading and scattering are at its middle. Pre-integration reads the values
                     // at both ends.
-                    let tm = t + 0.5 * seg;
+                    let tm = t + sample_fraction(p.quality.jitter, i, t + seg >= t1) * seg;
                     let x = o + (d * tm);
                     let dv = ((tm - t0) / len.max(1e-300)).clamp(0.0, 1.0);
                     let s = if p.optics.classification == Classification::PreIntegrated {
@@ -164,7 +164,11 @@ impl Scene {
                         self.sample(x, d, dv, seg * r_unit)
                     };
                     match p.optics.model {
-                        OpticalModel::EmissionOnly => (0..3).for_each(|k| emission[k] += s.c[k]),
+                        OpticalModel::EmissionOnly => {
+                            // C·τ·ds, the source integrated over the segment (Max's g = Cτ).
+                            let w = optics::depth_per_opacity(s.a);
+                            (0..3).for_each(|k| emission[k] += s.c[k] * w)
+                        }
                         OpticalModel::AbsorptionOnly => ftb.add(Rgba { c: [0.0; 3], a: s.a }),
                         OpticalModel::SingleScattering | OpticalModel::SingleScatteringShadows => {
                             let sc = self.scatter(x, d, s);
@@ -250,6 +254,23 @@ impl Scene {
             prev = Some((t, v));
         }
         None
+    }
+}
+
+/// Where in its segment (a fraction of its length from its start) segment `k` is sampled: the
+/// middle (the midpoint rule, second order), except for a jittered ray's two partial segments.
+/// Their lengths are uniform over the jitter, and the full segments' middles cover the ray but
+/// half a step at either end; sampled 3/8 of their length in from the ray's entry and exit they
+/// cover that half step in expectation for any linear extinction (E[jh(j)] = 1/8 for a first
+/// segment j·ds long sampled h·ds in), so that the mean optical depth over the offsets is the
+/// integral (SPEC §11.4; at their middles the mean was as far off as an unjittered ray's,
+/// −4.9e-3 of 7/3 at step 4). A constant medium stays exact per ray, wherever the sample.
+#[inline]
+pub(in crate::render) fn sample_fraction(jitter: bool, k: usize, last: bool) -> f64 {
+    match (jitter, k, last) {
+        (true, 0, _) => 0.375,
+        (true, _, true) => 0.625,
+        _ => 0.5,
     }
 }
 
