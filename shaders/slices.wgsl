@@ -5,10 +5,15 @@
 // (OneMinusDstAlpha, One) as the lecture's glBlendFunc. The background is put under on readback.
 
 struct SliceUniforms {
-    // forward (view direction, world), w: slice spacing (world units)
+    // the slices' normal (the view direction; in half-angle slicing the half-way vector between
+    // it and the light's), w: slice spacing along it (world units)
     forward_ds: vec4<f32>,
     // tile of the full image in pixels: x0, y0, tile width, tile height
     tile: vec4<f32>,
+    // half-angle slicing: the light buffer's axes (world), w: 1 / the box's half diagonal …
+    light_right: vec4<f32>,
+    // … and w: the light's path through one slab (world units)
+    light_up: vec4<f32>,
 };
 
 @group(0) @binding(6) var<uniform> su: SliceUniforms;
@@ -65,7 +70,7 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     // Planes ds apart along forward are ds / cos θ apart along an oblique ray (`along`). By the
     // midpoint rule, as the ray marcher, a slice stands for the segment of the ray around it, half
     // way to its neighbours; the first and last slices inside the box reach to its faces.
-    let along = su.forward_ds.w / max(dot(d, u.forward.xyz), 1e-6);
+    let along = su.forward_ds.w / max(abs(dot(d, su.forward_ds.xyz)), 1e-6);
     let tp = dot(x - o, d);
     var t = tp;
     let tt = intersect_box(o, d);
@@ -93,7 +98,79 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
 // #endif
     let xs = o + d * t;
     let dv = clamp((t - tt.x) / len, 0.0, 1.0);
-    let s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
+// #if MODEL_PROJECTION
+    // MIP, MinIP and average: the value where the transfer function makes it visible, normalised
+    // to the table's range, for the blender's Max, Min or sum (alpha: visible, or the count);
+    // the colour is the transfer function's at the result, on readback (src/gpu/slicer.rs).
+    let v = value_at(xs);
+    var none = vec4<f32>(0.0);
+// #if MODEL_MIP
+    none = vec4<f32>(-1.0, 0.0, 0.0, 0.0);
+// #endif
+// #if MODEL_MINIP
+    none = vec4<f32>(2.0, 0.0, 0.0, 0.0);
+// #endif
+    if (seg <= 0.0 || classify(v, 0.0).a <= 0.0) {
+        return none;
+    }
+    let lo = u.lut_range.x;
+    let hi = u.lut_range.y;
+    var tv = 0.0;
+    if (opaque(hi) > lo) {
+        tv = clamp((v - lo) / (hi - lo), 0.0, 1.0);
+    }
+    return vec4<f32>(tv, 0.0, 0.0, 1.0);
+// #endif
+// #if MODEL_ISO
+    // The first crossing of the isovalue: between the previous plane's cut of the ray (or the
+    // entry) and this one, refined by bisection and shaded as the ray marcher's; opaque, so that
+    // under front-to-back blending the nearest plane with a crossing takes the pixel.
+    let iso = u.misc.y;
+    let tq = max(t - along, tt.x);
+    let vq = value_at(o + d * tq);
+    let vt = value_at(xs);
+    if (seg <= 0.0 || !((vq - iso) * (vt - iso) <= 0.0 && vq != vt)) {
+        return vec4<f32>(0.0);
+    }
+    var a = tq;
+    var b = t;
+    var va = vq;
+    for (var k = 0; k < 24; k++) {
+        let m = 0.5 * (a + b);
+        let vm = value_at(o + d * m);
+        if ((va - iso) * (vm - iso) <= 0.0) {
+            b = m;
+        } else {
+            a = m;
+            va = vm;
+        }
+    }
+    let xi = o + d * (0.5 * (a + b));
+    var ci = classify(iso, 0.0).rgb;
+// #if GRADIENTS
+    let gv = gradient_at(xi);
+    if (dot(gv, gv) > 0.0) {
+        ci = blinn_phong(ci, normalize(gv), -d);
+    }
+// #endif
+    return vec4<f32>(ci, 1.0);
+// #endif
+// #if MODEL_INTEGRAL
+// #if PREINT
+    // Engel et al.'s slab: the values where this plane's segment of the ray begins and ends
+    // (half way to the neighbouring planes, or the box's faces) looked up in the ray marcher's
+    // pre-integration table, shaded at the segment's middle.
+    let sa = max(ta, tt.x);
+    let sb = min(tb, tt.y);
+    let tm = 0.5 * (sa + sb);
+    var s = shade_segment(o + d * tm, d, clamp((tm - tt.x) / len, 0.0, 1.0), seg * u.voxel_runit.w, value_at(o + d * sa), value_at(o + d * sb));
+// #else
+    var s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
+// #endif
+// #if SCATTER
+    // Single scattering; with shadows, the light reaching xs from the light buffer.
+    s = scatter(xs, d, s);
+// #endif
 // #if MODEL_ABSORPTION
     return vec4<f32>(0.0, 0.0, 0.0, s.a);
 // #else
@@ -103,4 +180,47 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     return s;
 // #endif
 // #endif
+// #endif
 }
+
+// #if SHADOWS
+// Half-angle slicing (Kniss, Premože, Hansen & Ebert 2003): after each slice is drawn into the
+// eye's target it is drawn into the light buffer, seen from the light (orthographic along its
+// direction), which so holds the opacity the slices between the light and the next one put in the
+// light's way: `transmittance_to_light` (shaders/lib/scatter.wgsl) reads it.
+@group(0) @binding(12) var light_buffer: texture_2d<f32>;
+@group(0) @binding(13) var light_sampler: sampler;
+
+struct LightOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) @interpolate(flat) zero: u32,
+};
+
+@vertex
+fn vs_light(@location(0) x: vec3<f32>, @builtin(instance_index) instance: u32) -> LightOut {
+    var o: LightOut;
+    let q = light_plane(x);
+    o.clip = vec4<f32>(q.x, q.y, 0.5, 1.0);
+    o.world = x;
+    o.zero = instance;
+    return o;
+}
+
+// A slab's opacity along the light's path through it, classified as the ray marcher's shadow
+// rays classify.
+@fragment
+fn fs_light(i: LightOut) -> @location(0) vec4<f32> {
+    opaque_zero = i.zero;
+    let y = i.world;
+    let r = su.light_up.w * u.voxel_runit.w;
+// #if TF2D
+    let vg = value_and_gradient(y);
+    let g = clamp(length(vg.xyz) / u.lut_range.z, 0.0, 1.0);
+    let a = opacity_correct(classify(vg.w, g).a, r);
+// #else
+    let a = opacity_correct(classify(value_at(y), 0.0).a, r);
+// #endif
+    return vec4<f32>(0.0, 0.0, 0.0, a);
+}
+// #endif

@@ -230,12 +230,13 @@ fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("optics.colour"));
-    let mip = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-mip.json");
+    // Multiple scattering is the one model the slicer refuses (by name, with the reason).
+    let paths = concat!(env!("CARGO_MANIFEST_DIR"), "/presets/optics-multiple-scattering.json");
     let o = volstudio(&[
         "render",
         "synth:sphere:8",
         "--preset",
-        mip,
+        paths,
         "--out",
         out.to_str().unwrap(),
         "--renderer",

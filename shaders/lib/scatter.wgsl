@@ -2,6 +2,7 @@
 // #if SCATTER
 
 // #if SHADOWS
+// #if RAYMARCH
 // Transmittance from x toward the light direction l out of the box: a shadow ray of steps
 // 2·ds, classified as the primary samples (the CPU reference's `transmittance_to_light`).
 fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
@@ -26,6 +27,20 @@ fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
     }
     return tr;
 }
+// #else
+// The slicer's half-angle light buffer (`light_buffer` in shaders/slices.wgsl): the opacity
+// between the light and this slice along the light's direction, read bilinearly where x falls.
+
+// x in the light buffer's clip coordinates, [-1, 1]² over the box's silhouette.
+fn light_plane(x: vec3<f32>) -> vec2<f32> {
+    return vec2<f32>(dot(x, su.light_right.xyz), dot(x, su.light_up.xyz)) * su.light_right.w;
+}
+
+fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
+    let q = light_plane(x);
+    return 1.0 - textureSampleLevel(light_buffer, light_sampler, vec2<f32>(0.5 + 0.5 * q.x, 0.5 - 0.5 * q.y), 0.0).a;
+}
+// #endif
 // #endif
 
 // The light a sample (associated colour s.rgb) scatters toward the eye: ambient plus, per light,

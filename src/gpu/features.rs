@@ -381,14 +381,11 @@ impl Features {
 /// cannot do (refused by name, never substituted).
 pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
     let f = Features::of(p)?;
-    if !f.has(Feature::MODEL_INTEGRAL) {
-        return Err(Unsupported(format!("the slicing renderer composites emission and absorption; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
+    if f.has(Feature::MODEL_PATH) {
+        return Err(Unsupported("the slicing renderer does not support multiple scattering: a path turns in every direction at every event, which slices swept along one axis cannot follow (use --renderer gpu or cpu)".into()));
     }
-    if f.has(Feature::SCATTER) {
-        return Err(Unsupported(format!("the slicing renderer does not scatter light; it does not support the optical model {:?} (use --renderer gpu or cpu)", p.optics.model)));
-    }
-    if f.has(Feature::PREINT) {
-        return Err(Unsupported("the slicing renderer classifies each slice on its own; it does not support pre-integrated classification (use --renderer gpu or cpu)".into()));
+    if f.has(Feature::SHADOWS) && p.shading.lights.len() > 1 {
+        return Err(Unsupported(format!("the slicing renderer shadows one light by half-angle slicing; this preset has {} lights (use --renderer gpu or cpu, or one light)", p.shading.lights.len())));
     }
     if f.has(Feature::GASEOUS) {
         return Err(Unsupported(

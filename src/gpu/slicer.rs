@@ -21,6 +21,8 @@ use wgpu::util::DeviceExt;
 pub struct SliceUniforms {
     pub forward_ds: [f32; 4],
     pub tile: [f32; 4],
+    pub light_right: [f32; 4],
+    pub light_up: [f32; 4],
 }
 
 /// How slices are blended.
@@ -28,17 +30,33 @@ pub struct SliceUniforms {
 enum Blend {
     /// Premultiplied over, slices drawn far to near.
     BackToFront,
-    /// Under (OneMinusDstAlpha, One), near to far.
+    /// Under (OneMinusDstAlpha, One), near to far; also the isosurface's first hit, whose
+    /// fragments are opaque: the nearest one drawn takes the pixel.
     FrontToBack,
     /// Emission only: additive.
     Add,
     /// Absorption only: α accumulates as 1 − Π(1 − α).
     Absorb,
+    /// Maximum intensity projection: the blender's Max of the visible samples' values
+    /// (normalised to the table's range in red, 1 in alpha where any was visible).
+    Max,
+    /// Minimum intensity projection: the blender's Min (invisible samples write 2, above any).
+    Min,
+    /// Average: the sum of the visible samples' values in red, their count in alpha.
+    Average,
 }
 
 impl Blend {
     fn of(f: &Features, p: &RenderParams) -> Blend {
-        if f.has(Feature::MODEL_EMISSION) {
+        if f.has(Feature::MODEL_MIP) {
+            Blend::Max
+        } else if f.has(Feature::MODEL_MINIP) {
+            Blend::Min
+        } else if f.has(Feature::MODEL_AVERAGE) {
+            Blend::Average
+        } else if f.has(Feature::MODEL_ISO) {
+            Blend::FrontToBack
+        } else if f.has(Feature::MODEL_EMISSION) {
             Blend::Add
         } else if f.has(Feature::MODEL_ABSORPTION) {
             Blend::Absorb
@@ -49,18 +67,44 @@ impl Blend {
         }
     }
     fn state(self) -> wgpu::BlendState {
-        use wgpu::{BlendComponent, BlendFactor as F, BlendOperation};
-        let c = |src, dst| BlendComponent {
+        use wgpu::{BlendComponent, BlendFactor as F, BlendOperation as O};
+        let c = |src, dst, operation| BlendComponent {
             src_factor: src,
             dst_factor: dst,
-            operation: BlendOperation::Add,
+            operation,
         };
         let b = match self {
-            Blend::BackToFront | Blend::Absorb => c(F::One, F::OneMinusSrcAlpha),
-            Blend::FrontToBack => c(F::OneMinusDstAlpha, F::One),
-            Blend::Add => c(F::One, F::One),
+            Blend::BackToFront | Blend::Absorb => c(F::One, F::OneMinusSrcAlpha, O::Add),
+            Blend::FrontToBack => c(F::OneMinusDstAlpha, F::One, O::Add),
+            Blend::Add | Blend::Average => c(F::One, F::One, O::Add),
+            Blend::Max => c(F::One, F::One, O::Max),
+            Blend::Min => c(F::One, F::One, O::Min),
         };
-        wgpu::BlendState { color: b, alpha: b }
+        // A minimum projection keeps its visibility flag (alpha) by Max.
+        let alpha = if self == Blend::Min {
+            c(F::One, F::One, O::Max)
+        } else {
+            b
+        };
+        wgpu::BlendState { color: b, alpha }
+    }
+    /// What the target is cleared to: below (Max) or above (Min) every normalised value.
+    fn clear(self) -> wgpu::Color {
+        match self {
+            Blend::Max => wgpu::Color {
+                r: -1.0,
+                g: 0.0,
+                b: 0.0,
+                a: 0.0,
+            },
+            Blend::Min => wgpu::Color {
+                r: 2.0,
+                g: 0.0,
+                b: 0.0,
+                a: 0.0,
+            },
+            _ => wgpu::Color::TRANSPARENT,
+        }
     }
 }
 
@@ -78,38 +122,52 @@ pub fn target(ctx: &GpuContext) -> wgpu::TextureFormat {
 /// The slicing renderer: pipelines cached per feature set and blend, textures per scene.
 #[derive(Default)]
 pub struct Slicer {
-    pipelines: HashMap<(Features, Blend), (wgpu::RenderPipeline, wgpu::BindGroupLayout)>,
+    pipelines: HashMap<(Features, Pass), (wgpu::RenderPipeline, wgpu::BindGroupLayout)>,
     volumes: Volumes,
 }
 
 /// Triangles (world positions) of the view-aligned slices through the box [-half, half], ds
 /// apart along the view direction, ordered far to near (`back_to_front`) or near to far.
 pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> Vec<[f32; 3]> {
-    let f = view.forward;
+    // Only planes in front of the eye (perspective).
+    let near = (view.projection == Projection::Perspective).then_some(1e-4);
+    planes(view.forward, view.forward.dot(view.eye), near, half, ds, back_to_front).0
+}
+
+/// The polygons where planes perpendicular to `n` cut the box [-half, half], as triangles: the
+/// planes at depths (n·x − origin) of lo + (i + ½)·ds, lo the box's least depth (at least
+/// `near`), ascending or (`descending`) the other way; with each plane's range of vertices.
+fn planes(
+    n: V3,
+    origin: f64,
+    near: Option<f64>,
+    half: V3,
+    ds: f64,
+    descending: bool,
+) -> (Vec<[f32; 3]>, Vec<std::ops::Range<u32>>) {
     let corners: Vec<V3> = (0..8)
         .map(|b| DVec3::from([0, 1, 2].map(|k| if b >> k & 1 == 1 { half[k] } else { -half[k] })))
         .collect();
-    let depth = |x: V3| f.dot(x) - f.dot(view.eye);
+    let depth = |x: V3| n.dot(x) - origin;
     let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| {
         (a.min(depth(c)), b.max(depth(c)))
     });
-    // Only planes in front of the eye (perspective); the first half a step in.
-    let near = if view.projection == Projection::Perspective {
-        lo.max(1e-4)
-    } else {
-        lo
-    };
+    let near = near.map_or(lo, |m| lo.max(m));
     if !(ds > 0.0) || !(hi > near) {
-        return Vec::new();
+        return (Vec::new(), Vec::new());
     }
     let count = (((hi - near) / ds).floor() as usize + 1).min(1 << 16);
     let edges: Vec<(usize, usize)> = (0..8)
         .flat_map(|a| (0..3).map(move |k| (a, a | 1 << k)))
         .filter(|&(a, b)| a != b)
         .collect();
+    // Any two axes across the planes, to order each polygon's corners by angle.
+    let right = n.any_orthonormal_vector();
+    let up = n.cross(right);
     let mut tris = Vec::with_capacity(count * 12);
+    let mut ranges = Vec::with_capacity(count);
     for j in 0..count {
-        let i = if back_to_front { count - 1 - j } else { j };
+        let i = if descending { count - 1 - j } else { j };
         let s = near + (i as f64 + 0.5) * ds;
         if s >= hi {
             continue;
@@ -127,22 +185,63 @@ pub fn slice_triangles(view: &View, half: V3, ds: f64, back_to_front: bool) -> V
         if poly.len() < 3 {
             continue;
         }
-        let c = poly
-            .iter()
-            .fold([0.0; 3], |acc, p| [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]])
-            .map(|x| x / poly.len() as f64);
+        let c = poly.iter().fold(DVec3::ZERO, |acc, p| acc + *p) / poly.len() as f64;
         let angle = |p: &V3| {
-            let d = DVec3::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
-            d.dot(view.up).atan2(d.dot(view.right))
+            let d = *p - c;
+            d.dot(up).atan2(d.dot(right))
         };
         poly.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+        let first = tris.len() as u32;
         for k in 1..poly.len() - 1 {
             for p in [poly[0], poly[k], poly[k + 1]] {
                 tris.push(p.to_array().map(|x| x as f32));
             }
         }
+        ranges.push(first..tris.len() as u32);
     }
-    tris
+    (tris, ranges)
+}
+
+/// Half-angle slicing's geometry (Kniss et al. 2003) for one directional light: the slices are
+/// perpendicular to the vector half way between the view direction and the light's (or the
+/// reversed view direction, when the light comes toward the eye), drawn from the light's side, so
+/// that each is composited into the eye's image front to back (or back to front) and into the
+/// light buffer in the light's order.
+#[derive(Clone, Copy, Debug)]
+pub struct HalfAngle {
+    /// The slices' normal, pointing away from the light.
+    pub normal: V3,
+    /// Whether the eye composites front to back (the light behind the viewer) or back to front.
+    pub front_to_back: bool,
+    /// The spacing along the normal: the scene's step along the view direction.
+    pub spacing: f64,
+    /// The light buffer's axes, across the light's direction of travel.
+    pub right: V3,
+    pub up: V3,
+    /// The light's path through one slab.
+    pub light_path: f64,
+}
+
+impl HalfAngle {
+    /// `to_light`: the direction toward the light; `step`: the sample spacing along the view.
+    pub fn new(forward: V3, to_light: V3, step: f64) -> HalfAngle {
+        let travel = -to_light.normalize_or(DVec3::Z);
+        let front_to_back = forward.dot(travel) >= 0.0;
+        let toward = if front_to_back { forward } else { -forward };
+        // A light straight toward the eye has no half-way vector: the light's direction serves.
+        let normal = (toward + travel).try_normalize().unwrap_or(travel);
+        let cos_view = normal.dot(forward).abs().max(1e-3);
+        let spacing = step * cos_view;
+        let right = travel.any_orthonormal_vector();
+        HalfAngle {
+            normal,
+            front_to_back,
+            spacing,
+            right,
+            up: travel.cross(right),
+            light_path: spacing / normal.dot(travel).max(1e-3),
+        }
+    }
 }
 
 /// IEEE half to single (the target's texels).
@@ -163,6 +262,18 @@ fn f16_to_f32(h: u16) -> f32 {
     }
 }
 
+/// A pipeline of the slicer: which entry points draw, and into what.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+enum Pass {
+    /// The slices into the eye's image, blended so.
+    Eye(Blend),
+    /// Half-angle slicing's slices into the light buffer (opacity, by "over" on alpha).
+    Light,
+}
+
+/// The light buffer's format: opacity only, filterable on every device.
+const LIGHT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+
 impl Slicer {
     pub fn new() -> Slicer {
         Slicer::default()
@@ -172,16 +283,17 @@ impl Slicer {
         &mut self,
         ctx: &GpuContext,
         f: &Features,
-        blend: Blend,
+        pass: Pass,
     ) -> &(wgpu::RenderPipeline, wgpu::BindGroupLayout) {
-        self.pipelines.entry((f.clone(), blend)).or_insert_with(|| {
+        self.pipelines.entry((f.clone(), pass)).or_insert_with(|| {
             let src = compose::slices_source(f);
             let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("slices"),
                 source: wgpu::ShaderSource::Wgsl(src.into()),
             });
             let both = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
-            let mut entries = super::shared_layout(f, both, wgpu::ShaderStages::FRAGMENT);
+            let frag = wgpu::ShaderStages::FRAGMENT;
+            let mut entries = super::shared_layout(f, both, frag);
             entries.push(super::layout_entry(
                 6,
                 both,
@@ -191,6 +303,35 @@ impl Slicer {
                     min_binding_size: None,
                 },
             ));
+            let storage = wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            };
+            if let Pass::Eye(_) = pass {
+                if f.has(Feature::PREINT) {
+                    entries.push(super::layout_entry(Feature::PREINT.slot(), frag, storage));
+                }
+                if f.has(Feature::PHASE) {
+                    entries.push(super::layout_entry(Feature::PHASE.slot(), frag, storage));
+                }
+                if f.has(Feature::SHADOWS) {
+                    entries.push(super::layout_entry(
+                        12,
+                        frag,
+                        wgpu::BindingType::Texture {
+                            sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                            view_dimension: wgpu::TextureViewDimension::D2,
+                            multisampled: false,
+                        },
+                    ));
+                    entries.push(super::layout_entry(
+                        13,
+                        frag,
+                        wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    ));
+                }
+            }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("slices"),
                 entries: &entries,
@@ -200,12 +341,31 @@ impl Slicer {
                 bind_group_layouts: &[Some(&bgl)],
                 ..Default::default()
             });
+            let (vs, fs, format, blend) = match pass {
+                Pass::Eye(b) => ("vs_main", "fs_main", target(ctx), b.state()),
+                Pass::Light => {
+                    let over = wgpu::BlendComponent {
+                        src_factor: wgpu::BlendFactor::One,
+                        dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+                        operation: wgpu::BlendOperation::Add,
+                    };
+                    (
+                        "vs_light",
+                        "fs_light",
+                        LIGHT_FORMAT,
+                        wgpu::BlendState {
+                            color: over,
+                            alpha: over,
+                        },
+                    )
+                }
+            };
             let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("slices"),
                 layout: Some(&layout),
                 vertex: wgpu::VertexState {
                     module: &module,
-                    entry_point: Some("vs_main"),
+                    entry_point: Some(vs),
                     compilation_options: Default::default(),
                     buffers: &[Some(wgpu::VertexBufferLayout {
                         array_stride: 12,
@@ -222,14 +382,14 @@ impl Slicer {
                 multisample: wgpu::MultisampleState::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
-                    entry_point: Some("fs_main"),
+                    entry_point: Some(fs),
                     compilation_options: wgpu::PipelineCompilationOptions {
                         constants: &f.pipeline_constants(),
                         ..Default::default()
                     },
                     targets: &[Some(wgpu::ColorTargetState {
-                        format: target(ctx),
-                        blend: Some(blend.state()),
+                        format,
+                        blend: Some(blend),
                         write_mask: wgpu::ColorWrites::ALL,
                     })],
                 }),
@@ -241,6 +401,8 @@ impl Slicer {
     }
 
     /// Renders a prepared scene by slicing (tiled for large images) and reads the image back.
+    /// Single scattering with shadows slices half-angle ([`HalfAngle`]): each slice is drawn
+    /// into the eye's image and then into the light buffer, in turn.
     pub fn render(
         &mut self,
         ctx: &GpuContext,
@@ -250,24 +412,64 @@ impl Slicer {
         height: usize,
     ) -> Result<Image, GpuError> {
         let f = features::slices_features(p)?.with(Feature::HW_FILTER, ctx.exact_filtering);
-        let blend = Blend::of(&f, p);
         let (lo, hi) = scene.value_range();
         let table = super::ClassTable::of(p, lo, hi);
         let f = f.with(Feature::LUT_EVEN, table.even);
+        let view = scene.view();
+        let half_angle = f.has(Feature::SHADOWS).then(|| {
+            let to_light = scene.lights().first().map_or(-view.forward, |l| l.0);
+            HalfAngle::new(view.forward, to_light, scene.step())
+        });
+        let blend = match half_angle {
+            Some(h) if h.front_to_back => Blend::FrontToBack,
+            Some(_) => Blend::BackToFront,
+            None => Blend::of(&f, p),
+        };
         let dev = &ctx.device;
         let up = self.volumes.ensure(ctx, scene, &f)?;
         let lut_buf = super::lut_buffer(ctx, &table, false);
-        let view = scene.view();
-        let tris = slice_triangles(view, scene.half_extents(), scene.step(), blend == Blend::BackToFront);
+        // The projections' colour: the transfer function's at the projected value (normalised
+        // to the table's range on the GPU), as the ray marcher's `classify(acc, 0.0)`.
+        let color_of = |t: f64| scene.value_color(lo + t * (hi - lo));
+        let storage = |label, contents: &[u8]| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
+        let preint = f
+            .has(Feature::PREINT)
+            .then(|| storage("pre-integration", bytemuck::cast_slice(&super::preint_table(p, scene))));
+        let phase = f
+            .has(Feature::PHASE)
+            .then(|| storage("phase", bytemuck::cast_slice(&super::phase_table(p))));
         let mut pixels = vec![[0f64; 4]; width * height];
         let format = target(ctx);
         let texel = format.block_copy_size(None).unwrap_or(8) as usize;
+        // Planes across the view (near to far, or far to near), or across the half-way vector
+        // from the light's side.
+        let (normal, spacing, (tris, ranges)) = match half_angle {
+            Some(h) => (
+                h.normal,
+                h.spacing,
+                planes(h.normal, 0.0, None, scene.half_extents(), h.spacing, false),
+            ),
+            None => {
+                let near = (view.projection == Projection::Perspective).then_some(1e-4);
+                let o = view.forward.dot(view.eye);
+                let btf = blend == Blend::BackToFront;
+                (
+                    view.forward,
+                    scene.step(),
+                    planes(view.forward, o, near, scene.half_extents(), scene.step(), btf),
+                )
+            }
+        };
         let bg = p.background;
         let transparent = p.transparent_background;
-        let (pipeline, bgl) = {
-            let (pl, bgl) = self.pipeline(ctx, &f, blend);
-            (pl.clone(), bgl.clone())
-        };
+        let (pipeline, bgl) = self.pipeline(ctx, &f, Pass::Eye(blend)).clone();
+        let light = half_angle.map(|_| self.pipeline(ctx, &f, Pass::Light).clone());
         let vbuf = (!tris.is_empty()).then(|| {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("slices"),
@@ -275,6 +477,38 @@ impl Slicer {
                 usage: wgpu::BufferUsages::VERTEX,
             })
         });
+        // The light buffer: about two texels a voxel across the box's silhouette.
+        let light_size = (2 * scene.dims().into_iter().max().unwrap_or(64)).clamp(256, 1024) as u32;
+        let light_target = half_angle.map(|_| {
+            dev.create_texture(&wgpu::TextureDescriptor {
+                label: Some("light buffer"),
+                size: wgpu::Extent3d {
+                    width: light_size,
+                    height: light_size,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: LIGHT_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            })
+        });
+        let light_view = light_target
+            .as_ref()
+            .map(|t| t.create_view(&wgpu::TextureViewDescriptor::default()));
+        let light_sampler = half_angle.map(|_| {
+            dev.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("light buffer"),
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                address_mode_u: wgpu::AddressMode::ClampToEdge,
+                address_mode_v: wgpu::AddressMode::ClampToEdge,
+                ..Default::default()
+            })
+        });
+        let radius = scene.half_extents().length().max(1e-12);
         for y0 in (0..height).step_by(MAX_TILE) {
             for x0 in (0..width).step_by(MAX_TILE) {
                 let (tw, th) = ((width - x0).min(MAX_TILE), (height - y0).min(MAX_TILE));
@@ -282,14 +516,12 @@ impl Slicer {
                     value_map: [up.value_map.0, up.value_map.1, 0.0, 0.0],
                     ..super::uniforms::Uniforms::new(scene, p, &table, width, height, x0, y0, tw, th)
                 };
+                let v4 = |v: V3, w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
                 let su = SliceUniforms {
-                    forward_ds: [
-                        view.forward[0] as f32,
-                        view.forward[1] as f32,
-                        view.forward[2] as f32,
-                        scene.step() as f32,
-                    ],
+                    forward_ds: v4(normal, spacing),
                     tile: [x0 as f32, y0 as f32, tw as f32, th as f32],
+                    light_right: half_angle.map_or([0.0; 4], |h| v4(h.right, 1.0 / radius)),
+                    light_up: half_angle.map_or([0.0; 4], |h| v4(h.up, h.light_path)),
                 };
                 let ubuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("uniforms"),
@@ -313,12 +545,37 @@ impl Slicer {
                     binding: 6,
                     resource: sbuf.as_entire_binding(),
                 });
+                let light_bind = light.as_ref().map(|(_, lbgl)| {
+                    dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("slices, light"),
+                        layout: lbgl,
+                        entries: &entries,
+                    })
+                });
+                for (slot, buffer) in [(Feature::PREINT.slot(), &preint), (Feature::PHASE.slot(), &phase)] {
+                    if let Some(b) = buffer {
+                        entries.push(wgpu::BindGroupEntry {
+                            binding: slot,
+                            resource: b.as_entire_binding(),
+                        });
+                    }
+                }
+                if let (Some(v), Some(s)) = (&light_view, &light_sampler) {
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: 12,
+                        resource: wgpu::BindingResource::TextureView(v),
+                    });
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: 13,
+                        resource: wgpu::BindingResource::Sampler(s),
+                    });
+                }
                 let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("slices"),
                     layout: &bgl,
                     entries: &entries,
                 });
-                let target = dev.create_texture(&wgpu::TextureDescriptor {
+                let target_tex = dev.create_texture(&wgpu::TextureDescriptor {
                     label: Some("slices target"),
                     size: wgpu::Extent3d {
                         width: tw as u32,
@@ -332,7 +589,7 @@ impl Slicer {
                     usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
                     view_formats: &[],
                 });
-                let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
+                let target_view = target_tex.create_view(&wgpu::TextureViewDescriptor::default());
                 let row = (tw * texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize);
                 let staging = dev.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("readback"),
@@ -341,15 +598,15 @@ impl Slicer {
                     mapped_at_creation: false,
                 });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("slices") });
-                {
-                    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                let pass = |enc: &mut wgpu::CommandEncoder, view: &wgpu::TextureView, clear: Option<wgpu::Color>| {
+                    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                         label: Some("slices"),
                         color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                            view: &target_view,
+                            view,
                             depth_slice: None,
                             resolve_target: None,
                             ops: wgpu::Operations {
-                                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                                load: clear.map_or(wgpu::LoadOp::Load, wgpu::LoadOp::Clear),
                                 store: wgpu::StoreOp::Store,
                             },
                         })],
@@ -357,16 +614,41 @@ impl Slicer {
                         timestamp_writes: None,
                         occlusion_query_set: None,
                         multiview_mask: None,
-                    });
-                    if let Some(vb) = &vbuf {
-                        pass.set_pipeline(&pipeline);
-                        pass.set_bind_group(0, &bind, &[]);
-                        pass.set_vertex_buffer(0, vb.slice(..));
-                        pass.draw(0..tris.len() as u32, 0..1);
+                    })
+                    .forget_lifetime()
+                };
+                match (&vbuf, &light, &light_bind, &light_view) {
+                    (Some(vb), Some((lpipe, _)), Some(lbind), Some(lview)) => {
+                        // Each slice into the eye's image (lit by the light buffer so far), then
+                        // into the light buffer; both cleared first.
+                        drop(pass(&mut enc, lview, Some(wgpu::Color::TRANSPARENT)));
+                        drop(pass(&mut enc, &target_view, Some(blend.clear())));
+                        for r in &ranges {
+                            let mut e = pass(&mut enc, &target_view, None);
+                            e.set_pipeline(&pipeline);
+                            e.set_bind_group(0, &bind, &[]);
+                            e.set_vertex_buffer(0, vb.slice(..));
+                            e.draw(r.clone(), 0..1);
+                            drop(e);
+                            let mut l = pass(&mut enc, lview, None);
+                            l.set_pipeline(lpipe);
+                            l.set_bind_group(0, lbind, &[]);
+                            l.set_vertex_buffer(0, vb.slice(..));
+                            l.draw(r.clone(), 0..1);
+                        }
+                    }
+                    _ => {
+                        let mut e = pass(&mut enc, &target_view, Some(blend.clear()));
+                        if let Some(vb) = &vbuf {
+                            e.set_pipeline(&pipeline);
+                            e.set_bind_group(0, &bind, &[]);
+                            e.set_vertex_buffer(0, vb.slice(..));
+                            e.draw(0..tris.len() as u32, 0..1);
+                        }
                     }
                 }
                 enc.copy_texture_to_buffer(
-                    target.as_image_copy(),
+                    target_tex.as_image_copy(),
                     wgpu::TexelCopyBufferInfo {
                         buffer: &staging,
                         layout: wgpu::TexelCopyBufferLayout {
@@ -400,7 +682,7 @@ impl Slicer {
                                     f16_to_f32(u16::from_le_bytes([b[0], b[1]])) as f64
                                 }
                             });
-                            pixels[(x0 + x) + width * (y0 + y)] = finish(blend, q, bg, transparent);
+                            pixels[(x0 + x) + width * (y0 + y)] = finish(blend, q, bg, transparent, &color_of);
                         }
                     }
                 }
@@ -411,8 +693,21 @@ impl Slicer {
     }
 }
 
-/// The accumulated target texel over the background, as the ray marcher's `finish`.
-fn finish(blend: Blend, q: [f64; 4], bg: [f64; 3], transparent: bool) -> [f64; 4] {
+/// The accumulated target texel over the background, as the ray marcher's `finish`; a
+/// projection's value (normalised) takes the colour `color_of` gives it.
+fn finish(blend: Blend, q: [f64; 4], bg: [f64; 3], transparent: bool, color_of: &dyn Fn(f64) -> [f64; 3]) -> [f64; 4] {
+    if matches!(blend, Blend::Max | Blend::Min | Blend::Average) {
+        if !(q[3] > 0.0) {
+            return if transparent {
+                [0.0; 4]
+            } else {
+                [bg[0], bg[1], bg[2], 1.0]
+            };
+        }
+        let t = if blend == Blend::Average { q[0] / q[3] } else { q[0] };
+        let c = color_of(t.clamp(0.0, 1.0)).map(|x| x.max(0.0));
+        return [c[0], c[1], c[2], 1.0];
+    }
     let a = q[3].clamp(0.0, 1.0);
     let c = [q[0].max(0.0), q[1].max(0.0), q[2].max(0.0)];
     match blend {

@@ -271,6 +271,12 @@ impl Scene {
         self.grads.as_ref()
     }
 
+    /// The transfer function's colour at value `v` (a projection's colour, as MIP, MinIP and
+    /// the average show it).
+    pub fn value_color(&self, v: f64) -> [f64; 3] {
+        self.classify_color(v)
+    }
+
     pub fn gradient_normaliser(&self) -> f64 {
         self.gnorm
     }

@@ -163,3 +163,94 @@ fn slicing_orders_agree_and_tiles_join() {
         }
     }
 }
+
+/// Half-angle slicing (Kniss et al. 2003) against the reference's shadow rays: for a light
+/// behind the viewer (slices composited front to back) and one shining toward the eye (back to
+/// front), the slicer's shadows are the reference's. The oracle: the reference's image with
+/// shadows; the slicer's error against it must be a small part of what the shadows change
+/// (the reference with shadows against without), so that an image without shadows, or with the
+/// light buffer read at the wrong place or time, fails.
+#[test]
+fn half_angle_slicing_casts_the_reference_shadows() {
+    let Some(ctx) = device() else { return };
+    let v = open("synth:tissue-bone:32");
+    let (w, h) = (40, 40);
+    let mut sl = volstudio::gpu::slicer::Slicer::new();
+    for (direction, case) in [
+        ([0.6, 0.5, 0.8], "light behind the viewer"),
+        ([-0.9, 0.3, -0.2], "light toward the viewer"),
+    ] {
+        let mut p = RenderParams::default();
+        p.camera.distance = 5.0;
+        p.camera.azimuth_deg = 30.0;
+        p.camera.elevation_deg = 20.0;
+        p.background = [0.1, 0.1, 0.1];
+        p.optics.model = OpticalModel::SingleScatteringShadows;
+        p.optics.albedo = 0.9;
+        p.quality.step_voxels = 0.5;
+        p.shading.lights = vec![Light {
+            headlight: false,
+            direction,
+            color: [1.0; 3],
+            intensity: 1.0,
+        }];
+        let scene = Scene::new(&v, 0, &p, w, h);
+        let eye_to_light = {
+            let l = scene.lights()[0].0;
+            (0..3).map(|k| l[k] * scene.view().forward[k]).sum::<f64>()
+        };
+        let sliced = sl.render(&ctx, &scene, &p, w, h).unwrap();
+        let reference = cpu_render(&v, 0, &p, w, h);
+        let mut unshadowed = p.clone();
+        unshadowed.optics.model = OpticalModel::SingleScattering;
+        let lit = cpu_render(&v, 0, &unshadowed, w, h);
+        let (err, signal) = (compare(&sliced, &reference), compare(&lit, &reference));
+        eprintln!(
+            "half-angle slicing, {case} (forward·to-light {eye_to_light:.2}): error mean {:.2e} p99 {:.2e}; shadows change the image by mean {:.2e} p99 {:.2e}",
+            err.mean_abs, err.p99, signal.mean_abs, signal.p99
+        );
+        assert!(sliced.is_finite(), "{case}: NaN from the slicer");
+        assert!(
+            signal.mean_abs > 5e-3,
+            "{case}: the scene shows no shadows to test ({signal:?})"
+        );
+        // The light buffer is bilinear at two texels a voxel and stands for the opacity up to the
+        // slab before a sample, where the reference's shadow ray starts a step past it at twice
+        // the step: a difference of a few percent of the shadows' effect (measured 0.1–0.2).
+        assert!(
+            err.mean_abs < 0.3 * signal.mean_abs,
+            "{case}: half-angle shadows off by mean {:.2e} against a shadow signal of {:.2e}",
+            err.mean_abs,
+            signal.mean_abs
+        );
+    }
+}
+
+/// The slicer refuses by name what it cannot draw: multiple scattering, and shadows of more
+/// than one light (half-angle slicing follows one light's direction).
+#[test]
+fn the_slicer_names_what_it_refuses() {
+    let mut p = RenderParams::default();
+    p.optics.model = OpticalModel::MultipleScattering;
+    let e = features::slices_features(&p).unwrap_err().to_string();
+    assert!(e.contains("multiple scattering"), "{e}");
+    p.optics.model = OpticalModel::SingleScatteringShadows;
+    assert!(features::slices_features(&p).is_ok());
+    p.shading.lights.push(p.shading.lights[0].clone());
+    let e = features::slices_features(&p).unwrap_err().to_string();
+    assert!(e.contains("one light"), "{e}");
+    for model in [
+        OpticalModel::Mip,
+        OpticalModel::Minip,
+        OpticalModel::Average,
+        OpticalModel::Isosurface,
+        OpticalModel::SingleScattering,
+    ] {
+        let mut p = RenderParams::default();
+        p.optics.model = model;
+        assert!(features::slices_features(&p).is_ok(), "{model:?}");
+    }
+    let mut p = RenderParams::default();
+    p.optics.classification = Classification::PreIntegrated;
+    assert!(features::slices_features(&p).is_ok());
+}
