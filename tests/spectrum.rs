@@ -338,7 +338,10 @@ fn sphere_distance_field_converges_at_second_order() {
             "errors should fall about 4× per halving of h: {errs:?}"
         );
     }
-    assert!(errs[2].0 < 0.01 && errs[2].1 < 0.01 && errs[2].2 < 0.01, "{errs:?}");
+    eprintln!("sphere distance field, relative errors (A, V, G) on 17³, 33³, 65³: {errs:?}");
+    // The PL interpolant's error on 65³ (h = 1/32), measured: A 1.02e-3, V 1.93e-3, G 9.6e-5;
+    // bounded at 1.5× those (a first-order method is ~30× off there).
+    assert!(errs[2].0 < 1.5e-3 && errs[2].1 < 3e-3 && errs[2].2 < 1.5e-4, "{errs:?}");
 }
 
 #[test]
@@ -368,17 +371,24 @@ fn radial2_equals_marching_tetrahedra_and_converges_at_second_order() {
     let v = open("synth:radial2:129");
     let s = compute(&v, 0, &params(1, Some((0.25, 0.25)), false), &Control::default()).unwrap();
     let (w, pi) = (0.25f64, std::f64::consts::PI);
-    assert_close(s.area[0], 4.0 * pi * w, 0.01 * 4.0 * pi * w, "A = 4πw");
+    eprintln!(
+        "radial2 at 129³, w = 0.25: relative errors A {:.3e}, V {:.3e}, G {:.3e}",
+        s.area[0] / (4.0 * pi * w) - 1.0,
+        s.volume_below[0] / (4.0 / 3.0 * pi * w.powf(1.5)) - 1.0,
+        s.gradient_integral[0] / (8.0 * pi * w.powf(1.5)) - 1.0
+    );
+    // Measured on 129³: A −4.1e-4, V −7.3e-4, G −7.2e-4 (relative); bounded at about 1.5×.
+    assert_close(s.area[0], 4.0 * pi * w, 6e-4 * 4.0 * pi * w, "A = 4πw");
     assert_close(
         s.volume_below[0],
         4.0 / 3.0 * pi * w.powf(1.5),
-        0.01 * 4.0 / 3.0 * pi * w.powf(1.5),
+        1.1e-3 * 4.0 / 3.0 * pi * w.powf(1.5),
         "V = (4/3)π w^{3/2}",
     );
     assert_close(
         s.gradient_integral[0],
         8.0 * pi * w.powf(1.5),
-        0.01 * 8.0 * pi * w.powf(1.5),
+        1.1e-3 * 8.0 * pi * w.powf(1.5),
         "G = 8π w^{3/2}",
     );
 }

@@ -23,6 +23,16 @@ impl Scene {
         // Per voxel as a neighbour: its unit gradient, normalised magnitude, and the factors of
         // `il::halo_neighbour` that do not depend on the offset, (1 − n·V)^k_hse · |∇f|
         // (0 where |∇f| = 0, which contributes nothing).
+        //
+        // The weight |∇f_n| is ours, not in SPEC §6.1's h_n. SPEC calls h_n "the maximum
+        // potential halo contribution of neighbour n" and halos darken the space "just around
+        // strong features": h_n depends on the neighbour's gradient direction alone, so without
+        // a measure of how strong the neighbour is, every voxel with any gradient at all (noise
+        // in a homogeneous region, a CT's soft tissue) would contribute its full potential and
+        // halos would cover the whole volume. Weighted by the normalised magnitude, h_n is that
+        // potential realised in proportion to the feature's strength: at the strongest
+        // boundary (|∇f_n| = 1) it is SPEC's h_n exactly, and SPEC's oracle (one neighbour at
+        // distance 1 pointing at P_i, ⟂ V, |∇f(P_i)| = 0 ⇒ h_i = 1) holds there.
         let unit: Vec<(V3, f64, f64)> = g
             .data
             .par_iter()

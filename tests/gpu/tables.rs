@@ -23,6 +23,12 @@ fn the_texture_filter_is_used_only_where_exact_and_matches_the_shaders_own() {
         );
     }
     if !ctx.exact_filtering {
+        // CI's lavapipe filters exactly (f32 weights): there the comparison must run.
+        assert!(
+            std::env::var_os("CI").is_none() || forced,
+            "CI is set but {} does not filter exactly: the texture-filter comparison cannot run",
+            ctx.adapter_info.name
+        );
         eprintln!("SKIPPED the comparison: this device reconstructs in the shader only");
         return;
     }
@@ -460,4 +466,44 @@ fn skipping_empty_bricks_changes_no_pixel() {
         }
     }
     assert!(count >= 40, "only {count} variants skip");
+}
+
+#[test]
+fn an_all_zero_transfer_function_leaves_every_brick_empty_and_the_background() {
+    // SPEC §11.4: rays through a volume whose transfer function is zero everywhere touch no
+    // samples. Every brick is empty (so the ray marcher's skip loop steps from brick to brick
+    // without one sample), and the image is the background exactly; one opaque entry anywhere
+    // in the data's range makes some brick occupied again.
+    let Some(ctx) = device() else { return };
+    let v = open("synth:tissue-bone:40");
+    let mut p = RenderParams::default();
+    p.transfer.one_d.opacity = vec![volstudio::transfer::OpacityPoint::new(0.0, 0.0)];
+    p.background = [0.2, 0.3, 0.4];
+    let scene = Scene::new(&v, 0, &p, 24, 24);
+    let (lo, hi) = scene.value_range();
+    let grid = volstudio::gpu::skip_bricks(&scene);
+    let occupied = |p: &RenderParams| {
+        let table = volstudio::transfer::lut::ClassTable::of(p, lo, hi);
+        volstudio::gpu::occupancy(&grid, &table.entries, lo, hi)
+            .iter()
+            .filter(|&&o| o != 0)
+            .count()
+    };
+    assert_eq!(occupied(&p), 0, "a zero transfer function left bricks occupied");
+    assert!(volstudio::gpu::skip_applies(&Features::of(&p).unwrap()));
+    let img = RayMarcher::new().render(&ctx, &scene, &p, 24, 24).unwrap();
+    assert!(
+        img.pixels
+            .iter()
+            .all(|q| (0..3).all(|k| (q[k] - p.background[k]).abs() < 1e-7)),
+        "not the background: {:?}",
+        img.pixels[12 + 24 * 12]
+    );
+    let mut q = p.clone();
+    q.transfer.one_d.opacity = vec![
+        volstudio::transfer::OpacityPoint::new(lo + 0.6 * (hi - lo), 0.0),
+        volstudio::transfer::OpacityPoint::new(lo + 0.7 * (hi - lo), 0.5),
+        volstudio::transfer::OpacityPoint::new(lo + 0.8 * (hi - lo), 0.0),
+    ];
+    assert!(occupied(&q) > 0, "an opaque range occupies no brick");
 }

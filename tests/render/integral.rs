@@ -165,6 +165,10 @@ fn the_renderers_optical_integral_converges_at_second_order() {
         centre(&render(&v, 0, p, 3, 3))[0] - exact
     };
     let (e1, e2) = (err(1.0, &mut p), err(0.25, &mut p));
+    // The midpoint rule's error, (h²/24)∫(c·τ·T)'' in SPEC §4.4's units: 1.100e-3 at N = 8 there,
+    // so about 1.1e-3·(8/32)² = 6.9e-5 at step 1 (N = 32 segments of s) and 4.3e-6 at 0.25.
+    eprintln!("midpoint rule through the renderer: error {e1:.3e} at step 1, {e2:.3e} at step 0.25");
+    assert!(e1.abs() < 1e-4 && e2.abs() < 7e-6, "errors {e1:e}, {e2:e}");
     let order = (e1.abs() / e2.abs()).log2() / 2.0;
     assert_close(
         order,
@@ -298,13 +302,17 @@ fn preintegrated_segments_take_the_opacity_modulating_terms_too() {
 
 #[test]
 fn the_halo_field_is_the_sum_of_spec_neighbour_terms() {
-    // SPEC §6.1 evaluated directly at every voxel (the oracle `il::halo_neighbour`, checked
-    // against closed forms in the optics tests), against the scene's field, for exponents
+    // SPEC §6.1 evaluated directly at every voxel, independently of the renderer's code: central
+    // differences of the scene's values (one-sided at the faces, SPEC §8.3) for the gradients,
+    // normalised by a normaliser the test sets, and h_n written out from SPEC, for exponents
     // including 0 (where a neighbour pointing away still counts) and an anisotropic grid.
-    use volstudio::optics::illustration as il;
+    // Each h_n is weighted by its neighbour's normalised |∇f|, as src/render/halo.rs argues
+    // (SPEC's h_n is a neighbour's *potential* contribution, and halos surround strong
+    // features); distances are in units of the x spacing.
     use volstudio::render::scene::Scene;
     let mut v = open("synth:tissue-bone:14");
     v.spacing = [v.spacing[0], v.spacing[1] * 1.5, v.spacing[2]];
+    let pow = |x: f64, e: f64| if e == 0.0 { 1.0 } else { x.max(0.0).powf(e) };
     for (k_hpe, k_hse, radius) in [(1.0, 2.0, 2), (0.0, 2.0, 1), (2.5, 0.0, 3)] {
         let mut p = RenderParams::default();
         p.illustration.halos = true;
@@ -313,21 +321,34 @@ fn the_halo_field_is_the_sum_of_spec_neighbour_terms() {
         p.illustration.halo_radius_voxels = radius;
         p.camera.azimuth_deg = 20.0;
         p.camera.elevation_deg = 35.0;
+        let probe = Scene::new(&v, 0, &p, 8, 8);
+        let [nx, ny, nz] = probe.dims();
+        let vw = probe.voxel_world();
+        let f = probe.values();
+        let at = |x: usize, y: usize, z: usize| f[x + nx * (y + ny * z)] as f64;
+        let grad = |x: usize, y: usize, z: usize| -> [f64; 3] {
+            let c = [x, y, z];
+            let n = [nx, ny, nz];
+            std::array::from_fn(|k| {
+                let (mut a, mut b) = (c, c);
+                if c[k] > 0 {
+                    a[k] -= 1;
+                }
+                if c[k] + 1 < n[k] {
+                    b[k] += 1;
+                }
+                (at(b[0], b[1], b[2]) - at(a[0], a[1], a[2])) / ((b[k] - a[k]) as f64 * vw[k])
+            })
+        };
+        let grads: Vec<[f64; 3]> = (0..nx * ny * nz)
+            .map(|i| grad(i % nx, (i / nx) % ny, i / (nx * ny)))
+            .collect();
+        let norm = |g: &[f64; 3]| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let g_max = grads.iter().map(norm).fold(0.0, f64::max);
+        p.illustration.gradient_normaliser = Some(g_max);
         let s = Scene::new(&v, 0, &p, 8, 8);
         let field = s.halo().expect("halos on");
-        let g = s.gradients().unwrap();
-        let [nx, ny, nz] = s.dims();
-        let vw = s.voxel_world();
         let view = s.view().forward.map(|c| -c);
-        let unit = |j: usize| {
-            let q = g.data[j].map(|c| c as f64);
-            let m = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();
-            if m > 0.0 {
-                (q.map(|c| c / m), (m / s.gradient_normaliser()).clamp(0.0, 1.0))
-            } else {
-                ([0.0; 3], 0.0)
-            }
-        };
         let r = radius as isize;
         let mut worst = 0.0f64;
         for z in 0..nz as isize {
@@ -338,23 +359,45 @@ fn the_halo_field_is_the_sum_of_spec_neighbour_terms() {
                         for dy in -r..=r {
                             for dx in -r..=r {
                                 let (a, b, c) = (x + dx, y + dy, z + dz);
-                                if a < 0 || b < 0 || c < 0 || a >= nx as isize || b >= ny as isize || c >= nz as isize {
+                                if (dx, dy, dz) == (0, 0, 0)
+                                    || a < 0
+                                    || b < 0
+                                    || c < 0
+                                    || a >= nx as isize
+                                    || b >= ny as isize
+                                    || c >= nz as isize
+                                {
                                     continue;
                                 }
-                                let (n, gm) = unit(a as usize + nx * (b as usize + ny * c as usize));
-                                let d = [-(dx as f64) * vw[0], -(dy as f64) * vw[1], -(dz as f64) * vw[2]];
-                                sum += il::halo_neighbour(n.into(), d.into(), view, k_hpe, k_hse) * gm;
+                                let g = grads[a as usize + nx * (b as usize + ny * c as usize)];
+                                let m = norm(&g);
+                                if m == 0.0 {
+                                    continue;
+                                }
+                                let n = g.map(|q| q / m);
+                                // P_i − P_n in units of the x spacing.
+                                let d = [-(dx as f64) * vw[0], -(dy as f64) * vw[1], -(dz as f64) * vw[2]]
+                                    .map(|q| q / vw[0]);
+                                let dist = norm(&d);
+                                let toward = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) / dist;
+                                let facing = n[0] * view[0] + n[1] * view[1] + n[2] * view[2];
+                                let h_n =
+                                    pow(toward.clamp(0.0, 1.0), k_hpe) * pow((1.0 - facing).clamp(0.0, 1.0), k_hse);
+                                sum += h_n * (m / g_max) / (dist * dist);
                             }
                         }
                     }
                     let i = x as usize + nx * (y as usize + ny * z as usize);
-                    let want = il::halo(sum * vw[0] * vw[0], unit(i).1);
+                    let want = sum * (1.0 - norm(&grads[i]) / g_max);
                     worst = worst.max((field[i] as f64 - want).abs() / want.abs().max(1e-3));
                 }
             }
         }
+        // The renderer keeps ∇f in f32: a difference of neighbouring values near 1 that differ by
+        // 1e-3 keeps 1e-4 of its relative precision (measured worst 2.7e-4 here). A missing or
+        // extra factor (the |∇f_n| weight, an exponent, the 1/|d|²) is off by 10⁻¹ or more.
         assert!(
-            worst < 1e-5,
+            worst < 1e-3,
             "k_hpe {k_hpe}, k_hse {k_hse}, radius {radius}: the field is off by {worst:.2e} (relative)"
         );
         assert!(field.iter().any(|&h| h > 0.01), "a visible halo somewhere");
