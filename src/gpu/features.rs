@@ -387,11 +387,6 @@ pub fn slices_features(p: &RenderParams) -> Result<Features, Unsupported> {
     if f.has(Feature::SHADOWS) && p.shading.lights.len() > 1 {
         return Err(Unsupported(format!("the slicing renderer shadows one light by half-angle slicing; this preset has {} lights (use --renderer gpu or cpu, or one light)", p.shading.lights.len())));
     }
-    if f.has(Feature::GASEOUS) {
-        return Err(Unsupported(
-            "the slicing renderer does not support Blinn's gaseous shading (use --renderer gpu or cpu)".into(),
-        ));
-    }
     Ok(f)
 }
 

@@ -254,3 +254,23 @@ fn the_slicer_names_what_it_refuses() {
     p.optics.classification = Classification::PreIntegrated;
     assert!(features::slices_features(&p).is_ok());
 }
+
+/// Every shipped preset but multiple scattering renders sliced (the issue found 9 of 28 refused).
+#[test]
+fn every_shipped_preset_but_multiple_scattering_slices() {
+    let mut refused = Vec::new();
+    for entry in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/presets")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json") {
+            let p = Preset::load(&path).unwrap().preset.params;
+            if features::slices_features(&p).is_err() {
+                refused.push(path.file_stem().unwrap().to_string_lossy().into_owned());
+            }
+        }
+    }
+    assert_eq!(
+        refused,
+        ["optics-multiple-scattering"],
+        "refused by the slicer: {refused:?}"
+    );
+}
