@@ -46,6 +46,11 @@ pub struct BenchArgs {
     /// report the PSNR of the timed renderer's image against it (speed and accuracy side by side).
     #[arg(long)]
     pub accuracy: bool,
+    /// Write the first frame (the preset's own view) here as raw little-endian f32 RGBA, top row
+    /// first, width × height × 4 values: the image whose accuracy a benchmark measures, with no
+    /// 8-bit rounding (benches/vtk_compare.py reads it).
+    #[arg(long, value_name = "FILE.f32")]
+    pub image: Option<std::path::PathBuf>,
 }
 
 fn feature_cost(
@@ -301,6 +306,15 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
                 times.push(t.elapsed().as_secs_f64());
             }
         }
+    }
+    if let (Some(path), Some(img)) = (&a.image, &first_image) {
+        let bytes: Vec<u8> = img
+            .pixels
+            .iter()
+            .flat_map(|q| q.iter().flat_map(|&c| (c as f32).to_le_bytes()))
+            .collect();
+        crate::atomic_write::write_atomic(path, |w| w.write_all(&bytes))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     let med = median(&mut times);
     // GPU time from timestamp queries where the device has them (the ray marcher).
