@@ -52,13 +52,19 @@ fn march(gid: vec3<u32>) {
     }
     let idx = gid.x + gid.y * tw;
     let tt = intersect_box(o, d);
+    // The stretch the crop box and clip planes keep; the distance colour's d_v stays the
+    // fraction of the whole box (tt).
+    var tc = tt;
+// #if CLIP
+    tc = clip_ray(o, d, tt);
+// #endif
 // #if MODEL_PATH
     // Sums over this pass's samples, added to the earlier passes'.
     var sum = vec4<f32>(0.0);
     let first = u32(opaque(u.path.z));
     let count = u32(opaque(u.path.w));
     for (var s = first; s < first + count; s++) {
-        if (!(tt.y > tt.x)) {
+        if (!(tc.y > tc.x)) {
             // Outside the box: the background, as an escaped path.
             if (opaque(u.background.w) < 0.5) {
                 sum += vec4<f32>(u.background.rgb, 0.0);
@@ -66,7 +72,7 @@ fn march(gid: vec3<u32>) {
             continue;
         }
         var state = pcg_hash(u32(px) + 65536u * u32(py) + pcg_hash(s * 2654435769u + 1u));
-        sum += trace_path(o + d * tt.x, d, tt.y - tt.x, &state);
+        sum += trace_path(o + d * tc.x, d, tc.y - tc.x, &state);
     }
     if (first == 0u) {
         out_pixels[idx] = sum;
@@ -75,12 +81,12 @@ fn march(gid: vec3<u32>) {
     }
     return;
 // #endif
-    if (!(tt.y > tt.x)) {
+    if (!(tc.y > tc.x)) {
         out_pixels[idx] = finish(vec3<f32>(0.0), 0.0);
         return;
     }
-    let t0 = tt.x;
-    let t1 = tt.y;
+    let t0 = tc.x;
+    let t1 = tc.y;
     let ds = u.half_ds.w;
     var jitter = 0.0;
 // #if JITTER
@@ -220,7 +226,7 @@ fn march(gid: vec3<u32>) {
         let seg = sg.y;
         let tm = t + sample_fraction(i, sg, t1) * seg;
         let x = o + d * tm;
-        let dv = clamp((tm - t0) / max(len, 1e-30), 0.0, 1.0);
+        let dv = clamp((tm - tt.x) / max(tt.y - tt.x, 1e-30), 0.0, 1.0);
 // #if PREINT
         // A segment's end is the next one's start, so each value is read once (as the CPU
         // reference's `prev_value`): one read a segment beside the gradient's, not two (pre-integrated

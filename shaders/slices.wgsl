@@ -73,8 +73,14 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     let along = su.forward_ds.w / max(abs(dot(d, su.forward_ds.xyz)), 1e-6);
     let tp = dot(x - o, d);
     var t = tp;
-    let tt = intersect_box(o, d);
-    let len = max(tt.y - tt.x, 1e-30);
+    // The ray's stretch the crop box and clip planes keep (tt), and the whole box's (for the
+    // distance colour's d_v).
+    let tbox = intersect_box(o, d);
+    var tt = tbox;
+// #if CLIP
+    tt = clip_ray(o, d, tbox);
+// #endif
+    let len = max(tbox.y - tbox.x, 1e-30);
     // Whether the planes before and after this one cut the ray inside the box (jitter moves the
     // samples, not the planes). A plane that cuts it within `eps` of a face stands for nothing and
     // its neighbour reaches to the face instead: the rasteriser may or may not make a fragment of
@@ -97,7 +103,7 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     t = max(ta, tt.x) + f32(h >> 8u) / 16777216.0 * seg;
 // #endif
     let xs = o + d * t;
-    let dv = clamp((t - tt.x) / len, 0.0, 1.0);
+    let dv = clamp((t - tbox.x) / len, 0.0, 1.0);
 // #if MODEL_PROJECTION
     // MIP, MinIP and average: the value where the transfer function makes it visible, normalised
     // to the table's range, for the blender's Max, Min or sum (alpha: visible, or the count);
@@ -163,7 +169,7 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     let sa = max(ta, tt.x);
     let sb = min(tb, tt.y);
     let tm = 0.5 * (sa + sb);
-    var s = shade_segment(o + d * tm, d, clamp((tm - tt.x) / len, 0.0, 1.0), seg * u.voxel_runit.w, value_at(o + d * sa), value_at(o + d * sb));
+    var s = shade_segment(o + d * tm, d, clamp((tm - tbox.x) / len, 0.0, 1.0), seg * u.voxel_runit.w, value_at(o + d * sa), value_at(o + d * sb));
 // #else
     var s = shade_sample(xs, d, dv, seg * u.voxel_runit.w);
 // #endif
@@ -217,9 +223,12 @@ fn fs_light(i: LightOut) -> @location(0) vec4<f32> {
 // #if TF2D
     let vg = value_and_gradient(y);
     let g = clamp(length(vg.xyz) / u.lut_range.z, 0.0, 1.0);
-    let a = opacity_correct(classify(vg.w, g).a, r);
+    var a = opacity_correct(classify(vg.w, g).a, r);
 // #else
-    let a = opacity_correct(classify(value_at(y), 0.0).a, r);
+    var a = opacity_correct(classify(value_at(y), 0.0).a, r);
+// #endif
+// #if CLIP
+    a = select(0.0, a, clip_inside(y));
 // #endif
     return vec4<f32>(0.0, 0.0, 0.0, a);
 }

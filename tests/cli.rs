@@ -404,3 +404,58 @@ fn tf_suggest_writes_a_preset_with_a_tent_per_boundary_and_fit_tf_rescales() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("fitted from 0…1.000 to -1000…"), "{err}");
 }
+
+#[test]
+fn crop_and_clip_flags_are_the_preset_fields_and_bad_ones_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    let base = ["render", "synth:tissue-bone:24", "--renderer", "cpu", "--size", "24x24"];
+    let flags = [
+        &base[..],
+        &[
+            "--out",
+            a.to_str().unwrap(),
+            "--crop",
+            "0,1,0,0.5,0.2,1",
+            "--clip",
+            "1,0,0,-0.2",
+        ],
+    ]
+    .concat();
+    let o = volstudio(&flags);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let set = [
+        &base[..],
+        &[
+            "--out",
+            b.to_str().unwrap(),
+            "--set",
+            "clip.crop=[[0,1],[0,0.5],[0.2,1]]",
+            "--set",
+            r#"clip.planes=[{"normal":[1,0,0],"offset":-0.2}]"#,
+        ],
+    ]
+    .concat();
+    let o = volstudio(&set);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pixels = |p: &std::path::Path| image::open(p).unwrap().to_rgba8().into_raw();
+    assert_eq!(pixels(&a), pixels(&b), "--crop/--clip and --set clip.… differ");
+    let uncut = dir.path().join("c.png");
+    assert!(volstudio(&[&base[..], &["--out", uncut.to_str().unwrap()]].concat())
+        .status
+        .success());
+    assert_ne!(pixels(&a), pixels(&uncut), "the crop cut nothing");
+    for (args, says) in [
+        (vec!["--crop", "0.6,0.2,0,1,0,1"], "lower end last"),
+        (vec!["--crop", "0,1,0,1"], "expected 6 numbers"),
+        (vec!["--crop", "0,1.5,0,1,0,1"], "must lie in [0, 1]"),
+        (vec!["--clip", "0,0,0,0.5"], "must not be zero"),
+        (vec!["--clip", "1,x,0,0"], "expected 4 numbers"),
+        (vec!["--set", "clip.crop=[[0.7,0.1],[0,1],[0,1]]"], "clip.crop.0"),
+    ] {
+        let o = volstudio(&[&base[..], &["--out", a.to_str().unwrap()], &args[..]].concat());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

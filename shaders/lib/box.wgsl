@@ -20,3 +20,43 @@ fn intersect_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(t0, t1);
 }
 
+
+// #if CLIP
+// The crop box and clip planes (`ClipRegion` in src/render/camera.rs): the part of the ray's
+// stretch tt inside the box that they keep (empty where y ≤ x), and whether they keep a point.
+// The six planes are always looped over (an unused one keeps everything), so that no loop
+// bound comes from the uniforms.
+fn clip_ray(o: vec3<f32>, d: vec3<f32>, tt: vec2<f32>) -> vec2<f32> {
+    let inv = 1.0 / select(d, vec3<f32>(1e-30), abs(d) < vec3<f32>(1e-30));
+    let p = (u.clip_lo.xyz - o) * inv;
+    let q = (u.clip_hi.xyz - o) * inv;
+    let mn = min(p, q);
+    let mx = max(p, q);
+    var a = max(tt.x, max(max(mn.x, mn.y), mn.z));
+    var b = min(tt.y, min(min(mx.x, mx.y), mx.z));
+    for (var i = 0u; i < 6u; i++) {
+        let pl = u.clip_planes[i];
+        let nd = dot(pl.xyz, d);
+        let no = dot(pl.xyz, o);
+        if (abs(nd) < 1e-30) {
+            if (no < pl.w) {
+                b = a - 1.0;
+            }
+        } else if (nd > 0.0) {
+            a = max(a, (pl.w - no) / nd);
+        } else {
+            b = min(b, (pl.w - no) / nd);
+        }
+    }
+    return vec2<f32>(a, b);
+}
+
+fn clip_inside(x: vec3<f32>) -> bool {
+    var inside = all(x >= u.clip_lo.xyz) && all(x <= u.clip_hi.xyz);
+    for (var i = 0u; i < 6u; i++) {
+        let pl = u.clip_planes[i];
+        inside = inside && dot(pl.xyz, x) >= pl.w;
+    }
+    return inside;
+}
+// #endif

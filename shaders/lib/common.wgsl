@@ -48,6 +48,10 @@ struct Uniforms {
     path: vec4<f32>,
     // x: the stride of the workgroup rows' order (`row_stride`), y: the rows of workgroups.
     rows: vec4<f32>,
+    // the crop box (world frame), and the clip planes: unit normal, offset (kept: n·x ≥ offset)
+    clip_lo: vec4<f32>,
+    clip_hi: vec4<f32>,
+    clip_planes: array<vec4<f32>, 6>,
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;

@@ -51,7 +51,11 @@ fn ratio_tracking(x: vec3<f32>, l: vec3<f32>, state: ptr<function, u32>) -> f32 
         if (t >= tt.y || tr < 1e-6) {
             return tr;
         }
-        tr *= 1.0 - extinction_of(classify(value_at(x + l * t), 0.0).a) / tau_max;
+        var a = classify(value_at(x + l * t), 0.0).a;
+// #if CLIP
+        a = select(0.0, a, clip_inside(x + l * t));
+// #endif
+        tr *= 1.0 - extinction_of(a) / tau_max;
     }
     return 0.0;
 }
@@ -78,7 +82,10 @@ fn trace_path(o: vec3<f32>, d: vec3<f32>, tmax_in: f32, state: ptr<function, u32
                     break;
                 }
                 y = x + dir * t;
-                let s = classify(value_at(y), 0.0);
+                var s = classify(value_at(y), 0.0);
+// #if CLIP
+                s.a = select(0.0, s.a, clip_inside(y));
+// #endif
                 if (rng_next(state) < extinction_of(s.a) / tau_max) {
                     hit = true;
                     c = s.rgb;

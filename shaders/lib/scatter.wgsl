@@ -19,10 +19,14 @@ fn transmittance_to_light(x: vec3<f32>, l: vec3<f32>) -> f32 {
 // #if TF2D
         let vg = value_and_gradient(y);
         let g = clamp(length(vg.xyz) / u.lut_range.z, 0.0, 1.0);
-        tr *= 1.0 - opacity_correct(classify(vg.w, g).a, r);
+        var a = classify(vg.w, g).a;
 // #else
-        tr *= 1.0 - opacity_correct(classify(value_at(y), 0.0).a, r);
+        var a = classify(value_at(y), 0.0).a;
 // #endif
+// #if CLIP
+        a = select(0.0, a, clip_inside(y));
+// #endif
+        tr *= 1.0 - opacity_correct(a, r);
         s += step;
     }
     return tr;

@@ -26,6 +26,8 @@ pub struct BenchArgs {
     pub renderer: Renderer,
     #[arg(long = "set", value_name = "PATH=JSON")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub clip: super::render::ClipArgs,
     /// Fit the transfer functions to the volume's range first: `data` or `percentile` (1–99 %).
     #[arg(long, value_enum, value_name = "data|percentile")]
     pub fit_tf: Option<super::render::FitTf>,
@@ -187,7 +189,7 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
 }
 
 pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
-    let mut preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    let mut preset = preset_with_overrides(a.preset.as_deref(), &[a.set.clone(), a.clip.overrides()?].concat())?;
     if a.explain {
         for l in explain(&preset.params) {
             println!("{l}");

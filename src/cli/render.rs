@@ -17,6 +17,79 @@ pub enum Renderer {
     Slices,
 }
 
+/// `--crop` and `--clip`: the preset's `clip` fields, as `--set` would set them.
+#[derive(Debug, Args, Default)]
+pub struct ClipArgs {
+    /// Keep the box X0,X1,Y0,Y1,Z0,Z1 of the volume, in its normalised [0, 1] coordinates (0 at
+    /// the first voxel, 1 at the last); `--set clip.crop=[[X0,X1],[Y0,Y1],[Z0,Z1]]`.
+    #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1")]
+    pub crop: Option<String>,
+    /// Keep the side NX,NY,NZ points to of the plane n·x = D (world units: the box's longest side
+    /// spans [−1, 1]); repeatable, at most 6; replaces the preset's planes.
+    #[arg(long, value_name = "NX,NY,NZ,D", allow_hyphen_values = true)]
+    pub clip: Vec<String>,
+}
+
+impl ClipArgs {
+    /// The `--set` overrides these stand for, or an error naming the argument.
+    pub fn overrides(&self) -> anyhow::Result<Vec<String>> {
+        let numbers = |arg: &str, text: &str, count: usize| -> anyhow::Result<Vec<f64>> {
+            let v: Vec<f64> = text
+                .split(',')
+                .map(|x| x.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+                .collect::<Option<_>>()
+                .ok_or_else(|| anyhow::anyhow!("{arg} {text}: expected {count} numbers separated by commas"))?;
+            anyhow::ensure!(
+                v.len() == count,
+                "{arg} {text}: expected {count} numbers, found {}",
+                v.len()
+            );
+            Ok(v)
+        };
+        let mut out = Vec::new();
+        if let Some(c) = &self.crop {
+            let v = numbers("--crop", c, 6)?;
+            for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+                let (lo, hi) = (v[2 * k], v[2 * k + 1]);
+                anyhow::ensure!(
+                    (0.0..=1.0).contains(&lo) && (0.0..=1.0).contains(&hi),
+                    "--crop {c}: the {axis} range [{lo}, {hi}] must lie in [0, 1] (the volume's normalised coordinates)"
+                );
+                anyhow::ensure!(
+                    lo <= hi,
+                    "--crop {c}: the {axis} range [{lo}, {hi}] has its lower end last"
+                );
+            }
+            out.push(format!(
+                "clip.crop=[[{},{}],[{},{}],[{},{}]]",
+                v[0], v[1], v[2], v[3], v[4], v[5]
+            ));
+        }
+        if !self.clip.is_empty() {
+            anyhow::ensure!(
+                self.clip.len() <= crate::render::params::MAX_CLIP_PLANES,
+                "--clip: at most {} planes, found {}",
+                crate::render::params::MAX_CLIP_PLANES,
+                self.clip.len()
+            );
+            let mut planes = Vec::new();
+            for c in &self.clip {
+                let v = numbers("--clip", c, 4)?;
+                anyhow::ensure!(
+                    v[..3].iter().map(|x| x * x).sum::<f64>() > 1e-24,
+                    "--clip {c}: the normal must not be zero (it says which side is kept)"
+                );
+                planes.push(format!(
+                    "{{\"normal\":[{},{},{}],\"offset\":{}}}",
+                    v[0], v[1], v[2], v[3]
+                ));
+            }
+            out.push(format!("clip.planes=[{}]", planes.join(",")));
+        }
+        Ok(out)
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     #[command(flatten)]
@@ -37,6 +110,8 @@ pub struct RenderArgs {
     /// Override a preset field by dotted path, e.g. `--set optics.model='"absorption-only"'`.
     #[arg(long = "set", value_name = "PATH=JSON")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub clip: ClipArgs,
     /// Timestep of a 4D volume.
     #[arg(long, default_value_t = 0)]
     pub timestep: usize,
@@ -111,7 +186,7 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
 }
 
 pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
-    let mut preset = preset_with_overrides(a.preset.as_deref(), &a.set)?;
+    let mut preset = preset_with_overrides(a.preset.as_deref(), &[a.set.clone(), a.clip.overrides()?].concat())?;
     // Refuse what a GPU renderer asked for by name cannot do, before loading the volume.
     match a.renderer {
         Some(Renderer::Gpu) => drop(crate::gpu::features::Features::of(&preset.params)?),

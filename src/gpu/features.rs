@@ -55,6 +55,8 @@ features! {
     BTF,
     /// Catmull–Rom reconstruction (with `TRICUBIC`).
     CATMULL_ROM,
+    /// The crop box and clip planes (`RenderParams::clip`), where anything is cut away.
+    CLIP,
     /// Wittenbrink's opacity-weighted interpolation (with `CLASS_PRE`).
     CLASS_OW,
     /// Pre-classified interpolation: the eight voxels classified, then interpolated.
@@ -224,6 +226,9 @@ impl Features {
                 f.insert(Feature::MODEL_PATH);
                 f.insert(Feature::SCATTER);
             }
+        }
+        if p.clip.is_active() {
+            f.insert(Feature::CLIP);
         }
         match p.optics.classification {
             Classification::PostClassified => {}

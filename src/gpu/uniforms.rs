@@ -36,6 +36,9 @@ pub struct Uniforms {
     pub value_map: [f32; 4],
     pub path: [f32; 4],
     pub rows: [f32; 4],
+    pub clip_lo: [f32; 4],
+    pub clip_hi: [f32; 4],
+    pub clip_planes: [[f32; 4]; 6],
 }
 
 fn v4(a: impl Into<[f64; 3]>, w: f64) -> [f32; 4] {
@@ -131,6 +134,15 @@ impl Uniforms {
                 0.0,
                 0.0,
             ],
+            // The crop box and the clip planes (unit normal, offset); a plane not in use keeps
+            // everything (normal 0, offset −1e30).
+            clip_lo: s.clip_region().map_or([0.0; 4], |c| v4(c.lo, 0.0)),
+            clip_hi: s.clip_region().map_or([0.0; 4], |c| v4(c.hi, 0.0)),
+            clip_planes: std::array::from_fn(|i| {
+                s.clip_region()
+                    .and_then(|c| c.planes.get(i))
+                    .map_or([0.0, 0.0, 0.0, -1e30], |&(n, off)| v4(n, off))
+            }),
             // The order of the ray marcher's rows of 8 × 8 workgroups (`main` in raymarch.wgsl).
             rows: [
                 row_stride(th.div_ceil(8) as u32) as f32,

@@ -113,3 +113,66 @@ pub fn intersect_box(o: V3, d: V3, half: V3) -> Option<(f64, f64)> {
     }
     (t1 > t0).then_some((t0, t1))
 }
+
+/// A frame's clip region in the world frame: the crop box and the kept half-spaces (unit
+/// normals), as [`crate::render::params::Clip`] describes them for a box of half extents `half`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClipRegion {
+    pub lo: V3,
+    pub hi: V3,
+    pub planes: Vec<(V3, f64)>,
+}
+
+impl ClipRegion {
+    pub fn new(clip: &crate::render::params::Clip, half: V3) -> ClipRegion {
+        let at = |k: usize, u: f64| -half[k] + 2.0 * half[k] * u;
+        ClipRegion {
+            lo: DVec3::from([0, 1, 2].map(|k| at(k, clip.crop[k][0]))),
+            hi: DVec3::from([0, 1, 2].map(|k| at(k, clip.crop[k][1]))),
+            planes: clip
+                .planes
+                .iter()
+                .filter_map(|q| {
+                    let n = DVec3::from(q.normal);
+                    let m = n.length();
+                    (m > 0.0 && m.is_finite()).then(|| (n / m, q.offset / m))
+                })
+                .collect(),
+        }
+    }
+
+    /// The part [a, b] of the ray o + t·d, t ∈ [t0, t1], inside the region, if any.
+    pub fn interval(&self, o: V3, d: V3, t0: f64, t1: f64) -> Option<(f64, f64)> {
+        let (mut a, mut b) = (t0, t1);
+        for k in 0..3 {
+            if d[k].abs() < 1e-300 {
+                if o[k] < self.lo[k] || o[k] > self.hi[k] {
+                    return None;
+                }
+            } else {
+                let (p, q) = ((self.lo[k] - o[k]) / d[k], (self.hi[k] - o[k]) / d[k]);
+                a = a.max(p.min(q));
+                b = b.min(p.max(q));
+            }
+        }
+        for &(n, off) in &self.planes {
+            // n·(o + t d) ≥ off.
+            let (nd, no) = (n.dot(d), n.dot(o));
+            if nd.abs() < 1e-300 {
+                if no < off {
+                    return None;
+                }
+            } else if nd > 0.0 {
+                a = a.max((off - no) / nd);
+            } else {
+                b = b.min((off - no) / nd);
+            }
+        }
+        (b > a).then_some((a, b))
+    }
+
+    /// Whether a point is kept.
+    pub fn contains(&self, x: V3) -> bool {
+        (0..3).all(|k| x[k] >= self.lo[k] && x[k] <= self.hi[k]) && self.planes.iter().all(|&(n, off)| n.dot(x) >= off)
+    }
+}

@@ -26,6 +26,60 @@ pub struct RenderParams {
     pub background: [f64; 3],
     /// Leave the background transparent (alpha = accumulated opacity) in exported images.
     pub transparent_background: bool,
+    /// What of the volume is drawn: a crop box and clip planes.
+    pub clip: Clip,
+}
+
+/// Most clip planes a frame keeps.
+pub const MAX_CLIP_PLANES: usize = 6;
+
+/// The part of the volume a frame draws: the crop box intersected with the clip planes'
+/// half-spaces. Outside it the volume is empty for every ray, shadow ray and path, as if it had
+/// been cut away; inside, values, gradients and the illustration terms are the uncut volume's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct Clip {
+    /// The box kept, per axis x, y, z: [lo, hi] in the volume's normalised coordinates (0 at its
+    /// first voxel, 1 at its last).
+    pub crop: [[f64; 2]; 3],
+    /// Half-spaces kept, at most [`MAX_CLIP_PLANES`]: the points x with normal·x ≥ offset (world
+    /// units), the side the normal points to.
+    pub planes: Vec<ClipPlane>,
+}
+
+/// A clip plane: it keeps the points x with normal·x ≥ offset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default)]
+pub struct ClipPlane {
+    /// The side kept (world frame; normalised where used, never zero).
+    pub normal: [f64; 3],
+    /// Signed distance of the plane from the origin along the normal (world units).
+    pub offset: f64,
+}
+
+impl Default for ClipPlane {
+    fn default() -> Self {
+        ClipPlane {
+            normal: [1.0, 0.0, 0.0],
+            offset: 0.0,
+        }
+    }
+}
+
+impl Default for Clip {
+    fn default() -> Self {
+        Clip {
+            crop: [[0.0, 1.0]; 3],
+            planes: Vec::new(),
+        }
+    }
+}
+
+impl Clip {
+    /// Whether anything is cut away (else the renderers do nothing of it).
+    pub fn is_active(&self) -> bool {
+        self.crop != [[0.0, 1.0]; 3] || !self.planes.is_empty()
+    }
 }
 
 impl Default for RenderParams {
@@ -39,6 +93,7 @@ impl Default for RenderParams {
             quality: Quality::default(),
             background: [0.0, 0.0, 0.0],
             transparent_background: false,
+            clip: Clip::default(),
         }
     }
 }

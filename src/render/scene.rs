@@ -50,6 +50,8 @@ pub struct Scene {
     pub(in crate::render) lights: Vec<(V3, f64, [f64; 3])>,
     /// (direction, intensity) of each light, as the tone-shading terms take them.
     pub(in crate::render) light_dirs: Vec<(V3, f64)>,
+    /// The crop box and clip planes in the world frame, where anything is cut away.
+    pub(in crate::render) clip: Option<crate::render::camera::ClipRegion>,
 }
 
 /// A scene identity never used before, for the GPU's upload cache.
@@ -166,6 +168,7 @@ impl Scene {
             view: View::new(&params.camera, width, height),
             lights: Vec::new(),
             light_dirs: Vec::new(),
+            clip: None,
         };
         // Everything that depends on the parameters (gradients only when an enabled term needs
         // them, the halo field only when halos are on).
@@ -204,6 +207,10 @@ impl Scene {
             .unwrap_or(1.0);
         let min_voxel = self.voxel_world.to_array().into_iter().fold(f64::INFINITY, f64::min);
         self.ds = params.quality.step_voxels.clamp(1e-3, 1e3) * min_voxel;
+        self.clip = params
+            .clip
+            .is_active()
+            .then(|| crate::render::camera::ClipRegion::new(&params.clip, self.half));
         self.params = params.clone();
         self.halo = None;
         self.set_camera(&params.camera, width, height);
@@ -269,6 +276,26 @@ impl Scene {
     /// Gradients in the normalised world frame, when a term needs them.
     pub fn gradients(&self) -> Option<&Gradients> {
         self.grads.as_ref()
+    }
+
+    /// The crop box and clip planes in the world frame, where anything is cut away.
+    pub fn clip_region(&self) -> Option<&crate::render::camera::ClipRegion> {
+        self.clip.as_ref()
+    }
+
+    /// The part of the ray o + t·d, t ∈ [t0, t1] (its stretch inside the box), that the crop
+    /// box and clip planes keep.
+    pub fn clipped(&self, o: V3, d: V3, t0: f64, t1: f64) -> Option<(f64, f64)> {
+        match &self.clip {
+            Some(c) => c.interval(o, d, t0, t1),
+            None => Some((t0, t1)),
+        }
+    }
+
+    /// Whether the crop box and clip planes keep the point x.
+    #[inline]
+    pub fn kept(&self, x: V3) -> bool {
+        self.clip.as_ref().is_none_or(|c| c.contains(x))
     }
 
     /// The transfer function's colour at value `v` (a projection's colour, as MIP, MinIP and

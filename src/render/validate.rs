@@ -49,6 +49,35 @@ fn check(p: &RenderParams) -> Result<(), (String, String)> {
         }
         Ok(())
     };
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let [lo, hi] = p.clip.crop[k];
+        range(&format!("clip.crop.{k}.0"), lo, 0.0, 1.0)?;
+        range(&format!("clip.crop.{k}.1"), hi, 0.0, 1.0)?;
+        if lo > hi {
+            return Err((
+                format!("clip.crop.{k}"),
+                format!("the {axis} range must have its lower end first, found [{lo}, {hi}]"),
+            ));
+        }
+    }
+    if p.clip.planes.len() > MAX_CLIP_PLANES {
+        return Err((
+            "clip.planes".into(),
+            format!("at most {MAX_CLIP_PLANES} clip planes, found {}", p.clip.planes.len()),
+        ));
+    }
+    for (i, q) in p.clip.planes.iter().enumerate() {
+        for k in 0..3 {
+            range(&format!("clip.planes.{i}.normal.{k}"), q.normal[k], -1e6, 1e6)?;
+        }
+        if q.normal.iter().map(|x| x * x).sum::<f64>() < 1e-24 {
+            return Err((
+                format!("clip.planes.{i}.normal"),
+                "must not be zero (it says which side of the plane is kept)".into(),
+            ));
+        }
+        range(&format!("clip.planes.{i}.offset"), q.offset, -1e6, 1e6)?;
+    }
     let c = &p.camera;
     range("camera.azimuth_deg", c.azimuth_deg, -1e6, 1e6)?;
     range("camera.elevation_deg", c.elevation_deg, -90.0, 90.0)?;

@@ -374,6 +374,9 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 *il = Illustration::default();
             }
         });
+    egui::CollapsingHeader::new("Crop and clip planes")
+        .default_open(false)
+        .show(ui, |ui| clip_ui(ui, p));
     egui::CollapsingHeader::new("Quality")
         .default_open(true)
         .show(ui, |ui| {
@@ -404,6 +407,81 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             ui.checkbox(&mut p.quality.jitter, "jitter");
             ui.add(egui::Slider::new(&mut p.quality.early_termination, 0.0..=0.1).text("early termination (T)"));
         });
+}
+
+/// The crop box (a range per axis in the volume's normalised coordinates) and up to six clip
+/// planes (a normal picked from the axes or the view direction, an offset), each kept side
+/// saying what is drawn. Every change is one undo step (a drag joins one), as every control's.
+pub fn clip_ui(ui: &mut egui::Ui, p: &mut RenderParams) {
+    ui.label("crop box (0 = first voxel, 1 = last)");
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let [mut lo, mut hi] = p.clip.crop[k];
+        ui.add(egui::Slider::new(&mut lo, 0.0..=1.0).text(format!("{axis} from")));
+        ui.add(egui::Slider::new(&mut hi, 0.0..=1.0).text(format!("{axis} to")));
+        // The end moved last pushes the other: the range never turns inside out.
+        if lo != p.clip.crop[k][0] && lo > hi {
+            hi = lo;
+        } else if hi != p.clip.crop[k][1] && hi < lo {
+            lo = hi;
+        }
+        p.clip.crop[k] = [lo, hi];
+    }
+    if ui.button("whole volume").clicked() {
+        p.clip.crop = [[0.0, 1.0]; 3];
+    }
+    ui.separator();
+    ui.label("clip planes (each keeps the side its normal points to)");
+    let forward = crate::render::camera::View::new(&p.camera, 1, 1).forward.to_array();
+    let named: [(&str, [f64; 3]); 6] = [
+        ("+x", [1.0, 0.0, 0.0]),
+        ("−x", [-1.0, 0.0, 0.0]),
+        ("+y", [0.0, 1.0, 0.0]),
+        ("−y", [0.0, -1.0, 0.0]),
+        ("+z", [0.0, 0.0, 1.0]),
+        ("−z", [0.0, 0.0, -1.0]),
+    ];
+    let mut remove = None;
+    for (i, plane) in p.clip.planes.iter_mut().enumerate() {
+        ui.horizontal(|ui| {
+            if ui.small_button("remove").clicked() {
+                remove = Some(i);
+            }
+            let shown = named
+                .iter()
+                .find(|(_, n)| *n == plane.normal)
+                .map(|(name, _)| format!("keep {name}"))
+                .unwrap_or_else(|| {
+                    let n = plane.normal;
+                    format!("keep ({:.2}, {:.2}, {:.2})", n[0], n[1], n[2])
+                });
+            egui::ComboBox::from_id_salt(("clip normal", i))
+                .selected_text(shown)
+                .show_ui(ui, |ui| {
+                    for (name, n) in named {
+                        if ui.selectable_label(plane.normal == n, format!("keep {name}")).clicked() {
+                            plane.normal = n;
+                        }
+                    }
+                    if ui
+                        .selectable_label(false, "along the view (cuts away the near side)")
+                        .clicked()
+                    {
+                        plane.normal = forward;
+                    }
+                });
+        });
+        ui.add(egui::Slider::new(&mut plane.offset, -1.8..=1.8).text("offset"))
+            .on_hover_text("kept: normal · x ≥ offset (world units; the box's longest side spans [−1, 1])");
+    }
+    if let Some(i) = remove {
+        p.clip.planes.remove(i);
+    }
+    if p.clip.planes.len() < MAX_CLIP_PLANES && ui.button("add a clip plane").clicked() {
+        p.clip.planes.push(ClipPlane {
+            normal: forward,
+            offset: 0.0,
+        });
+    }
 }
 
 /// The 1D function's gradient-opacity modulation: α(v)·γ(|∇f|) with γ piecewise linear over the

@@ -185,6 +185,21 @@ fn variants() -> Vec<RenderParams> {
         p.transfer.kind = kind;
         out.push(p);
     }
+    // A crop box and clip planes, for the integral and for the shadow rays.
+    for model in [
+        OpticalModel::EmissionAbsorption,
+        OpticalModel::SingleScatteringShadows,
+        OpticalModel::Isosurface,
+    ] {
+        let mut p = RenderParams::default();
+        p.optics.model = model;
+        p.clip.crop = [[0.1, 0.9], [0.0, 0.7], [0.2, 1.0]];
+        p.clip.planes = vec![ClipPlane {
+            normal: [0.4, -0.3, 1.0],
+            offset: -0.1,
+        }];
+        out.push(p);
+    }
     let mut all = RenderParams::default();
     for t in terms {
         let mut p = RenderParams::default();

@@ -340,7 +340,7 @@ fn uniform_mirror_matches_nagas_layout() {
         std::mem::size_of::<Uniforms>(),
         "keep src/gpu/uniforms.rs in sync with shaders/lib/common.wgsl"
     );
-    assert_eq!(members.len(), 29);
+    assert_eq!(members.len(), 32);
     assert_eq!(
         members
             .iter()
@@ -354,6 +354,13 @@ fn uniform_mirror_matches_nagas_layout() {
             .find(|m| m.name.as_deref() == Some("rows"))
             .map(|m| m.offset as usize),
         Some(std::mem::offset_of!(Uniforms, rows))
+    );
+    assert_eq!(
+        members
+            .iter()
+            .find(|m| m.name.as_deref() == Some("clip_planes"))
+            .map(|m| m.offset as usize),
+        Some(std::mem::offset_of!(Uniforms, clip_planes))
     );
 }
 

@@ -10,6 +10,7 @@ use volstudio::render::Image;
 use volstudio::transfer::{ColorPoint, OpacityPoint};
 use volstudio::volume::{Volume, VoxelData};
 
+mod clip;
 mod integral;
 mod oracles;
 mod presets;

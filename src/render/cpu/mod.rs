@@ -69,7 +69,12 @@ impl Scene {
                 ]
             }
         };
-        let Some((t0, t1)) = intersect_box(o, d, self.half) else {
+        let Some((b0, b1)) = intersect_box(o, d, self.half) else {
+            return out([0.0; 3], 0.0);
+        };
+        // The stretch the crop box and clip planes keep: samples and segments lie in it, exactly
+        // up to its ends; the distance colour's d_v stays the fraction of the whole box.
+        let Some((t0, t1)) = self.clipped(o, d, b0, b1) else {
             return out([0.0; 3], 0.0);
         };
         if p.optics.model == OpticalModel::MultipleScattering {
@@ -153,7 +158,7 @@ impl Scene {
                     // at both ends.
                     let tm = t + sample_fraction(p.quality.jitter, i, t + seg >= t1) * seg;
                     let x = o + (d * tm);
-                    let dv = ((tm - t0) / len.max(1e-300)).clamp(0.0, 1.0);
+                    let dv = ((tm - b0) / (b1 - b0).max(1e-300)).clamp(0.0, 1.0);
                     let s = if p.optics.classification == Classification::PreIntegrated {
                         let vf = prev_value.unwrap_or_else(|| self.value(o + (d * t)));
                         let xb = o + (d * (t + seg));

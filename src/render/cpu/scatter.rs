@@ -38,8 +38,10 @@ impl Scene {
         let mut s = step;
         while s < t1 && t > 1e-6 {
             let y = x + (l * s);
-            let (_, a) = self.classify_value(self.value(y), self.gradient(y).map(|g| g.1).unwrap_or(0.0));
-            t *= 1.0 - opacity_correct(a, r);
+            if self.kept(y) {
+                let (_, a) = self.classify_value(self.value(y), self.gradient(y).map(|g| g.1).unwrap_or(0.0));
+                t *= 1.0 - opacity_correct(a, r);
+            }
             s += step;
         }
         t
@@ -84,6 +86,10 @@ impl Scene {
                             break;
                         }
                         let y = x + (dir * t);
+                        // Cut away by the crop box or a clip plane: empty.
+                        if !self.kept(y) {
+                            continue;
+                        }
                         let (c, a) = self.classify_value(self.value(y), 0.0);
                         let tau = -(1.0 - a.min(1.0 - 1e-9)).ln() / ds0;
                         if rng.uniform() < tau / tau_max {
@@ -158,7 +164,11 @@ impl Scene {
             if t >= t1 || tr < 1e-6 {
                 return tr;
             }
-            let (_, a) = self.classify_value(self.value(x + (l * t)), 0.0);
+            let y = x + (l * t);
+            if !self.kept(y) {
+                continue;
+            }
+            let (_, a) = self.classify_value(self.value(y), 0.0);
             let tau = -(1.0 - a.min(1.0 - 1e-9)).ln() / ds0;
             tr *= 1.0 - tau / tau_max;
         }
