@@ -22,6 +22,8 @@
 //! - [`gpu`]: wgpu device and options, shader composition per feature set, the compute ray marcher,
 //!   the texture-slicing renderer, the viewport's display pipeline.
 //! - [`session`], [`atomic_write`]: what the studio remembers between runs; the one atomic save.
+//! - [`animation`]: turntables, camera paths and parameter sweeps streamed to PNG sequences, GIF,
+//!   animated PNG or ffmpeg.
 //! - [`ui`]: the eframe/egui studio (the only module where the model, renderers and egui meet).
 //! - [`cli`]: the headless command-line subcommands.
 
@@ -31,6 +33,8 @@
 // Numeric kernels index several arrays with one index, as the formulas they follow do.
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(feature = "studio")]
+pub mod animation;
 pub mod atomic_write;
 #[cfg(feature = "studio")]
 pub mod cli;

@@ -7,6 +7,7 @@
 
 mod support;
 
+mod animation;
 mod bad_input;
 mod cli;
 mod derived;

@@ -1,5 +1,6 @@
 //! The headless command line: argument types shared by the subcommands and the dispatcher.
 
+mod animate;
 mod bench;
 mod info;
 mod preset;
@@ -41,6 +42,9 @@ pub enum Command {
     /// Time frames of a preset on the GPU (or CPU) with the camera turning; --explain lists what
     /// the preset computes.
     Bench(bench::BenchArgs),
+    /// Export an animation: a turntable, a camera path through views, a sweep of a preset field
+    /// or a 4D volume's timesteps, as numbered PNGs, a GIF, an animated PNG or (with ffmpeg) video.
+    Animate(animate::AnimateArgs),
     /// Measure the speed/accuracy trade of a preset's quality knobs against its converged
     /// reference: a table with the Pareto front, convergence orders and an optional plot.
     Trade(trade::TradeArgs),
@@ -157,6 +161,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(a)) => render::run(&a, &gpu),
         Some(Command::Preset(a)) => preset::run(&a),
         Some(Command::Bench(a)) => bench::run(&a, &gpu),
+        Some(Command::Animate(a)) => animate::run(&a, &gpu),
         Some(Command::Trade(a)) => trade::run(&a, &gpu),
         Some(Command::Tf(a)) => tf::run(&a),
         None => {

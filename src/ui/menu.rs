@@ -220,6 +220,9 @@ fn file_menu(app: &mut StudioApp, ui: &mut egui::Ui) {
     ui.add_enabled_ui(!app.exporting(), |ui| {
         ui.menu_button("Screenshot…", |ui| super::top_bar::screenshot_menu_ui(app, ui));
     });
+    ui.add_enabled_ui(app.anim_job.is_none(), |ui| {
+        ui.menu_button("Animation…", |ui| super::animate::animation_menu_ui(app, ui));
+    });
     ui.separator();
     if entry(ui, "Quit", Some(&QUIT)) {
         ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);

@@ -11,6 +11,7 @@
 //! editors and the preset browser have a file each.
 
 mod accuracy;
+pub mod animate;
 pub mod browser;
 mod controls;
 mod design;
@@ -165,6 +166,9 @@ pub struct StudioApp {
     awaiting_paste: bool,
     /// The screenshot export's settings.
     pub shot: Shot,
+    /// The animation export's settings, and the export running in the background.
+    pub anim: animate::AnimSettings,
+    pub anim_job: Option<animate::AnimJob>,
     /// A screenshot being rendered and written in the background: (path, its result).
     shot_job: Option<(String, mpsc::Receiver<Result<String, String>>)>,
     /// A native file dialog open on its own thread (so the window keeps drawing): what it is
@@ -294,6 +298,8 @@ impl StudioApp {
             awaiting_paste: false,
             shot: Shot::default(),
             shot_job: None,
+            anim: Default::default(),
+            anim_job: None,
             dialog: None,
             suggest_pending: false,
             help: Default::default(),
@@ -482,6 +488,7 @@ impl StudioApp {
             }
         }
         self.poll_screenshot();
+        self.animation_progress_ui(&ctx);
         self.poll_dialog();
         self.poll_loading(&ctx);
         self.poll_suggestion();

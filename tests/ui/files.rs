@@ -443,3 +443,72 @@ fn the_series_menu_chooses_among_a_folders_dicom_series() {
     assert!(e.contains("bad.nii.gz") && e.contains("checksum"), "{e}");
     assert_eq!(h.state().volume.dims, [64, 64, 1], "the volume stays");
 }
+
+#[test]
+fn an_animation_exports_in_the_background_from_the_file_menu_and_cancels_cleanly() {
+    let d = tempfile::tempdir().unwrap();
+    let mut h = harness(RenderMode::Off);
+    h.run();
+    let gif = d.path().join("turn.gif");
+    {
+        let a = &mut h.state_mut().anim;
+        a.path = gif.to_str().unwrap().into();
+        (a.frames, a.width, a.height) = (6, 32, 24);
+    }
+    h.get_by_label("File").click();
+    h.run();
+    h.get_by_label("Animation…").hover();
+    h.run();
+    h.get_by_label("Export animation").click();
+    h.run();
+    assert!(h.state().anim_job.is_some(), "no export started: {:?}", h.state().error);
+    for _ in 0..3000 {
+        h.run();
+        if h.state().anim_job.is_none() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(
+        h.state().status.contains("saved"),
+        "{} / {:?}",
+        h.state().status,
+        h.state().error
+    );
+    use image::AnimationDecoder;
+    let dec = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(&gif).unwrap())).unwrap();
+    assert_eq!(dec.into_frames().count(), 6);
+    // Cancelled at once: nothing under the name, nothing left beside it.
+    let other = d.path().join("cancelled.png");
+    h.state_mut().anim.path = other.to_str().unwrap().into();
+    h.state_mut().anim.frames = 200;
+    h.state_mut().start_animation();
+    h.state()
+        .anim_job
+        .as_ref()
+        .unwrap()
+        .cancel
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    for _ in 0..3000 {
+        h.run();
+        if h.state().anim_job.is_none() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(h.state().status.contains("cancelled"), "{}", h.state().status);
+    assert!(!other.exists());
+    assert_eq!(
+        std::fs::read_dir(d.path()).unwrap().count(),
+        1,
+        "a partial file was left"
+    );
+    // A bad request is refused naming what was wrong.
+    h.state_mut().anim.frames = 0;
+    h.state_mut().start_animation();
+    assert!(
+        h.state().error.as_deref().unwrap_or("").contains("frames"),
+        "{:?}",
+        h.state().error
+    );
+}
