@@ -247,7 +247,8 @@ fn bad_animation_requests_are_refused_naming_what_was_wrong() {
 fn video_goes_through_ffmpeg_or_says_it_is_missing() {
     let dir = tempfile::tempdir().unwrap();
     let mp4 = dir.path().join("t.mp4");
-    let has_ffmpeg = std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()).any(|d| d.join("ffmpeg").is_file());
+    let has_ffmpeg =
+        std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()).any(|d| d.join("ffmpeg").is_file());
     let r = run(&turntable(4), Output::of(&mp4).unwrap(), &AtomicBool::new(false));
     if has_ffmpeg {
         r.unwrap();
@@ -257,5 +258,9 @@ fn video_goes_through_ffmpeg_or_says_it_is_missing() {
         assert!(e.contains("ffmpeg") && e.contains("t.mp4"), "{e}");
         assert!(!mp4.exists());
     }
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), usize::from(has_ffmpeg), "a partial file was left");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        usize::from(has_ffmpeg),
+        "a partial file was left"
+    );
 }

@@ -374,9 +374,13 @@ pub fn controls_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 *il = Illustration::default();
             }
         });
+    let handles = &mut app.crop_handles;
     egui::CollapsingHeader::new("Crop and clip planes")
         .default_open(false)
-        .show(ui, |ui| clip_ui(ui, p));
+        .show(ui, |ui| {
+            ui.checkbox(handles, "drag the box's faces in the view");
+            clip_ui(ui, p)
+        });
     egui::CollapsingHeader::new("Quality")
         .default_open(true)
         .show(ui, |ui| {

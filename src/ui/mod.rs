@@ -169,6 +169,8 @@ pub struct StudioApp {
     /// The animation export's settings, and the export running in the background.
     pub anim: animate::AnimSettings,
     pub anim_job: Option<animate::AnimJob>,
+    /// The crop box's draggable faces over the view (the crop panel's switch).
+    pub crop_handles: bool,
     /// A screenshot being rendered and written in the background: (path, its result).
     shot_job: Option<(String, mpsc::Receiver<Result<String, String>>)>,
     /// A native file dialog open on its own thread (so the window keeps drawing): what it is
@@ -300,6 +302,7 @@ impl StudioApp {
             shot_job: None,
             anim: Default::default(),
             anim_job: None,
+            crop_handles: false,
             dialog: None,
             suggest_pending: false,
             help: Default::default(),

@@ -96,6 +96,7 @@ impl StudioApp {
             );
         }
         self.overlay_ui(ui, rect);
+        self.crop_handles_ui(ui, rect);
         if ui.ctx().input(|i| !i.raw.hovered_files.is_empty()) {
             ui.painter()
                 .rect_filled(rect, 0.0, egui::Color32::from_black_alpha(160));
@@ -137,6 +138,79 @@ impl StudioApp {
             self.interacting = false;
             self.last_wheel = None;
             self.generation += 1;
+        }
+    }
+
+    /// The crop box drawn over the view, with a handle at the middle of each face that drags the
+    /// face along its axis (shown while the crop panel's "drag the box's faces" is on, or while
+    /// anything is cropped). A drag is one undo step, as every control's.
+    fn crop_handles_ui(&mut self, ui: &egui::Ui, rect: egui::Rect) {
+        let crop = self.preset.params.clip.crop;
+        if !(self.crop_handles || crop != [[0.0, 1.0]; 3]) {
+            return;
+        }
+        let (w, h) = (rect.width() as usize, rect.height() as usize);
+        let view = crate::render::camera::View::new(&self.preset.params.camera, w.max(1), h.max(1));
+        let half = crate::render::scene::world_half_extents(&self.volume);
+        let project = |p: glam::DVec3| {
+            view.project(p).map(|[nx, ny]| {
+                egui::pos2(
+                    rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
+                    rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
+                )
+            })
+        };
+        let at = |u: [f64; 3]| glam::DVec3::from(std::array::from_fn::<f64, 3, _>(|k| -half[k] + 2.0 * half[k] * u[k]));
+        let painter = ui.painter().with_clip_rect(rect);
+        let orange = egui::Color32::from_rgb(255, 170, 60);
+        for i in 0..8usize {
+            for bit in [1usize, 2, 4] {
+                if i & bit == 0 {
+                    let c = |j: usize| std::array::from_fn(|k| crop[k][usize::from(j >> k & 1 == 1)]);
+                    if let (Some(a), Some(b)) = (project(at(c(i))), project(at(c(i | bit)))) {
+                        painter.line_segment([a, b], egui::Stroke::new(1.5, orange));
+                    }
+                }
+            }
+        }
+        let mid: [f64; 3] = std::array::from_fn(|k| 0.5 * (crop[k][0] + crop[k][1]));
+        for k in 0..3 {
+            for side in 0..2 {
+                let mut u = mid;
+                u[k] = crop[k][side];
+                let Some(p) = project(at(u)) else { continue };
+                // The face's axis on screen: how far the handle moves for a change of 0.01 in u.
+                let mut v = u;
+                v[k] += 0.01;
+                let Some(q) = project(at(v)) else { continue };
+                let dir = q - p;
+                let r = ui.interact(
+                    egui::Rect::from_center_size(p, egui::vec2(14.0, 14.0)),
+                    egui::Id::unique(("crop face", k, side)),
+                    egui::Sense::drag(),
+                );
+                let hot = r.hovered() || r.dragged();
+                painter.circle(
+                    p,
+                    if hot { 7.0 } else { 5.0 },
+                    orange,
+                    egui::Stroke::new(1.0, egui::Color32::BLACK),
+                );
+                if r.dragged() && dir.length_sq() > 1e-6 {
+                    let du = (r.drag_delta().dot(dir) / dir.length_sq()) as f64 * 0.01;
+                    let c = &mut self.preset.params.clip.crop[k];
+                    c[side] = (c[side] + du).clamp(0.0, 1.0);
+                    if c[0] > c[1] {
+                        let x = c[side];
+                        *c = [x, x];
+                    }
+                }
+                r.on_hover_text(format!(
+                    "drag the crop box's {}{} face",
+                    ["x", "y", "z"][k],
+                    ["", " far"][side]
+                ));
+            }
         }
     }
 
