@@ -138,28 +138,7 @@ fn march(gid: vec3<u32>) {
         let t = t0 + (f32(i) + jitter) * ds;
         let v = value_at(o + d * t);
         if (i > 0u && (vp - iso) * (v - iso) <= 0.0 && vp != v) {
-            var a = tp;
-            var b = t;
-            var va = vp;
-            for (var k = 0; k < 24; k++) {
-                let m = 0.5 * (a + b);
-                let vm = value_at(o + d * m);
-                if ((va - iso) * (vm - iso) <= 0.0) {
-                    b = m;
-                } else {
-                    a = m;
-                    va = vm;
-                }
-            }
-            let x = o + d * (0.5 * (a + b));
-            var c = classify(iso, 0.0).rgb;
-// #if GRADIENTS
-            let gv = gradient_at(x);
-            if (dot(gv, gv) > 0.0) {
-                c = blinn_phong(c, normalize(gv), -d);
-            }
-// #endif
-            out_pixels[idx] = finish(c, 1.0);
+            out_pixels[idx] = finish(iso_crossing(o, d, tp, t, vp), 1.0);
             return;
         }
         tp = t;

@@ -138,28 +138,7 @@ fn fs_main(i: SliceOut) -> @location(0) vec4<f32> {
     if (seg <= 0.0 || !((vq - iso) * (vt - iso) <= 0.0 && vq != vt)) {
         return vec4<f32>(0.0);
     }
-    var a = tq;
-    var b = t;
-    var va = vq;
-    for (var k = 0; k < 24; k++) {
-        let m = 0.5 * (a + b);
-        let vm = value_at(o + d * m);
-        if ((va - iso) * (vm - iso) <= 0.0) {
-            b = m;
-        } else {
-            a = m;
-            va = vm;
-        }
-    }
-    let xi = o + d * (0.5 * (a + b));
-    var ci = classify(iso, 0.0).rgb;
-// #if GRADIENTS
-    let gv = gradient_at(xi);
-    if (dot(gv, gv) > 0.0) {
-        ci = blinn_phong(ci, normalize(gv), -d);
-    }
-// #endif
-    return vec4<f32>(ci, 1.0);
+    return vec4<f32>(iso_crossing(o, d, tq, t, vq), 1.0);
 // #endif
 // #if MODEL_INTEGRAL
 // #if PREINT

@@ -274,7 +274,6 @@ impl Writer {
         fps: f64,
         volume: &str,
     ) -> Result<Writer, AnimationError> {
-        let path = out.path().to_path_buf();
         let sink = match &out {
             Output::Sequence(dir) => {
                 std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
@@ -339,7 +338,6 @@ impl Writer {
                 Sink::Video { tmp, child }
             }
         };
-        let _ = path;
         Ok(Writer {
             out,
             sink: Some(sink),

@@ -63,6 +63,37 @@ fn blinn_phong(c: vec3<f32>, n_in: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     return o;
 }
 
+// #if MODEL_ISO
+// The isosurface's colour where the ray o + t·d crosses the isovalue between ta (value va, on the
+// other side of it from the value at tb): the crossing found by 24 bisections, lit by
+// Blinn–Phong where there is a gradient (the isosurface is always lit, as the CPU reference's).
+// The ray marcher calls it between samples, the slicer between planes.
+fn iso_crossing(o: vec3<f32>, d: vec3<f32>, ta: f32, tb: f32, va: f32) -> vec3<f32> {
+    let iso = u.misc.y;
+    var a = ta;
+    var b = tb;
+    var vl = va;
+    for (var k = 0; k < 24; k++) {
+        let m = 0.5 * (a + b);
+        let vm = value_at(o + d * m);
+        if ((vl - iso) * (vm - iso) <= 0.0) {
+            b = m;
+        } else {
+            a = m;
+            vl = vm;
+        }
+    }
+    var c = classify(iso, 0.0).rgb;
+// #if GRADIENTS
+    let gv = gradient_at(o + d * (0.5 * (a + b)));
+    if (dot(gv, gv) > 0.0) {
+        c = blinn_phong(c, normalize(gv), -d);
+    }
+// #endif
+    return c;
+}
+// #endif
+
 // One sample: associated rgb and α for a step of r reference distances (SPEC §6.3 order).
 fn shade_sample(x: vec3<f32>, d: vec3<f32>, dv: f32, r: f32) -> vec4<f32> {
     let v = -d;

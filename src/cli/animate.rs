@@ -1,7 +1,7 @@
 //! `volstudio animate VOLUME --preset P (--turntable N | --keyframe AZ,EL[,DIST]… --frames N |
 //! --sweep PATH=A:B --frames N | --timesteps) --out DIR/|x.gif|x.png|x.mp4|x.webm`.
 
-use super::render::{fit_preset, parse_size, preset_with_overrides, ClipArgs, FitTf};
+use super::render::{fit_preset, numbers, parse_size, preset_with_overrides, ClipArgs, FitTf};
 use super::VolumeArgs;
 use crate::animation::{export, Animation, Motion, Output};
 use clap::Args;
@@ -56,20 +56,6 @@ pub struct AnimateArgs {
     /// Render with the CPU reference (else the GPU ray marcher where it draws the preset).
     #[arg(long)]
     pub cpu: bool,
-}
-
-fn numbers(arg: &str, text: &str, counts: &[usize]) -> anyhow::Result<Vec<f64>> {
-    let v: Option<Vec<f64>> = text
-        .split(',')
-        .map(|x| x.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
-        .collect();
-    match v {
-        Some(v) if counts.contains(&v.len()) => Ok(v),
-        _ => anyhow::bail!(
-            "{arg} {text}: expected {} numbers separated by commas",
-            counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(" or ")
-        ),
-    }
 }
 
 pub fn run(a: &AnimateArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {

@@ -30,25 +30,29 @@ pub struct ClipArgs {
     pub clip: Vec<String>,
 }
 
+/// The finite numbers of a comma-separated argument, as many as one of `counts`, or an error
+/// naming the argument.
+pub fn numbers(arg: &str, text: &str, counts: &[usize]) -> anyhow::Result<Vec<f64>> {
+    let expected = counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(" or ");
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| anyhow::anyhow!("{arg} {text}: expected {expected} numbers separated by commas"))?;
+    anyhow::ensure!(
+        counts.contains(&v.len()),
+        "{arg} {text}: expected {expected} numbers, found {}",
+        v.len()
+    );
+    Ok(v)
+}
+
 impl ClipArgs {
     /// The `--set` overrides these stand for, or an error naming the argument.
     pub fn overrides(&self) -> anyhow::Result<Vec<String>> {
-        let numbers = |arg: &str, text: &str, count: usize| -> anyhow::Result<Vec<f64>> {
-            let v: Vec<f64> = text
-                .split(',')
-                .map(|x| x.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
-                .collect::<Option<_>>()
-                .ok_or_else(|| anyhow::anyhow!("{arg} {text}: expected {count} numbers separated by commas"))?;
-            anyhow::ensure!(
-                v.len() == count,
-                "{arg} {text}: expected {count} numbers, found {}",
-                v.len()
-            );
-            Ok(v)
-        };
         let mut out = Vec::new();
         if let Some(c) = &self.crop {
-            let v = numbers("--crop", c, 6)?;
+            let v = numbers("--crop", c, &[6])?;
             for (k, axis) in ["x", "y", "z"].iter().enumerate() {
                 let (lo, hi) = (v[2 * k], v[2 * k + 1]);
                 anyhow::ensure!(
@@ -74,7 +78,7 @@ impl ClipArgs {
             );
             let mut planes = Vec::new();
             for c in &self.clip {
-                let v = numbers("--clip", c, 4)?;
+                let v = numbers("--clip", c, &[4])?;
                 anyhow::ensure!(
                     v[..3].iter().map(|x| x * x).sum::<f64>() > 1e-24,
                     "--clip {c}: the normal must not be zero (it says which side is kept)"

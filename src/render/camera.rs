@@ -99,14 +99,19 @@ impl View {
 
 /// Entry and exit distances of a ray through the box [-half, half]; `None` if it misses.
 pub fn intersect_box(o: V3, d: V3, half: V3) -> Option<(f64, f64)> {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    slabs(o, d, -half, half, 0.0, f64::INFINITY)
+}
+
+/// The part of the ray o + t·d, t ∈ [t0, t1], inside the box [lo, hi] (the slab method; an axis
+/// the ray runs parallel to keeps all or nothing).
+fn slabs(o: V3, d: V3, lo: V3, hi: V3, mut t0: f64, mut t1: f64) -> Option<(f64, f64)> {
     for k in 0..3 {
         if d[k].abs() < 1e-300 {
-            if o[k] < -half[k] || o[k] > half[k] {
+            if o[k] < lo[k] || o[k] > hi[k] {
                 return None;
             }
         } else {
-            let (a, b) = ((-half[k] - o[k]) / d[k], (half[k] - o[k]) / d[k]);
+            let (a, b) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
             t0 = t0.max(a.min(b));
             t1 = t1.min(a.max(b));
         }
@@ -143,18 +148,7 @@ impl ClipRegion {
 
     /// The part [a, b] of the ray o + t·d, t ∈ [t0, t1], inside the region, if any.
     pub fn interval(&self, o: V3, d: V3, t0: f64, t1: f64) -> Option<(f64, f64)> {
-        let (mut a, mut b) = (t0, t1);
-        for k in 0..3 {
-            if d[k].abs() < 1e-300 {
-                if o[k] < self.lo[k] || o[k] > self.hi[k] {
-                    return None;
-                }
-            } else {
-                let (p, q) = ((self.lo[k] - o[k]) / d[k], (self.hi[k] - o[k]) / d[k]);
-                a = a.max(p.min(q));
-                b = b.min(p.max(q));
-            }
-        }
+        let (mut a, mut b) = slabs(o, d, self.lo, self.hi, t0, t1)?;
         for &(n, off) in &self.planes {
             // n·(o + t d) ≥ off.
             let (nd, no) = (n.dot(d), n.dot(o));

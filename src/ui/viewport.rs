@@ -141,6 +141,20 @@ impl StudioApp {
         }
     }
 
+    /// World points to points of the image in `rect`, by the view's camera (None behind the eye).
+    fn projector(&self, rect: egui::Rect) -> impl Fn(glam::DVec3) -> Option<egui::Pos2> {
+        let (w, h) = (rect.width() as usize, rect.height() as usize);
+        let view = crate::render::camera::View::new(&self.preset.params.camera, w.max(1), h.max(1));
+        move |p| {
+            view.project(p).map(|[nx, ny]| {
+                egui::pos2(
+                    rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
+                    rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
+                )
+            })
+        }
+    }
+
     /// The crop box drawn over the view, with a handle at the middle of each face that drags the
     /// face along its axis (shown while the crop panel's "drag the box's faces" is on, or while
     /// anything is cropped). A drag is one undo step, as every control's.
@@ -149,17 +163,8 @@ impl StudioApp {
         if !(self.crop_handles || crop != [[0.0, 1.0]; 3]) {
             return;
         }
-        let (w, h) = (rect.width() as usize, rect.height() as usize);
-        let view = crate::render::camera::View::new(&self.preset.params.camera, w.max(1), h.max(1));
         let half = crate::render::scene::world_half_extents(&self.volume);
-        let project = |p: glam::DVec3| {
-            view.project(p).map(|[nx, ny]| {
-                egui::pos2(
-                    rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
-                    rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
-                )
-            })
-        };
+        let project = self.projector(rect);
         let at = |u: [f64; 3]| glam::DVec3::from(std::array::from_fn::<f64, 3, _>(|k| -half[k] + 2.0 * half[k] * u[k]));
         let painter = ui.painter().with_clip_rect(rect);
         let orange = egui::Color32::from_rgb(255, 170, 60);
@@ -221,17 +226,8 @@ impl StudioApp {
         if !(o.bounding_box || o.axes) {
             return;
         }
-        let (w, h) = (rect.width() as usize, rect.height() as usize);
-        let view = crate::render::camera::View::new(&self.preset.params.camera, w.max(1), h.max(1));
         let half = crate::render::scene::world_half_extents(&self.volume);
-        let project = |p: glam::DVec3| {
-            view.project(p).map(|[nx, ny]| {
-                egui::pos2(
-                    rect.left() + (0.5 * (nx + 1.0)) as f32 * rect.width(),
-                    rect.top() + (0.5 * (1.0 - ny)) as f32 * rect.height(),
-                )
-            })
-        };
+        let project = self.projector(rect);
         let painter = ui.painter().with_clip_rect(rect);
         let corner = |i: usize| {
             glam::DVec3::new(
