@@ -2,6 +2,7 @@
 //! the camera, the prepared [`scene::Scene`] every renderer starts from, the CPU reference
 //! renderer and images. Imports only `volume`, `transfer` and `optics`.
 
+pub mod brick;
 pub mod camera;
 pub mod cpu;
 mod halo;

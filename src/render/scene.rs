@@ -52,6 +52,15 @@ pub struct Scene {
     pub(in crate::render) light_dirs: Vec<(V3, f64)>,
     /// The crop box and clip planes in the world frame, where anything is cut away.
     pub(in crate::render) clip: Option<crate::render::camera::ClipRegion>,
+    /// World units per physical unit (the whole volume's longest extent spans 2).
+    pub(in crate::render) world_scale: f64,
+    /// The whole volume's dims, of which `values` holds the box from `offset` on, `dims` long:
+    /// the same as `dims` and 0 but for a brick of a distributed render (`render::brick`).
+    pub(in crate::render) gdims: [usize; 3],
+    pub(in crate::render) offset: [usize; 3],
+    /// The part of the volume whose samples this scene composites, in voxel coordinates, where
+    /// it renders one brick of a distributed render.
+    pub(in crate::render) owned: Option<crate::render::brick::Owned>,
 }
 
 /// A scene identity never used before, for the GPU's upload cache.
@@ -62,14 +71,22 @@ fn next_id() -> u64 {
 
 /// The half extents of the volume's box in the world frame (its longest side spans [−1, 1]).
 pub fn world_half_extents(vol: &Volume) -> V3 {
-    let s = world_scale(vol);
-    let e = vol.extent();
+    half_extents_of(vol.extent())
+}
+
+/// The half extents of the box of a volume of physical extent `e`.
+pub(in crate::render) fn half_extents_of(e: [f64; 3]) -> V3 {
+    let s = world_scale_of(e);
     V3::new(0.5 * e[0] * s, 0.5 * e[1] * s, 0.5 * e[2] * s)
 }
 
 /// World units per physical unit: the volume's longest extent becomes 2 (the box [−1, 1]).
 fn world_scale(vol: &Volume) -> f64 {
-    let max_extent = vol.extent().iter().cloned().fold(0.0, f64::max);
+    world_scale_of(vol.extent())
+}
+
+pub(in crate::render) fn world_scale_of(e: [f64; 3]) -> f64 {
+    let max_extent = e.iter().cloned().fold(0.0, f64::max);
     if max_extent > 0.0 {
         2.0 / max_extent
     } else {
@@ -118,9 +135,23 @@ impl Scene {
     /// Prepares timestep `t` of `vol` for an image of `width × height`. Gradients and halo
     /// fields are computed only when an enabled term needs them.
     pub fn new(vol: &Volume, t: usize, params: &RenderParams, width: usize, height: usize) -> Scene {
+        Scene::new_framed(vol, t, params, width, height, (vol.stats.min, vol.stats.max), |_| {})
+    }
+
+    /// As [`Scene::new`], with the value range given and `frame` setting the geometry (a brick's,
+    /// `render::brick`) before anything is derived from it.
+    pub(in crate::render) fn new_framed(
+        vol: &Volume,
+        t: usize,
+        params: &RenderParams,
+        width: usize,
+        height: usize,
+        range: (f64, f64),
+        frame: impl FnOnce(&mut Scene),
+    ) -> Scene {
         let n = vol.voxel_count();
         let t = t.min(vol.timesteps.saturating_sub(1));
-        let lo = if vol.stats.min.is_finite() { vol.stats.min } else { 0.0 };
+        let lo = if range.0.is_finite() { range.0 } else { 0.0 };
         let values: Vec<f32> = (0..n)
             .into_par_iter()
             .map(|i| {
@@ -157,8 +188,8 @@ impl Scene {
             dims: vol.dims,
             values,
             stored,
-            vmin: vol.stats.min,
-            vmax: vol.stats.max,
+            vmin: range.0,
+            vmax: range.1,
             grads: None,
             gnorm: 1.0,
             halo: None,
@@ -169,7 +200,12 @@ impl Scene {
             lights: Vec::new(),
             light_dirs: Vec::new(),
             clip: None,
+            world_scale,
+            gdims: vol.dims,
+            offset: [0; 3],
+            owned: None,
         };
+        frame(&mut s);
         // Everything that depends on the parameters (gradients only when an enabled term needs
         // them, the halo field only when halos are on).
         s.set_params(vol, t, params, width, height);
@@ -190,7 +226,7 @@ impl Scene {
             // Gradients of the (reoriented) volume in data units per physical unit, rescaled to
             // the normalised world frame.
             let mut g = gradient::compute(vol, t, params.quality.gradient);
-            let inv = 1.0 / world_scale(vol) as f32;
+            let inv = 1.0 / self.world_scale as f32;
             g.data.iter_mut().for_each(|v| *v = v.map(|c| c * inv));
             g.max_magnitude *= inv;
             self.grads = Some(g);

@@ -153,6 +153,32 @@ pub fn detect_format(path: &Path) -> Result<Format, VolumeError> {
     })
 }
 
+/// Whether `spec` is one file whose samples [`io::region`] reads by region: headerless raw with
+/// `--raw TYPE --dims X,Y,Z[,T]`, NRRD, MetaImage or NIfTI (the reader may still refuse a layout
+/// it does not cover).
+pub fn regional(spec: &str, opt: &LoadOptions) -> bool {
+    let path = Path::new(spec);
+    if spec.starts_with("synth:") || spec.contains(['*', '?', '[']) || !path.is_file() {
+        return false;
+    }
+    match &opt.raw {
+        Some(raw) => raw.dims.len() >= 3,
+        None => matches!(
+            detect_format(path),
+            Ok(Format::Nrrd | Format::MetaImage | Format::Nifti)
+        ),
+    }
+}
+
+/// Reads the one file `spec` names, for [`io::region`] ([`regional`] says which).
+pub fn read_one(spec: &str, opt: &LoadOptions) -> Result<Volume, VolumeError> {
+    let path = Path::new(spec);
+    match &opt.raw {
+        Some(raw) => io::raw::read_file(path, raw),
+        None => read_file(path, opt),
+    }
+}
+
 fn read_file(path: &Path, opt: &LoadOptions) -> Result<Volume, VolumeError> {
     match detect_format(path)? {
         Format::Nrrd => io::nrrd::read(path),

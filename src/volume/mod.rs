@@ -17,7 +17,7 @@ pub mod resample;
 pub mod synth;
 
 pub use error::VolumeError;
-pub use load::{dicom_series, load, LoadOptions, RawOptions};
+pub use load::{dicom_series, load, read_one, regional, LoadOptions, RawOptions};
 
 use serde::Serialize;
 
@@ -320,6 +320,11 @@ pub struct Volume {
     pub notes: Vec<String>,
 }
 
+/// [`Volume::extent`] of a volume of `dims` and `spacing`.
+pub fn extent_of(dims: [usize; 3], spacing: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|a| (dims[a].saturating_sub(1)).max(1) as f64 * spacing[a])
+}
+
 /// Identity orientation: i, j, k along world x, y, z.
 pub const IDENTITY_AXES: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
@@ -381,7 +386,7 @@ impl Volume {
     /// voxel centre to the last; an axis one voxel thick (a single image) spans one spacing, so
     /// that it has a box to render rather than none.
     pub fn extent(&self) -> [f64; 3] {
-        [0, 1, 2].map(|a| (self.dims[a].saturating_sub(1)).max(1) as f64 * self.spacing[a])
+        extent_of(self.dims, self.spacing)
     }
 
     /// Recomputes [`ValueStats`] (in parallel).
@@ -396,10 +401,9 @@ impl Volume {
         raw * self.value_scale + self.value_offset
     }
 
-    /// Permutes and flips the index axes so that x, y and z point as nearly as possible along world
-    /// +R, +A and +S (the anatomical "right way round"); the samples are reordered to match and the
-    /// origin moves to the new first voxel. A volume already aligned is returned unchanged.
-    pub fn reoriented_to_ras(self) -> Volume {
+    /// How [`Volume::reoriented_to_ras`] reorders the index axes: `perm[w]` is the index axis
+    /// that becomes axis w, flipped where `flip[w]`.
+    pub fn ras_permutation(&self) -> ([usize; 3], [bool; 3]) {
         // For each world axis w choose the index axis whose direction has the largest |component| on it.
         let mut perm = [usize::MAX; 3]; // perm[new axis] = old axis
         let mut used = [false; 3];
@@ -419,6 +423,14 @@ impl Volume {
             perm[w] = a;
         }
         let flip = [0, 1, 2].map(|w| self.axes[perm[w]][w] < 0.0);
+        (perm, flip)
+    }
+
+    /// Permutes and flips the index axes so that x, y and z point as nearly as possible along world
+    /// +R, +A and +S (the anatomical "right way round"); the samples are reordered to match and the
+    /// origin moves to the new first voxel. A volume already aligned is returned unchanged.
+    pub fn reoriented_to_ras(self) -> Volume {
+        let (perm, flip) = self.ras_permutation();
         if perm == [0, 1, 2] && flip == [false; 3] {
             return self;
         }

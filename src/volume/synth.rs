@@ -52,6 +52,12 @@ pub const MAX_N: usize = 1024;
 
 /// Parses `NAME[:N]` and generates the phantom.
 pub fn from_spec(spec: &str) -> Result<Volume, VolumeError> {
+    let (name, n) = parse_spec(spec)?;
+    Ok(generate(name, n).expect("phantom name checked"))
+}
+
+/// Parses `NAME[:N]`: the phantom's name and N.
+pub fn parse_spec(spec: &str) -> Result<(&str, usize), VolumeError> {
     let (name, n) = match spec.split_once(':') {
         Some((a, b)) => (a, Some(b)),
         None => (spec, None),
@@ -74,11 +80,20 @@ pub fn from_spec(spec: &str) -> Result<Volume, VolumeError> {
             .filter(|n| (2..=MAX_N).contains(n))
             .ok_or_else(|| VolumeError::field(&path, "N", format!("an integer from 2 to {MAX_N}"), s))?,
     };
-    Ok(generate(name, n).expect("phantom name checked above"))
+    Ok((name, n))
 }
 
 /// Generates phantom `name` at N³; `None` for an unknown name.
 pub fn generate(name: &str, n: usize) -> Option<Volume> {
+    generate_region(name, n, [0; 3], [n; 3])
+}
+
+/// The voxels [lo, hi) of phantom `name` at N³ (clamped to it), each exactly as
+/// [`generate`] makes it, with the whole phantom's spacing and its first voxel's origin.
+pub fn generate_region(name: &str, n: usize, lo: [usize; 3], hi: [usize; 3]) -> Option<Volume> {
+    let hi = hi.map(|h| h.clamp(1, n));
+    let lo = [0, 1, 2].map(|k| lo[k].min(hi[k] - 1));
+    let d = [0, 1, 2].map(|k| hi[k] - lo[k]);
     let h = 2.0 / (n as f64 - 1.0);
     let f: Box<dyn Fn(f64, f64, f64) -> f64 + Sync> = match name {
         "sphere" => Box::new(|x, y, z| (x * x + y * y + z * z).sqrt()),
@@ -98,13 +113,13 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
         "constant" => Box::new(|_, _, _| 1.0),
         _ => return None,
     };
-    let mut data = vec![0f32; n * n * n];
-    data.par_chunks_mut(n * n).enumerate().for_each(|(k, slab)| {
-        let z = -1.0 + k as f64 * h;
-        for j in 0..n {
-            let y = -1.0 + j as f64 * h;
-            for i in 0..n {
-                slab[i + n * j] = f(-1.0 + i as f64 * h, y, z) as f32;
+    let mut data = vec![0f32; d[0] * d[1] * d[2]];
+    data.par_chunks_mut(d[0] * d[1]).enumerate().for_each(|(k, slab)| {
+        let z = -1.0 + (lo[2] + k) as f64 * h;
+        for j in 0..d[1] {
+            let y = -1.0 + (lo[1] + j) as f64 * h;
+            for i in 0..d[0] {
+                slab[i + d[0] * j] = f(-1.0 + (lo[0] + i) as f64 * h, y, z) as f32;
             }
         }
     });
@@ -118,7 +133,7 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
     } else {
         VoxelData::F32(data)
     };
-    let mut v = Volume::new(format!("synth:{name}:{n}"), [n, n, n], 1, data);
+    let mut v = Volume::new(format!("synth:{name}:{n}"), d, 1, data);
     v.spacing = [h; 3];
     v.origin = [-1.0; 3];
     if name == "ct-head" || name == "ct-anatomy" {
@@ -129,6 +144,7 @@ pub fn generate(name: &str, n: usize) -> Option<Volume> {
         v.origin = [-110.0; 3];
         v.spacing_unit = Some("mm".into());
     }
+    v.origin = [0, 1, 2].map(|k| v.origin[k] + lo[k] as f64 * v.spacing[k]);
     Some(v)
 }
 

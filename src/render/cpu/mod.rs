@@ -52,33 +52,61 @@ impl Scene {
     }
 
     pub(in crate::render) fn pixel(&self, px: usize, py: usize, w: usize, h: usize) -> [f64; 4] {
+        if self.params.optics.model == OpticalModel::MultipleScattering {
+            let (o, d) = self.view.ray(px as f64, py as f64, w, h);
+            return match intersect_box(o, d, self.half).and_then(|(b0, b1)| self.clipped(o, d, b0, b1)) {
+                Some((t0, t1)) => self.path_traced(px, py, w, o, d, t0, t1),
+                None => self.out([0.0; 3], 0.0),
+            };
+        }
+        self.finish(self.partial(px, py, w, h))
+    }
+
+    /// A pixel's colour and opacity over the background (or without it, transparent).
+    fn out(&self, c: [f64; 3], a: f64) -> [f64; 4] {
         let p = &self.params;
-        let (o, d) = self.view.ray(px as f64, py as f64, w, h);
         let bg = p.background;
-        let out = |c: [f64; 3], a: f64| -> [f64; 4] {
-            let a = if a.is_finite() { a.clamp(0.0, 1.0) } else { 0.0 };
-            let c = c.map(|x| if x.is_finite() { x.max(0.0) } else { 0.0 });
-            if p.transparent_background {
-                [c[0], c[1], c[2], a]
-            } else {
-                [
-                    c[0] + (1.0 - a) * bg[0],
-                    c[1] + (1.0 - a) * bg[1],
-                    c[2] + (1.0 - a) * bg[2],
-                    1.0,
-                ]
-            }
-        };
+        let a = if a.is_finite() { a.clamp(0.0, 1.0) } else { 0.0 };
+        let c = c.map(|x| if x.is_finite() { x.max(0.0) } else { 0.0 });
+        if p.transparent_background {
+            [c[0], c[1], c[2], a]
+        } else {
+            [
+                c[0] + (1.0 - a) * bg[0],
+                c[1] + (1.0 - a) * bg[1],
+                c[2] + (1.0 - a) * bg[2],
+                1.0,
+            ]
+        }
+    }
+
+    /// A pixel as it is composited, before [`Scene::finish`]: what the samples of one stretch of
+    /// its ray give, so that stretches in front-to-back order combine by [`partial_op`] into
+    /// the whole ray's (a distributed render composites its bricks' images so):
+    /// - the optical integral's models: associated colour and opacity (1 − T), combined by
+    ///   `over`; emission only has opacity 0, so its stretches add;
+    /// - MIP and MinIP: (the largest or smallest visible value, the count of visible samples),
+    ///   combined by max or min and a sum;
+    /// - the average: (sum, count), added;
+    /// - the isosurface: the first crossing's shaded colour with opacity 1, or nothing, `over`.
+    ///
+    /// Where the scene renders a brick, only the samples the brick owns are taken (each sample
+    /// is owned by exactly one brick; an isosurface crossing by the brick of the sample after it),
+    /// at the positions the whole ray takes them. Multiple scattering has no partial form.
+    pub fn partial(&self, px: usize, py: usize, w: usize, h: usize) -> [f64; 4] {
+        let p = &self.params;
+        let empty = partial_empty(p.optics.model);
+        let (o, d) = self.view.ray(px as f64, py as f64, w, h);
         let Some((b0, b1)) = intersect_box(o, d, self.half) else {
-            return out([0.0; 3], 0.0);
+            return empty;
         };
         // The stretch the crop box and clip planes keep: samples and segments lie in it, exactly
         // up to its ends; the distance colour's d_v stays the fraction of the whole box.
         let Some((t0, t1)) = self.clipped(o, d, b0, b1) else {
-            return out([0.0; 3], 0.0);
+            return empty;
         };
-        if p.optics.model == OpticalModel::MultipleScattering {
-            return self.path_traced(px, py, w, o, d, t0, t1);
+        if !self.may_own(o, d, t0, t1) {
+            return empty;
         }
         let jitter = if p.quality.jitter {
             hash01(px as u64, py as u64, 0)
@@ -94,38 +122,29 @@ impl Scene {
             OpticalModel::Mip | OpticalModel::Minip | OpticalModel::Average => {
                 // Over the samples the transfer function makes visible (opacity > 0), so that air
                 // around an object does not decide a minimum or dilute an average.
-                let (mut acc, mut count) = (
-                    match p.optics.model {
-                        OpticalModel::Mip => f64::NEG_INFINITY,
-                        OpticalModel::Minip => f64::INFINITY,
-                        _ => 0.0,
-                    },
-                    0usize,
-                );
+                let [mut acc, mut count, _, _] = empty;
                 for i in 0..n {
-                    let v = self.value(o + (d * sample_t(i)));
+                    let x = o + (d * sample_t(i));
+                    if !self.owns(x) {
+                        continue;
+                    }
+                    let v = self.value(x);
                     if self.classify_value(v, 0.0).1 <= 0.0 {
                         continue;
                     }
-                    count += 1;
+                    count += 1.0;
                     acc = match p.optics.model {
                         OpticalModel::Mip => acc.max(v),
                         OpticalModel::Minip => acc.min(v),
                         _ => acc + v,
                     };
                 }
-                if count == 0 {
-                    return out([0.0; 3], 0.0);
-                }
-                if p.optics.model == OpticalModel::Average {
-                    acc /= count as f64;
-                }
-                out(self.classify_color(acc), 1.0)
+                [acc, count, 0.0, 0.0]
             }
-            OpticalModel::Isosurface => self
-                .isosurface(o, d, n, &sample_t)
-                .map(|c| out(c, 1.0))
-                .unwrap_or_else(|| out([0.0; 3], 0.0)),
+            OpticalModel::Isosurface => match self.isosurface(o, d, n, &sample_t) {
+                Some(c) => [c[0], c[1], c[2], 1.0],
+                None => empty,
+            },
             _ => {
                 let r_unit = 1.0 / self.opacity_unit_distance();
                 let mut samples: Vec<Rgba> = Vec::new();
@@ -158,6 +177,10 @@ impl Scene {
                     // at both ends.
                     let tm = t + sample_fraction(p.quality.jitter, i, t + seg >= t1) * seg;
                     let x = o + (d * tm);
+                    if !self.owns(x) {
+                        prev_value = None;
+                        continue;
+                    }
                     let dv = ((tm - b0) / (b1 - b0).max(1e-300)).clamp(0.0, 1.0);
                     let s = if p.optics.classification == Classification::PreIntegrated {
                         let vf = prev_value.unwrap_or_else(|| self.value(o + (d * t)));
@@ -196,26 +219,48 @@ impl Scene {
                     }
                 }
                 match p.optics.model {
-                    OpticalModel::EmissionOnly => out(emission, 0.0),
-                    OpticalModel::AbsorptionOnly => {
-                        // I = I0 · T: the background seen through the medium.
-                        let t = ftb.t;
-                        if p.transparent_background {
-                            [0.0, 0.0, 0.0, 1.0 - t]
-                        } else {
-                            [bg[0] * t, bg[1] * t, bg[2] * t, 1.0]
-                        }
-                    }
+                    OpticalModel::EmissionOnly => [emission[0], emission[1], emission[2], 0.0],
                     _ => {
                         let r = if btf {
                             optics::composite_back_to_front(&samples)
                         } else {
                             ftb.result()
                         };
-                        out(r.c, r.a)
+                        [r.c[0], r.c[1], r.c[2], r.a]
                     }
                 }
             }
+        }
+    }
+
+    /// The pixel a [`Scene::partial`] of the whole ray stands for: classified, over the
+    /// background.
+    pub fn finish(&self, q: [f64; 4]) -> [f64; 4] {
+        let p = &self.params;
+        match p.optics.model {
+            OpticalModel::Mip | OpticalModel::Minip | OpticalModel::Average => {
+                if q[1] <= 0.0 {
+                    return self.out([0.0; 3], 0.0);
+                }
+                let v = if p.optics.model == OpticalModel::Average {
+                    q[0] / q[1]
+                } else {
+                    q[0]
+                };
+                self.out(self.classify_color(v), 1.0)
+            }
+            OpticalModel::EmissionOnly => self.out([q[0], q[1], q[2]], 0.0),
+            OpticalModel::AbsorptionOnly => {
+                // I = I0 · T: the background seen through the medium.
+                let t = 1.0 - q[3];
+                let bg = p.background;
+                if p.transparent_background {
+                    [0.0, 0.0, 0.0, q[3]]
+                } else {
+                    [bg[0] * t, bg[1] * t, bg[2] * t, 1.0]
+                }
+            }
+            _ => self.out([q[0], q[1], q[2]], q[3]),
         }
     }
 
@@ -231,8 +276,16 @@ impl Scene {
         let mut prev: Option<(f64, f64)> = None;
         for i in 0..n {
             let t = sample_t(i);
+            // A brick looks for the crossings that end at the samples it owns, and reads the
+            // sample before each from its halo.
+            let owned = self.owns(o + (d * t));
+            let next_owned = i + 1 < n && self.owns(o + (d * sample_t(i + 1)));
+            if !(owned || next_owned) {
+                prev = None;
+                continue;
+            }
             let v = self.value(o + (d * t));
-            if let Some((tp, vp)) = prev {
+            if let Some((tp, vp)) = prev.filter(|_| owned) {
                 if (vp - iso) * (v - iso) <= 0.0 && vp != v {
                     // Refine by bisection.
                     let (mut a, mut b, mut va) = (tp, t, vp);
@@ -259,6 +312,34 @@ impl Scene {
             prev = Some((t, v));
         }
         None
+    }
+}
+
+/// The partial pixel of a ray that takes no sample (see [`Scene::partial`]).
+pub fn partial_empty(model: OpticalModel) -> [f64; 4] {
+    match model {
+        OpticalModel::Mip => [f64::NEG_INFINITY, 0.0, 0.0, 0.0],
+        OpticalModel::Minip => [f64::INFINITY, 0.0, 0.0, 0.0],
+        _ => [0.0; 4],
+    }
+}
+
+/// How two partial pixels of one ray combine, `front` nearer the eye (see [`Scene::partial`]).
+#[inline]
+pub fn partial_op(model: OpticalModel, front: [f64; 4], back: [f64; 4]) -> [f64; 4] {
+    match model {
+        OpticalModel::Mip => [front[0].max(back[0]), front[1] + back[1], 0.0, 0.0],
+        OpticalModel::Minip => [front[0].min(back[0]), front[1] + back[1], 0.0, 0.0],
+        OpticalModel::Average => [front[0] + back[0], front[1] + back[1], 0.0, 0.0],
+        _ => {
+            let t = 1.0 - front[3];
+            [
+                front[0] + t * back[0],
+                front[1] + t * back[1],
+                front[2] + t * back[2],
+                front[3] + t * back[3],
+            ]
+        }
     }
 }
 

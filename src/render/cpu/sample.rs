@@ -17,9 +17,11 @@ impl Scene {
 
     #[inline]
     pub(in crate::render) fn at(&self, i: isize, j: isize, k: isize) -> f64 {
-        let [nx, ny, nz] = self.dims;
-        let c = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
-        self.values[c(i, nx) + nx * (c(j, ny) + ny * c(k, nz))] as f64
+        // Clamped to the whole volume's edge, then into the brick this scene holds (all of it
+        // but in a distributed render).
+        let ([nx, ny, _], g, o) = (self.dims, self.gdims, self.offset);
+        let c = |v: isize, a: usize| v.clamp(0, g[a] as isize - 1) as usize - o[a];
+        self.values[c(i, 0) + nx * (c(j, 1) + ny * c(k, 2))] as f64
     }
 
     /// The reconstructed value at a world point.
@@ -74,13 +76,13 @@ impl Scene {
     /// Trilinear weights and the 8 voxel indices around continuous coordinates.
     #[inline]
     pub(in crate::render) fn corners(&self, p: V3) -> [(usize, f64); 8] {
-        let [nx, ny, nz] = self.dims;
+        let ([nx, ny, _], g, o) = (self.dims, self.gdims, self.offset);
         let b = [0, 1, 2].map(|k| p[k].floor());
         let f = [0, 1, 2].map(|k| p[k] - b[k]);
-        let idx = |v: f64, n: usize| (v as isize).clamp(0, n as isize - 1) as usize;
+        let idx = |v: f64, a: usize| (v as isize).clamp(0, g[a] as isize - 1) as usize - o[a];
         std::array::from_fn(|c| {
             let (dx, dy, dz) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            let i = idx(b[0] + dx as f64, nx) + nx * (idx(b[1] + dy as f64, ny) + ny * idx(b[2] + dz as f64, nz));
+            let i = idx(b[0] + dx as f64, 0) + nx * (idx(b[1] + dy as f64, 1) + ny * idx(b[2] + dz as f64, 2));
             let w = (if dx == 1 { f[0] } else { 1.0 - f[0] })
                 * (if dy == 1 { f[1] } else { 1.0 - f[1] })
                 * (if dz == 1 { f[2] } else { 1.0 - f[2] });

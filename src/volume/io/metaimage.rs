@@ -104,6 +104,11 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let enc = if compressed { Encoding::Zlib } else { Encoding::Raw };
     let dir = path.parent().unwrap_or(Path::new("."));
 
+    if super::region::active() {
+        let mut d = [1usize; 4];
+        d[..sizes.len()].copy_from_slice(&sizes);
+        super::region::layout([d[0], d[1], d[2]], d[3], None);
+    }
     let data = if data_file.eq_ignore_ascii_case("LOCAL") {
         let header_size: i64 = get("HeaderSize").and_then(|s| s.parse().ok()).unwrap_or(-2);
         let start = if header_size >= 0 {
@@ -118,6 +123,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             start
         };
         f.seek(SeekFrom::Start(start)).map_err(|e| VolumeError::io(path, e))?;
+        super::region::at(path, start);
         read_samples(path, "DimSize", f, len.saturating_sub(start), ty, n, endian, enc, false)?
     } else {
         let files: Vec<PathBuf> = if data_file.starts_with("LIST") {
@@ -170,6 +176,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             // are what is checked.
             let avail = plen;
             let fh = super::open(p)?;
+            super::region::at(p, 0);
             parts.push(read_samples(
                 p,
                 "DimSize",
@@ -190,7 +197,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         [x, y, z, t] => ([*x, *y, *z], *t),
         _ => unreachable!("ndims checked above"),
     };
-    let mut v = Volume::new(super::raw::display_name(path), dims, t, data);
+    let mut v = Volume::new(super::raw::display_name(path), super::region::dims(dims), t, data);
     if let Some(s) = get("ElementSpacing").or(get("ElementSize")) {
         let sp: Vec<f64> = parse_numbers(path, "ElementSpacing", s)?;
         if sp.len() < ndims.min(3) {

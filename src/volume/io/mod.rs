@@ -6,6 +6,7 @@ pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
+pub mod region;
 pub mod slc;
 pub mod stack;
 pub mod vti;
@@ -93,6 +94,9 @@ pub fn read_samples<R: Read>(
     encoding: Encoding,
     exact: bool,
 ) -> Result<VoxelData, VolumeError> {
+    if region::active() {
+        return region::samples(path, size_field, reader, available, ty, n, endian, encoding);
+    }
     let need = checked_bytes(path, size_field, n, ty)?;
     let bound = match encoding {
         Encoding::Raw => available,

@@ -153,6 +153,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     let ty = voxel_type(path, h.datatype)?;
     let n = checked_count(path, "dim", &sizes[..4])?;
     let single = &h.magic == b"n+1\0";
+    super::region::layout([sizes[0], sizes[1], sizes[2]], sizes[3], None);
     let pair = &h.magic == b"ni1\0" || !single;
     let data = if single {
         if !(h.vox_offset.is_finite() && h.vox_offset >= 348.0) {
@@ -168,6 +169,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         if gz {
             read_samples(path, "dim", reader, len, ty, n, h.endian, Encoding::Inflating, false)?
         } else {
+            super::region::at(path, h.vox_offset as u64);
             read_samples(
                 path,
                 "dim",
@@ -214,13 +216,14 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         let (avail, enc) = if is_gz(&img) {
             (ilen, Encoding::Inflating)
         } else {
+            super::region::at(&img, off);
             (ilen.saturating_sub(off), Encoding::Raw)
         };
         read_samples(&img, "dim", r, avail, ty, n, h.endian, enc, false)?
     };
     let mut v = Volume::new(
         super::raw::display_name(path),
-        [sizes[0], sizes[1], sizes[2]],
+        super::region::dims([sizes[0], sizes[1], sizes[2]]),
         sizes[3],
         data,
     );

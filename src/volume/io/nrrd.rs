@@ -161,6 +161,22 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
     }
 
     // Read the samples.
+    if super::region::active() {
+        if !spatial_axes
+            .iter()
+            .chain(other_axes.iter())
+            .enumerate()
+            .all(|(i, &a)| i == a)
+        {
+            return Err(super::region::refuse(
+                path,
+                "axes stored in another order than x, y, z, t",
+            ));
+        }
+        let mut d = [1usize; 3];
+        spatial_axes.iter().enumerate().for_each(|(i, &a)| d[i] = sizes[a]);
+        super::region::layout(d, other_axes.first().map(|&a| sizes[a]).unwrap_or(1), None);
+    }
     let data_file = h.get("data file").or(h.get("datafile"));
     let data = match data_file {
         None => read_part(path, &mut f, h.data_offset, len, ty, n, endian, &encoding, &h)?,
@@ -186,7 +202,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
         dims[i] = sizes[a];
     }
     let t = other_axes.first().map(|&a| sizes[a]).unwrap_or(1);
-    let mut v = Volume::new(super::raw::display_name(path), dims, t, data);
+    let mut v = Volume::new(super::raw::display_name(path), super::region::dims(dims), t, data);
 
     // Geometry.
     let to_ras: fn([f64; 3]) -> [f64; 3] = match h.get("space").map(|s| s.to_ascii_lowercase()).as_deref() {
@@ -350,8 +366,10 @@ fn read_part(
     }
     let avail = len.saturating_sub(start);
     f.seek(SeekFrom::Start(start)).map_err(|e| VolumeError::io(path, e))?;
+    super::region::at(path, start);
     match enc {
         Some(e) => read_samples(path, "sizes", f, avail, ty, n, endian, e, false),
+        None if super::region::active() => Err(super::region::refuse(path, "samples written as text")),
         None => {
             let mut text = String::new();
             f.read_to_string(&mut text).map_err(|e| VolumeError::io(path, e))?;

@@ -43,6 +43,7 @@ pub fn read_file(path: &Path, opt: &RawOptions) -> Result<Volume, VolumeError> {
     let mut f = open(path)?;
     f.seek(SeekFrom::Start(opt.skip))
         .map_err(|e| VolumeError::io(path, e))?;
+    super::region::layout(dims, t, Some((path, opt.skip)));
     let data = read_samples(
         path,
         "--dims",
@@ -142,7 +143,7 @@ fn stack_name(first: &Path) -> String {
 }
 
 fn finish(path: &Path, dims: [usize; 3], t: usize, data: VoxelData, opt: &RawOptions) -> Result<Volume, VolumeError> {
-    let mut v = Volume::new(display_name(path), dims, t, data);
+    let mut v = Volume::new(display_name(path), super::region::dims(dims), t, data);
     if let Some(s) = opt.spacing {
         v.spacing = check_spacing(path, "--spacing", &s)?;
     }
