@@ -39,6 +39,7 @@ pub mod atomic_write;
 #[cfg(feature = "studio")]
 pub mod cli;
 pub mod design;
+pub mod distributed;
 #[cfg(feature = "studio")]
 pub mod gpu;
 pub mod optics;

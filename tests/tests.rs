@@ -13,6 +13,7 @@ mod cli;
 mod derived;
 mod design;
 mod dicom;
+mod distributed;
 mod formats;
 mod fuzz;
 mod gpu;

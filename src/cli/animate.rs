@@ -56,6 +56,10 @@ pub struct AnimateArgs {
     /// Render with the CPU reference (else the GPU ray marcher where it draws the preset).
     #[arg(long)]
     pub cpu: bool,
+    /// Render each frame on the ranks of `mpirun -np N` (a build with `--features mpi`); rank 0
+    /// writes the animation.
+    #[arg(long)]
+    pub distributed: bool,
 }
 
 pub fn run(a: &AnimateArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
@@ -131,6 +135,9 @@ pub fn run(a: &AnimateArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> 
             frames: 0,
         }
     };
+    if a.distributed {
+        return super::distributed::animate(a, &anim, &preset);
+    }
     let out = Output::of(&a.out)?;
     let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
     fit_preset(&mut preset, &vol, a.fit_tf);

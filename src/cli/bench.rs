@@ -53,6 +53,11 @@ pub struct BenchArgs {
     /// 8-bit rounding (benches/vtk_compare.py reads it).
     #[arg(long, value_name = "FILE.f32")]
     pub image: Option<std::path::PathBuf>,
+    /// Time distributed frames on the ranks of `mpirun -np N` (a build with `--features mpi`):
+    /// frames a second, the slowest rank's render time, compositing and gathering times, and the
+    /// bytes each rank sends.
+    #[arg(long)]
+    pub distributed: bool,
 }
 
 fn feature_cost(
@@ -189,6 +194,9 @@ pub fn explain(p: &RenderParams) -> Vec<String> {
 }
 
 pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
+    if a.distributed {
+        return super::distributed::bench(a);
+    }
     let mut preset = preset_with_overrides(a.preset.as_deref(), &[a.set.clone(), a.clip.overrides()?].concat())?;
     if a.explain {
         for l in explain(&preset.params) {

@@ -2,6 +2,7 @@
 
 mod animate;
 mod bench;
+mod distributed;
 mod info;
 mod preset;
 pub mod render;

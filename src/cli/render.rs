@@ -123,6 +123,10 @@ pub struct RenderArgs {
     /// value range (`data`) or its 1st to 99th percentile (`percentile`) before rendering.
     #[arg(long, value_enum, value_name = "data|percentile")]
     pub fit_tf: Option<FitTf>,
+    /// Render on the ranks of `mpirun -np N` (a build with `--features mpi`): each reads and
+    /// renders a brick of the volume with the CPU reference; rank 0 writes the image.
+    #[arg(long)]
+    pub distributed: bool,
 }
 
 /// `--fit-tf`: which range the transfer functions are fitted to.
@@ -190,6 +194,9 @@ pub fn preset_with_overrides(path: Option<&std::path::Path>, sets: &[String]) ->
 }
 
 pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
+    if a.distributed {
+        return super::distributed::render(a);
+    }
     let mut preset = preset_with_overrides(a.preset.as_deref(), &[a.set.clone(), a.clip.overrides()?].concat())?;
     // Refuse what a GPU renderer asked for by name cannot do, before loading the volume.
     match a.renderer {
