@@ -5,7 +5,8 @@
 #   cargo build --release --features mpi
 # Usage: benches/distributed.sh [VOLUME] [PRESET] [SIZE] [FRAMES] [ROUNDS]
 # On a machine of C cores a rank gets C/N rendering threads (at least 1): the ranks share the
-# machine's cores, so N beyond C oversubscribes them.
+# machine's cores, so N beyond C oversubscribes them. `--bind-to none`: Open MPI binds each rank to one
+# core when N ≤ 2, which would leave a lone rank one core for its threads.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 vol=${1:-synth:ct-anatomy:256}
@@ -21,7 +22,7 @@ echo "|---|---|---|---|---|---|---|---|---|---|---|"
 for r in $(seq 1 "$rounds"); do
   for n in 1 2 4; do
     t=$(( cores / n )); [ "$t" -lt 1 ] && t=1
-    RAYON_NUM_THREADS=$t mpirun --allow-run-as-root --oversubscribe -np "$n" "$bin" bench "$vol" --preset "$preset" \
+    RAYON_NUM_THREADS=$t mpirun --allow-run-as-root --oversubscribe --bind-to none -np "$n" "$bin" bench "$vol" --preset "$preset" \
       --size "$size" --frames "$frames" --distributed --json 2>/dev/null |
       python3 -c "
 import json, sys

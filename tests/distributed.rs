@@ -692,6 +692,32 @@ mod mpi {
     }
 
     #[test]
+    fn mpirun_animates_as_one_process_does() {
+        let Some(bin) = mpi_bin() else { return };
+        let dir = tempfile::tempdir().unwrap();
+        let (one, two) = (dir.path().join("one/"), dir.path().join("two/"));
+        let common = ["animate", "synth:ct-anatomy:32", "--turntable", "3", "--size", "36x30"];
+        let o = single(&[&common[..], &["--cpu", "--out", one.to_str().unwrap()]].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = mpirun(
+            &bin,
+            2,
+            &[&common[..], &["--distributed", "--out", two.to_str().unwrap()]].concat(),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut frames: Vec<_> = std::fs::read_dir(&one)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        frames.sort();
+        assert_eq!(frames.len(), 3, "{frames:?}");
+        for f in frames {
+            let d = levels(&png(&one.join(&f)), &png(&two.join(&f)));
+            assert!(d <= 1, "{f:?}: {d} levels apart");
+        }
+    }
+
+    #[test]
     fn mpirun_bench_reports_rates_and_traffic() {
         let Some(bin) = mpi_bin() else { return };
         let o = mpirun(

@@ -253,18 +253,19 @@ impl Rank {
     /// at rank 0.
     pub fn frame(&self, comm: &dyn Comm) -> anyhow::Result<Frame> {
         let (w, h) = (self.width, self.height);
-        let t0 = std::time::Instant::now();
-        let partial = agree(
+        // This rank's own time, before the agreement waits for the others.
+        let (partial, render_s) = agree(
             comm,
             "rendering",
             guarded(|| {
-                Ok((0..w * h)
+                let t0 = std::time::Instant::now();
+                let p = (0..w * h)
                     .into_par_iter()
                     .map(|i| self.scene.partial(i % w, i / w, w, h).map(|x| x as f32))
-                    .collect::<Vec<_>>())
+                    .collect::<Vec<_>>();
+                Ok((p, t0.elapsed().as_secs_f64()))
             }),
         )?;
-        let render_s = t0.elapsed().as_secs_f64();
         let s = &self.scene;
         let view = s.view();
         let eye = s.voxel_coords_of(view.eye);
