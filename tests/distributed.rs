@@ -479,6 +479,43 @@ fn distributed_from_files_equals_one_process() {
 }
 
 #[test]
+fn layouts_without_a_region_reader_are_read_whole_and_said_so() {
+    // A NRRD whose list axis comes first: the region reader refuses the permutation, every rank
+    // reads the whole file, and the image is still the one-process image.
+    let dir = tempfile::tempdir().unwrap();
+    let d = [13, 9, 7];
+    let s = samples(d, 2);
+    let mut interleaved = Vec::new();
+    for i in 0..d[0] * d[1] * d[2] {
+        interleaved.extend([s[i], s[i + d[0] * d[1] * d[2]]]);
+    }
+    let head = "NRRD0004\ntype: uint16\ndimension: 4\nsizes: 2 13 9 7\nkinds: list domain domain domain\nendian: little\nencoding: raw\n\n";
+    let p = dir.path().join("listfirst.nrrd");
+    std::fs::write(&p, [head.as_bytes().to_vec(), le(&interleaved)].concat()).unwrap();
+    let spec = p.to_string_lossy().into_owned();
+    let src = Source::new(&spec, &LoadOptions::default()).unwrap();
+    let h = src.header().unwrap();
+    let note = h.note.clone().unwrap_or_default();
+    assert!(note.contains("read all of") && note.contains("another order"), "{note}");
+    let whole = volume::load(&spec, &LoadOptions::default())
+        .unwrap()
+        .reoriented_to_ras();
+    assert_eq!(whole.value(4, 3, 2, 1), (4 + 21 + 100 + 1000) as f64);
+    let b = src.read_brick(&h, [2, 1, 3], [6, 5, 4]).unwrap();
+    assert_eq!(b.value(2, 2, 0, 1), whole.value(4, 3, 3, 1));
+    let mut p = shaded();
+    use volstudio::transfer::{ColorPoint, OpacityPoint};
+    p.transfer.one_d.color = vec![
+        ColorPoint::new(0.0, [0.2, 0.4, 1.0]),
+        ColorPoint::new(1500.0, [1.0, 0.8, 0.2]),
+    ];
+    p.transfer.one_d.opacity = vec![OpacityPoint::new(50.0, 0.0), OpacityPoint::new(1500.0, 0.9)];
+    let one = render(&whole, 1, &p, 20, 20);
+    let e = max_diff(&distributed::render_threads(2, &src, &p, 1, 20, 20).unwrap(), &one);
+    assert!(e <= TRANSIT, "max |Δ| {e:e}");
+}
+
+#[test]
 fn phantoms_generated_by_region_equal_the_whole() {
     for name in ["ct-anatomy", "marschner-lobb-u8", "torus"] {
         let whole = volstudio::volume::synth::generate(name, 21).unwrap();
