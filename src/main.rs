@@ -17,7 +17,14 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::SUCCESS
         }
         // Another rank of a distributed run failed; rank 0 reports it.
-        Err(e) if e.downcast_ref::<volstudio::distributed::Stopped>().is_some() => std::process::ExitCode::from(2),
+        Err(e)
+            if matches!(
+                e.downcast_ref::<volstudio::distributed::DistributedError>(),
+                Some(volstudio::distributed::DistributedError::Stopped)
+            ) =>
+        {
+            std::process::ExitCode::from(2)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::from(2)

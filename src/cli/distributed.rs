@@ -6,7 +6,8 @@ use super::animate::AnimateArgs;
 use super::bench::BenchArgs;
 use super::render::{preset_with_overrides, RenderArgs, Renderer};
 use super::VolumeArgs;
-use crate::distributed::{self, agree, Comm, Source};
+use crate::animation::{Motion, Output, Writer};
+use crate::distributed::{self, agree, Comm, DistributedError, Source};
 use crate::preset::Preset;
 use crate::render::image::{PNG_PRESET_KEY, PNG_VOLUME_KEY};
 use anyhow::Context;
@@ -14,7 +15,7 @@ use anyhow::Context;
 /// This process's MPI world.
 #[cfg(feature = "mpi")]
 fn world() -> anyhow::Result<distributed::mpi::World> {
-    distributed::mpi::World::init()
+    Ok(distributed::mpi::World::init()?)
 }
 
 #[cfg(not(feature = "mpi"))]
@@ -42,6 +43,28 @@ impl Comm for NoMpi {
     }
     fn recv(&self, _: usize) -> Result<Vec<u8>, String> {
         match *self {}
+    }
+}
+
+/// Ends a distributed command so that rank 0's report is seen: where a phase failed, rank 0
+/// prints which ranks failed and why, then releases the others, which wait for it (a rank that
+/// exited first would have `mpirun` end the job before rank 0 had printed). The error returned
+/// is then [`DistributedError::Stopped`] on every rank, which exits with status 2 silently.
+fn reported(comm: &dyn Comm, r: anyhow::Result<()>) -> anyhow::Result<()> {
+    let Err(e) = r else { return Ok(()) };
+    match e.downcast_ref::<DistributedError>() {
+        Some(DistributedError::Failed { .. }) if comm.rank() == 0 => {
+            eprintln!("error: {e:#}");
+            for q in 1..comm.size() {
+                let _ = comm.send(q, b"reported");
+            }
+            Err(DistributedError::Stopped.into())
+        }
+        Some(DistributedError::Stopped) => {
+            let _ = comm.recv(0);
+            Err(e)
+        }
+        _ => Err(e),
     }
 }
 
@@ -79,13 +102,17 @@ pub fn render(a: &RenderArgs) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &[a.set.clone(), a.clip.overrides()?].concat())?;
     preset.validate()?;
     let comm = world()?;
-    let src = source(&a.volume, &preset)?;
+    reported(&comm, render_on(&comm, a, &preset))
+}
+
+fn render_on(comm: &dyn Comm, a: &RenderArgs, preset: &Preset) -> anyhow::Result<()> {
+    let src = source(&a.volume, preset)?;
     let (w, h) = a.size;
     let t0 = std::time::Instant::now();
-    let rank = distributed::prepare(&comm, &src, &preset.params, a.timestep, w, h)?;
-    let frame = rank.frame(&comm)?;
+    let rank = distributed::prepare(comm, &src, &preset.params, a.timestep, w, h)?;
+    let frame = rank.frame(comm)?;
     let (most, bytes) = gathered(
-        &comm,
+        comm,
         &[
             rank.read_s,
             frame.render_s,
@@ -100,14 +127,14 @@ pub fn render(a: &RenderArgs) -> anyhow::Result<()> {
                 &a.out,
                 &[
                     (PNG_PRESET_KEY, &preset.to_json()),
-                    (PNG_VOLUME_KEY, &a.volume.spec(Some(&preset))),
+                    (PNG_VOLUME_KEY, &a.volume.spec(Some(preset))),
                 ],
             )
             .with_context(|| format!("writing {}", a.out.display()))
             .map_err(|e| format!("{e:#}")),
         None => Ok(()),
     };
-    agree(&comm, "writing the image", saved)?;
+    agree(comm, "writing the image", saved)?;
     if comm.rank() == 0 {
         for n in &rank.notes {
             eprintln!("note: {n}");
@@ -140,9 +167,13 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<()> {
     let preset = preset_with_overrides(a.preset.as_deref(), &[a.set.clone(), a.clip.overrides()?].concat())?;
     preset.validate()?;
     let comm = world()?;
-    let src = source(&a.volume, &preset)?;
+    reported(&comm, bench_on(&comm, a, &preset))
+}
+
+fn bench_on(comm: &dyn Comm, a: &BenchArgs, preset: &Preset) -> anyhow::Result<()> {
+    let src = source(&a.volume, preset)?;
     let (w, h) = a.size;
-    let mut rank = distributed::prepare(&comm, &src, &preset.params, 0, w, h)?;
+    let mut rank = distributed::prepare(comm, &src, &preset.params, 0, w, h)?;
     let mut cam = preset.params.camera.clone();
     let mut rows = Vec::new();
     for i in 0..=a.frames {
@@ -151,14 +182,14 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<()> {
             rank.set_camera(&cam);
         }
         let t = std::time::Instant::now();
-        let f = rank.frame(&comm)?;
+        let f = rank.frame(comm)?;
         let wall = t.elapsed().as_secs_f64();
         let (most, bytes) = gathered(
-            &comm,
+            comm,
             &[wall, f.render_s, f.traffic.rounds_s, f.traffic.gather_s],
             f.traffic.round_bytes as f64,
         )?;
-        let (_, renders) = gathered(&comm, &[], f.render_s)?;
+        let (_, renders) = gathered(comm, &[], f.render_s)?;
         if i > 0 {
             rows.push((most, bytes, renders));
         }
@@ -234,12 +265,20 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<()> {
 
 /// `animate --distributed`: the frames rendered distributed, written by rank 0.
 pub fn animate(a: &AnimateArgs, anim: &crate::animation::Animation, preset: &Preset) -> anyhow::Result<()> {
-    use crate::animation::{Motion, Output, Writer};
     check_common(None, a.fit_tf.is_some())?;
     let comm = world()?;
+    reported(&comm, animate_on(&comm, a, anim, preset))
+}
+
+fn animate_on(
+    comm: &dyn Comm,
+    a: &AnimateArgs,
+    anim: &crate::animation::Animation,
+    preset: &Preset,
+) -> anyhow::Result<()> {
     let src = source(&a.volume, preset)?;
     let (w, h) = a.size;
-    let header = agree(&comm, "reading the header", src.header())?;
+    let header = agree(comm, "reading the header", src.header())?;
     // The animation asks a volume only for its timesteps.
     let stand_in = crate::volume::Volume::new(
         header.name.clone(),
@@ -248,14 +287,14 @@ pub fn animate(a: &AnimateArgs, anim: &crate::animation::Animation, preset: &Pre
         crate::volume::VoxelData::U8(vec![0; header.timesteps]),
     );
     agree(
-        &comm,
+        comm,
         "checking the animation",
         anim.check(preset, &stand_in).map_err(|e| e.to_string()),
     )?;
     let n = anim.frame_count(&stand_in);
     let spec = a.volume.spec(Some(preset));
     let mut writer = agree(
-        &comm,
+        comm,
         "creating the output",
         if comm.rank() == 0 {
             Output::of(&a.out)
@@ -275,14 +314,14 @@ pub fn animate(a: &AnimateArgs, anim: &crate::animation::Animation, preset: &Pre
             Some((rt, r)) if *rt == t && i > 0 && matches!(anim.motion, Motion::Turntable { .. } | Motion::Path(_)) => {
                 r.set_camera(&p.params.camera)
             }
-            _ => rank = Some((t, distributed::prepare(&comm, &src, &p.params, t, w, h)?)),
+            _ => rank = Some((t, distributed::prepare(comm, &src, &p.params, t, w, h)?)),
         }
-        let f = rank.as_ref().expect("prepared above").1.frame(&comm)?;
+        let f = rank.as_ref().expect("prepared above").1.frame(comm)?;
         let pushed = match (&mut writer, &f.image) {
             (Some(wr), Some(img)) => wr.push(img, &p).map_err(|e| e.to_string()),
             _ => Ok(()),
         };
-        agree(&comm, "writing a frame", pushed)?;
+        agree(comm, "writing a frame", pushed)?;
         if comm.rank() == 0 {
             let el = t0.elapsed().as_secs_f64();
             eprint!("\rframe {}/{n}, {el:.1} s   ", i + 1);

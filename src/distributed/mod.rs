@@ -32,52 +32,69 @@ use crate::render::scene::Scene;
 use crate::volume::Volume;
 use rayon::prelude::*;
 
-/// A failure on another rank: this rank stops without a message of its own (rank 0 reports it).
-#[derive(Debug)]
-pub struct Stopped;
+/// What stops a distributed render.
+#[derive(Debug, thiserror::Error)]
+pub enum DistributedError {
+    /// The preset needs what crosses bricks.
+    #[error("--distributed: {0}")]
+    Refused(String),
+    /// A phase failed on some ranks: each one's number and message (on rank 0).
+    #[error("{phase} failed on {} of {ranks} ranks:\n  {}", failed.len(), failed.iter().map(|(q, m)| format!("rank {q}: {m}")).collect::<Vec<_>>().join("\n  "))]
+    Failed {
+        phase: String,
+        ranks: usize,
+        failed: Vec<(usize, String)>,
+    },
+    /// Another rank failed: this one stops without a message of its own (rank 0 reports it).
+    #[error("stopped: another rank failed (rank 0 reports it)")]
+    Stopped,
+    /// The ranks could not talk.
+    #[error("{phase}: {message}")]
+    Comm { phase: String, message: String },
+}
 
-impl std::fmt::Display for Stopped {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("stopped: another rank failed (rank 0 reports it)")
+fn comm_err(phase: &str) -> impl Fn(String) -> DistributedError + '_ {
+    move |message| DistributedError::Comm {
+        phase: phase.into(),
+        message,
     }
 }
 
-impl std::error::Error for Stopped {}
-
 /// Ends a phase on every rank: Ok everywhere, or an error everywhere, rank 0's naming each
-/// failed rank and its message.
-pub fn agree<T>(comm: &dyn Comm, phase: &str, r: Result<T, String>) -> anyhow::Result<T> {
+/// failed rank and its message ([`DistributedError::Failed`]), the others'
+/// [`DistributedError::Stopped`].
+pub fn agree<T>(comm: &dyn Comm, phase: &str, r: Result<T, String>) -> Result<T, DistributedError> {
     let (n, me) = (comm.size(), comm.rank());
     let mut flags = vec![0.0; n];
     flags[me] = if r.is_err() { 1.0 } else { 0.0 };
-    let flags = comm.all_max(&flags).map_err(|e| anyhow::anyhow!("{phase}: {e}"))?;
-    if flags.iter().all(|f| *f == 0.0) {
-        return r.map_err(|_| unreachable!("no rank failed"));
-    }
+    let flags = comm.all_max(&flags).map_err(comm_err(phase))?;
+    let r = match r {
+        Ok(v) if flags.iter().all(|f| *f == 0.0) => return Ok(v),
+        r => r.err(),
+    };
     if me != 0 {
-        if let Err(e) = &r {
-            comm.send(0, e.as_bytes())
-                .map_err(|e| anyhow::anyhow!("{phase}: {e}"))?;
+        if let Some(e) = &r {
+            comm.send(0, e.as_bytes()).map_err(comm_err(phase))?;
         }
-        return Err(Stopped.into());
+        return Err(DistributedError::Stopped);
     }
-    let mut lines = Vec::new();
+    let mut failed = Vec::new();
     for (q, f) in flags.iter().enumerate() {
         if *f == 0.0 {
             continue;
         }
         let msg = if q == 0 {
-            r.as_ref().err().cloned().unwrap_or_default()
+            r.clone().unwrap_or_default()
         } else {
-            String::from_utf8_lossy(&comm.recv(q).map_err(|e| anyhow::anyhow!("{phase}: {e}"))?).into_owned()
+            String::from_utf8_lossy(&comm.recv(q).map_err(comm_err(phase))?).into_owned()
         };
-        lines.push(format!("rank {q}: {msg}"));
+        failed.push((q, msg));
     }
-    anyhow::bail!(
-        "{phase} failed on {} of {n} ranks:\n  {}",
-        lines.len(),
-        lines.join("\n  ")
-    )
+    Err(DistributedError::Failed {
+        phase: phase.into(),
+        ranks: n,
+        failed,
+    })
 }
 
 /// Runs `f`, turning a panic into an error message.
@@ -139,9 +156,9 @@ pub fn prepare(
     t: usize,
     width: usize,
     height: usize,
-) -> anyhow::Result<Rank> {
+) -> Result<Rank, DistributedError> {
     if let Some(why) = refusal(params) {
-        anyhow::bail!("--distributed: {why}");
+        return Err(DistributedError::Refused(why));
     }
     let (me, n) = (comm.rank(), comm.size());
     let t_read = std::time::Instant::now();
@@ -187,7 +204,7 @@ pub fn prepare(
     );
     let r = comm
         .all_max(&[-vmin, vmax])
-        .map_err(|e| anyhow::anyhow!("reducing the value range: {e}"))?;
+        .map_err(comm_err("reducing the value range"))?;
     let value_range = if -r[0] <= r[1] { (-r[0], r[1]) } else { (0.0, 0.0) };
     let frame = BrickFrame {
         dims: header.dims,
@@ -203,7 +220,7 @@ pub fn prepare(
     )?;
     let g = comm
         .all_max(&[scene.owned_gradient_max()])
-        .map_err(|e| anyhow::anyhow!("reducing the gradient normaliser: {e}"))?;
+        .map_err(comm_err("reducing the gradient normaliser"))?;
     scene.set_gradient_normaliser(g[0]);
     let prepare_s = t_prep.elapsed().as_secs_f64();
     let voxels = brick.voxel_count();
@@ -251,7 +268,7 @@ impl Rank {
 
     /// Renders this rank's partial image, composites it with the others' and gathers the frame
     /// at rank 0.
-    pub fn frame(&self, comm: &dyn Comm) -> anyhow::Result<Frame> {
+    pub fn frame(&self, comm: &dyn Comm) -> Result<Frame, DistributedError> {
         let (w, h) = (self.width, self.height);
         // This rank's own time, before the agreement waits for the others.
         let (partial, render_s) = agree(
@@ -303,12 +320,11 @@ pub fn render_threads(
     t: usize,
     width: usize,
     height: usize,
-) -> anyhow::Result<Image> {
-    let results = Threads::run(n, |c| {
+) -> Result<Image, DistributedError> {
+    let results = Threads::run(n.max(1), |c| {
         let rank = prepare(c, source, params, t, width, height)?;
         rank.frame(c).map(|f| f.image)
     });
-    let mut it = results.into_iter();
-    let first = it.next().ok_or_else(|| anyhow::anyhow!("no ranks"))?;
-    first?.ok_or_else(|| anyhow::anyhow!("rank 0 gathered no image"))
+    let first = results.into_iter().next().expect("one rank at least");
+    first?.ok_or_else(|| comm_err("gathering")("rank 0 gathered no image".into()))
 }

@@ -11,9 +11,11 @@ pub struct World {
 
 impl World {
     /// Initialises MPI (once per process).
-    pub fn init() -> anyhow::Result<World> {
-        let universe =
-            mpi::initialize().ok_or_else(|| anyhow::anyhow!("MPI was already initialised in this process"))?;
+    pub fn init() -> Result<World, super::DistributedError> {
+        let universe = mpi::initialize().ok_or_else(|| super::DistributedError::Comm {
+            phase: "starting MPI".into(),
+            message: "MPI was already initialised in this process".into(),
+        })?;
         Ok(World {
             world: universe.world(),
             _universe: universe,
