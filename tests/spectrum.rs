@@ -696,3 +696,97 @@ fn background_job_reports_progress_cancels_and_caches() {
     job.cancel();
     assert_eq!(job.wait().unwrap_err(), SpectrumError::Cancelled);
 }
+
+/// A sphere that grows with time: f_t(x) = |x| / s(t) on [−1, 1]³ (n³ voxels), s(t) from ½ to
+/// 1 over `steps` timesteps, so the isosurface f = w is a sphere of radius w·s(t), linear in t.
+fn growing_sphere(n: usize, steps: usize) -> (Volume, Vec<f64>) {
+    let h = 2.0 / (n - 1) as f64;
+    let s: Vec<f64> = (0..steps).map(|t| 0.5 + 0.5 * t as f64 / (steps - 1) as f64).collect();
+    let mut d = Vec::with_capacity(n * n * n * steps);
+    for st in &s {
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let p = [x, y, z].map(|i| -1.0 + i as f64 * h);
+                    d.push(((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() / st) as f32);
+                }
+            }
+        }
+    }
+    let mut v = Volume::new("growing sphere", [n; 3], steps, VoxelData::F32(d));
+    v.spacing = [h; 3];
+    (v, s)
+}
+
+#[test]
+fn the_spectrum_over_time_follows_a_growing_sphere() {
+    // A(w, t) = 4π (w·s(t))² within the PL interpolant's error: on 65³ (h = 1/32) the sphere
+    // test above measured 1.02e-3 relative at radius ½; the error grows as (h/r)², so at the
+    // smallest radius here (0.3) about 2.8e-3: bounded at 1.5× that.
+    let (v, s) = growing_sphere(65, 5);
+    let w = 0.6;
+    let all =
+        volstudio::spectrum::compute_timesteps(&v, &params(3, Some((0.2, w)), false), &Control::default()).unwrap();
+    assert_eq!(all.len(), 5);
+    let mut worst: f64 = 0.0;
+    for (t, sp) in all.iter().enumerate() {
+        assert_eq!(sp.isovalues, all[0].isovalues, "one isovalue grid for every timestep");
+        let r = w * s[t];
+        let want = 4.0 * std::f64::consts::PI * r * r;
+        let e = (sp.area[2] - want).abs() / want;
+        worst = worst.max(e);
+        assert!(
+            e < 4.2e-3,
+            "timestep {t}: A = {}, 4πr² = {want} (r = {r}), relative {e:e}",
+            sp.area[2]
+        );
+    }
+    eprintln!("growing sphere: worst relative area error {worst:e}");
+    // The area at a fixed isovalue grows as t² would make it: the oracle is not met by chance.
+    assert!(all[4].area[2] > 3.9 * all[0].area[2]);
+}
+
+#[test]
+fn spectrum_all_timesteps_prints_arrays_by_timestep_then_isovalue() {
+    let (v, _) = growing_sphere(17, 3);
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("grow.nrrd");
+    let data: Vec<u8> = match &v.data {
+        VoxelData::F32(d) => d.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        _ => unreachable!(),
+    };
+    let head = format!(
+        "NRRD0004\ntype: float\ndimension: 4\nsizes: 17 17 17 3\nkinds: domain domain domain list\nendian: little\nencoding: raw\nspacings: {h} {h} {h} nan\n\n",
+        h = v.spacing[0]
+    );
+    std::fs::write(&p, [head.into_bytes(), data].concat()).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"))
+        .args(["spectrum", p.to_str().unwrap(), "--all-timesteps", "-k", "8", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["timesteps"], 3);
+    let read = volstudio::volume::load(p.to_str().unwrap(), &Default::default()).unwrap();
+    for t in 0..3 {
+        let s = compute(&read, t, &params(8, None, true), &Control::default()).unwrap();
+        for (key, want) in [
+            ("area", &s.area),
+            ("volume_below", &s.volume_below),
+            ("gradient_integral", &s.gradient_integral),
+        ] {
+            let got: Vec<f64> = serde_json::from_value(j[key][t].clone()).unwrap();
+            assert_eq!(&got, want, "{key}[{t}]");
+        }
+        let comps: Vec<u64> = serde_json::from_value(j["components"][t].clone()).unwrap();
+        assert_eq!(Some(comps), s.components, "components[{t}]");
+    }
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"))
+        .args(["spectrum", p.to_str().unwrap(), "--all-timesteps", "--timestep", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success(),
+        "--timestep and --all-timesteps together are refused"
+    );
+}

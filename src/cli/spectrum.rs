@@ -1,7 +1,8 @@
-//! `volstudio spectrum VOLUME [--isovalues K] [--range LO:HI] [--json|--csv]`.
+//! `volstudio spectrum VOLUME [--isovalues K] [--range LO:HI] [--timestep T | --all-timesteps]
+//! [--json|--csv]`.
 
 use super::VolumeArgs;
-use crate::spectrum::{compute, Control, SpectrumParams};
+use crate::spectrum::{compute, compute_timesteps, Control, Spectrum, SpectrumParams};
 use clap::Args;
 use std::io::Write;
 
@@ -16,8 +17,13 @@ pub struct SpectrumArgs {
     #[arg(long, value_name = "LO:HI", value_parser = parse_range, allow_hyphen_values = true)]
     pub range: Option<(f64, f64)>,
     /// Timestep of a 4D volume.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "all_timesteps")]
     pub timestep: usize,
+    /// The spectrum of every timestep, over one grid of isovalues (the range defaults to the
+    /// value range over all timesteps): JSON arrays are indexed [timestep][isovalue], CSV rows
+    /// start with the timestep.
+    #[arg(long)]
+    pub all_timesteps: bool,
     /// Skip the isosurface component counts (the contour tree).
     #[arg(long)]
     pub no_components: bool,
@@ -48,6 +54,9 @@ pub fn run(a: &SpectrumArgs) -> anyhow::Result<()> {
         range: a.range,
         components: !a.no_components,
     };
+    if a.all_timesteps {
+        return all_timesteps(a, &v, &p);
+    }
     let t0 = std::time::Instant::now();
     let s = compute(&v, a.timestep, &p, &Control::default())?;
     let secs = t0.elapsed().as_secs_f64();
@@ -103,6 +112,56 @@ pub fn run(a: &SpectrumArgs) -> anyhow::Result<()> {
                 "note: {} cells with NaN or infinite corners were left out",
                 s.skipped_cells
             )?;
+        }
+    }
+    out.flush()?;
+    Ok(())
+}
+
+/// `--all-timesteps`.
+fn all_timesteps(a: &SpectrumArgs, v: &crate::volume::Volume, p: &SpectrumParams) -> anyhow::Result<()> {
+    let t0 = std::time::Instant::now();
+    let all = compute_timesteps(v, p, &Control::default())?;
+    let secs = t0.elapsed().as_secs_f64();
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let per = |f: fn(&Spectrum) -> &Vec<f64>| all.iter().map(|s| f(s).clone()).collect::<Vec<_>>();
+    if a.json {
+        let components: Option<Vec<Vec<u64>>> = all.iter().map(|s| s.components.clone()).collect();
+        let j = serde_json::json!({
+            "volume": v.name,
+            "timesteps": all.len(),
+            "isovalues": all.first().map(|s| s.isovalues.clone()).unwrap_or_default(),
+            "area": per(|s| &s.area),
+            "volume_below": per(|s| &s.volume_below),
+            "volume_above": per(|s| &s.volume_above),
+            "gradient_integral": per(|s| &s.gradient_integral),
+            "components": components,
+            "skipped_cells": all.iter().map(|s| s.skipped_cells).collect::<Vec<_>>(),
+        });
+        writeln!(out, "{j}")?;
+    } else {
+        if !a.csv {
+            writeln!(
+                out,
+                "contour spectra of {} over {} timesteps, {} isovalues each, in {secs:.3} s",
+                v.name,
+                all.len(),
+                p.isovalues
+            )?;
+        }
+        writeln!(
+            out,
+            "timestep,isovalue,area,volume_below,volume_above,gradient_integral,components"
+        )?;
+        for (t, s) in all.iter().enumerate() {
+            for i in 0..s.isovalues.len() {
+                let c = s.components.as_ref().map(|c| c[i].to_string()).unwrap_or_default();
+                writeln!(
+                    out,
+                    "{t},{},{},{},{},{},{c}",
+                    s.isovalues[i], s.area[i], s.volume_below[i], s.volume_above[i], s.gradient_integral[i]
+                )?;
+            }
         }
     }
     out.flush()?;

@@ -258,6 +258,13 @@ impl Acc {
     }
 }
 
+/// The spectrum of every timestep of a 4D volume, in order, over one grid of isovalues (the
+/// range defaults to the value range over all timesteps), so that `[timestep][isovalue]` is an
+/// isovalue × time map. Stops at the first error (a cancel included).
+pub fn compute_timesteps(vol: &Volume, p: &SpectrumParams, ctl: &Control) -> Result<Vec<Spectrum>, SpectrumError> {
+    (0..vol.timesteps).map(|t| compute(vol, t, p, ctl)).collect()
+}
+
 /// Computes the geometric spectrum (and, if asked, the components) of timestep `t`.
 pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Result<Spectrum, SpectrumError> {
     let invalid = |field, expected: String, found: String| SpectrumError::Invalid {
