@@ -1,13 +1,6 @@
 //! The `volstudio` binary: `info` in text and JSON, and exit status 2 with the file named on error.
 
-use std::process::Command;
-
-fn volstudio(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_volstudio"))
-        .args(args)
-        .output()
-        .expect("run volstudio")
-}
+use crate::support::volstudio;
 
 #[test]
 fn info_json_has_the_documented_fields() {

@@ -3,6 +3,7 @@
 //! against whole reads, and the distributed image against the single-process one. Under the
 //! `mpi` feature the same renders run under `mpirun` (`mpi` below).
 
+use crate::support::{gzip, le_bytes};
 use std::path::Path;
 use std::sync::Arc;
 use volstudio::distributed::kd::{front_to_back, Decomposition};
@@ -325,22 +326,11 @@ fn samples(d: [usize; 3], t: usize) -> Vec<u16> {
     v
 }
 
-fn le(v: &[u16]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
-fn gz(b: &[u8]) -> Vec<u8> {
-    use std::io::Write;
-    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-    e.write_all(b).unwrap();
-    e.finish().unwrap()
-}
-
 /// Files of one field in every regional format, some with axes that RAS reorientation flips or
 /// permutes.
 fn region_fixtures(dir: &Path) -> Vec<(String, LoadOptions)> {
     let d = [13, 9, 7];
-    let raw = le(&samples(d, 2));
+    let raw = le_bytes(&samples(d, 2));
     let mut out = Vec::new();
     let mut put = |name: &str, bytes: Vec<u8>, opts: LoadOptions| {
         let p = dir.join(name);
@@ -360,7 +350,7 @@ fn region_fixtures(dir: &Path) -> Vec<(String, LoadOptions)> {
     );
     put(
         "ras.nrrd",
-        [nrrd("gzip", "right-anterior-superior").into_bytes(), gz(&raw)].concat(),
+        [nrrd("gzip", "right-anterior-superior").into_bytes(), gzip(&raw)].concat(),
         LoadOptions::default(),
     );
     // MetaImage with axes permuted: i along +z, j along −x, k along +y.
@@ -402,7 +392,7 @@ fn region_fixtures(dir: &Path) -> Vec<(String, LoadOptions)> {
     h[264..268].copy_from_slice(&1.0f32.to_le_bytes());
     h[344..348].copy_from_slice(b"n+1\0");
     let nii = [h, vec![0; 4], raw].concat();
-    put("q.nii.gz", gz(&nii), LoadOptions::default());
+    put("q.nii.gz", gzip(&nii), LoadOptions::default());
     put("q.nii", nii, LoadOptions::default());
     out
 }
@@ -491,7 +481,7 @@ fn layouts_without_a_region_reader_are_read_whole_and_said_so() {
     }
     let head = "NRRD0004\ntype: uint16\ndimension: 4\nsizes: 2 13 9 7\nkinds: list domain domain domain\nendian: little\nencoding: raw\n\n";
     let p = dir.path().join("listfirst.nrrd");
-    std::fs::write(&p, [head.as_bytes().to_vec(), le(&interleaved)].concat()).unwrap();
+    std::fs::write(&p, [head.as_bytes().to_vec(), le_bytes(&interleaved)].concat()).unwrap();
     let spec = p.to_string_lossy().into_owned();
     let src = Source::new(&spec, &LoadOptions::default()).unwrap();
     let h = src.header().unwrap();
@@ -535,6 +525,7 @@ fn phantoms_generated_by_region_equal_the_whole() {
 /// The same renders under `mpirun`, with the MPI build `.ci/run` makes (`VOLSTUDIO_MPI_BIN`:
 /// `cargo build --features mpi`; the default build has no MPI).
 mod mpi {
+    use crate::support::volstudio;
     use std::path::{Path, PathBuf};
     use std::process::{Command, Output};
     use std::time::{Duration, Instant};
@@ -578,13 +569,6 @@ mod mpi {
             std::thread::sleep(Duration::from_millis(20));
         }
         child.wait_with_output().unwrap()
-    }
-
-    fn single(args: &[&str]) -> Output {
-        Command::new(env!("CARGO_BIN_EXE_volstudio"))
-            .args(args)
-            .output()
-            .unwrap()
     }
 
     fn png(p: &Path) -> image::RgbaImage {
@@ -633,7 +617,7 @@ mod mpi {
                 "quality.jitter=true",
             ];
             let one = dir.path().join(format!("{view}-1.png"));
-            let o = single(&[&common[..], &["--renderer", "cpu", "--out", one.to_str().unwrap()]].concat());
+            let o = volstudio(&[&common[..], &["--renderer", "cpu", "--out", one.to_str().unwrap()]].concat());
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
             for n in [2, 3, 4] {
                 let out = dir.path().join(format!("{view}-{n}.png"));
@@ -670,7 +654,7 @@ mod mpi {
             r#"transfer.one_d.color=[{"value":0,"color":[0.2,0.4,1]},{"value":3000,"color":[1,0.8,0.2]}]"#,
         ];
         let one = dir.path().join("one.png");
-        let o = single(&[&common[..], &["--renderer", "cpu", "--out", one.to_str().unwrap()]].concat());
+        let o = volstudio(&[&common[..], &["--renderer", "cpu", "--out", one.to_str().unwrap()]].concat());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let out = dir.path().join("three.png");
         let o = mpirun(
@@ -734,7 +718,7 @@ mod mpi {
         let dir = tempfile::tempdir().unwrap();
         let (one, two) = (dir.path().join("one/"), dir.path().join("two/"));
         let common = ["animate", "synth:ct-anatomy:32", "--turntable", "3", "--size", "36x30"];
-        let o = single(&[&common[..], &["--cpu", "--out", one.to_str().unwrap()]].concat());
+        let o = volstudio(&[&common[..], &["--cpu", "--out", one.to_str().unwrap()]].concat());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let o = mpirun(
             &bin,

@@ -1,6 +1,7 @@
 //! Format variants the shared data lacks, written here byte by byte: every reader must give back the
 //! field f(x, y, z) = x + 10 y + 100 z on a 4 × 3 × 2 grid.
 
+use crate::support::{gzip, le_bytes};
 use std::io::Write;
 use std::path::Path;
 use volstudio::volume::{load, LoadOptions, Volume, VoxelType};
@@ -39,18 +40,8 @@ fn open(p: &Path) -> Volume {
     crate::support::open(&p.display().to_string())
 }
 
-fn le_bytes(v: &[u16]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
 fn be_bytes(v: &[u16]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_be_bytes()).collect()
-}
-
-fn gzip(b: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-    e.write_all(b).unwrap();
-    e.finish().unwrap()
 }
 
 fn zlib(b: &[u8]) -> Vec<u8> {

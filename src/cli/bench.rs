@@ -127,7 +127,8 @@ fn feature_cost(
     Ok(())
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// The middle of `v` once sorted (the upper of the two middles of an even count; NaN if empty).
+pub(super) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     if v.is_empty() {
         f64::NAN

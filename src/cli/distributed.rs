@@ -3,7 +3,7 @@
 //! (docs/distributed.md).
 
 use super::animate::AnimateArgs;
-use super::bench::BenchArgs;
+use super::bench::{median, BenchArgs};
 use super::render::{preset_with_overrides, RenderArgs, Renderer};
 use super::VolumeArgs;
 use crate::animation::{Motion, Output, Writer};
@@ -197,20 +197,12 @@ fn bench_on(comm: &dyn Comm, a: &BenchArgs, preset: &Preset) -> anyhow::Result<(
     if comm.rank() != 0 {
         return Ok(());
     }
-    let med = |k: usize| {
-        let mut v: Vec<f64> = rows.iter().map(|r| r.0[k]).collect();
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
+    let med = |k: usize| median(&mut rows.iter().map(|r| r.0[k]).collect::<Vec<_>>());
     let p = comm.size();
     let bytes: Vec<f64> = rows.first().map(|r| r.1.clone()).unwrap_or_default();
     // Each rank's median render time: how evenly the bricks share the work.
     let per_rank: Vec<f64> = (0..p)
-        .map(|q| {
-            let mut v: Vec<f64> = rows.iter().map(|r| r.2[q]).collect();
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-        })
+        .map(|q| median(&mut rows.iter().map(|r| r.2[q]).collect::<Vec<_>>()))
         .collect();
     let model = (w * h * 16) as f64 * (1.0 - 1.0 / p as f64);
     let radices = rank.decomposition.radices.clone();

@@ -73,3 +73,24 @@ pub fn two_series_folder(data: &std::path::Path) -> tempfile::TempDir {
         (&data.join("dcmqa_ge_epi_dicom/dicom/0001.dcm"), "c.dcm"),
     ])
 }
+
+/// Samples as little-endian bytes, as a file would hold them.
+pub fn le_bytes(v: &[u16]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// A gzip stream of `b`.
+pub fn gzip(b: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    e.write_all(b).unwrap();
+    e.finish().unwrap()
+}
+
+/// Runs the volstudio binary with `args`.
+pub fn volstudio(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"))
+        .args(args)
+        .output()
+        .expect("run volstudio")
+}

@@ -78,25 +78,16 @@ pub enum Encoding {
     Inflating,
 }
 
-/// Reads `n` samples of `ty` from `reader` (positioned at the first sample byte), where the file
-/// offers `available` bytes from there on (compressed bytes for a compressed encoding). Checks the
-/// size before allocating; converts to native byte order. With `exact`, data left over after the
-/// samples is an error (the header lies about the dims).
-#[allow(clippy::too_many_arguments)]
-pub fn read_samples<R: Read>(
+/// The bytes `n` samples of `ty` take, once checked against what the file can hold: `available`
+/// bytes, or what a compressed stream of that many bytes can inflate to.
+fn check_fits(
     path: &Path,
     size_field: &str,
-    reader: R,
-    available: u64,
     ty: VoxelType,
     n: usize,
-    endian: Endian,
+    available: u64,
     encoding: Encoding,
-    exact: bool,
-) -> Result<VoxelData, VolumeError> {
-    if region::active() {
-        return region::samples(path, size_field, reader, available, ty, n, endian, encoding);
-    }
+) -> Result<u64, VolumeError> {
     let need = checked_bytes(path, size_field, n, ty)?;
     let bound = match encoding {
         Encoding::Raw => available,
@@ -120,6 +111,29 @@ pub fn read_samples<R: Read>(
             ),
         });
     }
+    Ok(need)
+}
+
+/// Reads `n` samples of `ty` from `reader` (positioned at the first sample byte), where the file
+/// offers `available` bytes from there on (compressed bytes for a compressed encoding). Checks the
+/// size before allocating; converts to native byte order. With `exact`, data left over after the
+/// samples is an error (the header lies about the dims).
+#[allow(clippy::too_many_arguments)]
+pub fn read_samples<R: Read>(
+    path: &Path,
+    size_field: &str,
+    reader: R,
+    available: u64,
+    ty: VoxelType,
+    n: usize,
+    endian: Endian,
+    encoding: Encoding,
+    exact: bool,
+) -> Result<VoxelData, VolumeError> {
+    if region::active() {
+        return region::samples(path, size_field, reader, available, ty, n, endian, encoding);
+    }
+    let need = check_fits(path, size_field, ty, n, available, encoding)?;
     let mut data = alloc(path, ty, n)?;
     let truncated = |got: u64| {
         VolumeError::field(

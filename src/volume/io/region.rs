@@ -173,19 +173,7 @@ pub(super) fn samples<R: Read>(
         };
         let (lo, hi) = clamp(&req, l);
         let size = ty.size();
-        let need = n as u64 * size as u64;
-        let bound = match encoding {
-            Encoding::Raw => available,
-            _ => available.saturating_mul(super::MAX_DEFLATE_RATIO).saturating_add(1024),
-        };
-        if need > bound {
-            return Err(VolumeError::field(
-                path,
-                size_field,
-                format!("{need} bytes of samples ({n} × {})", ty.name()),
-                format!("only {available} bytes in the file (truncated, or the header is wrong)"),
-            ));
-        }
+        let need = super::check_fits(path, size_field, ty, n, available, encoding)?;
         let row = (hi[0] - lo[0]) * size;
         let rows = (hi[1] - lo[1]) * (hi[2] - lo[2]) * l[3];
         let mut data = super::alloc(path, ty, rows * (hi[0] - lo[0]))?;
