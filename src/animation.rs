@@ -493,10 +493,7 @@ pub fn export(
         }
         let s = &scene.as_ref().expect("prepared above").1;
         let img = match &ctx {
-            Some(ctx)
-                if crate::gpu::features::Features::of(params).is_ok()
-                    && crate::gpu::fitted_to_device(ctx, vol, t).is_none() =>
-            {
+            Some(ctx) if crate::gpu::features::Features::of(params).is_ok() => {
                 rm.render(ctx, s, params, w, h).unwrap_or_else(|_| s.render(w, h))
             }
             _ => s.render(w, h),

@@ -68,10 +68,9 @@ fn classify(v: f32, g: f32) -> vec4<f32> {
 
 // #if CLASS_PRE
 fn classify_pre(x: vec3<f32>, g: f32) -> vec4<f32> {
-    let p = voxel_coords(x);
-    let b = floor(p);
-    let f = p - b;
-    let i = vec3<i32>(b);
+    let tp = texel_point(voxel_coords(x));
+    let f = tp.f;
+    let i = tp.i;
     var c = vec3<f32>(0.0);
     var a = 0.0;
     for (var k = 0; k < 8; k++) {

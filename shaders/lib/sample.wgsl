@@ -10,31 +10,83 @@ fn voxel_coords(x: vec3<f32>) -> vec3<f32> {
     return (x + u.half_ds.xyz) / u.voxel_runit.xyz;
 }
 
+// #if BRICKED
+// The brick pool's page table (src/gpu/bricked.rs): pages[0] = (brick edge B in voxels, bricks
+// per axis); then per level-0 brick, x fastest, the pool texel of its shown brick's first voxel
+// (xyz) and that brick's level L (w): a brick of level L holds B voxels a side of the volume
+// averaged 2^L to a voxel. A slot carries a halo of `POOL_HALO` voxels on each side, so every
+// reconstruction stays within the slot of its point's brick; bricks the transfer function leaves
+// empty share one slot of a value it maps to zero opacity.
+@group(0) @binding(15) var<storage, read> pages: array<vec4<u32>>;
+// #endif
+
+// A point in the values textures' own texels: the texel at or below it and the fraction past it.
+struct TexelPoint {
+    i: vec3<i32>,
+    f: vec3<f32>,
+};
+
+// Continuous voxel coordinates `p` in the values textures' texels: the volume's own or, with
+// BRICKED, the pool's, in the slot of p's brick. At level 0 the fraction is p's own (exact), so
+// the bricked path reconstructs as the monolithic one does.
+fn texel_point(p: vec3<f32>) -> TexelPoint {
+// #if BRICKED
+    let h = pages[0];
+    let g = vec3<i32>(h.yzw);
+    let b = clamp(vec3<i32>(floor(p / f32(h.x))), vec3<i32>(0), g - vec3<i32>(1));
+    let e = pages[1 + b.x + g.x * (b.y + g.y * b.z)];
+    let first = vec3<f32>((vec3<u32>(b) >> vec3<u32>(e.w)) * h.x);
+    var q = p - first;
+    if (e.w > 0u) {
+        // Voxel j of level L averages voxels j·2^L … (j + 1)·2^L − 1 of level 0.
+        q = (p + 0.5) * exp2(-f32(e.w)) - 0.5 - first;
+    }
+    let fl = floor(q);
+    return TexelPoint(vec3<i32>(e.xyz) + vec3<i32>(fl), q - fl);
+// #else
+    let fl = floor(p);
+    return TexelPoint(vec3<i32>(fl), p - fl);
+// #endif
+}
+
+// The last texel of the values textures (the pool's with BRICKED, whose halos make the clamp a
+// no-op inside a slot): loads clamp to it, which is clamp-to-edge addressing.
+fn texel_max() -> vec3<i32> {
+// #if BRICKED
+    return vec3<i32>(textureDimensions(values)) - vec3<i32>(1);
+// #else
+    return vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
+// #endif
+}
+
 // Trilinear reconstruction by hand (R32Float and RGBA32Float are not filterable everywhere):
 // eight clamped loads around continuous voxel coordinates `p`.
 fn trilinear(t: texture_3d<f32>, p: vec3<f32>) -> vec4<f32> {
-    let b = floor(p);
-    let f = p - b;
-    let i = vec3<i32>(b);
-    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
+    let tp = texel_point(p);
+    let d = texel_max();
     var v = vec4<f32>(0.0);
     for (var c = 0; c < 8; c++) {
         let o = vec3<i32>(c & 1, (c >> 1u) & 1, (c >> 2u) & 1);
-        v += corner_weight(f, o) * textureLoad(t, clamp(i + o, vec3<i32>(0), d), 0);
+        v += corner_weight(tp.f, o) * textureLoad(t, clamp(tp.i + o, vec3<i32>(0), d), 0);
     }
     return v;
 }
 
+// The value of texel `i` of the values texture (clamped to its edge), in data units.
 fn load_value(i: vec3<i32>) -> f32 {
-    let d = vec3<i32>(u.dims_lut.xyz) - vec3<i32>(1);
-    return textureLoad(values, clamp(i, vec3<i32>(0), d), 0).x * u.value_map.x + u.value_map.y;
+    return textureLoad(values, clamp(i, vec3<i32>(0), texel_max()), 0).x * u.value_map.x + u.value_map.y;
 }
 
 // Trilinear reconstruction of texture `t` at world position `x`.
 fn reconstruct(t: texture_3d<f32>, x: vec3<f32>) -> vec4<f32> {
 // #if HW_FILTER
     // Texel i's centre is at (i + 0.5)/dims in texture coordinates; clamp-to-edge as above.
+// #if BRICKED
+    let tp = texel_point(voxel_coords(x));
+    return textureSampleLevel(t, linear_clamp, (vec3<f32>(tp.i) + tp.f + 0.5) / vec3<f32>(textureDimensions(t)), 0.0);
+// #else
     return textureSampleLevel(t, linear_clamp, (voxel_coords(x) + 0.5) / u.dims_lut.xyz, 0.0);
+// #endif
 // #else
     return trilinear(t, voxel_coords(x));
 // #endif
@@ -57,9 +109,9 @@ fn cubic_weights(t: f32) -> vec4<f32> {
 // Tricubic reconstruction from the 4 × 4 × 4 samples around continuous voxel coordinates p
 // (clamped at the faces), then clamped to the data range (Catmull–Rom overshoots).
 fn tricubic(p: vec3<f32>) -> f32 {
-    let b = floor(p);
-    let f = p - b;
-    let i = vec3<i32>(b) - vec3<i32>(1);
+    let tp = texel_point(p);
+    let f = tp.f;
+    let i = tp.i - vec3<i32>(1);
     let wx = cubic_weights(f.x);
     let wy = cubic_weights(f.y);
     let wz = cubic_weights(f.z);

@@ -217,7 +217,7 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
     let mut times = Vec::new();
     let mut gpu_times = Vec::new();
     let t_first;
-    let device;
+    let mut device;
     // Where the ray marcher's occupancy bits go (`gpu::skip_uniform`).
     let mut occupancy_buffer = "storage";
     let first_image;
@@ -303,6 +303,13 @@ pub fn run(a: &BenchArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
                 let gpu = draw(&scene)?.1;
                 times.push(t.elapsed().as_secs_f64());
                 gpu_times.extend(gpu);
+            }
+            if let Some(b) = &rm.last_bricks {
+                // Through the brick pool: its textures, never the packed buffer.
+                device = format!(
+                    "{name}; reconstruction: {filter}; values texture {format:?}; {}; {lut}",
+                    b.line()
+                );
             }
         }
         Renderer::Cpu => {

@@ -50,6 +50,18 @@ impl GpuContext {
         force_f32 || self.options.upload_f32
     }
 
+    /// Texels a side a 3D texture may have: the device's limit, or the lower one the options
+    /// set ([`GpuOptions::max_texture_3d`]).
+    pub fn texture_limit_3d(&self) -> usize {
+        let device = self.device.limits().max_texture_dimension_3d;
+        self.options.max_texture_3d.map_or(device, |m| m.min(device)) as usize
+    }
+
+    /// Bytes the volume textures may take on this device ([`GpuOptions::budget_mib`]).
+    pub fn gpu_budget_bytes(&self) -> u64 {
+        self.options.budget_mib.unwrap_or(super::bricked::DEFAULT_BUDGET_MIB) << 20
+    }
+
     /// Prefers a hardware adapter and falls back to a software one (lavapipe);
     /// [`GpuOptions::adapter`] may force one.
     pub fn new(options: &GpuOptions) -> Result<GpuContext, GpuError> {

@@ -51,6 +51,8 @@ features! {
     BCOLOR,
     /// Boundary enhancement (opacity by gradient magnitude).
     BOUNDARY,
+    /// The volume in a brick pool (`src/gpu/bricked.rs`): its page table.
+    BRICKED = 15,
     /// Back-to-front compositing.
     BTF,
     /// Catmull–Rom reconstruction (with `TRICUBIC`).

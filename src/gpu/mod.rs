@@ -4,6 +4,7 @@
 //! callback ([`display`]).
 
 mod bindings;
+pub mod bricked;
 pub mod compose;
 mod context;
 pub mod display;
@@ -48,25 +49,27 @@ pub enum GpuError {
 }
 
 /// Where timestep `t` of `vol` is over `ctx`'s 3D texture limit on some axis: the timestep
-/// downsampled to fit (see [`crate::volume::resample`]) and the notice to show the user.
+/// downsampled to fit (see [`crate::volume::resample`]) and the notice to show the user. For the
+/// slicing renderer, whose slices read one texture; the ray marcher bricks such a volume instead
+/// ([`bricked`]).
 pub fn fitted_to_device(
     ctx: &GpuContext,
     vol: &crate::volume::Volume,
     t: usize,
 ) -> Option<(crate::volume::Volume, String)> {
-    let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+    let limit = ctx.texture_limit_3d();
     let dims = crate::volume::resample::fitted_dims(vol.dims, limit);
     (dims != vol.dims).then(|| {
         let notice = format!(
-            "{}: {} × {} × {} voxels are over this GPU's 3D texture limit of {limit} a side; the GPU draws it downsampled to {} × {} × {} (the CPU reference draws every voxel)",
+            "{}: {} × {} × {} voxels are over this GPU's 3D texture limit of {limit} a side; the slicing renderer draws it downsampled to {} × {} × {} (the ray marcher and the CPU reference draw every voxel)",
             vol.name, vol.dims[0], vol.dims[1], vol.dims[2], dims[0], dims[1], dims[2]
         );
         (crate::volume::resample::downsampled(vol, t, dims), notice)
     })
 }
 
-/// Prepares the scene a GPU renderer draws: timestep `t` of `vol`, downsampled with a notice
-/// where the device's 3D textures cannot hold it.
+/// Prepares the scene the slicing renderer draws: timestep `t` of `vol`, downsampled with a
+/// notice where the device's 3D textures cannot hold it.
 pub fn gpu_scene(
     ctx: &GpuContext,
     vol: &crate::volume::Volume,
@@ -82,7 +85,8 @@ pub fn gpu_scene(
 }
 
 /// Renders with a fresh device: prepares the scene on the CPU (values, gradients and halo field
-/// only when needed) and ray-marches it on the GPU; with the notice of a downsampling, if any.
+/// only when needed) and ray-marches it on the GPU, through the brick pool where the volume is
+/// over the 3D texture limit or the budget; with the pool's report then ([`bricked::BrickReport::line`]).
 pub fn render(
     options: &GpuOptions,
     vol: &crate::volume::Volume,
@@ -93,6 +97,8 @@ pub fn render(
 ) -> Result<(Image, Option<String>), GpuError> {
     Features::of(p)?;
     let ctx = GpuContext::new(options)?;
-    let (scene, notice) = gpu_scene(&ctx, vol, t, p, width, height);
-    Ok((RayMarcher::new().render(&ctx, &scene, p, width, height)?, notice))
+    let scene = Scene::new(vol, t, p, width, height);
+    let mut rm = RayMarcher::new();
+    let img = rm.render(&ctx, &scene, p, width, height)?;
+    Ok((img, rm.last_bricks.map(|r| r.line())))
 }

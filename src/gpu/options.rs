@@ -40,6 +40,12 @@ pub struct GpuOptions {
     /// Keep the classification table in a storage buffer where a CPU device would put it in a
     /// uniform buffer (`VOLSTUDIO_LUT=storage`).
     pub lut_storage: bool,
+    /// `VOLSTUDIO_MAX_TEXTURE_3D`: a 3D-texture limit below the device's (at least 16), so that
+    /// the brick pool's paths can be exercised on any device.
+    pub max_texture_3d: Option<u32>,
+    /// `VOLSTUDIO_GPU_BUDGET_MIB`: the GPU memory the volume textures may take, in MiB
+    /// (default [`super::bricked::DEFAULT_BUDGET_MIB`]); a volume over it is bricked.
+    pub budget_mib: Option<u64>,
 }
 
 impl GpuOptions {
@@ -66,6 +72,21 @@ impl GpuOptions {
             },
             upload_f32: lower("VOLSTUDIO_UPLOAD") == "f32",
             lut_storage: var("VOLSTUDIO_LUT").is_some_and(|v| v == "storage"),
+            max_texture_3d: positive(&var, "VOLSTUDIO_MAX_TEXTURE_3D").map(|n| n.clamp(16, u32::MAX as u64) as u32),
+            budget_mib: positive(&var, "VOLSTUDIO_GPU_BUDGET_MIB"),
+        }
+    }
+}
+
+/// A positive whole number from variable `name`; a value that is not one is left out with a
+/// warning naming the variable, so a typo is seen rather than silently meaning the default.
+fn positive(var: &impl Fn(&str) -> Option<String>, name: &str) -> Option<u64> {
+    let v = var(name)?;
+    match v.trim().parse::<u64>() {
+        Ok(n) if n > 0 => Some(n),
+        _ => {
+            eprintln!("volstudio: {name}={v:?} is not a positive whole number; left out");
+            None
         }
     }
 }
@@ -92,7 +113,9 @@ mod tests {
                 adapter: AdapterChoice::Software,
                 filter: FilterChoice::Packed,
                 upload_f32: true,
-                lut_storage: true
+                lut_storage: true,
+                max_texture_3d: None,
+                budget_mib: None,
             }
         );
         assert_eq!(
@@ -106,5 +129,10 @@ mod tests {
         assert_eq!(vars(&[("VOLSTUDIO_ADAPTER", "gpu")]).adapter, AdapterChoice::Any);
         assert!(!vars(&[("VOLSTUDIO_LUT", "Storage")]).lut_storage);
         assert!(!vars(&[("VOLSTUDIO_UPLOAD", "f16")]).upload_f32);
+        assert_eq!(vars(&[("VOLSTUDIO_MAX_TEXTURE_3D", "128")]).max_texture_3d, Some(128));
+        assert_eq!(vars(&[("VOLSTUDIO_MAX_TEXTURE_3D", "4")]).max_texture_3d, Some(16));
+        assert_eq!(vars(&[("VOLSTUDIO_GPU_BUDGET_MIB", " 64 ")]).budget_mib, Some(64));
+        assert_eq!(vars(&[("VOLSTUDIO_GPU_BUDGET_MIB", "1G")]).budget_mib, None);
+        assert_eq!(vars(&[("VOLSTUDIO_GPU_BUDGET_MIB", "0")]).budget_mib, None);
     }
 }

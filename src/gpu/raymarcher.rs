@@ -27,6 +27,8 @@ pub struct RayMarcher {
     /// The GPU time of the last frame's compute passes from timestamp queries (all tiles
     /// together), where the device has TIMESTAMP_QUERY.
     pub last_gpu_seconds: Option<f64>,
+    /// What the last frame's brick pool showed, where it drew the volume bricked.
+    pub last_bricks: Option<super::bricked::BrickReport>,
 }
 
 impl Default for RayMarcher {
@@ -48,6 +50,7 @@ impl RayMarcher {
             lut_uniform: true,
             skip_uniform: true,
             last_gpu_seconds: None,
+            last_bricks: None,
         }
     }
 
@@ -111,6 +114,9 @@ impl RayMarcher {
             }
             if f.has(Feature::PACKED) {
                 entries.push(layout_entry(Feature::PACKED.slot(), compute, storage));
+            }
+            if f.has(Feature::BRICKED) {
+                entries.push(layout_entry(Feature::BRICKED.slot(), compute, storage));
             }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("raymarch"),
@@ -181,8 +187,32 @@ impl RayMarcher {
             .with(Feature::SKIP, occupancy.is_some())
             .with(Feature::SKIP_UNIFORM, occupancy.as_ref().is_some_and(|o| o.1));
         let dev = &ctx.device;
-        let up = self.volumes.ensure(ctx, scene, &f)?;
-        let packed = self.volumes.packed(ctx, scene, &f);
+        let format = values_format(ctx, scene, self.volumes.force_f32);
+        let bricked = bricked::wants_bricks(ctx, scene, &f, format, self.volumes.force_bricks)
+            .then(|| {
+                let lut = table.value_opacity();
+                let request = bricked::BrickRequest {
+                    features: &f,
+                    lut: &lut,
+                    // Empty bricks read as a transparent value: where no transparent sample
+                    // adds anything, exactly as empty-space skipping needs.
+                    empties: skip_applies(&f),
+                    width,
+                    height,
+                    force_f32: self.volumes.force_f32,
+                };
+                self.volumes.pool.frame(ctx, scene, &request)
+            })
+            .transpose()?;
+        self.last_bricks = bricked.as_ref().map(|b| b.report.clone());
+        let f = f.with(Feature::BRICKED, bricked.is_some());
+        let (up, pages, packed) = match bricked {
+            Some(b) => (b.uploaded, Some(b.pages), None),
+            None => {
+                let up = self.volumes.ensure(ctx, scene, &f)?;
+                (up, None, self.volumes.packed(ctx, scene, &f))
+            }
+        };
         let f = match &packed {
             Some((_, bits, _)) => f
                 .with(Feature::PACKED, true)
@@ -303,6 +333,12 @@ impl RayMarcher {
                 if let Some(b) = &preint {
                     entries.push(wgpu::BindGroupEntry {
                         binding: Feature::PREINT.slot(),
+                        resource: b.as_entire_binding(),
+                    });
+                }
+                if let Some(b) = &pages {
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: Feature::BRICKED.slot(),
                         resource: b.as_entire_binding(),
                     });
                 }

@@ -19,6 +19,10 @@ pub struct Volumes {
     bricks: Option<(u64, crate::volume::bricks::BrickGrid)>,
     /// (scene id, sample width) → the packed values buffer, its sample width and its map.
     packed: Option<((u64, u32), PackedBuffer)>,
+    /// The brick pool, for a volume over the 3D texture limit or the budget (`bricked`).
+    pub pool: super::bricked::Bricks,
+    /// Draw every volume through the brick pool (to compare it with the monolithic textures).
+    pub force_bricks: bool,
 }
 
 /// The packed values buffer on the device, its sample width and its map to data units.
@@ -164,10 +168,11 @@ impl Volumes {
     /// The values, gradient and halo textures of `scene` for the features `f`.
     pub fn ensure(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> Result<Uploaded, GpuError> {
         let dims = scene.dims();
-        let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+        let limit = ctx.texture_limit_3d();
         if dims.iter().any(|&d| d > limit) {
-            // Refused before wgpu would panic on the texture; a caller falls back to the CPU.
-            return Err(GpuError::Unsupported(Unsupported(format!("a volume of {} × {} × {} voxels: this GPU's 3D textures hold at most {limit} a side (bricking is not built yet); use --renderer cpu", dims[0], dims[1], dims[2]))));
+            // Refused before wgpu would panic on the texture (the ray marcher bricks such a
+            // volume instead, `bricked`); a caller falls back to the CPU.
+            return Err(GpuError::Unsupported(Unsupported(format!("a volume of {} × {} × {} voxels: this GPU's 3D textures hold at most {limit} a side; use --renderer gpu (the ray marcher bricks it) or cpu", dims[0], dims[1], dims[2]))));
         }
         let dev = &ctx.device;
         let size = wgpu::Extent3d {

@@ -117,9 +117,10 @@ impl ViewRenderers {
                 a.camera = p.camera.clone();
                 a == *p
             });
-        let fits =
-            crate::volume::resample::fitted_dims(volume.dims, ctx.device.limits().max_texture_dimension_3d as usize)
-                == volume.dims;
+        // The slicer draws a volume over the 3D texture limit downsampled; the ray marcher
+        // bricks it at full resolution.
+        let slices = which == ViewRenderer::Slices;
+        let fits = !slices || crate::volume::resample::fitted_dims(volume.dims, ctx.texture_limit_3d()) == volume.dims;
         if !fits
             && !self
                 .fitted
@@ -130,10 +131,13 @@ impl ViewRenderers {
             self.fitted = Some((volume.clone(), t, Arc::new(small), notice));
         }
         // What the scene is prepared from: the timestep itself, or its downsampling.
-        let (from, ft, notice): (&Volume, usize, Option<&str>) = match &self.fitted {
-            Some((_, _, small, n)) if !fits => (small, 0, Some(n)),
+        let (from, ft, notice): (&Volume, usize, Option<String>) = match &self.fitted {
+            Some((_, _, small, n)) if !fits => (small, 0, Some(n.clone())),
             _ => (volume, t, None),
         };
+        // A scene of the downsampling and one of the whole volume are not the same scene.
+        let same_volume = same_volume && scene.as_ref().is_some_and(|(_, _, s)| s.dims() == from.dims);
+        let same = same && same_volume;
         if same {
             let s = &mut scene.as_mut().expect("checked above").2;
             if preview {
@@ -153,6 +157,11 @@ impl ViewRenderers {
         } else {
             (self.rm.render_progressive(ctx, s, p, w, h, progress), "GPU ray march")
         };
+        let notice = notice.or_else(|| {
+            (!slices)
+                .then(|| self.rm.last_bricks.as_ref().map(|b| b.line()))
+                .flatten()
+        });
         match r {
             Ok(img) => (
                 img,

@@ -225,9 +225,9 @@ fn timestamp_queries_time_the_ray_marcher_where_the_device_has_them() {
 }
 
 #[test]
-fn a_volume_over_the_3d_texture_limit_is_refused_by_name_not_a_panic() {
+fn a_volume_over_the_3d_texture_limit_is_bricked_by_the_ray_marcher_and_refused_by_name_by_the_slicer() {
     let Some(ctx) = device() else { return };
-    let limit = ctx.device.limits().max_texture_dimension_3d as usize;
+    let limit = ctx.texture_limit_3d();
     let n = 2 * 2 * (limit + 1);
     let mut v = Volume::new(
         "tall",
@@ -238,14 +238,11 @@ fn a_volume_over_the_3d_texture_limit_is_refused_by_name_not_a_panic() {
     v.update_stats();
     let p = RenderParams::default();
     let scene = Scene::new(&v, 0, &p, 8, 8);
-    let e = RayMarcher::new()
-        .render(&ctx, &scene, &p, 8, 8)
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains(&format!("at most {limit}")) && e.contains(&format!("{}", limit + 1)),
-        "{e}"
-    );
+    let mut rm = RayMarcher::new();
+    let img = rm.render(&ctx, &scene, &p, 8, 8).unwrap();
+    assert!(img.is_finite());
+    let r = rm.last_bricks.expect("bricked");
+    assert!(r.full_resolution(), "{}", r.line());
     let e = volstudio::gpu::slicer::Slicer::new()
         .render(&ctx, &scene, &p, 8, 8)
         .unwrap_err()
@@ -254,12 +251,15 @@ fn a_volume_over_the_3d_texture_limit_is_refused_by_name_not_a_panic() {
 }
 
 #[test]
-fn a_volume_over_the_3d_texture_limit_is_drawn_downsampled_with_a_notice_close_to_the_reference() {
-    let Some(ctx) = device() else { return };
-    let limit = ctx.device.limits().max_texture_dimension_3d as usize;
-    // A slab (limit + 300) samples deep over a cube, smooth along z (four periods): the GPU draws
-    // it on `limit` samples; the CPU reference draws every one.
-    let dims = [12, 12, limit + 300];
+fn a_volume_over_the_3d_texture_limit_is_drawn_at_full_resolution_bricked_as_the_reference_draws_it() {
+    // A 128 limit (`VOLSTUDIO_MAX_TEXTURE_3D`): slots of 32³, bricks of 28³.
+    let mut options = volstudio::gpu::GpuOptions::from_env();
+    options.max_texture_3d = Some(128);
+    if device().is_none() {
+        return;
+    }
+    // A slab 428 samples deep over a 12² square, four periods along z: over the limit by 300.
+    let dims = [12, 12, 428];
     let h = 2.0 / (dims[2] - 1) as f64;
     let mut data = Vec::with_capacity(dims.iter().product());
     for z in 0..dims[2] {
@@ -279,18 +279,21 @@ fn a_volume_over_the_3d_texture_limit_is_drawn_downsampled_with_a_notice_close_t
     let mut p = RenderParams::default();
     p.camera.azimuth_deg = 90.0;
     p.camera.elevation_deg = 0.0;
-    let (gpu, notice) = volstudio::gpu::render(&volstudio::gpu::GpuOptions::from_env(), &v, 0, &p, 48, 48).unwrap();
-    let notice = notice.expect("a notice of the downsampling");
+    let (gpu, notice) = volstudio::gpu::render(&options, &v, 0, &p, 48, 48).unwrap();
+    let notice = notice.expect("a notice of the bricking");
     assert!(
-        notice.contains(&format!("limit of {limit}"))
-            && notice.contains(&format!("{}", limit + 300))
-            && notice.contains(&format!("12 × 12 × {limit}")),
+        notice.contains("bricks of 28³") && notice.contains("all at full resolution") && notice.contains("limit 128"),
         "{notice}"
     );
     let cpu = cpu_render(&v, 0, &p, 48, 48);
-    // The tent prefilter lowers a sinusoid of k periods over n samples by about
-    // (π k / n)² / 3 of its amplitude at a spacing n/limit larger: a few 1e-5 of a level here;
-    // the bounds are those of a plain GPU-vs-reference scene, widened ten times for it.
-    assert_images_close(&gpu, &cpu, "downsampled", 2e-4, 2e-3);
+    // Every voxel drawn: the plain GPU-vs-reference bounds, not the downsampling's wider ones.
+    assert_images_close(&gpu, &cpu, "bricked over the limit", MEAN, P99);
     assert!(gpu.pixels.iter().any(|q| q[0] > 0.05), "the slab is drawn");
+    // The slicer's slices read one texture: it draws the volume downsampled, and says so.
+    let (_, notice) = volstudio::gpu::slicer::render(&options, &v, 0, &p, 48, 48).unwrap();
+    let notice = notice.expect("a notice of the downsampling");
+    assert!(
+        notice.contains("limit of 128") && notice.contains("12 × 12 × 128"),
+        "{notice}"
+    );
 }

@@ -17,6 +17,7 @@ use volstudio::render::params::*;
 use volstudio::render::Scene;
 use volstudio::volume::Volume;
 
+mod bricks;
 mod display;
 mod images;
 mod scattering;
@@ -215,7 +216,8 @@ fn variants() -> Vec<RenderParams> {
 /// Every ray-marcher feature set the tests compose: each of `variants()` with the shader's own
 /// trilinear filter and with the texture units', with empty-space skipping where it applies, with
 /// the values from the texture or from the packed buffer of each width where trilinear values are
-/// read, and with the classification table in a uniform or a storage buffer.
+/// read, and with the classification table in a uniform or a storage buffer; and each through
+/// the brick pool.
 fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
     let vs = variants();
     assert!(vs.len() > 30, "the variant list must not be empty");
@@ -234,6 +236,15 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
         };
         for hw in [false, true] {
             for &skip in &skips {
+                // The brick pool's values come from textures, never the packed buffer.
+                let f = f.clone().with(Feature::BRICKED, true);
+                seen.insert(
+                    f.clone()
+                        .with(Feature::HW_FILTER, hw)
+                        .with(Feature::SKIP, skip)
+                        .with(Feature::LUT_EVEN, !f.has(Feature::TF2D) || f.has(Feature::TF_SEPARABLE)),
+                );
+                let f = f.with(Feature::BRICKED, false);
                 for &bits in packs {
                     // The table in a uniform buffer (as on a CPU device) with the 8-bit packed
                     // values and with the texture units' filter, in a storage buffer otherwise;
