@@ -144,3 +144,66 @@ fn the_ct_anatomy_head_has_its_tissues_where_its_description_puts_them() {
     // The face is anterior: the nose tip is the volume's most anterior tissue.
     assert!(at(0.0, 0.83, -0.05) > -500.0 && at(0.0, -0.83, -0.05) < -500.0);
 }
+
+#[test]
+fn synth_writes_a_phantom_file_of_any_shape_sample_for_sample_and_grows_it_over_time() {
+    let dir = tempfile::tempdir().unwrap();
+    // f32 at 33³: the file holds exactly the built-in phantom's samples.
+    let f = dir.path().join("tb.nrrd");
+    let out = crate::support::volstudio(&[
+        "synth",
+        "tissue-bone",
+        "--dims",
+        "33,33,33",
+        "--type",
+        "f32",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let file = open(f.to_str().unwrap());
+    let mem = open("synth:tissue-bone:33");
+    assert_eq!(file.dims, [33, 33, 33]);
+    assert!((0..mem.voxel_count()).all(|i| file.data.get_f64(i) == mem.data.get_f64(i)));
+    // Anisotropic u16 over time: each axis spans [−1, 1] in its own spacing; the sphere's
+    // f = |x|/s(t), s from ½ to 1, on codes round(f/√3 · 65535).
+    let g = dir.path().join("grow.nrrd");
+    let out = crate::support::volstudio(&[
+        "synth",
+        "sphere",
+        "--dims",
+        "9,5,17,3",
+        "--type",
+        "u16",
+        "--out",
+        g.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = open(g.to_str().unwrap());
+    assert_eq!((v.dims, v.timesteps, v.voxel_type()), ([9, 5, 17], 3, VoxelType::U16));
+    assert_close(v.spacing[0], 2.0 / 8.0, 1e-12, "x spacing");
+    assert_close(v.spacing[2], 2.0 / 16.0, 1e-12, "z spacing");
+    let n = v.voxel_count();
+    for (t, s) in [(0, 0.5), (1, 0.75), (2, 1.0)] {
+        for i in [0, 4 + 9 * 2 + 45 * 8, 3 + 9 + 45 * 11] {
+            let p = [i % 9, (i / 9) % 5, i / 45];
+            let r = ((coord(p[0], 9)).powi(2) + coord(p[1], 5).powi(2) + coord(p[2], 17).powi(2)).sqrt() / s;
+            let code = ((r / 3f64.sqrt()).clamp(0.0, 1.0) * 65535.0).round();
+            assert_eq!(v.data.get_f64(t * n + i), code, "timestep {t}, voxel {p:?}");
+        }
+    }
+    // Refusals name the field, and leave no file.
+    let bad = dir.path().join("bad.nrrd");
+    for (args, field) in [
+        (vec!["synth", "nope", "--dims", "4,4,4"], "NAME"),
+        (vec!["synth", "sphere", "--dims", "1,4,4"], "dims"),
+        (vec!["synth", "sphere", "--dims", "4,4,4", "--type", "u32"], "type"),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", bad.to_str().unwrap()]);
+        let out = crate::support::volstudio(&a);
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && e.contains(&format!("field `{field}`")), "{e}");
+        assert!(!bad.exists());
+    }
+}

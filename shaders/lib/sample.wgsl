@@ -17,7 +17,12 @@ fn voxel_coords(x: vec3<f32>) -> vec3<f32> {
 // averaged 2^L to a voxel. A slot carries a halo of `POOL_HALO` voxels on each side, so every
 // reconstruction stays within the slot of its point's brick; bricks the transfer function leaves
 // empty share one slot of a value it maps to zero opacity.
+// #if BRICKED_UNIFORM
+// On a CPU device a storage-buffer load is a loop over the lanes; a uniform one is not.
+@group(0) @binding(15) var<uniform> pages: array<vec4<u32>, PAGES_UNIFORM_VECS>;
+// #else
 @group(0) @binding(15) var<storage, read> pages: array<vec4<u32>>;
+// #endif
 // #endif
 
 // A point in the values textures' own texels: the texel at or below it and the fraction past it.

@@ -8,6 +8,7 @@ mod preset;
 pub mod render;
 mod spectrum;
 pub mod stress;
+mod synth;
 mod tf;
 pub mod trade;
 
@@ -51,6 +52,9 @@ pub enum Command {
     Trade(trade::TradeArgs),
     /// Transfer-function design: `tf suggest VOLUME` proposes a boundary-emphasising function.
     Tf(tf::TfArgs),
+    /// Write a phantom of any size (and timesteps) to an NRRD file, a few slices at a time, so
+    /// that a volume larger than memory can be made: `synth NAME --dims X,Y,Z[,T] --out FILE`.
+    Synth(synth::SynthArgs),
 }
 
 /// The VOLUME argument every subcommand takes, with the options for headerless raw data.
@@ -158,6 +162,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     let gpu = crate::gpu::GpuOptions::from_env();
     match cli.command {
         Some(Command::Info(a)) => info::run(&a),
+        Some(Command::Synth(a)) => synth::run(&a),
         Some(Command::Spectrum(a)) => spectrum::run(&a),
         Some(Command::Render(a)) => render::run(&a, &gpu),
         Some(Command::Preset(a)) => preset::run(&a),

@@ -21,6 +21,18 @@ use std::collections::{BinaryHeap, HashMap, HashSet};
 /// tricubic one two, so two serve every reconstruction (and the texture filter).
 pub const POOL_HALO: usize = 2;
 
+/// Entries of the page table in a uniform buffer (`BRICKED_UNIFORM`): 64 KiB, a header and
+/// 4095 bricks (a volume of 540 × 540 × 2700 voxels in bricks of 60³).
+pub const PAGES_UNIFORM_VECS: usize = 4096;
+
+/// Whether a page table of `bricks` bricks goes in a uniform buffer on `ctx`: where it fits, on a
+/// CPU device (lavapipe), as [`skip_uniform`] decides for the occupancy bits.
+pub fn pages_uniform(ctx: &GpuContext, bricks: usize) -> bool {
+    ctx.adapter_info.device_type == wgpu::DeviceType::Cpu
+        && bricks < PAGES_UNIFORM_VECS
+        && ctx.device.limits().max_uniform_buffer_binding_size as usize >= PAGES_UNIFORM_VECS * 16
+}
+
 /// The GPU memory the volume textures may take where `VOLSTUDIO_GPU_BUDGET_MIB` sets none.
 pub const DEFAULT_BUDGET_MIB: u64 = 2048;
 
@@ -324,7 +336,7 @@ pub struct BrickPool {
     free: Vec<usize>,
     /// The value slot 0 holds.
     empty_value: Option<f32>,
-    pages: Option<(wgpu::Buffer, usize)>,
+    pages: Option<(wgpu::Buffer, usize, bool)>,
 }
 
 impl BrickPool {
@@ -369,6 +381,8 @@ fn pool_shape(n: usize, per_axis: usize) -> [usize; 3] {
 pub struct BrickedFrame {
     pub uploaded: Uploaded,
     pub pages: wgpu::Buffer,
+    /// Whether `pages` is a uniform buffer (`BRICKED_UNIFORM`).
+    pub uniform: bool,
     pub report: BrickReport,
 }
 
@@ -381,6 +395,8 @@ pub struct BrickRequest<'a> {
     pub width: usize,
     pub height: usize,
     pub force_f32: bool,
+    /// Whether the page table may go in a uniform buffer where [`pages_uniform`] allows.
+    pub uniform: bool,
 }
 
 /// Builds, fills and keeps the brick pool of the scene drawn last.
@@ -584,15 +600,28 @@ impl Bricks {
             let o = pool.slot_origin(s).map(|v| (v + POOL_HALO) as u32);
             words.push([o[0], o[1], o[2], l as u32]);
         }
+        let uniform = r.uniform && pages_uniform(ctx, words.len() - 1);
+        if uniform {
+            words.resize(PAGES_UNIFORM_VECS, [0; 4]);
+        }
         let bytes: &[u8] = bytemuck::cast_slice(&words);
-        if pool.pages.as_ref().is_none_or(|(_, n)| *n != bytes.len()) {
+        if pool
+            .pages
+            .as_ref()
+            .is_none_or(|(_, n, u)| *n != bytes.len() || *u != uniform)
+        {
+            let usage = if uniform {
+                wgpu::BufferUsages::UNIFORM
+            } else {
+                wgpu::BufferUsages::STORAGE
+            };
             let b = ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("page table"),
                 size: bytes.len() as u64,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                usage: usage | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            pool.pages = Some((b, bytes.len()));
+            pool.pages = Some((b, bytes.len(), uniform));
         }
         let pages = pool.pages.as_ref().expect("made above").0.clone();
         ctx.queue.write_buffer(&pages, 0, bytes);
@@ -619,6 +648,7 @@ impl Bricks {
                 halos: pool.halos.as_ref().map(view_of),
             },
             pages,
+            uniform,
             report,
         })
     }

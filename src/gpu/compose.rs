@@ -57,11 +57,13 @@ pub fn prelude() -> String {
          const BRICK: f32 = {:.1};\n\
          const LUT_UNIFORM_ENTRIES: u32 = {}u;\n\
          const OCCUPANCY_UNIFORM_VECS: u32 = {}u;\n\
-         const MAX_NULL_COLLISIONS: u32 = {}u;\n",
+         const MAX_NULL_COLLISIONS: u32 = {}u;\n\
+         const PAGES_UNIFORM_VECS: u32 = {}u;\n",
         super::BRICK as f64,
         super::LUT_UNIFORM_ENTRIES,
         super::SKIP_UNIFORM_WORDS / 4,
         crate::render::scene::MAX_NULL_COLLISIONS,
+        super::bricked::PAGES_UNIFORM_VECS,
     )
 }
 

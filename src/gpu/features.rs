@@ -53,6 +53,8 @@ features! {
     BOUNDARY,
     /// The volume in a brick pool (`src/gpu/bricked.rs`): its page table.
     BRICKED = 15,
+    /// The page table in a uniform buffer (with `BRICKED`).
+    BRICKED_UNIFORM,
     /// Back-to-front compositing.
     BTF,
     /// Catmull–Rom reconstruction (with `TRICUBIC`).

@@ -27,6 +27,9 @@ pub struct RayMarcher {
     /// The GPU time of the last frame's compute passes from timestamp queries (all tiles
     /// together), where the device has TIMESTAMP_QUERY.
     pub last_gpu_seconds: Option<f64>,
+    /// Whether the brick pool's page table goes in a uniform buffer where
+    /// [`bricked::pages_uniform`] allows.
+    pub pages_uniform: bool,
     /// What the last frame's brick pool showed, where it drew the volume bricked.
     pub last_bricks: Option<super::bricked::BrickReport>,
 }
@@ -51,6 +54,7 @@ impl RayMarcher {
             skip_uniform: true,
             last_gpu_seconds: None,
             last_bricks: None,
+            pages_uniform: true,
         }
     }
 
@@ -116,7 +120,16 @@ impl RayMarcher {
                 entries.push(layout_entry(Feature::PACKED.slot(), compute, storage));
             }
             if f.has(Feature::BRICKED) {
-                entries.push(layout_entry(Feature::BRICKED.slot(), compute, storage));
+                let ty = if f.has(Feature::BRICKED_UNIFORM) {
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    }
+                } else {
+                    storage
+                };
+                entries.push(layout_entry(Feature::BRICKED.slot(), compute, ty));
             }
             let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("raymarch"),
@@ -200,12 +213,15 @@ impl RayMarcher {
                     width,
                     height,
                     force_f32: self.volumes.force_f32,
+                    uniform: self.pages_uniform,
                 };
                 self.volumes.pool.frame(ctx, scene, &request)
             })
             .transpose()?;
         self.last_bricks = bricked.as_ref().map(|b| b.report.clone());
-        let f = f.with(Feature::BRICKED, bricked.is_some());
+        let f = f
+            .with(Feature::BRICKED, bricked.is_some())
+            .with(Feature::BRICKED_UNIFORM, bricked.as_ref().is_some_and(|b| b.uniform));
         let (up, pages, packed) = match bricked {
             Some(b) => (b.uploaded, Some(b.pages), None),
             None => {

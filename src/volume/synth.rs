@@ -95,34 +95,7 @@ pub fn generate_region(name: &str, n: usize, lo: [usize; 3], hi: [usize; 3]) -> 
     let lo = [0, 1, 2].map(|k| lo[k].min(hi[k] - 1));
     let d = [0, 1, 2].map(|k| hi[k] - lo[k]);
     let h = 2.0 / (n as f64 - 1.0);
-    let f: Box<dyn Fn(f64, f64, f64) -> f64 + Sync> = match name {
-        "sphere" => Box::new(|x, y, z| (x * x + y * y + z * z).sqrt()),
-        "radial2" => Box::new(|x, y, z| x * x + y * y + z * z),
-        "marschner-lobb" | "marschner-lobb-u8" => Box::new(marschner_lobb),
-        "shepp-logan" => Box::new(move |x, y, z| shepp_logan(x, y, z, h)),
-        "ct-head" => Box::new(move |x, y, z| hounsfield(shepp_logan(x, y, z, h))),
-        "ct-anatomy" => Box::new(move |x, y, z| ct_anatomy(x, y, z, h)),
-        "torus" => Box::new(move |x, y, z| {
-            let q = (x * x + y * y).sqrt() - 0.6;
-            smooth_inside((q * q + z * z).sqrt() - 0.25, h)
-        }),
-        "tissue-bone" => Box::new(move |x, y, z| {
-            let r = (x * x + y * y + z * z).sqrt();
-            0.3 * smooth_inside(r - 0.8, h) + 0.7 * smooth_inside(r - 0.4, h)
-        }),
-        "constant" => Box::new(|_, _, _| 1.0),
-        _ => return None,
-    };
-    let mut data = vec![0f32; d[0] * d[1] * d[2]];
-    data.par_chunks_mut(d[0] * d[1]).enumerate().for_each(|(k, slab)| {
-        let z = -1.0 + (lo[2] + k) as f64 * h;
-        for j in 0..d[1] {
-            let y = -1.0 + (lo[1] + j) as f64 * h;
-            for i in 0..d[0] {
-                slab[i + d[0] * j] = f(-1.0 + (lo[0] + i) as f64 * h, y, z) as f32;
-            }
-        }
-    });
+    let data = sample_box(name, [n; 3], lo, hi, 1.0)?;
     let data = if name == "marschner-lobb-u8" {
         // Quantised as round(ρ·255), as VTK's benchmark scene is.
         VoxelData::U8(
@@ -146,6 +119,203 @@ pub fn generate_region(name: &str, n: usize, lo: [usize; 3], hi: [usize; 3]) -> 
     }
     v.origin = [0, 1, 2].map(|k| v.origin[k] + lo[k] as f64 * v.spacing[k]);
     Some(v)
+}
+
+/// The samples [lo, hi) (x fastest) of phantom `name` over [−1, 1]³ sampled at `dims` (each
+/// axis its own spacing 2/(d − 1)), grown by `scale` about the centre (f(x / scale));
+/// `None` for an unknown name. Edges are antialiased over the coarsest axis's voxel.
+fn sample_box(name: &str, dims: [usize; 3], lo: [usize; 3], hi: [usize; 3], scale: f64) -> Option<Vec<f32>> {
+    let hs = dims.map(|n| 2.0 / (n.max(2) as f64 - 1.0));
+    let h = hs.iter().cloned().fold(0.0, f64::max) / scale;
+    let f: Box<dyn Fn(f64, f64, f64) -> f64 + Sync> = match name {
+        "sphere" => Box::new(|x, y, z| (x * x + y * y + z * z).sqrt()),
+        "radial2" => Box::new(|x, y, z| x * x + y * y + z * z),
+        "marschner-lobb" | "marschner-lobb-u8" => Box::new(marschner_lobb),
+        "shepp-logan" => Box::new(move |x, y, z| shepp_logan(x, y, z, h)),
+        "ct-head" => Box::new(move |x, y, z| hounsfield(shepp_logan(x, y, z, h))),
+        "ct-anatomy" => Box::new(move |x, y, z| ct_anatomy(x, y, z, h)),
+        "torus" => Box::new(move |x, y, z| {
+            let q = (x * x + y * y).sqrt() - 0.6;
+            smooth_inside((q * q + z * z).sqrt() - 0.25, h)
+        }),
+        "tissue-bone" => Box::new(move |x, y, z| {
+            let r = (x * x + y * y + z * z).sqrt();
+            0.3 * smooth_inside(r - 0.8, h) + 0.7 * smooth_inside(r - 0.4, h)
+        }),
+        "constant" => Box::new(|_, _, _| 1.0),
+        _ => return None,
+    };
+    let d = [0, 1, 2].map(|k| hi[k] - lo[k]);
+    let mut data = vec![0f32; d[0] * d[1] * d[2]];
+    let at = |k: usize, i: usize| (-1.0 + i as f64 * hs[k]) / scale;
+    data.par_chunks_mut((d[0] * d[1]).max(1))
+        .enumerate()
+        .for_each(|(k, slab)| {
+            let z = at(2, lo[2] + k);
+            for j in 0..d[1] {
+                let y = at(1, lo[1] + j);
+                for i in 0..d[0] {
+                    slab[i + d[0] * j] = f(at(0, lo[0] + i), y, z) as f32;
+                }
+            }
+        });
+    Some(data)
+}
+
+/// The sample types [`write_nrrd`] writes, by their names on the command line.
+pub const FILE_TYPES: &[&str] = &["u8", "u16", "i16", "f32"];
+
+/// The values a phantom's integer samples span: [`write_nrrd`] maps this range onto the type's
+/// codes (Hounsfield phantoms as they are, in i16; on u16 offset by 1024, as CT stores them).
+fn nominal_range(name: &str) -> (f64, f64) {
+    match name {
+        "ct-head" | "ct-anatomy" => (-1000.0, 1000.0),
+        "sphere" => (0.0, 3f64.sqrt()),
+        "radial2" => (0.0, 3.0),
+        _ => (0.0, 1.0),
+    }
+}
+
+/// A phantom file's shape: voxels a side and timesteps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FileShape {
+    pub dims: [usize; 3],
+    pub timesteps: usize,
+}
+
+/// Voxels a side [`write_nrrd`] writes at most (a 2^16 cube of u8 is 256 TiB: the disk is the
+/// real limit, and it is checked as the file is written).
+pub const MAX_FILE_SIDE: usize = 1 << 16;
+
+/// Writes phantom `name` sampled at `shape` as NRRD (raw, little-endian) at `out`, streamed: a
+/// few slices are generated and written at a time, never the whole volume, so a file larger than
+/// memory can be made. A time series grows the phantom from half to full size linearly over its
+/// timesteps (`scale(t)` = ½ + ½·t/(T − 1)). Integer types map the phantom's nominal range onto
+/// their codes (`u8`, `u16`: 0 … max; `i16`: Hounsfield phantoms as they are, others onto
+/// 0 … 32767). `progress(done, total)` is told after each block of slices; the file appears
+/// whole or not at all. Returns the bytes written.
+pub fn write_nrrd(
+    name: &str,
+    shape: FileShape,
+    ty: &str,
+    out: &std::path::Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<u64, VolumeError> {
+    let path = out.display().to_string();
+    if !PHANTOMS.iter().any(|p| p.0 == name) {
+        let names: Vec<&str> = PHANTOMS.iter().map(|p| p.0).collect();
+        return Err(VolumeError::field(
+            &path,
+            "NAME",
+            format!("one of {}", names.join(", ")),
+            name,
+        ));
+    }
+    let FileShape { dims, timesteps } = shape;
+    if let Some(&bad) = dims.iter().find(|&&d| !(2..=MAX_FILE_SIDE).contains(&d)) {
+        return Err(VolumeError::field(
+            &path,
+            "dims",
+            format!("from 2 to {MAX_FILE_SIDE} voxels a side"),
+            bad,
+        ));
+    }
+    if !(1..=MAX_FILE_SIDE).contains(&timesteps) {
+        return Err(VolumeError::field(
+            &path,
+            "timesteps",
+            format!("from 1 to {MAX_FILE_SIDE}"),
+            timesteps,
+        ));
+    }
+    let (bytes, nrrd_type) = match ty {
+        "u8" => (1, "uint8"),
+        "u16" => (2, "uint16"),
+        "i16" => (2, "int16"),
+        "f32" => (4, "float"),
+        _ => return Err(VolumeError::field(&path, "type", FILE_TYPES.join(", "), ty)),
+    };
+    let total = dims
+        .iter()
+        .chain(std::iter::once(&timesteps))
+        .try_fold(bytes as u64, |a, &d| a.checked_mul(d as u64))
+        .ok_or_else(|| {
+            VolumeError::field(
+                &path,
+                "dims",
+                "a file of at most 2^64 bytes",
+                format!("{dims:?} × {timesteps}"),
+            )
+        })?;
+    let (lo, hi) = nominal_range(name);
+    let hu = lo < 0.0;
+    let encode = move |v: f32, w: &mut Vec<u8>| {
+        let unit = ((v as f64 - lo) / (hi - lo)).clamp(0.0, 1.0);
+        match ty {
+            "u8" => w.push((unit * 255.0).round() as u8),
+            "u16" if hu => w.extend((((v as f64).round() + 1024.0).clamp(0.0, 65535.0) as u16).to_le_bytes()),
+            "u16" => w.extend(((unit * 65535.0).round() as u16).to_le_bytes()),
+            "i16" if hu => w.extend(((v as f64).round().clamp(-32768.0, 32767.0) as i16).to_le_bytes()),
+            "i16" => w.extend(((unit * 32767.0).round() as i16).to_le_bytes()),
+            _ => w.extend(v.to_le_bytes()),
+        }
+    };
+    let spacing = dims.map(|n| 2.0 / (n as f64 - 1.0));
+    let mut header = format!(
+        "NRRD0004\n# volstudio synth {name} --dims {},{},{}{} --type {ty}\n# samples: {}\ntype: {nrrd_type}\nendian: little\nencoding: raw\n",
+        dims[0],
+        dims[1],
+        dims[2],
+        if timesteps > 1 { format!(",{timesteps}") } else { String::new() },
+        match (ty, hu) {
+            ("f32", _) => "the phantom's values".to_string(),
+            ("u16", true) => "Hounsfield units + 1024".to_string(),
+            ("i16", true) => "Hounsfield units".to_string(),
+            _ => format!("codes over the values {lo} … {hi:.4}"),
+        }
+    );
+    if timesteps > 1 {
+        header += &format!(
+            "dimension: 4\nsizes: {} {} {} {timesteps}\nkinds: domain domain domain time\nspacings: {} {} {} nan\n",
+            dims[0], dims[1], dims[2], spacing[0], spacing[1], spacing[2]
+        );
+    } else {
+        header += &format!(
+            "dimension: 3\nsizes: {} {} {}\nspacings: {} {} {}\n",
+            dims[0], dims[1], dims[2], spacing[0], spacing[1], spacing[2]
+        );
+    }
+    header += "space origin: (-1,-1,-1)\n\n";
+    // A block of slices at a time: some 32 MiB of f32 samples, at least one slice.
+    let slice = dims[0] * dims[1];
+    let block = ((8usize << 20) / slice.max(1)).clamp(1, dims[2]);
+    let steps = timesteps * dims[2].div_ceil(block);
+    let mut done = 0;
+    crate::atomic_write::write_atomic(out, |w| {
+        w.write_all(header.as_bytes())?;
+        let mut buf = Vec::with_capacity(block * slice * bytes);
+        for t in 0..timesteps {
+            let scale = if timesteps > 1 {
+                0.5 + 0.5 * t as f64 / (timesteps - 1) as f64
+            } else {
+                1.0
+            };
+            for z0 in (0..dims[2]).step_by(block) {
+                let z1 = (z0 + block).min(dims[2]);
+                let v = sample_box(name, dims, [0, 0, z0], [dims[0], dims[1], z1], scale).expect("name checked");
+                buf.clear();
+                for x in v {
+                    encode(x, &mut buf);
+                }
+                w.write_all(&buf)?;
+                done += 1;
+                progress(done, steps);
+            }
+        }
+        Ok(())
+    })
+    .map_err(|e| VolumeError::field(&path, "file", "a file written whole", e.to_string()))?;
+    Ok(header.len() as u64 + total)
 }
 
 /// The Marschner–Lobb signal (SPEC §8.1), range [0, 1].

@@ -33,6 +33,8 @@ fn where_every_brick_fits_the_bricked_frame_is_the_monolithic_one_for_every_vari
         let mut bricked = RayMarcher::new();
         bricked.volumes.force_bricks = true;
         for (i, p) in variants().into_iter().enumerate() {
+            // The page table in a uniform buffer (a CPU device's default) and a storage one.
+            bricked.pages_uniform = i % 2 == 0;
             let scene = Scene::new(&v, 0, &p, w, h);
             let a = mono.render(&ctx, &scene, &p, w, h).unwrap();
             assert!(mono.last_bricks.is_none());

@@ -237,9 +237,11 @@ fn raymarch_feature_sets() -> std::collections::BTreeSet<Features> {
         for hw in [false, true] {
             for &skip in &skips {
                 // The brick pool's values come from textures, never the packed buffer.
+                // Its page table in a uniform buffer (as on a CPU device) or a storage one.
                 let f = f.clone().with(Feature::BRICKED, true);
                 seen.insert(
                     f.clone()
+                        .with(Feature::BRICKED_UNIFORM, hw == skip)
                         .with(Feature::HW_FILTER, hw)
                         .with(Feature::SKIP, skip)
                         .with(Feature::LUT_EVEN, !f.has(Feature::TF2D) || f.has(Feature::TF_SEPARABLE)),
