@@ -17,6 +17,7 @@
 pub mod decomposition;
 pub mod job;
 pub mod tet;
+pub mod time;
 pub mod topology;
 
 use crate::volume::{Sample, Volume};

@@ -22,6 +22,7 @@ mod menu;
 pub mod peers;
 mod preview;
 mod spectrum_plot;
+mod spectrum_time;
 pub mod tf2d_editor;
 pub mod tf_editor;
 mod top_bar;
@@ -135,6 +136,9 @@ pub struct StudioApp {
     pub spectrum_transform: Option<egui_plot::PlotTransform>,
     /// Where the spectrum's lanes were drawn last frame, all together.
     pub spectrum_lanes: Option<egui::Rect>,
+    /// The spectrum over time of a 4D volume (`spectrum_time`): the heat map's settings, its
+    /// job, the spectra of every timestep and where the map was drawn.
+    pub heat: spectrum_time::HeatView,
     /// The transfer-function editor's selection and drag.
     pub tf_editor: tf_editor::TfEditor,
     /// The 2D editor's selection, drag and histogram.
@@ -283,6 +287,7 @@ impl StudioApp {
             spectrum_curves: [true, true, true, true],
             spectrum_transform: None,
             spectrum_lanes: None,
+            heat: Default::default(),
             tf_editor: Default::default(),
             tf2d_editor: Default::default(),
             browser: browser::Browser::with_dirs(None),

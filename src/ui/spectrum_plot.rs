@@ -10,6 +10,19 @@ impl StudioApp {
     /// The Contour spectrum tab: the jobs polled, the plot, and a narrow opacity tent (or, with
     /// the 2D function on, a triangle widget) placed where the plot is clicked.
     pub(super) fn spectrum_tab_ui(&mut self, ui: &mut egui::Ui) {
+        if self.volume.timesteps > 1 {
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut self.heat.on, "over time")
+                    .on_hover_text("every timestep's spectrum as an isovalue × time heat map");
+                if self.heat.on {
+                    self.heat_controls_ui(ui);
+                }
+            });
+            if self.heat.on {
+                self.heat_ui(ui);
+                return;
+            }
+        }
         self.poll_spectrum();
         let plot = SpectrumPlot {
             spectrum: self.spectrum.as_ref(),

@@ -393,3 +393,78 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
     }
     assert_eq!(h.state().timestep, t, "paused");
 }
+
+#[test]
+fn the_spectrum_over_time_is_a_heat_map_whose_click_shows_that_timestep_and_places_a_feature() {
+    // Four timesteps of a smooth ball whose radius grows from 3 to 6 voxels in a 16³ box.
+    let n = 16usize;
+    let mut data = Vec::new();
+    for t in 0..4 {
+        let r = 3.0 + t as f64;
+        for i in 0..n * n * n {
+            let (x, y, z) = ((i % n) as f64 - 7.5, (i / n % n) as f64 - 7.5, (i / n / n) as f64 - 7.5);
+            data.push((r - (x * x + y * y + z * z).sqrt()).clamp(-1.0, 1.0) as f32 * 0.5 + 0.5);
+        }
+    }
+    let mut v = volstudio::volume::Volume::new("growing", [n; 3], 4, volstudio::volume::VoxelData::F32(data));
+    v.update_stats();
+    let mut h = studio(StudioApp::new(
+        v,
+        "growing",
+        volstudio::preset::studio_default(),
+        "p.json",
+        RenderMode::Off,
+    ));
+    h.run();
+    h.get_by_label("Contour spectrum").click();
+    h.run();
+    h.get_by_label("over time").click();
+    step_until(&mut h, |a| a.heat.spectra.is_some());
+    h.run();
+    // The map's rows are every timestep's spectrum on one grid, as computed alone.
+    let vol = h.state().volume.clone();
+    let spectra = h.state().heat.spectra.clone().expect("computed");
+    let alone =
+        volstudio::spectrum::compute_timesteps(&vol, &StudioApp::spectrum_params(), &Default::default()).unwrap();
+    assert_eq!(spectra.len(), 4);
+    for t in 0..4 {
+        assert_eq!(spectra[t].area, alone[t].area, "timestep {t}");
+    }
+    // The area at the ball's surface grows with time: the map gets brighter upward.
+    let mid = spectra[0].isovalues.len() / 2;
+    assert!((1..4).all(|t| spectra[t].area[mid] > spectra[t - 1].area[mid]));
+    // A click on the cell of timestep 2 at a quarter of the isovalue range.
+    let rect = h.state().heat.rect.expect("the map was drawn");
+    let at = egui::pos2(
+        rect.left() + 0.25 * rect.width(),
+        rect.bottom() - 2.5 / 4.0 * rect.height(),
+    );
+    let before = h.state().preset.params.transfer.one_d.opacity.len();
+    h.hover_at(at);
+    h.run();
+    h.drag_at(at);
+    h.drop_at(at);
+    h.run();
+    assert_eq!(h.state().timestep, 2);
+    let k = spectra[0].isovalues.len();
+    let w = spectra[0].isovalues[k / 4];
+    let tf = &h.state().preset.params.transfer.one_d;
+    assert!(tf.opacity.len() > before, "a feature was placed");
+    assert!(
+        tf.eval(w).1 > 0.5,
+        "opaque at the clicked isovalue {w}: {:?}",
+        tf.opacity
+    );
+    assert!(h.state().can_undo(), "placing the feature is an edit");
+    // β₀ is counted over time on demand, and a log scale shows it.
+    h.get_by_label("β₀").click();
+    h.get_by_label("log scale").click();
+    step_until(&mut h, |a| {
+        a.heat
+            .spectra
+            .as_ref()
+            .is_some_and(|s| s.iter().all(|s| s.components.is_some()))
+    });
+    let s = h.state().heat.spectra.clone().unwrap();
+    assert_eq!(s[3].components.as_ref().unwrap()[mid], 1, "one ball, one component");
+}
