@@ -33,8 +33,11 @@ pub fn pages_uniform(ctx: &GpuContext, bricks: usize) -> bool {
         && ctx.device.limits().max_uniform_buffer_binding_size as usize >= PAGES_UNIFORM_VECS * 16
 }
 
-/// The GPU memory the volume textures may take where `VOLSTUDIO_GPU_BUDGET_MIB` sets none.
+/// The GPU memory the volume textures may take where `VOLSTUDIO_GPU_BUDGET_MIB` sets none, on a
+/// CPU device (lavapipe, whose textures are in the machine's RAM) and on a hardware GPU (wgpu
+/// does not say how much memory it has: a quarter of a 16 GiB card, half of an 8 GiB one).
 pub const DEFAULT_BUDGET_MIB: u64 = 2048;
+pub const DEFAULT_GPU_BUDGET_MIB: u64 = 4096;
 
 /// A slot's edge in texels for a device whose 3D textures hold `limit` texels a side: 64 (bricks
 /// of 60³, 21 % of the pool in halos) where the pool can be four slots a side or more, else 32

@@ -59,7 +59,12 @@ impl GpuContext {
 
     /// Bytes the volume textures may take on this device ([`GpuOptions::budget_mib`]).
     pub fn gpu_budget_bytes(&self) -> u64 {
-        self.options.budget_mib.unwrap_or(super::bricked::DEFAULT_BUDGET_MIB) << 20
+        let default = if self.adapter_info.device_type == wgpu::DeviceType::Cpu {
+            super::bricked::DEFAULT_BUDGET_MIB
+        } else {
+            super::bricked::DEFAULT_GPU_BUDGET_MIB
+        };
+        self.options.budget_mib.unwrap_or(default) << 20
     }
 
     /// Prefers a hardware adapter and falls back to a software one (lavapipe);

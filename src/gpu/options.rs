@@ -44,7 +44,8 @@ pub struct GpuOptions {
     /// the brick pool's paths can be exercised on any device.
     pub max_texture_3d: Option<u32>,
     /// `VOLSTUDIO_GPU_BUDGET_MIB`: the GPU memory the volume textures may take, in MiB
-    /// (default [`super::bricked::DEFAULT_BUDGET_MIB`]); a volume over it is bricked.
+    /// (default [`super::bricked::DEFAULT_BUDGET_MIB`] on a CPU device,
+    /// [`super::bricked::DEFAULT_GPU_BUDGET_MIB`] on a GPU); a volume over it is bricked.
     pub budget_mib: Option<u64>,
 }
 
