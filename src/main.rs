@@ -5,6 +5,10 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     let cli = volstudio::cli::Cli::parse();
+    // Uncompressed files are memory-mapped unless asked not to be (for diagnosis).
+    if std::env::var("VOLSTUDIO_MMAP").is_ok_and(|v| v.eq_ignore_ascii_case("off")) {
+        volstudio::volume::io::set_mapping(false);
+    }
     match volstudio::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         // A closed pipe (`volstudio spectrum … | head`) is the reader's choice, not an error.

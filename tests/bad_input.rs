@@ -433,7 +433,7 @@ fn dicom_float_and_one_bit_pixel_data() {
     let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
     assert_eq!(
         v.data,
-        volstudio::volume::VoxelData::F32(vals.to_vec()),
+        volstudio::volume::VoxelData::F32(vals.to_vec().into()),
         "FloatPixelData"
     );
     std::fs::remove_file(&p).unwrap();
@@ -448,7 +448,7 @@ fn dicom_float_and_one_bit_pixel_data() {
     let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
     assert_eq!(
         v.data,
-        volstudio::volume::VoxelData::F64(dbl.to_vec()),
+        volstudio::volume::VoxelData::F64(dbl.to_vec().into()),
         "DoubleFloatPixelData"
     );
     std::fs::remove_file(&p).unwrap();
@@ -464,7 +464,7 @@ fn dicom_float_and_one_bit_pixel_data() {
     let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
     assert_eq!(
         v.data,
-        volstudio::volume::VoxelData::U8(vec![1, 0, 1, 1, 0, 1]),
+        volstudio::volume::VoxelData::U8(vec![1, 0, 1, 1, 0, 1].into()),
         "BitsAllocated 1"
     );
 }
@@ -589,7 +589,7 @@ fn compressed_streams_are_verified_to_their_end() {
     .unwrap();
     assert_eq!(
         v.data,
-        volstudio::volume::VoxelData::U8(samples.clone()),
+        volstudio::volume::VoxelData::U8(samples.clone().into()),
         "two gzip members, one stream"
     );
     // zlib (MetaImage CompressedData): the Adler-32 flipped, then bytes after the stream.
@@ -642,7 +642,7 @@ fn vti_is_parsed_as_xml_not_searched_for_substrings() {
         &LoadOptions::default(),
     )
     .unwrap();
-    assert_eq!(v.data, volstudio::volume::VoxelData::U8(vec![1, 2, 3, 4]));
+    assert_eq!(v.data, volstudio::volume::VoxelData::U8(vec![1, 2, 3, 4].into()));
     // Empty point data: the cell array is not taken for the samples.
     let e = err(&vti(d.path(), "cells.vti", &doc("", cells)));
     assert_mentions(&e, &["cells.vti", "PointData", "a DataArray"]);
@@ -666,7 +666,7 @@ fn vtk_bit_scalars_are_unpacked_most_significant_bit_first() {
     let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
     assert_eq!(
         v.data,
-        volstudio::volume::VoxelData::U8(vec![1, 0, 1, 1, 0, 0, 0, 1, 1, 1])
+        volstudio::volume::VoxelData::U8(vec![1, 0, 1, 1, 0, 0, 0, 1, 1, 1].into())
     );
 }
 
@@ -698,5 +698,5 @@ fn dicom_encapsulated_uncompressed_pixel_data() {
     let p = d.path().join("enc.dcm");
     std::fs::write(&p, o).unwrap();
     let v = load(p.to_str().unwrap(), &LoadOptions::default()).unwrap();
-    assert_eq!(v.data, volstudio::volume::VoxelData::U16(px));
+    assert_eq!(v.data, volstudio::volume::VoxelData::U16(px.into()));
 }

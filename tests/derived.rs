@@ -17,7 +17,7 @@ fn f32_volume(dims: [usize; 3], spacing: [f64; 3], mut f: impl FnMut(f64, f64, f
             }
         }
     }
-    let mut v = Volume::new("test", dims, 1, VoxelData::F32(d));
+    let mut v = Volume::new("test", dims, 1, VoxelData::F32(d.into()));
     v.spacing = spacing;
     v
 }
@@ -203,7 +203,7 @@ fn brick_grid_ranges_include_the_halo() {
 }
 
 fn step_line(v: &[f32]) -> Volume {
-    Volume::new("step", [v.len(), 1, 1], 1, VoxelData::F32(v.to_vec()))
+    Volume::new("step", [v.len(), 1, 1], 1, VoxelData::F32(v.to_vec().into()))
 }
 
 #[test]
@@ -265,7 +265,7 @@ fn bilateral_matches_spec_oracles() {
 fn mlca_reproduces_the_27_tap_kernel_and_keeps_linear_fields() {
     let mut d = vec![0f32; 7 * 7 * 7];
     d[3 + 7 * (3 + 7 * 3)] = 64.0;
-    let v = Volume::new("delta", [7; 3], 1, VoxelData::F32(d));
+    let v = Volume::new("delta", [7; 3], 1, VoxelData::F32(d.into()));
     let out = filter::mlca(&v, 0, 1);
     let w = [1.0, 2.0, 1.0];
     for z in 0..7 {
@@ -304,7 +304,7 @@ fn downsampling_keeps_the_box_and_linear_fields_and_averages_away_detail_finer_t
     let raw: Vec<u16> = (0..dims[0] * dims[1] * dims[2])
         .map(|i| (i % dims[0] + 2 * (i / (dims[0] * dims[1]))) as u16)
         .collect();
-    let mut v = Volume::new("ramp", dims, 1, VoxelData::U16(raw));
+    let mut v = Volume::new("ramp", dims, 1, VoxelData::U16(raw.into()));
     v.spacing = [0.5, 1.0, 0.25];
     v.origin = [-3.0, 1.0, 2.0];
     v.value_scale = 2.0;

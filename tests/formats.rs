@@ -342,3 +342,57 @@ fn reorienting_to_ras_flips_and_permutes_axes() {
         }
     }
 }
+
+#[test]
+fn uncompressed_native_samples_are_mapped_from_their_file_and_read_as_a_copy_would() {
+    use volstudio::volume::io::reading_into_memory;
+    let dir = tempfile::tempdir().unwrap();
+    let samples: Vec<u16> = (0..6 * 5 * 4 * 2).map(|i| (i * 97 % 65536) as u16).collect();
+    let le: Vec<u8> = samples.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let be: Vec<u8> = samples.iter().flat_map(|x| x.to_be_bytes()).collect();
+    let nrrd = |name: &str, pad: usize, endian: &str, body: &[u8]| {
+        let p = dir.path().join(name);
+        let mut f = format!("NRRD0004\ntype: uint16\ndimension: 4\nsizes: 6 5 4 2\nkinds: domain domain domain time\nendian: {endian}\nencoding: raw\n#{}\n\n", " ".repeat(pad)).into_bytes();
+        f.extend_from_slice(body);
+        std::fs::write(&p, f).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let header = "NRRD0004\ntype: uint16\ndimension: 4\nsizes: 6 5 4 2\nkinds: domain domain domain time\nendian: little\nencoding: raw\n#\n\n".len();
+    // A header of even length: the u16 samples start aligned and are mapped.
+    let even = nrrd("even.nrrd", header % 2, "little", &le);
+    // Odd: a u16 slice there would be misaligned, so they are read.
+    let odd = nrrd("odd.nrrd", 1 - header % 2, "little", &le);
+    // Big-endian: not the machine's order, so read and swapped.
+    let big = nrrd("big.nrrd", header % 2, "big", &be);
+    let mapped = volstudio::volume::load(&even, &Default::default()).unwrap();
+    assert!(mapped.data.is_mapped(), "{:?}", mapped.data);
+    let read = reading_into_memory(|| volstudio::volume::load(&even, &Default::default()).unwrap());
+    assert!(!read.data.is_mapped());
+    for v in [&mapped, &read, &crate::support::open(&odd), &crate::support::open(&big)] {
+        assert_eq!((v.dims, v.timesteps), ([6, 5, 4], 2));
+        assert!((0..samples.len()).all(|i| v.data.get_f64(i) == samples[i] as f64));
+        assert_eq!(v.stats, read.stats);
+    }
+    assert!(!crate::support::open(&odd).data.is_mapped() && !crate::support::open(&big).data.is_mapped());
+    // The same picture and spectrum from the mapping as from memory.
+    let sp = |v: &Volume| {
+        volstudio::spectrum::compute(v, 1, &Default::default(), &Default::default())
+            .unwrap()
+            .area
+    };
+    assert_eq!(sp(&mapped), sp(&read));
+    let p = volstudio::render::params::RenderParams::default();
+    let (a, b) = (mapped.reoriented_to_ras(), read.reoriented_to_ras());
+    assert_eq!(
+        volstudio::render::cpu::render(&a, 1, &p, 24, 24).pixels,
+        volstudio::render::cpu::render(&b, 1, &p, 24, 24).pixels
+    );
+    // A truncated file is refused by name before anything is mapped.
+    let short = dir.path().join("short.nrrd");
+    let bytes = std::fs::read(&even).unwrap();
+    std::fs::write(&short, &bytes[..bytes.len() - 3]).unwrap();
+    let e = volstudio::volume::load(short.to_str().unwrap(), &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("short.nrrd") && e.contains("sizes"), "{e}");
+}

@@ -27,7 +27,7 @@ fn grid(dims: [usize; 3], spacing: [f64; 3], f: impl Fn(f64, f64, f64) -> f64) -
             }
         }
     }
-    let mut v = Volume::new("grid", dims, 1, VoxelData::F64(d));
+    let mut v = Volume::new("grid", dims, 1, VoxelData::F64(d.into()));
     v.spacing = spacing;
     v
 }
@@ -502,7 +502,7 @@ fn components_count_separate_and_merged_surfaces() {
             }
         }
     }
-    let v = Volume::new("two spheres", [n; 3], 1, VoxelData::F64(d));
+    let v = Volume::new("two spheres", [n; 3], 1, VoxelData::F64(d.into()));
     let s = compute(
         &v,
         0,
@@ -567,10 +567,10 @@ fn components_agree_with_the_explicit_contour_tree_on_noise() {
     let n = dims[0] * dims[1] * dims[2];
     let raw: Vec<u8> = (0..n).map(|_| (rnd() % 7) as u8).collect();
     let mut cases = Vec::new();
-    let mut v = Volume::new("u8 noise", dims, 1, VoxelData::U8(raw.clone()));
+    let mut v = Volume::new("u8 noise", dims, 1, VoxelData::U8(raw.clone().into()));
     v.update_stats();
     cases.push(v);
-    let mut v = Volume::new("u8 noise, negative rescale", dims, 1, VoxelData::U8(raw));
+    let mut v = Volume::new("u8 noise, negative rescale", dims, 1, VoxelData::U8(raw.into()));
     (v.value_scale, v.value_offset) = (-2.5, 100.0);
     v.update_stats();
     cases.push(v);
@@ -578,7 +578,7 @@ fn components_agree_with_the_explicit_contour_tree_on_noise() {
     for i in [0, 77, 500, n - 1] {
         f[i] = f32::NAN;
     }
-    let mut v = Volume::new("f32 noise with NaN", dims, 1, VoxelData::F32(f));
+    let mut v = Volume::new("f32 noise with NaN", dims, 1, VoxelData::F32(f.into()));
     v.update_stats();
     cases.push(v);
     for v in &cases {
@@ -606,13 +606,13 @@ fn small_integer_samples_give_the_same_spectrum_as_their_float_values() {
     let u8s: Vec<u8> = (0..n).map(|i| ((i * 31) % 256) as u8).collect();
     let cases = [
         (
-            VoxelData::I16(i16s.clone()),
+            VoxelData::I16(i16s.clone().into()),
             i16s.iter().map(|&x| x as f64).collect::<Vec<_>>(),
             -2.5,
             100.0,
         ),
         (
-            VoxelData::U8(u8s.clone()),
+            VoxelData::U8(u8s.clone().into()),
             u8s.iter().map(|&x| x as f64).collect(),
             0.75,
             -3.0,
@@ -620,7 +620,7 @@ fn small_integer_samples_give_the_same_spectrum_as_their_float_values() {
     ];
     for (data, f, scale, offset) in cases {
         let mut a = Volume::new("ints", dims, 1, data);
-        let mut b = Volume::new("floats", dims, 1, VoxelData::F64(f));
+        let mut b = Volume::new("floats", dims, 1, VoxelData::F64(f.into()));
         for v in [&mut a, &mut b] {
             (v.value_scale, v.value_offset) = (scale, offset);
             v.update_stats();
@@ -713,7 +713,7 @@ fn growing_sphere(n: usize, steps: usize) -> (Volume, Vec<f64>) {
             }
         }
     }
-    let mut v = Volume::new("growing sphere", [n; 3], steps, VoxelData::F32(d));
+    let mut v = Volume::new("growing sphere", [n; 3], steps, VoxelData::F32(d.into()));
     v.spacing = [h; 3];
     (v, s)
 }

@@ -276,7 +276,7 @@ fn animate_on(
         header.name.clone(),
         [1, 1, 1],
         header.timesteps,
-        crate::volume::VoxelData::U8(vec![0; header.timesteps]),
+        crate::volume::VoxelData::U8(vec![0; header.timesteps].into()),
     );
     agree(
         comm,

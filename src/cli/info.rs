@@ -94,6 +94,7 @@ pub fn info_json(v: &Volume) -> serde_json::Value {
         "nan_count": v.stats.nan_count,
         "inf_count": v.stats.inf_count,
         "memory_bytes": v.data.byte_len(),
+        "mapped": v.data.is_mapped(),
         "time_step_s": v.time_step_s,
         "notes": v.notes,
     })
@@ -165,7 +166,17 @@ pub fn info_text(v: &Volume) -> String {
     row("voxel type", format!("{}{rescale}", v.voxel_type().name()));
     row("range", format!("{} … {}{vunit}", num(v.stats.min), num(v.stats.max)));
     row("NaN / Inf", format!("{} / {}", v.stats.nan_count, v.stats.inf_count));
-    row("memory", human_bytes(v.data.byte_len()));
+    row(
+        "memory",
+        if v.data.is_mapped() {
+            format!(
+                "{} mapped from the file (read as needed, not held)",
+                human_bytes(v.data.byte_len())
+            )
+        } else {
+            human_bytes(v.data.byte_len())
+        },
+    );
     for n in &v.notes {
         row("note", n.clone());
     }

@@ -76,7 +76,7 @@ fn volume(r: &mut Rng) -> Volume {
                 }
             }
         }
-        let mut v = Volume::new(name, dims, 1, VoxelData::F32(d));
+        let mut v = Volume::new(name, dims, 1, VoxelData::F32(d.into()));
         v.update_stats();
         v
     };
@@ -102,7 +102,7 @@ fn volume(r: &mut Rng) -> Volume {
             let d: Vec<u16> = (0..dims.iter().product::<usize>())
                 .map(|i| if (i / 3) % 2 == 0 { 0 } else { u16::MAX })
                 .collect();
-            let mut v = Volume::new("stress 16-bit extremes", dims, 1, VoxelData::U16(d));
+            let mut v = Volume::new("stress 16-bit extremes", dims, 1, VoxelData::U16(d.into()));
             v.update_stats();
             v
         }

@@ -31,7 +31,12 @@ impl Default for Bilateral {
 }
 
 fn f32_volume(vol: &Volume, name: &str, data: Vec<f32>) -> Volume {
-    let mut out = Volume::new(format!("{} ({name})", vol.name), vol.dims, 1, VoxelData::F32(data));
+    let mut out = Volume::new(
+        format!("{} ({name})", vol.name),
+        vol.dims,
+        1,
+        VoxelData::F32(data.into()),
+    );
     out.spacing = vol.spacing;
     out.origin = vol.origin;
     out.axes = vol.axes;

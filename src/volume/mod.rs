@@ -14,10 +14,12 @@ pub mod histogram;
 pub mod io;
 mod load;
 pub mod resample;
+pub mod samples;
 pub mod synth;
 
 pub use error::VolumeError;
 pub use load::{dicom_series, load, read_one, regional, LoadOptions, RawOptions};
+pub use samples::Samples;
 
 use serde::Serialize;
 
@@ -180,14 +182,14 @@ impl_sample!(f64, F64, u64);
 /// The samples of a volume in their native type (all timesteps, x fastest).
 #[derive(Clone, Debug, PartialEq)]
 pub enum VoxelData {
-    U8(Vec<u8>),
-    I8(Vec<i8>),
-    U16(Vec<u16>),
-    I16(Vec<i16>),
-    U32(Vec<u32>),
-    I32(Vec<i32>),
-    F32(Vec<f32>),
-    F64(Vec<f64>),
+    U8(Samples<u8>),
+    I8(Samples<i8>),
+    U16(Samples<u16>),
+    I16(Samples<i16>),
+    U32(Samples<u32>),
+    I32(Samples<i32>),
+    F32(Samples<f32>),
+    F64(Samples<f64>),
 }
 
 /// Runs `$body` with `$v` bound to the typed sample slice of a [`VoxelData`].
@@ -229,6 +231,26 @@ impl VoxelData {
         self.len() == 0
     }
 
+    /// Whether the samples are mapped from their file rather than held in memory.
+    pub fn is_mapped(&self) -> bool {
+        with_samples!(self, v => v.is_mapped())
+    }
+
+    /// `n` samples of `ty` in `file` from byte `offset` on, mapped (native byte order); `None`
+    /// where they cannot be (misaligned for the type, or the mapping fails).
+    pub fn map(file: &std::fs::File, offset: u64, ty: VoxelType, n: usize) -> Option<VoxelData> {
+        Some(match ty {
+            VoxelType::U8 => VoxelData::U8(Samples::map(file, offset, n)?),
+            VoxelType::I8 => VoxelData::I8(Samples::map(file, offset, n)?),
+            VoxelType::U16 => VoxelData::U16(Samples::map(file, offset, n)?),
+            VoxelType::I16 => VoxelData::I16(Samples::map(file, offset, n)?),
+            VoxelType::U32 => VoxelData::U32(Samples::map(file, offset, n)?),
+            VoxelType::I32 => VoxelData::I32(Samples::map(file, offset, n)?),
+            VoxelType::F32 => VoxelData::F32(Samples::map(file, offset, n)?),
+            VoxelType::F64 => VoxelData::F64(Samples::map(file, offset, n)?),
+        })
+    }
+
     /// Memory held by the samples, in bytes.
     pub fn byte_len(&self) -> usize {
         self.len() * self.voxel_type().size()
@@ -248,14 +270,14 @@ impl VoxelData {
             Ok(v)
         }
         Ok(match ty {
-            VoxelType::U8 => VoxelData::U8(z(n)?),
-            VoxelType::I8 => VoxelData::I8(z(n)?),
-            VoxelType::U16 => VoxelData::U16(z(n)?),
-            VoxelType::I16 => VoxelData::I16(z(n)?),
-            VoxelType::U32 => VoxelData::U32(z(n)?),
-            VoxelType::I32 => VoxelData::I32(z(n)?),
-            VoxelType::F32 => VoxelData::F32(z(n)?),
-            VoxelType::F64 => VoxelData::F64(z(n)?),
+            VoxelType::U8 => VoxelData::U8(z(n)?.into()),
+            VoxelType::I8 => VoxelData::I8(z(n)?.into()),
+            VoxelType::U16 => VoxelData::U16(z(n)?.into()),
+            VoxelType::I16 => VoxelData::I16(z(n)?.into()),
+            VoxelType::U32 => VoxelData::U32(z(n)?.into()),
+            VoxelType::I32 => VoxelData::I32(z(n)?.into()),
+            VoxelType::F32 => VoxelData::F32(z(n)?.into()),
+            VoxelType::F64 => VoxelData::F64(z(n)?.into()),
         })
     }
 
@@ -494,14 +516,14 @@ impl VoxelData {
             bytemuck::allocation::cast_vec(v)
         }
         match T::TYPE {
-            VoxelType::U8 => VoxelData::U8(cast(v)),
-            VoxelType::I8 => VoxelData::I8(cast(v)),
-            VoxelType::U16 => VoxelData::U16(cast(v)),
-            VoxelType::I16 => VoxelData::I16(cast(v)),
-            VoxelType::U32 => VoxelData::U32(cast(v)),
-            VoxelType::I32 => VoxelData::I32(cast(v)),
-            VoxelType::F32 => VoxelData::F32(cast(v)),
-            VoxelType::F64 => VoxelData::F64(cast(v)),
+            VoxelType::U8 => VoxelData::U8(cast(v).into()),
+            VoxelType::I8 => VoxelData::I8(cast(v).into()),
+            VoxelType::U16 => VoxelData::U16(cast(v).into()),
+            VoxelType::I16 => VoxelData::I16(cast(v).into()),
+            VoxelType::U32 => VoxelData::U32(cast(v).into()),
+            VoxelType::I32 => VoxelData::I32(cast(v).into()),
+            VoxelType::F32 => VoxelData::F32(cast(v).into()),
+            VoxelType::F64 => VoxelData::F64(cast(v).into()),
         }
     }
 }

@@ -28,7 +28,12 @@ pub fn downsampled(vol: &Volume, t: usize, dims: [usize; 3]) -> Volume {
             cur[axis] = dims[axis];
         }
     }
-    let mut out = Volume::new(format!("{} (downsampled)", vol.name), cur, 1, VoxelData::F32(data));
+    let mut out = Volume::new(
+        format!("{} (downsampled)", vol.name),
+        cur,
+        1,
+        VoxelData::F32(data.into()),
+    );
     out.spacing = [0, 1, 2].map(|a| {
         if cur[a] > 1 {
             vol.spacing[a] * (vol.dims[a] - 1) as f64 / (cur[a] - 1) as f64

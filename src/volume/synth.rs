@@ -104,7 +104,7 @@ pub fn generate_region(name: &str, n: usize, lo: [usize; 3], hi: [usize; 3]) -> 
                 .collect(),
         )
     } else {
-        VoxelData::F32(data)
+        VoxelData::F32(data.into())
     };
     let mut v = Volume::new(format!("synth:{name}:{n}"), d, 1, data);
     v.spacing = [h; 3];
@@ -285,7 +285,11 @@ pub fn write_nrrd(
             dims[0], dims[1], dims[2], spacing[0], spacing[1], spacing[2]
         );
     }
-    header += "space origin: (-1,-1,-1)\n\n";
+    header += "space origin: (-1,-1,-1)\n";
+    // A comment pads the header to a multiple of 64 bytes, so that the samples start aligned and
+    // a reader can map them (`volume::Samples`).
+    let pad = (64 - (header.len() + 3) % 64) % 64;
+    header += &format!("#{}\n\n", " ".repeat(pad));
     // A block of slices at a time: some 32 MiB of f32 samples, at least one slice.
     let slice = dims[0] * dims[1];
     let block = ((8usize << 20) / slice.max(1)).clamp(1, dims[2]);

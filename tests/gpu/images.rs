@@ -272,7 +272,7 @@ fn a_volume_over_the_3d_texture_limit_is_drawn_at_full_resolution_bricked_as_the
             }
         }
     }
-    let mut v = Volume::new("deep", dims, 1, volstudio::volume::VoxelData::F32(data));
+    let mut v = Volume::new("deep", dims, 1, volstudio::volume::VoxelData::F32(data.into()));
     v.spacing = [2.0 / 11.0, 2.0 / 11.0, h];
     v.origin = [-1.0; 3];
     v.update_stats();

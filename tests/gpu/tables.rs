@@ -352,7 +352,7 @@ fn skipping_empty_bricks_changes_no_pixel() {
             }
         })
         .collect();
-    let mut slab = Volume::new("slab", [n; 3], 1, volstudio::volume::VoxelData::F32(slab));
+    let mut slab = Volume::new("slab", [n; 3], 1, volstudio::volume::VoxelData::F32(slab.into()));
     slab.update_stats();
     let ramp = |lo: f64, peak: f64| {
         vec![

@@ -8,7 +8,7 @@ fn ct_like_i16(tb: &Volume) -> Volume {
     let codes: Vec<i16> = (0..tb.voxel_count())
         .map(|i| (tb.data.get_f64(i) * 4000.0 - 1000.0).round() as i16)
         .collect();
-    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes));
+    let mut ct = Volume::new("i16", tb.dims, 1, volstudio::volume::VoxelData::I16(codes.into()));
     ct.spacing = tb.spacing;
     ct.value_scale = 0.5;
     ct.value_offset = -1024.0;
@@ -120,7 +120,12 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
     let ct = ct_like_i16(&tb);
     // An axis two voxels thick: one cell, whose far face has weight 1.
     let thin_codes: Vec<u8> = (0..24 * 2 * 16).map(|i| ((i * 37) % 251) as u8).collect();
-    let mut thin = Volume::new("thin u8", [24, 2, 16], 1, volstudio::volume::VoxelData::U8(thin_codes));
+    let mut thin = Volume::new(
+        "thin u8",
+        [24, 2, 16],
+        1,
+        volstudio::volume::VoxelData::U8(thin_codes.into()),
+    );
     thin.update_stats();
     // A single image, one voxel thick: a slab one spacing deep (it had no box at all).
     let flat_codes: Vec<u8> = (0..24 * 20).map(|i| ((i * 29) % 239) as u8).collect();
@@ -128,7 +133,7 @@ fn the_packed_values_buffer_renders_as_the_values_texture_for_every_width() {
         "single image u8",
         [24, 20, 1],
         1,
-        volstudio::volume::VoxelData::U8(flat_codes),
+        volstudio::volume::VoxelData::U8(flat_codes.into()),
     );
     flat.update_stats();
     let mut widths_seen = std::collections::BTreeSet::new();

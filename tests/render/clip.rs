@@ -99,7 +99,7 @@ fn a_crop_equals_the_volume_cut_to_its_box() {
         }
     }
     let dims = [x.1 - x.0 + 1, y.1 - y.0 + 1, z.1 - z.0 + 1];
-    let mut cut = Volume::new("cut", dims, 1, VoxelData::F32(data));
+    let mut cut = Volume::new("cut", dims, 1, VoxelData::F32(data.into()));
     cut.spacing = full.spacing;
     cut.value_scale = full.value_scale;
     cut.value_offset = full.value_offset;

@@ -60,7 +60,7 @@ fn ramp() -> Volume {
             }
         }
     }
-    let mut v = Volume::new("ramp", [n, n, n], 1, VoxelData::F32(d));
+    let mut v = Volume::new("ramp", [n, n, n], 1, VoxelData::F32(d.into()));
     v.spacing = [2.0 / (n - 1) as f64; 3];
     v
 }

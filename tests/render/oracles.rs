@@ -249,7 +249,7 @@ fn opacity_weighted_interpolation_equals_post_classification_for_an_affine_class
             (0.2 + 0.8 * ((seed >> 11) as f64 / (1u64 << 53) as f64)) as f32
         })
         .collect();
-    let mut v = Volume::new("noise", [n, n, n], 1, VoxelData::F32(data));
+    let mut v = Volume::new("noise", [n, n, n], 1, VoxelData::F32(data.into()));
     v.spacing = [2.0 / (n - 1) as f64; 3];
     let colors: Vec<(f64, [f64; 3])> = (0..=800)
         .map(|i| {
@@ -356,7 +356,7 @@ fn reconstruction_at_the_samples() {
             ((seed >> 11) as f64 / (1u64 << 53) as f64) as f32
         })
         .collect();
-    let mut v = Volume::new("noise", [n, n, n], 1, VoxelData::F32(data.clone()));
+    let mut v = Volume::new("noise", [n, n, n], 1, VoxelData::F32(data.clone().into()));
     v.spacing = [0.25, 0.3, 0.2];
     let f = |i: usize, j: usize, k: usize| data[i + n * (j + n * k)] as f64;
     for r in [

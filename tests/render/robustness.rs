@@ -11,7 +11,7 @@ fn extremes_give_finite_images_or_validation_errors() {
         d[3] = f32::INFINITY;
     }
     nan.update_stats();
-    let thin = Volume::new("thin", [6, 6, 1], 1, VoxelData::F32(vec![0.5; 36]));
+    let thin = Volume::new("thin", [6, 6, 1], 1, VoxelData::F32(vec![0.5; 36].into()));
     let vols = [open("synth:constant:8"), thin, nan, open("synth:tissue-bone:8")];
     let mut p = RenderParams::default();
     let il = &mut p.illustration;

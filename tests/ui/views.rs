@@ -328,7 +328,7 @@ fn a_time_varying_volume_gets_a_timestep_slider_and_plays() {
             });
         }
     }
-    let mut v = volstudio::volume::Volume::new("growing", [n; 3], 3, volstudio::volume::VoxelData::F32(data));
+    let mut v = volstudio::volume::Volume::new("growing", [n; 3], 3, volstudio::volume::VoxelData::F32(data.into()));
     v.update_stats();
     let mut h = studio(StudioApp::new(
         v,
@@ -406,7 +406,7 @@ fn the_spectrum_over_time_is_a_heat_map_whose_click_shows_that_timestep_and_plac
             data.push((r - (x * x + y * y + z * z).sqrt()).clamp(-1.0, 1.0) as f32 * 0.5 + 0.5);
         }
     }
-    let mut v = volstudio::volume::Volume::new("growing", [n; 3], 4, volstudio::volume::VoxelData::F32(data));
+    let mut v = volstudio::volume::Volume::new("growing", [n; 3], 4, volstudio::volume::VoxelData::F32(data.into()));
     v.update_stats();
     let mut h = studio(StudioApp::new(
         v,

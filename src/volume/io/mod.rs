@@ -114,6 +114,37 @@ fn check_fits(
     Ok(need)
 }
 
+/// Whether uncompressed samples in native byte order are memory-mapped from their file
+/// ([`crate::volume::Samples`]) rather than read into memory: on unless `VOLSTUDIO_MMAP=off`
+/// ([`set_mapping`]) or within [`reading_into_memory`].
+pub fn mapping() -> bool {
+    MAPPING.load(std::sync::atomic::Ordering::Relaxed) && !INTO_MEMORY.with(|c| c.get())
+}
+
+static MAPPING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+thread_local! {
+    static INTO_MEMORY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Maps files (the default) or reads them into memory, for the whole process (the CLI and the
+/// studio set it from `VOLSTUDIO_MMAP` at start).
+pub fn set_mapping(on: bool) {
+    MAPPING.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Runs `f` with every file it reads on this thread read into memory, not mapped.
+pub fn reading_into_memory<R>(f: impl FnOnce() -> R) -> R {
+    struct Reset(bool);
+    impl Drop for Reset {
+        fn drop(&mut self) {
+            INTO_MEMORY.with(|c| c.set(self.0));
+        }
+    }
+    let _reset = Reset(INTO_MEMORY.with(|c| c.replace(true)));
+    f()
+}
+
 /// Reads `n` samples of `ty` from `reader` (positioned at the first sample byte), where the file
 /// offers `available` bytes from there on (compressed bytes for a compressed encoding). Checks the
 /// size before allocating; converts to native byte order. With `exact`, data left over after the
@@ -133,7 +164,17 @@ pub fn read_samples<R: Read>(
     if region::active() {
         return region::samples(path, size_field, reader, available, ty, n, endian, encoding);
     }
+    let source = region::take_source(path);
     let need = check_fits(path, size_field, ty, n, available, encoding)?;
+    if let Some(offset) = source.filter(|_| encoding == Encoding::Raw && mapping()) {
+        let native = endian == Endian::native() || ty.size() == 1;
+        if native && (!exact || available == need) {
+            let file = open(path)?;
+            if let Some(d) = VoxelData::map(&file, offset, ty, n) {
+                return Ok(d);
+            }
+        }
+    }
     let mut data = alloc(path, ty, n)?;
     let truncated = |got: u64| {
         VolumeError::field(
@@ -472,14 +513,14 @@ pub fn parse_ascii_samples(
     }
     let it = &mut it as &mut dyn Iterator<Item = &str>;
     Ok(match ty {
-        VoxelType::U8 => VoxelData::U8(p(path, field, it, n)?),
-        VoxelType::I8 => VoxelData::I8(p(path, field, it, n)?),
-        VoxelType::U16 => VoxelData::U16(p(path, field, it, n)?),
-        VoxelType::I16 => VoxelData::I16(p(path, field, it, n)?),
-        VoxelType::U32 => VoxelData::U32(p(path, field, it, n)?),
-        VoxelType::I32 => VoxelData::I32(p(path, field, it, n)?),
-        VoxelType::F32 => VoxelData::F32(p(path, field, it, n)?),
-        VoxelType::F64 => VoxelData::F64(p(path, field, it, n)?),
+        VoxelType::U8 => VoxelData::U8(p(path, field, it, n)?.into()),
+        VoxelType::I8 => VoxelData::I8(p(path, field, it, n)?.into()),
+        VoxelType::U16 => VoxelData::U16(p(path, field, it, n)?.into()),
+        VoxelType::I16 => VoxelData::I16(p(path, field, it, n)?.into()),
+        VoxelType::U32 => VoxelData::U32(p(path, field, it, n)?.into()),
+        VoxelType::I32 => VoxelData::I32(p(path, field, it, n)?.into()),
+        VoxelType::F32 => VoxelData::F32(p(path, field, it, n)?.into()),
+        VoxelType::F64 => VoxelData::F64(p(path, field, it, n)?.into()),
     })
 }
 

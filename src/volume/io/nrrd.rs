@@ -463,7 +463,7 @@ fn read_detached(
 pub fn concat(parts: Vec<VoxelData>) -> VoxelData {
     let mut it = parts.into_iter();
     let Some(mut first) = it.next() else {
-        return VoxelData::U8(Vec::new());
+        return VoxelData::U8(Vec::new().into());
     };
     for p in it {
         match (&mut first, p) {

@@ -124,6 +124,9 @@ pub(super) fn refuse(path: &Path, what: &str) -> VolumeError {
 /// A reader announces the grid of the samples it is about to read (x fastest), and, for
 /// uncompressed samples, the file and byte offset where they start.
 pub(super) fn layout(dims: [usize; 3], t: usize, at: Option<(&Path, u64)>) {
+    if let Some((p, o)) = at {
+        SOURCE.with(|s| *s.borrow_mut() = Some((p.to_path_buf(), o)));
+    }
     REQUEST.with(|r| {
         if let Some(q) = r.borrow_mut().as_mut() {
             q.layout = Some([dims[0], dims[1], dims[2], t]);
@@ -132,8 +135,23 @@ pub(super) fn layout(dims: [usize; 3], t: usize, at: Option<(&Path, u64)>) {
     })
 }
 
+thread_local! {
+    /// The file and offset of the uncompressed samples a reader is about to read, for
+    /// [`super::read_samples`] to map them (region request or not).
+    static SOURCE: RefCell<Option<(PathBuf, u64)>> = const { RefCell::new(None) };
+}
+
+/// Where the samples `read_samples` is about to read from `path` start, where the reader said so.
+pub(super) fn take_source(path: &Path) -> Option<u64> {
+    SOURCE
+        .with(|s| s.borrow_mut().take())
+        .filter(|(p, _)| p == path)
+        .map(|(_, o)| o)
+}
+
 /// A reader says where its uncompressed samples start, once it knows.
 pub(super) fn at(path: &Path, offset: u64) {
+    SOURCE.with(|s| *s.borrow_mut() = Some((path.to_path_buf(), offset)));
     REQUEST.with(|r| {
         if let Some(q) = r.borrow_mut().as_mut() {
             q.at = Some((path.to_path_buf(), offset));

@@ -129,7 +129,7 @@ pub fn read(path: &Path) -> Result<Volume, VolumeError> {
             ));
         }
     }
-    let mut v = Volume::new(super::raw::display_name(path), [x, y, z], 1, VoxelData::U8(out));
+    let mut v = Volume::new(super::raw::display_name(path), [x, y, z], 1, VoxelData::U8(out.into()));
     v.spacing = super::check_spacing(path, "spacing", &sp)?;
     Ok(v)
 }

@@ -44,8 +44,8 @@ pub fn read(files: &[PathBuf], name: &str) -> Result<Volume, VolumeError> {
     let (w, h, s0) = read_slice(first)?;
     let per = w as usize * h as usize;
     let mut data = match s0 {
-        Slice::L8(v) => VoxelData::U8(v),
-        Slice::L16(v) => VoxelData::U16(v),
+        Slice::L8(v) => VoxelData::U8(v.into()),
+        Slice::L16(v) => VoxelData::U16(v.into()),
     };
     for p in &files[1..] {
         let (wi, hi, s) = read_slice(p)?;

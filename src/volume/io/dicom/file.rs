@@ -988,7 +988,7 @@ fn decode_float(h: &Header, obj: &DefaultDicomObject, f: FloatPixels, n: usize) 
                 return Err(short(v.len()));
             }
             v.truncate(n);
-            VoxelData::F32(v)
+            VoxelData::F32(v.into())
         }
         FloatPixels::F64 => {
             let mut v = e.to_multi_float64().map_err(bad)?;
@@ -996,7 +996,7 @@ fn decode_float(h: &Header, obj: &DefaultDicomObject, f: FloatPixels, n: usize) 
                 return Err(short(v.len()));
             }
             v.truncate(n);
-            VoxelData::F64(v)
+            VoxelData::F64(v.into())
         }
     })
 }

@@ -517,7 +517,7 @@ fn assemble(mut stack: Vec<Header>, name: &str, mut notes: Vec<String>) -> Resul
                 }
             }
         }
-        v.data = VoxelData::F32(out);
+        v.data = VoxelData::F32(out.into());
     }
     if h0.modality.as_deref() == Some("CT") {
         v.value_unit = Some("HU".into());
