@@ -7,7 +7,22 @@ use super::*;
 /// The accuracy estimate's scene: the volume and timestep it was prepared from, and the scene.
 pub(super) type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize, crate::render::scene::Scene)>>>;
 
+/// The accuracy estimate prepares a scene of its own, a second copy of the timestep's f32 values
+/// and gradients (16 bytes a voxel): up to 4 GiB (a 512 × 512 × 512 shaded CT takes 2.1 GB). A
+/// 512 × 512 × 1871 volume's would take 7.8 GB more beside the view's, which put the studio at
+/// 20 GB resident on a 0.98 GB file; over the limit the readout says why there is none.
+pub const ACCURACY_SCENE_LIMIT: u64 = 4 << 30;
+
 impl StudioApp {
+    /// The bytes the accuracy estimate's scene of the current volume and settings would take
+    /// where they are over [`StudioApp::accuracy_limit_bytes`].
+    fn accuracy_over_limit(&self) -> Option<u64> {
+        let p = &self.preset.params;
+        let per_voxel = 4 + if p.needs_gradients() { 12 } else { 0 } + if p.illustration.halos { 4 } else { 0 };
+        let bytes = self.volume.voxel_count() as u64 * per_voxel;
+        (bytes > self.accuracy_limit_bytes).then_some(bytes)
+    }
+
     /// Stops an estimate for an older view at once (within a pixel of its render), so that it
     /// never takes the cores from the frames of the view the user has moved to; while the camera
     /// moves no new one starts ([`StudioApp::pump_accuracy`]).
@@ -40,6 +55,13 @@ impl StudioApp {
             }
         }
         if self.accuracy.is_some_and(|(g, _)| g == self.generation) {
+            return;
+        }
+        if self.accuracy_over_limit().is_some() {
+            // None for this volume: and no scene of an earlier one kept either.
+            if let Ok(mut s) = self.accuracy_scene.try_lock() {
+                *s = None;
+            }
             return;
         }
         // After the view's own frame: on a software GPU both compete for the same cores, and
@@ -114,7 +136,13 @@ impl StudioApp {
                     "= converged".into()
                 }
             }
-            _ => "accuracy: estimating…".into(),
+            _ => match self.accuracy_over_limit() {
+                Some(bytes) => format!(
+                    "accuracy: not estimated (its reference would hold another {:.1} GB copy of this volume)",
+                    bytes as f64 / 1e9
+                ),
+                None => "accuracy: estimating…".into(),
+            },
         }
     }
 }

@@ -106,6 +106,9 @@ pub struct StudioApp {
     /// The accuracy estimate's prepared scene, kept between estimates: a new view or setting of
     /// the same timestep takes new parameters instead of preparing the volume again.
     accuracy_scene: AccuracyScene,
+    /// The largest scene the accuracy estimate prepares, in bytes ([`ACCURACY_SCENE_LIMIT`]): it
+    /// holds a second copy of the timestep's values and gradients beside the view's.
+    pub accuracy_limit_bytes: u64,
     /// Edits while the pointer is held (a drag of the camera, a slider, a point) or the wheel
     /// zooms are one undo step.
     coalescing: bool,
@@ -270,6 +273,7 @@ impl StudioApp {
             accuracy: None,
             accuracy_job: None,
             accuracy_scene: AccuracyScene::default(),
+            accuracy_limit_bytes: accuracy::ACCURACY_SCENE_LIMIT,
             coalescing: false,
             memory: crate::session::Memory::default(),
             gpu_options,

@@ -174,6 +174,15 @@ fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() 
         Some(QualityLevel::High),
         "undo restores knobs and level together"
     );
+    // Where the estimate's own scene would be over its limit, there is none, and the readout
+    // says why instead of holding a second copy of a large volume.
+    let voxels = h.state().volume.voxel_count() as u64;
+    h.state_mut().accuracy_limit_bytes = voxels; // below even 4 bytes a voxel
+    h.state_mut().preset.params.quality.jitter ^= true;
+    h.run();
+    h.run();
+    let text = h.state().accuracy_text();
+    assert!(text.contains("not estimated") && text.contains("GB copy"), "{text}");
 }
 
 #[test]
