@@ -444,8 +444,8 @@ fn small_sample_table<T: Sample>(grid: &Grid, scale: f64, offset: f64) -> Vec<u3
         .collect()
 }
 
-const SMALL_KEY_BASE: u64 = (1 << 63) - 32768;
-const SMALL_KEYS: usize = 32768 + 65536;
+pub(crate) const SMALL_KEY_BASE: u64 = (1 << 63) - 32768;
+pub(crate) const SMALL_KEYS: usize = 32768 + 65536;
 
 /// Whether the CPU runs the AVX2+FMA builds of the hot loops.
 #[cfg(target_arch = "x86_64")]

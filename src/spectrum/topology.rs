@@ -10,7 +10,7 @@
 //! axis neighbours, and a vertex of even parity also the 12 face-diagonal ones. NaN and infinite
 //! voxels are left out.
 
-use super::{Control, SpectrumError};
+use super::{Control, SpectrumError, SMALL_KEYS, SMALL_KEY_BASE};
 use crate::volume::{Sample, Volume};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering;
@@ -27,7 +27,7 @@ const PROGRESS_STEP: usize = 1 << 16;
 /// arcs crossing w, the components of {f = w}, is β₀(f ≥ w) + β₀(f < w) − 1 (− C for a domain
 /// of C parts, where NaN voxels cut it). Two union–find sweeps — the ones that build the join
 /// and split trees — count those β₀ at every isovalue, in parallel, with no tree or merge:
-/// O(n α(n)) after an O(n) radix sort, 12 bytes per voxel. [`contour_tree`] builds the whole
+/// O(n α(n)) after one counting pass, 12 bytes per voxel. [`contour_tree`] builds the whole
 /// tree (the tests check the two agree). Exact when each part of the finite voxels is simply
 /// connected (a box is; NaN voxels that tunnel through it make a loop, counted once too few).
 pub fn components(vol: &Volume, t: usize, isovalues: &[f64], ctl: &Control) -> Result<Vec<u64>, SpectrumError> {
@@ -49,43 +49,22 @@ fn count_components<T: Sample>(
     isovalues: &[f64],
     ctl: &Control,
 ) -> Result<Vec<u64>, SpectrumError> {
-    let (scale, offset) = (vol.value_scale, vol.value_offset);
-    let value = |i: u32| src[i as usize].to_f64() * scale + offset;
-    // Progress: the sort as one unit, then one per PROGRESS_STEP vertices of each sweep.
+    // Progress: the bucketing as one unit, then one per PROGRESS_STEP vertices of each sweep.
     ctl.total
         .fetch_add(1 + 2 * src.len().div_ceil(PROGRESS_STEP), Ordering::Relaxed);
-    let order = finite_in_key_order(src, scale, offset, ctl)?;
+    let (order, below) = finite_in_bucket_order(src, vol.value_scale, vol.value_offset, isovalues, ctl)?;
     ctl.done.fetch_add(
         1 + 2 * (src.len().div_ceil(PROGRESS_STEP) - order.len().div_ceil(PROGRESS_STEP)),
         Ordering::Relaxed,
     );
     let m = order.len();
-    // A negative scale reverses the order of values; ties stay broken consistently.
-    let reversed = scale < 0.0;
-    let ascending = |j: usize| if reversed { order[m - 1 - j] } else { order[j] };
-    // below[k]: how many vertices lie below w_k (a prefix of the ascending order).
-    let below: Vec<usize> = isovalues
-        .iter()
-        .map(|&w| {
-            let (mut lo, mut hi) = (0, m);
-            while lo < hi {
-                let mid = (lo + hi) / 2;
-                if value(ascending(mid)) < w {
-                    lo = mid + 1;
-                } else {
-                    hi = mid;
-                }
-            }
-            lo
-        })
-        .collect();
     let nb = Neighbours::new(vol.dims);
     let n = src.len();
-    // The sublevel sweep visits the ascending order from the bottom, the superlevel sweep from the top.
+    // The sublevel sweep visits the order from the bottom, the superlevel sweep from the top.
     let up_marks: Vec<usize> = below.iter().rev().map(|d| m - d).collect();
     let (sub, sup) = rayon::join(
-        || sweep_count(&order, reversed, &below, n, &nb, ctl),
-        || sweep_count(&order, !reversed, &up_marks, n, &nb, ctl),
+        || sweep_count(&order, false, &below, n, &nb, ctl),
+        || sweep_count(&order, true, &up_marks, n, &nb, ctl),
     );
     let ((sub, parts), (mut sup, _)) = (sub?, sup?);
     sup.reverse();
@@ -96,54 +75,106 @@ fn count_components<T: Sample>(
         .collect())
 }
 
-/// The finite vertices in ascending `order_key` (of the value times a positive scale), ties by
-/// index: a stable LSD radix sort in 11-bit digits over only the bits the keys do not share.
-fn finite_in_key_order<T: Sample>(
+/// The finite vertices grouped by how many of the (ascending) `isovalues` lie at or below their
+/// value, in index order within a group, and `below[k]`, the number of vertices below `w_k` (the
+/// groups before k + 1).
+///
+/// A sweep counts components only at the isovalues, and the components of a set of vertices do
+/// not depend on the order they were added in: so the sweeps need the vertices in the order of
+/// their group, not of their value. One counting pass instead of a sort, and a group's vertices in
+/// index order, near each other in memory, where a sorted order jumps about the grid.
+fn finite_in_bucket_order<T: Sample>(
     src: &[T],
     scale: f64,
     offset: f64,
+    isovalues: &[f64],
     ctl: &Control,
-) -> Result<Vec<u32>, SpectrumError> {
-    let finite = |x: T| (x.to_f64() * scale + offset).is_finite();
-    let (lo, hi) = src
-        .par_iter()
-        .filter(|&&x| finite(x))
+) -> Result<(Vec<u32>, Vec<usize>), SpectrumError> {
+    let k = isovalues.len();
+    let buckets = Buckets::new(isovalues);
+    // 8- and 16-bit samples take their group from a table of every sample value.
+    let table: Vec<u32> = if std::mem::size_of::<T>() <= 2 {
+        (0..SMALL_KEYS)
+            .map(|i| buckets.of((i as f64 - 32768.0) * scale + offset))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let group = |x: T| -> u32 {
+        if table.is_empty() {
+            buckets.of(x.to_f64() * scale + offset)
+        } else {
+            table[(x.order_key() - SMALL_KEY_BASE) as usize]
+        }
+    };
+    const CHUNK: usize = 1 << 16;
+    // Group of each vertex (NONE where not finite), then the size of each group, chunk by chunk.
+    let groups: Vec<u32> = src.par_iter().map(|&x| group(x)).collect();
+    if ctl.cancelled() {
+        return Err(SpectrumError::Cancelled);
+    }
+    let counts = groups
+        .par_chunks(CHUNK)
         .fold(
-            || (u64::MAX, 0),
-            |(lo, hi), &x| (lo.min(x.order_key()), hi.max(x.order_key())),
+            || vec![0usize; k + 1],
+            |mut c, ch| {
+                ch.iter().filter(|&&g| g != NONE).for_each(|&g| c[g as usize] += 1);
+                c
+            },
         )
-        .reduce(|| (u64::MAX, 0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-    let mut order: Vec<u32> = (0..src.len() as u32)
-        .into_par_iter()
-        .filter(|&i| finite(src[i as usize]))
-        .collect();
-    if order.is_empty() {
-        return Ok(order);
+        .reduce(
+            || vec![0usize; k + 1],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        );
+    let mut start = Vec::with_capacity(k + 1);
+    let mut sum = 0;
+    for c in &counts {
+        start.push(sum);
+        sum += c;
     }
-    const BITS: u32 = 11;
-    let width = 64 - (hi - lo).leading_zeros();
-    let mut tmp = vec![0u32; order.len()];
-    for pass in 0..width.div_ceil(BITS) {
-        if ctl.cancelled() {
-            return Err(SpectrumError::Cancelled);
+    // below[k] = the vertices of groups 0..=k.
+    let below: Vec<usize> = (0..k).map(|i| start[i] + counts[i]).collect();
+    let mut order = vec![0u32; sum];
+    for (i, &g) in groups.iter().enumerate() {
+        if g != NONE {
+            order[start[g as usize]] = i as u32;
+            start[g as usize] += 1;
         }
-        let digit = |i: u32| (((src[i as usize].order_key() - lo) >> (pass * BITS)) & ((1 << BITS) - 1)) as usize;
-        let mut start = vec![0usize; 1 << BITS];
-        for &i in &order {
-            start[digit(i)] += 1;
-        }
-        let mut sum = 0;
-        for s in start.iter_mut() {
-            (*s, sum) = (sum, sum + *s);
-        }
-        for &i in &order {
-            let d = digit(i);
-            tmp[start[d]] = i;
-            start[d] += 1;
-        }
-        std::mem::swap(&mut order, &mut tmp);
     }
-    Ok(order)
+    Ok((order, below))
+}
+
+/// The group of a value: how many isovalues lie at or below it (NONE for NaN and infinities), by
+/// a branch-free binary search over the isovalues padded with +∞ to a power of two.
+struct Buckets {
+    padded: Vec<f64>,
+}
+
+impl Buckets {
+    fn new(isovalues: &[f64]) -> Buckets {
+        let mut padded = isovalues.to_vec();
+        padded.resize(isovalues.len().next_power_of_two(), f64::INFINITY);
+        Buckets { padded }
+    }
+    #[inline]
+    fn of(&self, v: f64) -> u32 {
+        if !v.is_finite() {
+            return NONE;
+        }
+        // Invariant: the first `pos` isovalues are ≤ v.
+        let mut pos = 0;
+        let mut step = self.padded.len();
+        while step > 0 {
+            if pos + step <= self.padded.len() && self.padded[pos + step - 1] <= v {
+                pos += step;
+            }
+            step /= 2;
+        }
+        pos as u32
+    }
 }
 
 /// Sweeps `order` (backwards if `reverse`) adding each vertex and its edges to the already swept
@@ -230,6 +261,8 @@ pub fn contour_tree(values: &[f64], dims: [usize; 3], ctl: &Control) -> Result<V
 /// The mesh neighbours of a grid vertex (see the module comment).
 struct Neighbours {
     dims: [usize; 3],
+    /// The index offsets of the 6 axis and 12 diagonal neighbours (as i32, added wrapping).
+    offsets: [i32; 18],
 }
 
 const AXIS: [[i64; 3]; 6] = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]];
@@ -250,7 +283,12 @@ const DIAGONAL: [[i64; 3]; 12] = [
 
 impl Neighbours {
     fn new(dims: [usize; 3]) -> Self {
-        Neighbours { dims }
+        let (row, plane) = (dims[0] as i64, (dims[0] * dims[1]) as i64);
+        let offsets = std::array::from_fn(|i| {
+            let o = if i < 6 { AXIS[i] } else { DIAGONAL[i - 6] };
+            (o[0] + row * o[1] + plane * o[2]) as i32
+        });
+        Neighbours { dims, offsets }
     }
     /// Hints the cache lines of `v`'s neighbours in `uf`.
     #[inline]
@@ -281,10 +319,22 @@ impl Neighbours {
     #[inline]
     fn for_each(&self, v: u32, mut f: impl FnMut(u32)) {
         let [nx, ny, nz] = self.dims;
-        let v = v as usize;
-        let (x, y, z) = ((v % nx) as i64, ((v / nx) % ny) as i64, (v / (nx * ny)) as i64);
+        // 32-bit divisions (the grid has under 2³² vertices), several times cheaper than 64-bit.
+        let (row, plane) = (nx as u32, (nx * ny) as u32);
+        let (z, in_plane) = (v / plane, v % plane);
+        let (y, x) = (in_plane / row, in_plane % row);
+        let (x, y, z) = (x as usize, y as usize, z as usize);
         let even = (x + y + z) % 2 == 0;
+        if x > 0 && y > 0 && z > 0 && x + 1 < nx && y + 1 < ny && z + 1 < nz {
+            // Inside: every neighbour exists, at a fixed offset.
+            let offsets = if even { &self.offsets[..] } else { &self.offsets[..6] };
+            for &o in offsets {
+                f(v.wrapping_add(o as u32));
+            }
+            return;
+        }
         let diag: &[[i64; 3]] = if even { &DIAGONAL } else { &[] };
+        let (x, y, z) = (x as i64, y as i64, z as i64);
         for o in AXIS.iter().chain(diag) {
             let (a, b, c) = (x + o[0], y + o[1], z + o[2]);
             if a >= 0 && b >= 0 && c >= 0 && a < nx as i64 && b < ny as i64 && c < nz as i64 {
