@@ -489,7 +489,14 @@ pub fn export(
                     s.set_params(vol, t, params, w, h);
                 }
             }
-            _ => scene = Some((t, crate::render::Scene::new(vol, t, params, w, h))),
+            _ => {
+                // The next timestep is read from the file (where it is mapped) while this one
+                // is prepared and drawn.
+                if matches!(anim.motion, Motion::Timesteps) {
+                    vol.prefetch_timestep(t + 1);
+                }
+                scene = Some((t, crate::render::Scene::new(vol, t, params, w, h)))
+            }
         }
         let s = &scene.as_ref().expect("prepared above").1;
         let img = match &ctx {

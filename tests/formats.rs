@@ -374,6 +374,10 @@ fn uncompressed_native_samples_are_mapped_from_their_file_and_read_as_a_copy_wou
         assert_eq!(v.stats, read.stats);
     }
     assert!(!crate::support::open(&odd).data.is_mapped() && !crate::support::open(&big).data.is_mapped());
+    // Playback asks the system to read the next timestep ahead: of a mapping only, and of a
+    // timestep there is; the samples read the same after.
+    assert!(mapped.prefetch_timestep(1) && !mapped.prefetch_timestep(2) && !read.prefetch_timestep(1));
+    assert!((0..samples.len()).all(|i| mapped.data.get_f64(i) == samples[i] as f64));
     // The same picture and spectrum from the mapping as from memory.
     let sp = |v: &Volume| {
         volstudio::spectrum::compute(v, 1, &Default::default(), &Default::default())

@@ -45,6 +45,8 @@ impl StudioApp {
             if due && shown {
                 self.timestep = (self.timestep + 1) % n;
                 self.last_step = std::time::Instant::now();
+                // The file's next timestep is read while this one is prepared and drawn.
+                self.volume.prefetch_timestep((self.timestep + 1) % n);
             }
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(15));
         }

@@ -236,6 +236,12 @@ impl VoxelData {
         with_samples!(self, v => v.is_mapped())
     }
 
+    /// Starts reading samples `range` of mapped data from the file in the background (see
+    /// [`Samples::will_need`]); whether it did.
+    pub fn will_need(&self, range: std::ops::Range<usize>) -> bool {
+        with_samples!(self, v => v.will_need(range))
+    }
+
     /// `n` samples of `ty` in `file` from byte `offset` on, mapped (native byte order); `None`
     /// where they cannot be (misaligned for the type, or the mapping fails).
     pub fn map(file: &std::fs::File, offset: u64, ty: VoxelType, n: usize) -> Option<VoxelData> {
@@ -385,6 +391,14 @@ impl Volume {
 
     pub fn voxel_type(&self) -> VoxelType {
         self.data.voxel_type()
+    }
+
+    /// Starts reading timestep `t` from the file in the background where the samples are mapped,
+    /// so that showing it next finds it in memory (a time series played from disk); whether it
+    /// did (not for samples in memory, nor a timestep past the last).
+    pub fn prefetch_timestep(&self, t: usize) -> bool {
+        let n = self.voxel_count();
+        t < self.timesteps && self.data.will_need(t * n..(t + 1) * n)
     }
 
     /// Samples per timestep.

@@ -64,6 +64,32 @@ impl<T: bytemuck::Pod> Samples<T> {
         matches!(self.repr, Repr::Mapped { .. })
     }
 
+    /// Asks the system to start reading samples `range` of a mapped set from the file in the
+    /// background (`madvise(MADV_WILLNEED)`), so that a pass over them soon after finds them in
+    /// memory; nothing for samples in memory or a range past the end. Returns whether it asked.
+    pub fn will_need(&self, range: std::ops::Range<usize>) -> bool {
+        match &self.repr {
+            Repr::Owned(_) => false,
+            Repr::Mapped { map, len, .. } => {
+                let (start, end) = (range.start.min(*len), range.end.min(*len));
+                if start >= end {
+                    return false;
+                }
+                let size = std::mem::size_of::<T>();
+                #[cfg(unix)]
+                {
+                    map.advise_range(memmap2::Advice::WillNeed, start * size, (end - start) * size)
+                        .is_ok()
+                }
+                #[cfg(not(unix))]
+                {
+                    let _ = (map, size);
+                    false
+                }
+            }
+        }
+    }
+
     /// The samples in memory (a copy of mapped ones).
     pub fn into_vec(self) -> Vec<T> {
         match self.repr {
