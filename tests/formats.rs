@@ -378,6 +378,18 @@ fn uncompressed_native_samples_are_mapped_from_their_file_and_read_as_a_copy_wou
     // timestep there is; the samples read the same after.
     assert!(mapped.prefetch_timestep(1) && !mapped.prefetch_timestep(2) && !read.prefetch_timestep(1));
     assert!((0..samples.len()).all(|i| mapped.data.get_f64(i) == samples[i] as f64));
+    // A pass lets the pages it has read go; they read the same again. Once the mapping has been
+    // written, its pages are this process's own and stay.
+    mapped.data.release(0..samples.len());
+    assert!((0..samples.len()).all(|i| mapped.data.get_f64(i) == samples[i] as f64));
+    let mut edited = volstudio::volume::load(&even, &Default::default()).unwrap();
+    let volstudio::volume::VoxelData::U16(s) = &mut edited.data else {
+        panic!("{:?}", edited.data)
+    };
+    s.as_mut_slice()[7] = 12345;
+    edited.data.release(0..samples.len());
+    assert!(edited.data.is_mapped() && edited.data.get_f64(7) == 12345.0);
+    assert_eq!(edited.data.get_f64(8), samples[8] as f64);
     // The same picture and spectrum from the mapping as from memory.
     let sp = |v: &Volume| {
         volstudio::spectrum::compute(v, 1, &Default::default(), &Default::default())

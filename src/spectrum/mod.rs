@@ -290,7 +290,7 @@ pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Res
     }
     let grid = Grid::new(lo, hi, p.isovalues);
     let n = vol.voxel_count();
-    let acc = crate::with_samples!(&vol.data, v => geometry(&v[t * n..(t + 1) * n], vol, &grid, ctl))?;
+    let acc = crate::with_samples!(&vol.data, v => geometry(&v[t * n..(t + 1) * n], t * n, vol, &grid, ctl))?;
     let k = grid.k;
     let isovalues = grid.ws.clone();
     let [mut volume_below, mut area, mut gradient_integral] = acc.direct_sums();
@@ -340,7 +340,9 @@ pub fn compute(vol: &Volume, t: usize, p: &SpectrumParams, ctl: &Control) -> Res
     })
 }
 
-fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> Result<Acc, SpectrumError> {
+/// The sums over the cells of `src`, the samples from `base` on of `vol`'s data (whose pages
+/// each chunk of slabs releases once read, see [`crate::volume::VoxelData::release`]).
+fn geometry<T: Sample>(src: &[T], base: usize, vol: &Volume, grid: &Grid, ctl: &Control) -> Result<Acc, SpectrumError> {
     let [nx, ny, nz] = vol.dims;
     if nx < 2 || ny < 2 || nz < 2 {
         // No cells: a 1-voxel-thick volume encloses no volume and has no isosurface.
@@ -403,6 +405,10 @@ fn geometry<T: Sample>(src: &[T], vol: &Volume, grid: &Grid, ctl: &Control) -> R
                     slab(&cx, &planes, z, &mut acc);
                     ctl.done.fetch_add(1, Ordering::Relaxed);
                 }
+                // The chunk's vertex planes, the last shared with the next chunk (which reads
+                // it again if it is dropped first).
+                let (z0, z1) = (chunk * SLABS_PER_CHUNK, ((chunk + 1) * SLABS_PER_CHUNK).min(nz - 1));
+                vol.data.release(base + z0 * nx * ny..base + (z1 + 1) * nx * ny);
                 Ok(acc)
             },
         )

@@ -49,21 +49,35 @@ pub fn histogram_1d(vol: &Volume, t: usize, bins: usize) -> Histogram {
     let inv_w = if hi > lo { bins as f64 / (hi - lo) } else { 0.0 };
     let n = vol.voxel_count();
     let (scale, offset) = (vol.value_scale, vol.value_offset);
-    let counts = crate::with_samples!(&vol.data, v => hist_1d(&v[t * n..(t + 1) * n], scale, offset, lo, inv_w, bins));
+    let release = |r: std::ops::Range<usize>| vol.data.release(t * n + r.start..t * n + r.end);
+    let counts =
+        crate::with_samples!(&vol.data, v => hist_1d(&v[t * n..(t + 1) * n], scale, offset, lo, inv_w, bins, &release));
     Histogram { lo, hi, counts }
 }
 
-fn hist_1d<T: Sample>(v: &[T], scale: f64, offset: f64, lo: f64, inv_w: f64, bins: usize) -> Vec<u64> {
-    v.par_chunks(1 << 16)
+/// The histogram of samples `v`; `release` is told each range it has read.
+fn hist_1d<T: Sample>(
+    v: &[T],
+    scale: f64,
+    offset: f64,
+    lo: f64,
+    inv_w: f64,
+    bins: usize,
+    release: &(dyn Fn(std::ops::Range<usize>) + Sync),
+) -> Vec<u64> {
+    const CHUNK: usize = 1 << 16;
+    v.par_chunks(CHUNK)
+        .enumerate()
         .fold(
             || vec![0u64; bins],
-            |mut c, chunk| {
+            |mut c, (i, chunk)| {
                 for &s in chunk {
                     let x = s.to_f64() * scale + offset;
                     if x.is_finite() {
                         c[bin_of(x, lo, inv_w, bins)] += 1;
                     }
                 }
+                release(i * CHUNK..i * CHUNK + chunk.len());
                 c
             },
         )

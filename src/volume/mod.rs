@@ -236,6 +236,12 @@ impl VoxelData {
         with_samples!(self, v => v.is_mapped())
     }
 
+    /// Lets the system drop the pages of samples `range` of mapped data that a pass has read
+    /// (see [`Samples::release`]).
+    pub fn release(&self, range: std::ops::Range<usize>) {
+        with_samples!(self, v => v.release(range))
+    }
+
     /// Starts reading samples `range` of mapped data from the file in the background (see
     /// [`Samples::will_need`]); whether it did.
     pub fn will_need(&self, range: std::ops::Range<usize>) -> bool {
@@ -428,7 +434,8 @@ impl Volume {
     /// Recomputes [`ValueStats`] (in parallel).
     pub fn update_stats(&mut self) {
         let (scale, offset) = (self.value_scale, self.value_offset);
-        self.stats = with_samples!(&self.data, v => stats_of(v, scale, offset));
+        let release = |r: std::ops::Range<usize>| self.data.release(r);
+        self.stats = with_samples!(&self.data, v => stats_of(v, scale, offset, &release));
     }
 
     /// Applies the value rescale to a raw sample value.
@@ -542,7 +549,14 @@ impl VoxelData {
     }
 }
 
-fn stats_of<T: Sample>(v: &[T], scale: f64, offset: f64) -> ValueStats {
+/// The statistics of samples `v`; `release` is told each range it has read (see
+/// [`VoxelData::release`]).
+fn stats_of<T: Sample>(
+    v: &[T],
+    scale: f64,
+    offset: f64,
+    release: &(dyn Fn(std::ops::Range<usize>) + Sync),
+) -> ValueStats {
     use rayon::prelude::*;
     #[derive(Clone, Copy)]
     struct Acc {
@@ -557,9 +571,11 @@ fn stats_of<T: Sample>(v: &[T], scale: f64, offset: f64) -> ValueStats {
         nan: 0,
         inf: 0,
     };
+    const CHUNK: usize = 1 << 16;
     let acc = v
-        .par_chunks(1 << 16)
-        .map(|c| {
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(i, c)| {
             let mut a = id;
             for &s in c {
                 let x = s.to_f64();
@@ -572,6 +588,7 @@ fn stats_of<T: Sample>(v: &[T], scale: f64, offset: f64) -> ValueStats {
                     a.max = a.max.max(x);
                 }
             }
+            release(i * CHUNK..i * CHUNK + c.len());
             a
         })
         .reduce(

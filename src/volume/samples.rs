@@ -18,6 +18,9 @@ enum Repr<T> {
     Mapped {
         map: memmap2::MmapMut,
         len: usize,
+        /// Whether anything was written through the mapping (its private copy of those pages
+        /// then differs from the file, and must never be dropped).
+        written: bool,
         _t: PhantomData<T>,
     },
 }
@@ -54,6 +57,7 @@ impl<T: bytemuck::Pod> Samples<T> {
             repr: Repr::Mapped {
                 map,
                 len,
+                written: false,
                 _t: PhantomData,
             },
         })
@@ -90,6 +94,37 @@ impl<T: bytemuck::Pod> Samples<T> {
         }
     }
 
+    /// Lets the system take the pages of samples `range` out of this process's memory once a
+    /// pass has read them (`madvise(MADV_DONTNEED)`): they stay in the page cache while the
+    /// system has room, and are read again from there or from the file when next touched, the
+    /// same samples. So a pass over a mapped volume larger than memory holds only what it is
+    /// reading. Nothing for samples in memory, nor once anything was written through the
+    /// mapping (those pages exist only in this process).
+    pub fn release(&self, range: std::ops::Range<usize>) {
+        if let Repr::Mapped {
+            map,
+            len,
+            written: false,
+            ..
+        } = &self.repr
+        {
+            let (start, end) = (range.start.min(*len), range.end.min(*len));
+            if start >= end {
+                return;
+            }
+            let size = std::mem::size_of::<T>();
+            #[cfg(unix)]
+            // SAFETY: nothing was written through the mapping, so every page of it is the
+            // file's: dropping one changes no sample (the next read maps the file's page again).
+            unsafe {
+                let _ =
+                    map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start * size, (end - start) * size);
+            }
+            #[cfg(not(unix))]
+            let _ = (map, size);
+        }
+    }
+
     /// The samples in memory (a copy of mapped ones).
     pub fn into_vec(self) -> Vec<T> {
         match self.repr {
@@ -121,7 +156,10 @@ impl<T: bytemuck::Pod> DerefMut for Samples<T> {
     fn deref_mut(&mut self) -> &mut [T] {
         match &mut self.repr {
             Repr::Owned(v) => v,
-            Repr::Mapped { map, len, .. } => &mut bytemuck::cast_slice_mut(&mut map[..])[..*len],
+            Repr::Mapped { map, len, written, .. } => {
+                *written = true;
+                &mut bytemuck::cast_slice_mut(&mut map[..])[..*len]
+            }
         }
     }
 }
