@@ -790,3 +790,33 @@ fn spectrum_all_timesteps_prints_arrays_by_timestep_then_isovalue() {
         "--timestep and --all-timesteps together are refused"
     );
 }
+
+#[test]
+fn one_volume_gives_one_spectrum_to_the_last_bit_on_any_number_of_threads() {
+    // The slabs' sums are associated the same way whatever the threads did, so that two runs,
+    // or two machines, print the same numbers (as a committed output compares them).
+    let mut v = grid([23, 19, 150], [0.7, 1.0, 1.3], |x, y, z| {
+        (0.31 * x).sin() * (0.17 * y).cos() + 0.05 * z + (0.9 * x * y).sin() * 0.2
+    });
+    v.update_stats();
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| compute(&v, 0, &params(300, None, false), &Control::default()).unwrap())
+    };
+    let one = on(1);
+    assert!(one.area.iter().sum::<f64>() > 0.0);
+    for threads in [2, 3, 8] {
+        let s = on(threads);
+        assert_eq!(s.area, one.area, "{threads} threads");
+        assert_eq!(s.volume_below, one.volume_below, "{threads} threads");
+        assert_eq!(s.gradient_integral, one.gradient_integral, "{threads} threads");
+        assert_eq!(
+            s.total_volume.to_bits(),
+            one.total_volume.to_bits(),
+            "{threads} threads"
+        );
+    }
+}

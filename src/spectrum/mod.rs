@@ -366,53 +366,69 @@ fn geometry<T: Sample>(src: &[T], base: usize, vol: &Volume, grid: &Grid, ctl: &
         });
     }
     let ki_of_sample = small_sample_table::<T>(grid, scale, offset);
-    // Chunks of slabs, so that each vertex plane is converted once per chunk rather than once
-    // per slab (its values and isovalue indices carry over to the next slab).
-    let chunks = (nz - 1).div_ceil(SLABS_PER_CHUNK);
-    (0..chunks)
+    let cx = Cells {
+        nx,
+        ny,
+        cell_volume,
+        tet_volume,
+        inv_h,
+        scale,
+        offset,
+        corner_offsets,
+        grid,
+        ki_of_sample: &ki_of_sample,
+    };
+    // The slabs in a fixed number of runs of consecutive slabs, summed each on its own and then
+    // in order: the same sums in the same order whatever the threads did, so one volume gives
+    // one spectrum, to the last bit (rayon's fold and reduce associate as the work was stolen).
+    // Each run converts a vertex plane once and carries it to the next slab.
+    let runs = sum_runs(k, nz - 1);
+    let per_run = (nz - 1).div_ceil(runs);
+    let sums = (0..runs)
         .into_par_iter()
-        .try_fold(
-            || Acc::new(k),
-            |mut acc, chunk| {
-                let cx = Cells {
-                    nx,
-                    ny,
-                    cell_volume,
-                    tet_volume,
-                    inv_h,
-                    scale,
-                    offset,
-                    corner_offsets,
-                    grid,
-                    ki_of_sample: &ki_of_sample,
-                };
-                let mut planes = Planes::default();
-                for z in chunk * SLABS_PER_CHUNK..((chunk + 1) * SLABS_PER_CHUNK).min(nz - 1) {
-                    if ctl.cancelled() {
-                        return Err(SpectrumError::Cancelled);
-                    }
-                    planes.load(&cx, src, z);
-                    #[cfg(target_arch = "x86_64")]
-                    {
-                        if has_avx2_fma() {
-                            // SAFETY: the CPU has the features the function is compiled for.
-                            unsafe { slab_avx2(&cx, &planes, z, &mut acc) };
-                        } else {
-                            slab(&cx, &planes, z, &mut acc);
-                        }
-                    }
-                    #[cfg(not(target_arch = "x86_64"))]
-                    slab(&cx, &planes, z, &mut acc);
-                    ctl.done.fetch_add(1, Ordering::Relaxed);
+        .map(|r| {
+            let mut acc = Acc::new(k);
+            let mut planes = Planes::default();
+            let (z0, z1) = (r * per_run, ((r + 1) * per_run).min(nz - 1));
+            for z in z0..z1 {
+                if ctl.cancelled() {
+                    return Err(SpectrumError::Cancelled);
                 }
-                // The chunk's vertex planes, the last shared with the next chunk (which reads
-                // it again if it is dropped first).
-                let (z0, z1) = (chunk * SLABS_PER_CHUNK, ((chunk + 1) * SLABS_PER_CHUNK).min(nz - 1));
-                vol.data.release(base + z0 * nx * ny..base + (z1 + 1) * nx * ny);
-                Ok(acc)
-            },
-        )
-        .try_reduce(|| Acc::new(k), |a, b| Ok(a.merge(b)))
+                planes.load(&cx, src, z);
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if has_avx2_fma() {
+                        // SAFETY: the CPU has the features the function is compiled for.
+                        unsafe { slab_avx2(&cx, &planes, z, &mut acc) };
+                    } else {
+                        slab(&cx, &planes, z, &mut acc);
+                    }
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                slab(&cx, &planes, z, &mut acc);
+                ctl.done.fetch_add(1, Ordering::Relaxed);
+                if (z + 1 - z0) % RELEASE_SLABS == 0 || z + 1 == z1 {
+                    // The planes read since the last release, the upper one shared with the
+                    // next slab (read again if it is dropped first).
+                    let from = z0 + (z - z0) / RELEASE_SLABS * RELEASE_SLABS;
+                    vol.data.release(base + from * nx * ny..base + (z + 2) * nx * ny);
+                }
+            }
+            Ok(acc)
+        })
+        .collect::<Result<Vec<Acc>, SpectrumError>>()?;
+    Ok(sums.into_iter().reduce(Acc::merge).unwrap_or_else(|| Acc::new(k)))
+}
+
+/// Slabs a run reads between releases of the pages it has read.
+const RELEASE_SLABS: usize = 4;
+
+/// How many runs the slabs are summed in: enough for 64 threads, fewer where K is so large that
+/// 64 sets of sums would pass 512 MiB (at least 2). Depends on K and the slabs only, never on
+/// the machine, so that the sums are associated the same way everywhere.
+fn sum_runs(k: usize, slabs: usize) -> usize {
+    let acc_bytes = (Acc::banks(k) * 24 + 5 * 8 + 3 * 32) * (k + 1);
+    ((512usize << 20) / acc_bytes.max(1)).clamp(2, 64).min(slabs).max(1)
 }
 
 /// What every slab of cells shares.
@@ -458,9 +474,6 @@ pub(crate) const SMALL_KEYS: usize = 32768 + 65536;
 fn has_avx2_fma() -> bool {
     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
 }
-
-/// Slabs per parallel task.
-const SLABS_PER_CHUNK: usize = 4;
 
 /// The values and first-isovalue indices of vertex planes z and z + 1, contiguous.
 #[derive(Default)]
