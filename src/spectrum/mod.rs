@@ -365,7 +365,17 @@ fn geometry<T: Sample>(src: &[T], base: usize, vol: &Volume, grid: &Grid, ctl: &
             found: k.to_string(),
         });
     }
-    let ki_of_sample = small_sample_table::<T>(grid, scale, offset);
+    let ki_of_sample = small_sample_table::<T>(
+        scale,
+        offset,
+        |v| {
+            if v.is_finite() {
+                grid.first_ge(v) as u32
+            } else {
+                0
+            }
+        },
+    );
     let cx = Cells {
         nx,
         ny,
@@ -447,27 +457,21 @@ struct Cells<'a> {
     ki_of_sample: &'a [u32],
 }
 
-/// Samples of at most 16 bits take at most 2¹⁶ values, so their isovalue indices come from a
-/// table instead of a search per vertex, indexed by `order_key` less [`SMALL_KEY_BASE`] (which
-/// places i16::MIN at 0 and u16::MAX at 98303).
-fn small_sample_table<T: Sample>(grid: &Grid, scale: f64, offset: f64) -> Vec<u32> {
+/// Samples of at most 16 bits take at most 2¹⁶ values, so what a pass derives from a sample's
+/// value (here its first isovalue index, in [`topology`] its isovalue group) comes from a table
+/// of `of(value)` instead of a search per vertex, indexed by `order_key` less
+/// [`SMALL_KEY_BASE`] (which places i16::MIN at 0 and u16::MAX at 98303); empty for wider types.
+pub(crate) fn small_sample_table<T: Sample>(scale: f64, offset: f64, of: impl Fn(f64) -> u32) -> Vec<u32> {
     if std::mem::size_of::<T>() > 2 {
         return Vec::new();
     }
     (0..SMALL_KEYS)
-        .map(|i| {
-            let v = (i as f64 - 32768.0) * scale + offset;
-            if v.is_finite() {
-                grid.first_ge(v) as u32
-            } else {
-                0
-            }
-        })
+        .map(|i| of((i as f64 - 32768.0) * scale + offset))
         .collect()
 }
 
 pub(crate) const SMALL_KEY_BASE: u64 = (1 << 63) - 32768;
-pub(crate) const SMALL_KEYS: usize = 32768 + 65536;
+const SMALL_KEYS: usize = 32768 + 65536;
 
 /// Whether the CPU runs the AVX2+FMA builds of the hot loops.
 #[cfg(target_arch = "x86_64")]

@@ -10,7 +10,7 @@
 //! axis neighbours, and a vertex of even parity also the 12 face-diagonal ones. NaN and infinite
 //! voxels are left out.
 
-use super::{Control, SpectrumError, SMALL_KEYS, SMALL_KEY_BASE};
+use super::{small_sample_table, Control, SpectrumError, SMALL_KEY_BASE};
 use crate::volume::{Sample, Volume};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering;
@@ -93,13 +93,7 @@ fn finite_in_bucket_order<T: Sample>(
     let k = isovalues.len();
     let buckets = Buckets::new(isovalues);
     // 8- and 16-bit samples take their group from a table of every sample value.
-    let table: Vec<u32> = if std::mem::size_of::<T>() <= 2 {
-        (0..SMALL_KEYS)
-            .map(|i| buckets.of((i as f64 - 32768.0) * scale + offset))
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let table = small_sample_table::<T>(scale, offset, |v| buckets.of(v));
     let group = |x: T| -> u32 {
         if table.is_empty() {
             buckets.of(x.to_f64() * scale + offset)

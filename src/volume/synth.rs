@@ -56,6 +56,14 @@ pub fn from_spec(spec: &str) -> Result<Volume, VolumeError> {
     Ok(generate(name, n).expect("phantom name checked"))
 }
 
+/// The phantom called `name`, or an error naming `path`'s NAME field and the phantoms there are.
+fn phantom(name: &str, path: &str) -> Result<&'static (&'static str, usize, &'static str), VolumeError> {
+    PHANTOMS.iter().find(|p| p.0 == name).ok_or_else(|| {
+        let names: Vec<&str> = PHANTOMS.iter().map(|p| p.0).collect();
+        VolumeError::field(path, "NAME", format!("one of {}", names.join(", ")), name)
+    })
+}
+
 /// Parses `NAME[:N]`: the phantom's name and N.
 pub fn parse_spec(spec: &str) -> Result<(&str, usize), VolumeError> {
     let (name, n) = match spec.split_once(':') {
@@ -63,15 +71,7 @@ pub fn parse_spec(spec: &str) -> Result<(&str, usize), VolumeError> {
         None => (spec, None),
     };
     let path = format!("synth:{spec}");
-    let Some(&(_, default_n, _)) = PHANTOMS.iter().find(|(p, _, _)| *p == name) else {
-        let names: Vec<&str> = PHANTOMS.iter().map(|p| p.0).collect();
-        return Err(VolumeError::field(
-            &path,
-            "NAME",
-            format!("one of {}", names.join(", ")),
-            name,
-        ));
-    };
+    let &(_, default_n, _) = phantom(name, &path)?;
     let n = match n {
         None => default_n,
         Some(s) => s
@@ -202,15 +202,7 @@ pub fn write_nrrd(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<u64, VolumeError> {
     let path = out.display().to_string();
-    if !PHANTOMS.iter().any(|p| p.0 == name) {
-        let names: Vec<&str> = PHANTOMS.iter().map(|p| p.0).collect();
-        return Err(VolumeError::field(
-            &path,
-            "NAME",
-            format!("one of {}", names.join(", ")),
-            name,
-        ));
-    }
+    phantom(name, &path)?;
     let FileShape { dims, timesteps } = shape;
     if let Some(&bad) = dims.iter().find(|&&d| !(2..=MAX_FILE_SIDE).contains(&d)) {
         return Err(VolumeError::field(
