@@ -152,6 +152,48 @@ fn render_uses_the_gpu_by_default_and_says_when_it_falls_back() {
 }
 
 #[test]
+fn the_cpu_reference_over_its_memory_budget_renders_in_bricks_the_same_image() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |out: &str, budget: Option<&str>, more: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"));
+        c.args([
+            "render",
+            "synth:tissue-bone:72",
+            "--renderer",
+            "cpu",
+            "--size",
+            "24x24",
+            "--out",
+        ])
+        .arg(d.path().join(out))
+        .args(more);
+        if let Some(b) = budget {
+            c.env("VOLSTUDIO_CPU_BUDGET_MIB", b);
+        }
+        let o = c.output().unwrap();
+        (o.status, String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    // 72³ voxels shaded take 6 MiB prepared: over a 1 MiB budget.
+    let (status, whole) = run("whole.png", None, &[]);
+    assert!(status.success() && !whole.contains("bricks"), "{whole}");
+    let (status, bricked) = run("bricks.png", Some("1"), &[]);
+    assert!(status.success(), "{bricked}");
+    assert!(
+        bricked.contains("bricks in turn") && bricked.contains("VOLSTUDIO_CPU_BUDGET_MIB"),
+        "{bricked}"
+    );
+    let png = |f: &str| image::open(d.path().join(f)).unwrap().to_rgba8();
+    assert_eq!(png("whole.png"), png("bricks.png"));
+    // A model whose paths cross the bricks is refused over the budget, saying why.
+    let (status, err) = run("ms.png", Some("1"), &["--set", "optics.model=\"multiple-scattering\""]);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("over its budget of 1 MiB") && err.contains("scattered paths"),
+        "{err}"
+    );
+}
+
+#[test]
 fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("r.png");

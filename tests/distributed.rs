@@ -233,6 +233,110 @@ fn early_termination_costs_at_most_its_threshold() {
     assert!(e <= 0.05 + TRANSIT, "max |Δ| {e}");
 }
 
+/// One process taking the bricks in turn composites in f64: only the association of the
+/// compositing sums differs from the whole ray's (about 2⁻⁵² relative per layer), so 1e-12.
+const IN_TURN: f64 = 1e-12;
+
+#[test]
+fn bricks_in_turn_equal_one_process_for_every_count_view_model_and_term() {
+    use volstudio::distributed::serial::render_in_bricks;
+    let vol = phantom("synth:tissue-bone:33");
+    let mut worst: f64 = 0.0;
+    for (view, cam) in cameras() {
+        let mut p = shaded();
+        p.camera = cam;
+        let one = render(&vol, 0, &p, 40, 36);
+        for n in [2, 3, 5, 8, 12] {
+            let e = max_diff(&render_in_bricks(&vol, 0, &p, 40, 36, n).unwrap(), &one);
+            worst = worst.max(e);
+            assert!(e <= IN_TURN, "{view}, {n} bricks: max |Δ| {e:e}");
+        }
+    }
+    // Every preset's model and terms on the CT head, and what a preset does not combine.
+    let ct = phantom("synth:ct-anatomy:40");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let mut rendered = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let mut p = Preset::load(&path).unwrap().preset.params;
+        p.camera.azimuth_deg += 23.0;
+        p.camera.elevation_deg = 17.0;
+        if distributed::refusal(&p).is_some() {
+            let err = render_in_bricks(&ct, 0, &p, 8, 8, 2).unwrap_err().to_string();
+            assert!(err.contains("optics.model"), "{}: {err}", path.display());
+            continue;
+        }
+        p.quality.step_voxels = p.quality.step_voxels.max(0.5);
+        let e = max_diff(
+            &render_in_bricks(&ct, 0, &p, 30, 28, 4).unwrap(),
+            &render(&ct, 0, &p, 30, 28),
+        );
+        worst = worst.max(e);
+        assert!(e <= IN_TURN, "{}: max |Δ| {e:e}", path.display());
+        rendered += 1;
+    }
+    assert!(rendered >= 25, "{rendered} presets compared");
+    let mut p = shaded();
+    p.quality.reconstruction = Reconstruction::TricubicBSpline;
+    p.quality.gradient = volstudio::volume::gradient::GradientMethod::Sobel;
+    p.illustration.halos = true;
+    p.illustration.halo_radius_voxels = 3;
+    p.illustration.silhouette = true;
+    p.clip.crop = [[0.1, 0.9], [0.0, 0.7], [0.2, 1.0]];
+    p.camera.azimuth_deg = 200.0;
+    let e = max_diff(
+        &render_in_bricks(&ct, 0, &p, 30, 28, 6).unwrap(),
+        &render(&ct, 0, &p, 30, 28),
+    );
+    assert!(e <= IN_TURN, "cubic, Sobel, halos, crop: max |Δ| {e:e}");
+    eprintln!("bricks in turn vs one scene: worst max |Δ| {worst:e}");
+}
+
+#[test]
+fn a_budget_takes_the_fewest_bricks_that_fit_it_or_says_none_does() {
+    use volstudio::distributed::serial::Plan;
+    use volstudio::render::brick::halo_voxels;
+    let vol = phantom("synth:ct-anatomy:64");
+    let p = shaded();
+    // A scene holds f32 values and three f32 gradient components a voxel; a brick also its
+    // samples, cut from the volume.
+    let whole = 64u64.pow(3) * 16;
+    let brick_voxel = 16 + vol.data.voxel_type().size() as u64;
+    let fits = Plan::new(&vol, &p, whole).unwrap();
+    assert_eq!((fits.bricks, fits.whole_bytes), (1, whole));
+    for budget in [whole / 3, whole / 10, whole / 40] {
+        let plan = Plan::new(&vol, &p, budget).unwrap();
+        assert!(plan.bricks > 1 && plan.brick_bytes <= budget, "{plan:?}");
+        // No fewer bricks fit (a count with no split, a prime over an axis's voxels, is none).
+        for fewer in 2..plan.bricks {
+            let Ok(d) = Decomposition::new(vol.dims, fewer) else {
+                continue;
+            };
+            let largest = (0..fewer)
+                .map(|r| {
+                    let (lo, hi) = d.read_box(r, halo_voxels(&p));
+                    (0..3).map(|k| (hi[k] - lo[k]) as u64).product::<u64>() * brick_voxel
+                })
+                .max()
+                .unwrap();
+            assert!(
+                largest > budget,
+                "{fewer} bricks would fit {budget} bytes too: {plan:?}"
+            );
+        }
+        assert!(
+            plan.note().contains(&format!("{} bricks", plan.bricks)),
+            "{}",
+            plan.note()
+        );
+    }
+    let err = Plan::new(&vol, &p, 4096).unwrap_err();
+    assert!(
+        err.contains("VOLSTUDIO_CPU_BUDGET_MIB") && err.contains("ct-anatomy"),
+        "{err}"
+    );
+}
+
 #[test]
 fn compositing_sends_binary_swaps_share() {
     // Each rank's partial image is its rank number in one pixel column, opaque: the composite

@@ -215,6 +215,8 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
         }
         img
     };
+    // The CPU reference within its memory budget (in bricks where the whole scene is over it).
+    let cpu = || crate::distributed::serial::render(&vol, a.timestep, &preset.params, w, h).map_err(anyhow::Error::msg);
     let (img, used) = match a.renderer {
         Some(Renderer::Gpu) => (
             noted(crate::gpu::render(gpu, &vol, a.timestep, &preset.params, w, h)?),
@@ -224,18 +226,12 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
             noted(crate::gpu::slicer::render(gpu, &vol, a.timestep, &preset.params, w, h)?),
             Renderer::Slices,
         ),
-        Some(Renderer::Cpu) => (
-            crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
-            Renderer::Cpu,
-        ),
+        Some(Renderer::Cpu) => (noted(cpu()?), Renderer::Cpu),
         None => match crate::gpu::render(gpu, &vol, a.timestep, &preset.params, w, h) {
             Ok(r) => (noted(r), Renderer::Gpu),
             Err(e) => {
                 eprintln!("note: rendering with the CPU reference: {e}");
-                (
-                    crate::render::cpu::render(&vol, a.timestep, &preset.params, w, h),
-                    Renderer::Cpu,
-                )
+                (noted(cpu()?), Renderer::Cpu)
             }
         },
     };

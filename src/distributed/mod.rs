@@ -20,6 +20,7 @@ pub mod composite;
 pub mod kd;
 #[cfg(feature = "mpi")]
 pub mod mpi;
+pub mod serial;
 pub mod source;
 
 pub use comm::{Comm, Threads};

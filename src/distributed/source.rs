@@ -141,13 +141,28 @@ impl Source {
     }
 }
 
+/// The voxels [lo, hi) of timestep `t` of `v` alone (a volume of one timestep), with the origin
+/// at the first; the pages of `v`'s mapped samples it read are let go (one process rendering
+/// the bricks in turn, `super::serial`, so that only one brick's samples stay resident).
+pub(crate) fn crop_timestep(v: &Volume, t: usize, lo: [usize; 3], hi: [usize; 3]) -> Volume {
+    let (n, slab) = (v.voxel_count(), v.dims[0] * v.dims[1]);
+    let out = crop_of(v, t..t + 1, lo, hi);
+    v.data.release(t * n + lo[2] * slab..t * n + hi[2] * slab);
+    out
+}
+
 /// The voxels [lo, hi) of every timestep of `v`, with the origin at the first.
 fn crop(v: &Volume, lo: [usize; 3], hi: [usize; 3]) -> Volume {
+    crop_of(v, 0..v.timesteps, lo, hi)
+}
+
+/// The voxels [lo, hi) of timesteps `ts` of `v`, with the origin at the first voxel.
+fn crop_of(v: &Volume, ts: std::ops::Range<usize>, lo: [usize; 3], hi: [usize; 3]) -> Volume {
     let d = [0, 1, 2].map(|k| hi[k] - lo[k]);
     let n = v.voxel_count();
     let data = crate::with_samples!(&v.data, s => {
-        let mut out = Vec::with_capacity(d[0] * d[1] * d[2] * v.timesteps);
-        for t in 0..v.timesteps {
+        let mut out = Vec::with_capacity(d[0] * d[1] * d[2] * ts.len());
+        for t in ts.clone() {
             for z in lo[2]..hi[2] {
                 for y in lo[1]..hi[1] {
                     let a = t * n + v.index(lo[0], y, z);
@@ -166,7 +181,7 @@ fn crop(v: &Volume, lo: [usize; 3], hi: [usize; 3]) -> Volume {
     Volume {
         name: v.name.clone(),
         dims: d,
-        timesteps: v.timesteps,
+        timesteps: ts.len(),
         spacing: v.spacing,
         origin,
         axes: v.axes,

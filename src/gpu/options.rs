@@ -81,7 +81,7 @@ impl GpuOptions {
 
 /// A positive whole number from variable `name`; a value that is not one is left out with a
 /// warning naming the variable, so a typo is seen rather than silently meaning the default.
-fn positive(var: &impl Fn(&str) -> Option<String>, name: &str) -> Option<u64> {
+pub(crate) fn positive(var: &impl Fn(&str) -> Option<String>, name: &str) -> Option<u64> {
     let v = var(name)?;
     match v.trim().parse::<u64>() {
         Ok(n) if n > 0 => Some(n),

@@ -162,3 +162,25 @@ impl Scene {
         }
     }
 }
+
+/// The whole volume's gradient normaliser for timestep `t` of `vol` under `params`, as
+/// [`Scene::new`] finds it (the largest |∇f| in the normalised world frame), computed in one
+/// streamed pass without the field (0 where no term needs gradients): what a brick's scene
+/// takes from [`Scene::set_gradient_normaliser`] when one process renders the bricks in turn.
+pub fn whole_gradient_max(vol: &Volume, t: usize, params: &RenderParams) -> f64 {
+    if !params.needs_gradients() {
+        return 0.0;
+    }
+    let m = crate::volume::gradient::max_magnitude(vol, t, params.quality.gradient);
+    // The same f32 rescaling as `Scene::set_params` applies to the field's maximum.
+    let inv = 1.0 / world_scale_of(vol.extent()) as f32;
+    (m * inv) as f64
+}
+
+/// The eye of a view of `vol`'s box in its continuous voxel coordinates (what
+/// [`Scene::voxel_coords_of`] gives for `view.eye`), without preparing a scene.
+pub fn voxel_coords_in(vol: &Volume, x: V3) -> V3 {
+    let e = vol.extent();
+    let (half, s) = (half_extents_of(e), world_scale_of(e));
+    DVec3::from([0, 1, 2].map(|k| (x[k] + half[k]) / (vol.spacing[k] * s)))
+}

@@ -320,10 +320,10 @@ impl StudioApp {
             let (img, how) = match crate::gpu::render(&gpu_options, &volume, t, p, w, h) {
                 Ok((img, None)) => (img, "GPU".to_string()),
                 Ok((img, Some(notice))) => (img, format!("GPU; {notice}")),
-                Err(_) => (
-                    crate::render::cpu::render(&volume, t, p, w, h),
-                    "CPU reference".to_string(),
-                ),
+                Err(_) => match crate::distributed::serial::render(&volume, t, p, w, h)? {
+                    (img, None) => (img, "CPU reference".to_string()),
+                    (img, Some(note)) => (img, format!("CPU reference; {note}")),
+                },
             };
             img.save_png(
                 std::path::Path::new(&file),

@@ -93,14 +93,30 @@ impl ViewRenderers {
         progress: &mut dyn FnMut(&Image, u32) -> bool,
     ) -> (Image, String) {
         let cpu = |why: String| {
-            (
-                crate::render::cpu::render(volume, t, p, w, h),
+            let label = |more: Option<String>| {
+                let why: Vec<String> = [Some(why.clone()).filter(|w| !w.is_empty()), more]
+                    .into_iter()
+                    .flatten()
+                    .collect();
                 if why.is_empty() {
                     "CPU reference".to_string()
                 } else {
-                    format!("CPU reference ({why})")
-                },
-            )
+                    format!("CPU reference ({})", why.join("; "))
+                }
+            };
+            // Within the memory budget (in bricks over it); where nothing fits, an empty frame
+            // that says why rather than a render that could exhaust the memory.
+            match crate::distributed::serial::render(volume, t, p, w, h) {
+                Ok((img, note)) => (img, label(note)),
+                Err(e) => (
+                    crate::render::image::Image {
+                        width: w,
+                        height: h,
+                        pixels: vec![[0.0, 0.0, 0.0, 1.0]; w * h],
+                    },
+                    label(Some(e)),
+                ),
+            }
         };
         let ctx = match (&self.gpu, which) {
             (_, ViewRenderer::Cpu) => return cpu(String::new()),

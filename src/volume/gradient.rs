@@ -119,25 +119,43 @@ pub fn compute(vol: &Volume, t: usize, method: GradientMethod) -> Gradients {
     }
 }
 
-/// Computes packed gradients without holding the full-precision field: two passes over the
-/// volume (the first finds the normaliser), 4 bytes a voxel of output.
-pub fn compute_packed(vol: &Volume, t: usize, method: GradientMethod) -> PackedGradients {
+/// The largest finite |∇f| of timestep `t` (what [`compute`] gives as `max_magnitude`) without
+/// holding the field: slab by slab, in runs of slabs whose mapped pages are let go once no
+/// later slab's stencil reads them, so a pass over a mapped volume stays within a run's pages.
+pub fn max_magnitude(vol: &Volume, t: usize, method: GradientMethod) -> f32 {
+    const RUN: usize = 32;
     let [nx, ny, nz] = vol.dims;
-    let max_magnitude = crate::with_samples!(&vol.data, v => {
-        let src = &v[t * vol.voxel_count()..(t + 1) * vol.voxel_count()];
-        (0..nz).into_par_iter().map(|z| {
-            let mut row = vec![[0f32; 3]; nx];
-            let mut m = 0f32;
-            for y in 0..ny {
-                gradient_row(src, vol, method, y, z, &mut row);
-                for g in &row {
-                    let l = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-                    if l.is_finite() { m = m.max(l); }
+    let (n, slab) = (vol.voxel_count(), nx * ny);
+    crate::with_samples!(&vol.data, v => {
+        let src = &v[t * n..(t + 1) * n];
+        let mut m = 0f32;
+        for z0 in (0..nz).step_by(RUN) {
+            let z1 = (z0 + RUN).min(nz);
+            m = (z0..z1).into_par_iter().map(|z| {
+                let mut row = vec![[0f32; 3]; nx];
+                let mut m = 0f32;
+                for y in 0..ny {
+                    gradient_row(src, vol, method, y, z, &mut row);
+                    for g in &row {
+                        let l = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+                        if l.is_finite() { m = m.max(l); }
+                    }
                 }
-            }
-            m
-        }).reduce(|| 0.0, f32::max)
-    });
+                m
+            }).reduce(|| m, f32::max);
+            // Slab z1 − 1 is read by slab z1's stencil; those before it by no later slab.
+            let end = if z1 == nz { nz } else { z1 - 1 };
+            vol.data.release(t * n + z0.saturating_sub(1) * slab..t * n + end * slab);
+        }
+        m
+    })
+}
+
+/// Computes packed gradients without holding the full-precision field: two passes over the
+/// volume (the first finds the normaliser, [`max_magnitude`]), 4 bytes a voxel of output.
+pub fn compute_packed(vol: &Volume, t: usize, method: GradientMethod) -> PackedGradients {
+    let [nx, ny, _] = vol.dims;
+    let max_magnitude = max_magnitude(vol, t, method);
     let inv = if max_magnitude > 0.0 { 1.0 / max_magnitude } else { 0.0 };
     let mut data = vec![[0u8; 4]; vol.voxel_count()];
     crate::with_samples!(&vol.data, v => {
