@@ -289,6 +289,20 @@ fn bricks_in_turn_equal_one_process_for_every_count_view_model_and_term() {
         &render(&ct, 0, &p, 30, 28),
     );
     assert!(e <= IN_TURN, "cubic, Sobel, halos, crop: max |Δ| {e:e}");
+    // Two settings over the same bricks (the accuracy estimate's pair), and a cancelled pair.
+    use std::sync::atomic::AtomicBool;
+    use volstudio::distributed::serial::render_each_in_bricks_unless;
+    let pair = [shaded(), shaded().converged()];
+    let images = render_each_in_bricks_unless(&ct, 0, &pair, 24, 20, 5, &AtomicBool::new(false))
+        .unwrap()
+        .unwrap();
+    for (p, img) in pair.iter().zip(&images) {
+        let e = max_diff(img, &render(&ct, 0, p, 24, 20));
+        assert!(e <= IN_TURN, "step {} of a pair: max |Δ| {e:e}", p.quality.step_voxels);
+    }
+    assert!(max_diff(&images[0], &images[1]) > 1e-4, "the pair differs");
+    let cancelled = render_each_in_bricks_unless(&ct, 0, &pair, 24, 20, 5, &AtomicBool::new(true)).unwrap();
+    assert!(cancelled.is_none());
     eprintln!("bricks in turn vs one scene: worst max |Δ| {worst:e}");
 }
 
@@ -332,7 +346,7 @@ fn a_budget_takes_the_fewest_bricks_that_fit_it_or_says_none_does() {
     }
     let err = Plan::new(&vol, &p, 4096).unwrap_err();
     assert!(
-        err.contains("VOLSTUDIO_CPU_BUDGET_MIB") && err.contains("ct-anatomy"),
+        err.contains("4096 bricks fits a budget of 4 KiB") && err.contains("ct-anatomy"),
         "{err}"
     );
 }

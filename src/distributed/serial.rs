@@ -23,6 +23,7 @@ use crate::render::params::{Projection, RenderParams};
 use crate::render::scene::Scene;
 use crate::volume::Volume;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The variable that sets the CPU reference's memory budget, in MiB.
 pub const BUDGET_ENV: &str = "VOLSTUDIO_CPU_BUDGET_MIB";
@@ -31,23 +32,25 @@ pub const BUDGET_ENV: &str = "VOLSTUDIO_CPU_BUDGET_MIB";
 pub const MAX_BRICKS: usize = 4096;
 
 /// The CPU reference's memory budget in bytes: `VOLSTUDIO_CPU_BUDGET_MIB`, or half the memory
-/// this process may have: the machine's, or its control group's limit where lower (a container,
-/// a Slurm job); 8 GiB where neither can be read.
+/// this process may still take: what the machine has available now (so the studio, holding its
+/// view's scene, leaves room for it), or its control group's limit where lower (a container, a
+/// Slurm job); 8 GiB where neither can be read.
 pub fn budget_bytes() -> u64 {
     let var = |name: &str| std::env::var(name).ok();
     crate::gpu::options::positive(&var, BUDGET_ENV).map_or_else(
         || {
-            let machine = memory_bytes().unwrap_or(16 << 30);
+            let machine = available_bytes().unwrap_or(16 << 30);
             cgroup_limit_bytes().map_or(machine, |c| c.min(machine)) / 2
         },
         |m| m << 20,
     )
 }
 
-/// The machine's memory from /proc/meminfo.
-fn memory_bytes() -> Option<u64> {
+/// The memory available for new allocations, from /proc/meminfo (free, and the page cache and
+/// buffers the kernel can reclaim).
+fn available_bytes() -> Option<u64> {
     let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let kib = info.lines().find_map(|l| l.strip_prefix("MemTotal:"))?;
+    let kib = info.lines().find_map(|l| l.strip_prefix("MemAvailable:"))?;
     Some(kib.trim().trim_end_matches("kB").trim().parse::<u64>().ok()? << 10)
 }
 
@@ -76,6 +79,15 @@ fn cgroup_limit_bytes() -> Option<u64> {
 /// Bytes a voxel of a scene prepared for `params` takes.
 pub fn scene_bytes_per_voxel(params: &RenderParams) -> u64 {
     4 + if params.needs_gradients() { 12 } else { 0 } + if params.illustration.halos { 4 } else { 0 }
+}
+
+/// Bytes as MiB, or as KiB or bytes below one MiB (rounded up).
+fn show_bytes(b: u64) -> String {
+    match b {
+        0..1024 => format!("{b} bytes"),
+        1024..1_048_576 => format!("{} KiB", b.div_ceil(1 << 10)),
+        _ => format!("{} MiB", b.div_ceil(1 << 20)),
+    }
 }
 
 /// How a render fits the budget.
@@ -107,7 +119,6 @@ impl Plan {
         // A brick holds its cut samples as well as its scene.
         let per_voxel = per_voxel + vol.data.voxel_type().size() as u64;
         let halo = halo_voxels(params);
-        let mib = |b: u64| b.div_ceil(1 << 20);
         let first = whole_bytes.div_ceil(budget.max(1)).max(2) as usize;
         for n in first..=MAX_BRICKS {
             // A count with a prime factor over an axis's voxels has no split: try the next.
@@ -131,24 +142,23 @@ impl Plan {
             }
         }
         Err(format!(
-            "{}: no split into at most {MAX_BRICKS} bricks fits the CPU reference's budget of {} MiB \
-             (the whole scene takes {} MiB); raise {BUDGET_ENV}",
+            "{}: no split into at most {MAX_BRICKS} bricks fits a budget of {} (the whole scene \
+             would take {})",
             vol.name,
-            mib(budget),
-            mib(whole_bytes)
+            show_bytes(budget),
+            show_bytes(whole_bytes)
         ))
     }
 
     /// What to tell the user of a bricked render.
     pub fn note(&self) -> String {
-        let mib = |b: u64| b.div_ceil(1 << 20);
         format!(
-            "the CPU reference rendered {} bricks in turn, each at most {} MiB: the whole scene would take {} MiB, \
-             over its budget of {} MiB (half the memory this process may have; {BUDGET_ENV} sets it)",
+            "the CPU reference rendered {} bricks in turn, each at most {}: the whole scene would take {}, \
+             over its budget of {} (half the memory available; {BUDGET_ENV} sets it)",
             self.bricks,
-            mib(self.brick_bytes),
-            mib(self.whole_bytes),
-            mib(self.budget)
+            show_bytes(self.brick_bytes),
+            show_bytes(self.whole_bytes),
+            show_bytes(self.budget)
         )
     }
 }
@@ -164,18 +174,18 @@ pub fn render(
     width: usize,
     height: usize,
 ) -> Result<(Image, Option<String>), String> {
-    let plan = Plan::new(vol, params, budget_bytes())?;
+    let plan = Plan::new(vol, params, budget_bytes()).map_err(|e| format!("{e}; raise {BUDGET_ENV}"))?;
     if plan.bricks == 1 {
         return Ok((crate::render::cpu::render(vol, t, params, width, height), None));
     }
     match render_in_bricks(vol, t, params, width, height, plan.bricks) {
         Ok(img) => Ok((img, Some(plan.note()))),
         Err(DistributedError::Refused(why)) => Err(format!(
-            "{}: the CPU reference's scene would take {} MiB, over its budget of {} MiB (half the memory this \
-             process may have; {BUDGET_ENV} sets it), and {}",
+            "{}: the CPU reference's scene would take {}, over its budget of {} (half the memory \
+             available; {BUDGET_ENV} sets it), and {}",
             vol.name,
-            plan.whole_bytes.div_ceil(1 << 20),
-            plan.budget.div_ceil(1 << 20),
+            show_bytes(plan.whole_bytes),
+            show_bytes(plan.budget),
             why.trim_start_matches("optics.model ")
         )),
         Err(e) => Err(format!("{}: {e}", vol.name)),
@@ -192,16 +202,39 @@ pub fn render_in_bricks(
     height: usize,
     n: usize,
 ) -> Result<Image, DistributedError> {
-    if let Some(why) = refusal(params) {
+    let never = AtomicBool::new(false);
+    let images = render_each_in_bricks_unless(vol, t, std::slice::from_ref(params), width, height, n, &never)?;
+    Ok(images
+        .and_then(|v| v.into_iter().next())
+        .expect("never cancelled, one image"))
+}
+
+/// As [`render_in_bricks`], an image for each of `params` (which differ in their knobs, not in
+/// their camera: the accuracy estimate's current settings and their converged reference), each
+/// brick cut and prepared once for all of them; gives up (`Ok(None)`) once `cancel` is set,
+/// within a pixel's time on each core.
+pub fn render_each_in_bricks_unless(
+    vol: &Volume,
+    t: usize,
+    params: &[RenderParams],
+    width: usize,
+    height: usize,
+    n: usize,
+    cancel: &AtomicBool,
+) -> Result<Option<Vec<Image>>, DistributedError> {
+    let Some(first) = params.first() else {
+        return Ok(Some(Vec::new()));
+    };
+    if let Some(why) = params.iter().find_map(refusal) {
         return Err(DistributedError::Refused(why));
     }
     let t = t.min(vol.timesteps.saturating_sub(1));
     let dec = kd::Decomposition::new(vol.dims, n).map_err(DistributedError::Refused)?;
-    let halo = halo_voxels(params);
+    let halo = params.iter().map(halo_voxels).max().unwrap_or(0);
     let value_range = (vol.stats.min, vol.stats.max);
-    let gnorm = whole_gradient_max(vol, t, params);
+    let gnorms: Vec<f64> = params.iter().map(|p| whole_gradient_max(vol, t, p)).collect();
     // Front to back: by the position of each rank's digit in its node's order, root first.
-    let view = View::new(&params.camera, width, height);
+    let view = View::new(&first.camera, width, height);
     let eye = voxel_coords_in(vol, view.eye);
     let perspective = view.projection == Projection::Perspective;
     let key = |r: usize| -> Vec<usize> {
@@ -217,12 +250,19 @@ pub fn render_in_bricks(
     };
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by_cached_key(|&r| key(r));
-    let model = params.optics.model;
-    let mut frame = vec![partial_empty(model); width * height];
-    let mut last: Option<Scene> = None;
+    let mut frames: Vec<Vec<[f64; 4]>> = params
+        .iter()
+        .map(|p| vec![partial_empty(p.optics.model); width * height])
+        .collect();
+    let cancelled = || cancel.load(Ordering::Relaxed);
+    // The last brick and its scene finish the frames (classification and background only).
+    let mut last: Option<(Volume, Scene)> = None;
     for r in order {
         // One brick's scene at a time.
         drop(last.take());
+        if cancelled() {
+            return Ok(None);
+        }
         let (lo, hi) = dec.read_box(r, halo);
         let brick = crop_timestep(vol, t, lo, hi);
         let f = BrickFrame {
@@ -232,18 +272,36 @@ pub fn render_in_bricks(
             owned: dec.owned(r),
             value_range,
         };
-        let mut scene = Scene::new_brick(&brick, 0, params, width, height, &f);
-        drop(brick);
-        scene.set_gradient_normaliser(gnorm);
-        frame.par_iter_mut().enumerate().for_each(|(i, px)| {
-            *px = partial_op(model, *px, scene.partial(i % width, i / width, width, height));
-        });
-        last = Some(scene);
+        let mut scene = Scene::new_brick(&brick, 0, first, width, height, &f);
+        for (k, (p, frame)) in params.iter().zip(&mut frames).enumerate() {
+            if k > 0 {
+                scene.set_params(&brick, 0, p, width, height);
+            }
+            scene.set_gradient_normaliser(gnorms[k]);
+            let model = p.optics.model;
+            frame.par_iter_mut().enumerate().for_each(|(i, px)| {
+                if !cancelled() {
+                    *px = partial_op(model, *px, scene.partial(i % width, i / width, width, height));
+                }
+            });
+        }
+        last = Some((brick, scene));
     }
-    let scene = last.expect("one brick at least");
-    Ok(Image {
-        width,
-        height,
-        pixels: frame.into_par_iter().map(|q| scene.finish(q)).collect(),
-    })
+    if cancelled() {
+        return Ok(None);
+    }
+    let (brick, mut scene) = last.expect("one brick at least");
+    let mut images = Vec::with_capacity(params.len());
+    for (k, (p, frame)) in params.iter().zip(frames).enumerate() {
+        if params.len() > 1 {
+            scene.set_params(&brick, 0, p, width, height);
+            scene.set_gradient_normaliser(gnorms[k]);
+        }
+        images.push(Image {
+            width,
+            height,
+            pixels: frame.into_par_iter().map(|q| scene.finish(q)).collect(),
+        });
+    }
+    Ok(Some(images))
 }

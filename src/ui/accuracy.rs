@@ -10,7 +10,9 @@ pub(super) type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize,
 /// The accuracy estimate prepares a scene of its own, a second copy of the timestep's f32 values
 /// and gradients (16 bytes a voxel): up to 4 GiB (a 512 × 512 × 512 shaded CT takes 2.1 GB). A
 /// 512 × 512 × 1871 volume's would take 7.8 GB more beside the view's, which put the studio at
-/// 20 GB resident on a 0.98 GB file; over the limit the readout says why there is none.
+/// 20 GB resident on a 0.98 GB file; over the limit the estimate renders the volume in bricks
+/// taken in turn, each within the limit (`distributed::serial`), and keeps no scene between
+/// estimates.
 pub const ACCURACY_SCENE_LIMIT: u64 = 4 << 30;
 
 impl StudioApp {
@@ -57,13 +59,40 @@ impl StudioApp {
         if self.accuracy.is_some_and(|(g, _)| g == self.generation) {
             return;
         }
-        if self.accuracy_over_limit().is_some() {
-            // None for this volume: and no scene of an earlier one kept either.
-            if let Ok(mut s) = self.accuracy_scene.try_lock() {
-                *s = None;
-            }
+        if self
+            .accuracy_unavailable
+            .as_ref()
+            .is_some_and(|(g, _)| *g == self.generation)
+        {
             return;
         }
+        // Over the limit, bricks within it, prepared for each estimate (and no scene kept).
+        let bricks = match self.accuracy_over_limit() {
+            None => None,
+            Some(_) => {
+                if let Ok(mut s) = self.accuracy_scene.try_lock() {
+                    *s = None;
+                }
+                let p = &self.preset.params;
+                let plan = crate::distributed::serial::Plan::new(&self.volume, p, self.accuracy_limit_bytes).and_then(
+                    |plan| match crate::distributed::refusal(p).or_else(|| crate::distributed::refusal(&p.converged()))
+                    {
+                        Some(why) => Err(format!(
+                            "a volume this large renders in bricks, and {}",
+                            why.trim_start_matches("optics.model ")
+                        )),
+                        None => Ok(plan),
+                    },
+                );
+                match plan {
+                    Ok(plan) => Some(plan.bricks),
+                    Err(why) => {
+                        self.accuracy_unavailable = Some((self.generation, why));
+                        return;
+                    }
+                }
+            }
+        };
         // After the view's own frame: on a software GPU both compete for the same cores, and
         // the frame is what the user waits for.
         if self.mode == RenderMode::Background && self.displayed_generation != self.generation {
@@ -80,6 +109,12 @@ impl StudioApp {
         );
         let cache = self.accuracy_scene.clone();
         let estimate = move |cancel: &AtomicBool| -> Option<f64> {
+            if let Some(n) = bricks {
+                let pair = [p.clone(), p.converged()];
+                let images = crate::distributed::serial::render_each_in_bricks_unless(&vol, t, &pair, w, h, n, cancel);
+                let [current, reference]: [_; 2] = images.ok()??.try_into().ok()?;
+                return Some(crate::render::image::compare(&current, &reference).psnr);
+            }
             // One estimate at a time holds the scene; a cancelled one still running stops
             // within a pixel of its render (`render_unless`). Preparing the volume (gradients
             // above all) took seconds at 256³ and shared the cores with the view's next frame.
@@ -136,12 +171,9 @@ impl StudioApp {
                     "= converged".into()
                 }
             }
-            _ => match self.accuracy_over_limit() {
-                Some(bytes) => format!(
-                    "accuracy: not estimated (its reference would hold another {:.1} GB copy of this volume)",
-                    bytes as f64 / 1e9
-                ),
-                None => "accuracy: estimating…".into(),
+            _ => match &self.accuracy_unavailable {
+                Some((g, why)) if *g == self.generation => format!("accuracy: not estimated ({why})"),
+                _ => "accuracy: estimating…".into(),
             },
         }
     }

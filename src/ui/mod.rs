@@ -109,6 +109,8 @@ pub struct StudioApp {
     /// The largest scene the accuracy estimate prepares, in bytes ([`ACCURACY_SCENE_LIMIT`]): it
     /// holds a second copy of the timestep's values and gradients beside the view's.
     pub accuracy_limit_bytes: u64,
+    /// Why the view of this generation has no accuracy estimate, where it has none.
+    accuracy_unavailable: Option<(u64, String)>,
     /// Edits while the pointer is held (a drag of the camera, a slider, a point) or the wheel
     /// zooms are one undo step.
     coalescing: bool,
@@ -274,6 +276,7 @@ impl StudioApp {
             accuracy_job: None,
             accuracy_scene: AccuracyScene::default(),
             accuracy_limit_bytes: accuracy::ACCURACY_SCENE_LIMIT,
+            accuracy_unavailable: None,
             coalescing: false,
             memory: crate::session::Memory::default(),
             gpu_options,

@@ -174,15 +174,28 @@ fn choosing_a_quality_level_sets_its_knobs_and_the_readout_shows_the_accuracy() 
         Some(QualityLevel::High),
         "undo restores knobs and level together"
     );
-    // Where the estimate's own scene would be over its limit, there is none, and the readout
-    // says why instead of holding a second copy of a large volume.
+    // Where the estimate's own scene would be over its limit, it renders the volume in bricks
+    // within the limit instead of holding a second copy of a large volume: the same estimate.
+    let one_scene = h.state().accuracy.expect("estimated").1;
     let voxels = h.state().volume.voxel_count() as u64;
-    h.state_mut().accuracy_limit_bytes = voxels; // below even 4 bytes a voxel
+    h.state_mut().accuracy_limit_bytes = 4 * voxels; // a quarter of the shaded scene's 16 a voxel
+    h.state_mut().accuracy = None;
+    h.run();
+    let in_bricks = h.state().accuracy.expect("estimated in bricks").1;
+    assert!(
+        (in_bricks - one_scene).abs() < 1e-6,
+        "{in_bricks} dB in bricks, {one_scene} dB in one scene"
+    );
+    // Where no split fits, there is none, and the readout says why.
+    h.state_mut().accuracy_limit_bytes = voxels / 1000;
     h.state_mut().preset.params.quality.jitter ^= true;
     h.run();
     h.run();
     let text = h.state().accuracy_text();
-    assert!(text.contains("not estimated") && text.contains("GB copy"), "{text}");
+    assert!(
+        text.contains("not estimated") && text.contains("bricks fits a budget"),
+        "{text}"
+    );
 }
 
 #[test]
