@@ -40,6 +40,25 @@ fn shaded() -> RenderParams {
     p
 }
 
+/// Cubic reconstruction, Sobel gradients, halos of radius 3, a crop and a clip plane: what no
+/// preset combines, each with a reach of its own past a brick's face.
+fn what_no_preset_combines() -> RenderParams {
+    let mut p = shaded();
+    p.quality.reconstruction = Reconstruction::TricubicBSpline;
+    p.quality.gradient = volstudio::volume::gradient::GradientMethod::Sobel;
+    p.illustration.halos = true;
+    p.illustration.halo_radius_voxels = 3;
+    p.illustration.silhouette = true;
+    p.illustration.distance_color = true;
+    p.clip.crop = [[0.1, 0.9], [0.0, 0.7], [0.2, 1.0]];
+    p.clip.planes = vec![ClipPlane {
+        normal: [1.0, 1.0, 0.0],
+        offset: -0.2,
+    }];
+    p.camera.azimuth_deg = 200.0;
+    p
+}
+
 fn cameras() -> Vec<(&'static str, Camera)> {
     let base = Camera::default();
     let at = |az: f64, el: f64, proj: Projection| Camera {
@@ -198,20 +217,7 @@ fn distributed_equals_one_process_for_every_model_and_term() {
         rendered += 1;
     }
     assert!(rendered >= 25, "{rendered} presets compared");
-    // Cubic reconstruction, Sobel gradients, halos of radius 3, a crop and a clip plane.
-    let mut p = shaded();
-    p.quality.reconstruction = Reconstruction::TricubicBSpline;
-    p.quality.gradient = volstudio::volume::gradient::GradientMethod::Sobel;
-    p.illustration.halos = true;
-    p.illustration.halo_radius_voxels = 3;
-    p.illustration.silhouette = true;
-    p.illustration.distance_color = true;
-    p.clip.crop = [[0.1, 0.9], [0.0, 0.7], [0.2, 1.0]];
-    p.clip.planes = vec![ClipPlane {
-        normal: [1.0, 1.0, 0.0],
-        offset: -0.2,
-    }];
-    p.camera.azimuth_deg = 200.0;
+    let p = what_no_preset_combines();
     let one = render(&vol, 0, &p, 30, 28);
     for n in [2, 5] {
         let e = max_diff(&distributed::render_threads(n, &src, &p, 0, 30, 28).unwrap(), &one);
@@ -276,19 +282,12 @@ fn bricks_in_turn_equal_one_process_for_every_count_view_model_and_term() {
         rendered += 1;
     }
     assert!(rendered >= 25, "{rendered} presets compared");
-    let mut p = shaded();
-    p.quality.reconstruction = Reconstruction::TricubicBSpline;
-    p.quality.gradient = volstudio::volume::gradient::GradientMethod::Sobel;
-    p.illustration.halos = true;
-    p.illustration.halo_radius_voxels = 3;
-    p.illustration.silhouette = true;
-    p.clip.crop = [[0.1, 0.9], [0.0, 0.7], [0.2, 1.0]];
-    p.camera.azimuth_deg = 200.0;
+    let p = what_no_preset_combines();
     let e = max_diff(
         &render_in_bricks(&ct, 0, &p, 30, 28, 6).unwrap(),
         &render(&ct, 0, &p, 30, 28),
     );
-    assert!(e <= IN_TURN, "cubic, Sobel, halos, crop: max |Δ| {e:e}");
+    assert!(e <= IN_TURN, "cubic, Sobel, halos, clip: max |Δ| {e:e}");
     // Two settings over the same bricks (the accuracy estimate's pair), and a cancelled pair.
     use std::sync::atomic::AtomicBool;
     use volstudio::distributed::serial::render_each_in_bricks_unless;
