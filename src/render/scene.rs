@@ -152,17 +152,17 @@ impl Scene {
         let n = vol.voxel_count();
         let t = t.min(vol.timesteps.saturating_sub(1));
         let lo = if range.0.is_finite() { range.0 } else { 0.0 };
-        let values: Vec<f32> = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let x = vol.to_data_units(vol.data.get_f64(t * n + i));
-                if x.is_finite() {
-                    x as f32
-                } else {
-                    lo as f32
-                }
-            })
-            .collect();
+        // Data units in f32, chunk by chunk, each chunk's mapped pages let go once converted.
+        const CHUNK: usize = 1 << 16;
+        let mut values = vec![0f32; n];
+        values.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            let from = t * n + c * CHUNK;
+            for (i, o) in out.iter_mut().enumerate() {
+                let x = vol.to_data_units(vol.data.get_f64(from + i));
+                *o = if x.is_finite() { x as f32 } else { lo as f32 };
+            }
+            vol.data.release(from..from + out.len());
+        });
         let stored = {
             use crate::volume::VoxelData::*;
             let (bits, signed) = match &vol.data {

@@ -40,11 +40,13 @@ pub fn components(vol: &Volume, t: usize, isovalues: &[f64], ctl: &Control) -> R
             found: n.to_string(),
         });
     }
-    crate::with_samples!(&vol.data, v => count_components(&v[t * n..(t + 1) * n], vol, isovalues, ctl))
+    crate::with_samples!(&vol.data, v => count_components(&v[t * n..(t + 1) * n], t * n, vol, isovalues, ctl))
 }
 
+/// The components of `src`, the samples from `base` on of `vol`'s data.
 fn count_components<T: Sample>(
     src: &[T],
+    base: usize,
     vol: &Volume,
     isovalues: &[f64],
     ctl: &Control,
@@ -52,7 +54,9 @@ fn count_components<T: Sample>(
     // Progress: the bucketing as one unit, then one per PROGRESS_STEP vertices of each sweep.
     ctl.total
         .fetch_add(1 + 2 * src.len().div_ceil(PROGRESS_STEP), Ordering::Relaxed);
-    let (order, below) = finite_in_bucket_order(src, vol.value_scale, vol.value_offset, isovalues, ctl)?;
+    // The grouping is the one pass over the samples: it lets their pages go as it reads them.
+    let release = |r: std::ops::Range<usize>| vol.data.release(base + r.start..base + r.end);
+    let (order, below) = finite_in_bucket_order(src, vol.value_scale, vol.value_offset, isovalues, &release, ctl)?;
     ctl.done.fetch_add(
         1 + 2 * (src.len().div_ceil(PROGRESS_STEP) - order.len().div_ceil(PROGRESS_STEP)),
         Ordering::Relaxed,
@@ -88,6 +92,7 @@ fn finite_in_bucket_order<T: Sample>(
     scale: f64,
     offset: f64,
     isovalues: &[f64],
+    release: &(dyn Fn(std::ops::Range<usize>) + Sync),
     ctl: &Control,
 ) -> Result<(Vec<u32>, Vec<usize>), SpectrumError> {
     let k = isovalues.len();
@@ -101,9 +106,17 @@ fn finite_in_bucket_order<T: Sample>(
             table[(x.order_key() - SMALL_KEY_BASE) as usize]
         }
     };
-    const CHUNK: usize = 1 << 16;
     // Group of each vertex (NONE where not finite), then the size of each group, chunk by chunk.
-    let groups: Vec<u32> = src.par_iter().map(|&x| group(x)).collect();
+    const CHUNK: usize = 1 << 16;
+    let mut groups = vec![0u32; src.len()];
+    groups
+        .par_chunks_mut(CHUNK)
+        .zip(src.par_chunks(CHUNK))
+        .enumerate()
+        .for_each(|(i, (g, x))| {
+            g.iter_mut().zip(x).for_each(|(g, &x)| *g = group(x));
+            release(i * CHUNK..i * CHUNK + x.len());
+        });
     if ctl.cancelled() {
         return Err(SpectrumError::Cancelled);
     }

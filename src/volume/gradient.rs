@@ -119,19 +119,32 @@ pub fn compute(vol: &Volume, t: usize, method: GradientMethod) -> Gradients {
     }
 }
 
+/// Runs `pass` over the slabs of timestep `t` in runs of slabs, letting go of the mapped pages of
+/// the slabs no later run reads (the slab before a run is read by its first slab's stencil, of
+/// radius 1 for every estimator), so a pass over a mapped volume keeps about a run's pages.
+fn in_runs(vol: &Volume, t: usize, mut pass: impl FnMut(std::ops::Range<usize>)) {
+    const RUN: usize = 64;
+    let nz = vol.dims[2];
+    let (n, slab) = (vol.voxel_count(), vol.dims[0] * vol.dims[1]);
+    for z0 in (0..nz).step_by(RUN) {
+        let z1 = (z0 + RUN).min(nz);
+        pass(z0..z1);
+        let end = if z1 == nz { nz } else { z1 - 1 };
+        vol.data
+            .release(t * n + z0.saturating_sub(1) * slab..t * n + end * slab);
+    }
+}
+
 /// The largest finite |∇f| of timestep `t` (what [`compute`] gives as `max_magnitude`) without
-/// holding the field: slab by slab, in runs of slabs whose mapped pages are let go once no
-/// later slab's stencil reads them, so a pass over a mapped volume stays within a run's pages.
+/// holding the field, slab by slab ([`in_runs`]).
 pub fn max_magnitude(vol: &Volume, t: usize, method: GradientMethod) -> f32 {
-    const RUN: usize = 32;
-    let [nx, ny, nz] = vol.dims;
-    let (n, slab) = (vol.voxel_count(), nx * ny);
+    let [nx, ny, _] = vol.dims;
+    let n = vol.voxel_count();
     crate::with_samples!(&vol.data, v => {
         let src = &v[t * n..(t + 1) * n];
         let mut m = 0f32;
-        for z0 in (0..nz).step_by(RUN) {
-            let z1 = (z0 + RUN).min(nz);
-            m = (z0..z1).into_par_iter().map(|z| {
+        in_runs(vol, t, |zs| {
+            m = zs.into_par_iter().map(|z| {
                 let mut row = vec![[0f32; 3]; nx];
                 let mut m = 0f32;
                 for y in 0..ny {
@@ -143,10 +156,7 @@ pub fn max_magnitude(vol: &Volume, t: usize, method: GradientMethod) -> f32 {
                 }
                 m
             }).reduce(|| m, f32::max);
-            // Slab z1 − 1 is read by slab z1's stencil; those before it by no later slab.
-            let end = if z1 == nz { nz } else { z1 - 1 };
-            vol.data.release(t * n + z0.saturating_sub(1) * slab..t * n + end * slab);
-        }
+        });
         m
     })
 }
@@ -160,14 +170,16 @@ pub fn compute_packed(vol: &Volume, t: usize, method: GradientMethod) -> PackedG
     let mut data = vec![[0u8; 4]; vol.voxel_count()];
     crate::with_samples!(&vol.data, v => {
         let src = &v[t * vol.voxel_count()..(t + 1) * vol.voxel_count()];
-        data.par_chunks_mut(nx * ny).enumerate().for_each(|(z, slab)| {
-            let mut row = vec![[0f32; 3]; nx];
-            for y in 0..ny {
-                gradient_row(src, vol, method, y, z, &mut row);
-                for (x, g) in row.iter().enumerate() {
-                    slab[x + nx * y] = pack_one(*g, inv);
+        in_runs(vol, t, |zs| {
+            data[zs.start * nx * ny..zs.end * nx * ny].par_chunks_mut(nx * ny).enumerate().for_each(|(i, slab)| {
+                let mut row = vec![[0f32; 3]; nx];
+                for y in 0..ny {
+                    gradient_row(src, vol, method, y, zs.start + i, &mut row);
+                    for (x, g) in row.iter().enumerate() {
+                        slab[x + nx * y] = pack_one(*g, inv);
+                    }
                 }
-            }
+            })
         })
     });
     PackedGradients {
@@ -177,15 +189,17 @@ pub fn compute_packed(vol: &Volume, t: usize, method: GradientMethod) -> PackedG
     }
 }
 
-/// Fills `out` (the full field) slab by slab in parallel.
+/// Fills `out` (the full field) slab by slab in parallel, in runs ([`in_runs`]).
 fn fill(vol: &Volume, t: usize, method: GradientMethod, out: &mut [[f32; 3]]) {
     let [nx, ny, _] = vol.dims;
     crate::with_samples!(&vol.data, v => {
         let src = &v[t * vol.voxel_count()..(t + 1) * vol.voxel_count()];
-        out.par_chunks_mut(nx * ny).enumerate().for_each(|(z, slab)| {
-            for y in 0..ny {
-                gradient_row(src, vol, method, y, z, &mut slab[nx * y..nx * (y + 1)]);
-            }
+        in_runs(vol, t, |zs| {
+            out[zs.start * nx * ny..zs.end * nx * ny].par_chunks_mut(nx * ny).enumerate().for_each(|(i, slab)| {
+                for y in 0..ny {
+                    gradient_row(src, vol, method, y, zs.start + i, &mut slab[nx * y..nx * (y + 1)]);
+                }
+            })
         })
     });
 }
