@@ -16,15 +16,6 @@ pub(super) type AccuracyScene = Arc<std::sync::Mutex<Option<(Arc<Volume>, usize,
 pub const ACCURACY_SCENE_LIMIT: u64 = 4 << 30;
 
 impl StudioApp {
-    /// The bytes the accuracy estimate's scene of the current volume and settings would take
-    /// where they are over [`StudioApp::accuracy_limit_bytes`].
-    fn accuracy_over_limit(&self) -> Option<u64> {
-        let p = &self.preset.params;
-        let per_voxel = 4 + if p.needs_gradients() { 12 } else { 0 } + if p.illustration.halos { 4 } else { 0 };
-        let bytes = self.volume.voxel_count() as u64 * per_voxel;
-        (bytes > self.accuracy_limit_bytes).then_some(bytes)
-    }
-
     /// Stops an estimate for an older view at once (within a pixel of its render), so that it
     /// never takes the cores from the frames of the view the user has moved to; while the camera
     /// moves no new one starts ([`StudioApp::pump_accuracy`]).
@@ -66,24 +57,25 @@ impl StudioApp {
         {
             return;
         }
-        // Over the limit, bricks within it, prepared for each estimate (and no scene kept).
-        let bricks = match self.accuracy_over_limit() {
-            None => None,
-            Some(_) => {
+        // One scene within the limit (kept between estimates); over it, the fewest bricks within
+        // it, prepared for each estimate, and no scene kept.
+        let p = &self.preset.params;
+        let plan = crate::distributed::serial::Plan::new(&self.volume, p, self.accuracy_limit_bytes).and_then(|plan| {
+            let refused = crate::distributed::refusal(p).or_else(|| crate::distributed::refusal(&p.converged()));
+            match refused.filter(|_| plan.bricks > 1) {
+                Some(why) => Err(format!(
+                    "a volume this large renders in bricks, and {}",
+                    why.trim_start_matches("optics.model ")
+                )),
+                None => Ok(plan),
+            }
+        });
+        let bricks = match plan {
+            Ok(plan) if plan.bricks == 1 => None,
+            plan => {
                 if let Ok(mut s) = self.accuracy_scene.try_lock() {
                     *s = None;
                 }
-                let p = &self.preset.params;
-                let plan = crate::distributed::serial::Plan::new(&self.volume, p, self.accuracy_limit_bytes).and_then(
-                    |plan| match crate::distributed::refusal(p).or_else(|| crate::distributed::refusal(&p.converged()))
-                    {
-                        Some(why) => Err(format!(
-                            "a volume this large renders in bricks, and {}",
-                            why.trim_start_matches("optics.model ")
-                        )),
-                        None => Ok(plan),
-                    },
-                );
                 match plan {
                     Ok(plan) => Some(plan.bricks),
                     Err(why) => {
