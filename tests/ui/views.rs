@@ -417,7 +417,8 @@ fn the_spectrum_over_time_is_a_heat_map_whose_click_shows_that_timestep_and_plac
     ));
     h.run();
     h.get_by_label("Contour spectrum").click();
-    h.run();
+    // The one timestep's spectrum runs in the background first; wait for it, as above.
+    step_until(&mut h, |a| a.spectrum.as_ref().is_some_and(|s| s.components.is_some()));
     h.get_by_label("over time").click();
     step_until(&mut h, |a| a.heat.spectra.is_some());
     h.run();
