@@ -106,9 +106,8 @@ fn run_case(case: &str, raw: &Path, nrrd: &Path) {
                 load(raw.to_str().unwrap(), &raw_opt).unwrap()
             };
             let t = Instant::now();
-            let g = gradient::compute(&v, 0, GradientMethod::CentralDifference);
             let h1 = histogram_1d(&v, 0, 256);
-            let h2 = histogram_2d(&v, 0, &g, 256, 256);
+            let h2 = histogram_2d(&v, 0, GradientMethod::CentralDifference, 256, 256);
             std::hint::black_box((&h1, &h2));
             (t.elapsed().as_secs_f64(), v.data.byte_len())
         }

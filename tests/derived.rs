@@ -181,11 +181,37 @@ fn histograms_count_every_finite_sample_once() {
     assert_eq!(h4.counts, vec![128; 4]);
     // 2D: the gradient is (1, 8, 0) everywhere (exact for a linear field), so every sample lands in
     // the top |∇f| bin.
-    let g = gradient::compute(&v, 0, GradientMethod::CentralDifference);
-    let h2 = histogram_2d(&v, 0, &g, 4, 5);
+    let h2 = histogram_2d(&v, 0, GradientMethod::CentralDifference, 4, 5);
     assert_eq!(h2.counts.iter().sum::<u64>(), 512);
     assert_eq!(h2.counts[4 * 4..].iter().sum::<u64>(), 512);
     assert_close(h2.gradient_hi, 65f64.sqrt(), 1e-5, "gradient axis");
+}
+
+#[test]
+fn the_2d_histogram_without_the_gradient_field_counts_what_the_field_gives() {
+    // A curved field, every estimator: the counts the streamed passes make are those of
+    // binning the whole field `gradient::compute` holds (a value x's bin is
+    // ⌊(x − lo)·bins/(hi − lo)⌋, the top edge in the last bin).
+    let v = f32_volume([19, 13, 150], [1.0, 0.7, 1.3], |x, y, z| {
+        (0.3 * x).sin() * (0.2 * y).cos() + 0.01 * z * z
+    });
+    let bin = |x: f64, lo: f64, hi: f64, bins: usize| (((x - lo) * (bins as f64 / (hi - lo))) as usize).min(bins - 1);
+    for method in [
+        GradientMethod::CentralDifference,
+        GradientMethod::Sobel,
+        GradientMethod::BSpline,
+    ] {
+        let g = gradient::compute(&v, 0, method);
+        let h = histogram_2d(&v, 0, method, 16, 12);
+        assert_eq!(h.gradient_hi, g.max_magnitude as f64, "{method:?}");
+        let mut counts = vec![0u64; 16 * 12];
+        for i in 0..v.voxel_count() {
+            let x = v.to_data_units(v.data.get_f64(i));
+            let m = (g.data[i].iter().map(|c| c * c).sum::<f32>() as f64).sqrt();
+            counts[bin(x, h.value_lo, h.value_hi, 16) + 16 * bin(m, 0.0, h.gradient_hi, 12)] += 1;
+        }
+        assert_eq!(h.counts, counts, "{method:?}");
+    }
 }
 
 #[test]

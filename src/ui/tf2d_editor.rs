@@ -72,8 +72,7 @@ impl Tf2dEditor {
         std::thread::Builder::new()
             .name("volstudio-histogram-2d".into())
             .spawn(move || {
-                let g = crate::volume::gradient::compute(&v, t, estimator);
-                let _ = tx.send(crate::volume::histogram::histogram_2d(&v, t, &g, BINS.0, BINS.1));
+                let _ = tx.send(crate::volume::histogram::histogram_2d(&v, t, estimator, BINS.0, BINS.1));
             })
             .ok();
         self.job = Some((key, rx));

@@ -135,30 +135,55 @@ fn in_runs(vol: &Volume, t: usize, mut pass: impl FnMut(std::ops::Range<usize>))
     }
 }
 
-/// The largest finite |∇f| of timestep `t` (what [`compute`] gives as `max_magnitude`) without
-/// holding the field, slab by slab ([`in_runs`]).
-pub fn max_magnitude(vol: &Volume, t: usize, method: GradientMethod) -> f32 {
+/// Folds the gradients of timestep `t` slab by slab without holding the field: `fold(acc, z,
+/// slab)` takes slab z's gradients (x fastest, as [`compute`] gives them), in parallel over the
+/// slabs of a run ([`in_runs`]), the accumulators combined with `reduce`.
+pub fn fold_slabs<A: Send>(
+    vol: &Volume,
+    t: usize,
+    method: GradientMethod,
+    init: impl Fn() -> A + Sync + Send,
+    fold: impl Fn(A, usize, &[[f32; 3]]) -> A + Sync + Send,
+    reduce: impl Fn(A, A) -> A + Sync + Send,
+) -> A {
     let [nx, ny, _] = vol.dims;
     let n = vol.voxel_count();
     crate::with_samples!(&vol.data, v => {
         let src = &v[t * n..(t + 1) * n];
-        let mut m = 0f32;
+        let mut acc = Some(init());
         in_runs(vol, t, |zs| {
-            m = zs.into_par_iter().map(|z| {
-                let mut row = vec![[0f32; 3]; nx];
-                let mut m = 0f32;
-                for y in 0..ny {
-                    gradient_row(src, vol, method, y, z, &mut row);
-                    for g in &row {
-                        let l = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-                        if l.is_finite() { m = m.max(l); }
+            let run = zs
+                .into_par_iter()
+                .map(|z| {
+                    let mut slab = vec![[0f32; 3]; nx * ny];
+                    for y in 0..ny {
+                        gradient_row(src, vol, method, y, z, &mut slab[nx * y..nx * (y + 1)]);
                     }
-                }
-                m
-            }).reduce(|| m, f32::max);
+                    fold(init(), z, &slab)
+                })
+                .reduce(&init, &reduce);
+            acc = Some(reduce(acc.take().expect("set"), run));
         });
-        m
+        acc.expect("set")
     })
+}
+
+/// The largest finite |∇f| of timestep `t` (what [`compute`] gives as `max_magnitude`) without
+/// holding the field ([`fold_slabs`]).
+pub fn max_magnitude(vol: &Volume, t: usize, method: GradientMethod) -> f32 {
+    fold_slabs(
+        vol,
+        t,
+        method,
+        || 0f32,
+        |m, _, slab| {
+            slab.iter()
+                .map(|g| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt())
+                .filter(|l| l.is_finite())
+                .fold(m, f32::max)
+        },
+        f32::max,
+    )
 }
 
 /// Computes packed gradients without holding the full-precision field: two passes over the

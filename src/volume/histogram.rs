@@ -1,7 +1,6 @@
 //! Histograms in data units: 1D over the value range, and 2D over value × gradient magnitude (the
 //! domain of the 2D transfer-function editor). NaN and ±Inf samples are never counted.
 
-use super::gradient::Gradients;
 use super::{Sample, Volume};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -90,21 +89,34 @@ fn hist_1d<T: Sample>(
         )
 }
 
-/// The 2D histogram of timestep `t` with its gradients.
-pub fn histogram_2d(vol: &Volume, t: usize, grads: &Gradients, bins_value: usize, bins_gradient: usize) -> Histogram2d {
+/// The 2D histogram of timestep `t`, its gradients estimated by `method`: two passes that never
+/// hold the gradient field (the largest |∇f|, [`gradient::max_magnitude`], then the counts slab by
+/// slab, [`gradient::fold_slabs`]), so a volume larger than memory has one.
+pub fn histogram_2d(
+    vol: &Volume,
+    t: usize,
+    method: crate::volume::gradient::GradientMethod,
+    bins_value: usize,
+    bins_gradient: usize,
+) -> Histogram2d {
+    use crate::volume::gradient;
     let (bv, bg) = (bins_value.max(1), bins_gradient.max(1));
     let (lo, hi) = (vol.stats.min, vol.stats.max);
     let inv_v = if hi > lo { bv as f64 / (hi - lo) } else { 0.0 };
-    let ghi = grads.max_magnitude as f64;
+    let ghi = gradient::max_magnitude(vol, t, method) as f64;
     let inv_g = if ghi > 0.0 { bg as f64 / ghi } else { 0.0 };
     let n = vol.voxel_count();
+    let slab = vol.dims[0] * vol.dims[1];
     let (scale, offset) = (vol.value_scale, vol.value_offset);
     let counts = crate::with_samples!(&vol.data, v => {
         let src = &v[t * n..(t + 1) * n];
-        src.par_chunks(1 << 16).zip(grads.data.par_chunks(1 << 16)).fold(
+        gradient::fold_slabs(
+            vol,
+            t,
+            method,
             || vec![0u64; bv * bg],
-            |mut c, (chunk, gch)| {
-                for (&s, g) in chunk.iter().zip(gch) {
+            |mut c, z, grads| {
+                for (&s, g) in src[z * slab..(z + 1) * slab].iter().zip(grads) {
                     let x = s.to_f64() * scale + offset;
                     if x.is_finite() {
                         let m = ((g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) as f64).sqrt();
@@ -113,10 +125,11 @@ pub fn histogram_2d(vol: &Volume, t: usize, grads: &Gradients, bins_value: usize
                 }
                 c
             },
-        ).reduce(|| vec![0u64; bv * bg], |mut a, b| {
-            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-            a
-        })
+            |mut a, b| {
+                a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+                a
+            },
+        )
     });
     Histogram2d {
         value_lo: lo,
