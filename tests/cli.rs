@@ -194,6 +194,48 @@ fn the_cpu_reference_over_its_memory_budget_renders_in_bricks_the_same_image() {
 }
 
 #[test]
+fn the_ray_marcher_over_the_memory_budget_streams_the_volume_and_draws_the_same_image() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |out: &str, budget: Option<&str>, more: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"));
+        c.args(["render", "synth:tissue-bone:72", "--size", "24x24", "--out"])
+            .arg(d.path().join(out))
+            .args(more)
+            // Bricked in memory too (72 voxels a side over a texture limit of 64), so the two
+            // frames go through the same pool and can be compared bit for bit.
+            .env("VOLSTUDIO_MAX_TEXTURE_3D", "64");
+        if let Some(b) = budget {
+            c.env("VOLSTUDIO_CPU_BUDGET_MIB", b);
+        }
+        let o = c.output().unwrap();
+        (o.status, String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let gpu = ["--renderer", "gpu"];
+    let (status, held) = run("held.png", None, &gpu);
+    assert!(
+        status.success() && held.contains("bricked") && !held.contains("streamed"),
+        "{held}"
+    );
+    // 72³ voxels shaded take 6 MiB prepared: over a 1 MiB budget, streamed from the volume.
+    let (status, streamed) = run("streamed.png", Some("1"), &gpu);
+    assert!(status.success(), "{streamed}");
+    assert!(
+        streamed.contains("streamed from the volume") && streamed.contains("VOLSTUDIO_CPU_BUDGET_MIB"),
+        "{streamed}"
+    );
+    let png = |f: &str| image::open(d.path().join(f)).unwrap().to_rgba8();
+    assert_eq!(png("held.png"), png("streamed.png"));
+    // Halos need the whole field: the ray marcher asked for by name refuses, saying why; left
+    // to choose, the CPU reference draws it in bricks.
+    let halos = ["--set", "illustration.halos=true"];
+    let (status, err) = run("halos.png", Some("1"), &[&gpu[..], &halos[..]].concat());
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("halos on a volume streamed from its file"), "{err}");
+    let (status, note) = run("halos.png", Some("1"), &halos);
+    assert!(status.success() && note.contains("bricks in turn"), "{note}");
+}
+
+#[test]
 fn render_writes_a_png_carrying_the_preset_and_applies_set() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("r.png");

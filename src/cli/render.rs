@@ -204,7 +204,7 @@ pub fn run(a: &RenderArgs, gpu: &crate::gpu::GpuOptions) -> anyhow::Result<()> {
         Some(Renderer::Slices) => drop(crate::gpu::features::slices_features(&preset.params)?),
         Some(Renderer::Cpu) | None => {}
     }
-    let vol = a.volume.load(Some(&preset))?.reoriented_to_ras();
+    let vol = std::sync::Arc::new(a.volume.load(Some(&preset))?.reoriented_to_ras());
     fit_preset(&mut preset, &vol, a.fit_tf);
     super::check_timestep(&vol, a.timestep)?;
     let (w, h) = a.size;

@@ -36,10 +36,16 @@ pub const MAX_BRICKS: usize = 4096;
 /// view's scene, leaves room for it), or its control group's limit where lower (a container, a
 /// Slurm job); 8 GiB where neither can be read.
 pub fn budget_bytes() -> u64 {
+    budget_bytes_freeing(0)
+}
+
+/// [`budget_bytes`] once `held` bytes this process holds now are let go (a scene about to be
+/// replaced), which count as available.
+pub fn budget_bytes_freeing(held: u64) -> u64 {
     let var = |name: &str| std::env::var(name).ok();
     crate::gpu::options::positive(&var, BUDGET_ENV).map_or_else(
         || {
-            let machine = available_bytes().unwrap_or(16 << 30);
+            let machine = available_bytes().unwrap_or(16 << 30) + held;
             cgroup_limit_bytes().map_or(machine, |c| c.min(machine)) / 2
         },
         |m| m << 20,
@@ -82,7 +88,7 @@ pub fn scene_bytes_per_voxel(params: &RenderParams) -> u64 {
 }
 
 /// Bytes as MiB, or as KiB or bytes below one MiB (rounded up).
-fn show_bytes(b: u64) -> String {
+pub(crate) fn show_bytes(b: u64) -> String {
     match b {
         0..1024 => format!("{b} bytes"),
         1024..1_048_576 => format!("{} KiB", b.div_ceil(1 << 10)),

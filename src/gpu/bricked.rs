@@ -71,13 +71,16 @@ pub fn bytes_per_voxel(f: &Features, format: wgpu::TextureFormat) -> u64 {
 /// texture limit on some axis, or its textures over the memory budget, or where asked (`force`).
 pub fn wants_bricks(ctx: &GpuContext, scene: &Scene, f: &Features, format: wgpu::TextureFormat, force: bool) -> bool {
     let limit = ctx.texture_limit_3d();
+    let voxels: usize = scene.dims().iter().product();
     force
+        || scene.stream().is_some()
         || scene.dims().iter().any(|&d| d > limit)
-        || scene.values().len() as u64 * bytes_per_voxel(f, format) > ctx.gpu_budget_bytes()
+        || voxels as u64 * bytes_per_voxel(f, format) > ctx.gpu_budget_bytes()
 }
 
 /// One level of the pyramid: the volume averaged 2^L to a voxel (level 0 is the scene's own
-/// samples, not copied), and per brick the range of the level-0 data it covers.
+/// samples, not copied; a streamed scene's levels hold no samples, [`level_block`] makes the
+/// bricks it uploads), and per brick the range of the level-0 data it covers.
 struct Level {
     dims: [usize; 3],
     values: Vec<f32>,
@@ -413,6 +416,11 @@ impl Bricks {
     /// ones not yet in the pool uploaded, the halo field filled where the frame draws halos.
     pub fn frame(&mut self, ctx: &GpuContext, scene: &Scene, r: &BrickRequest) -> Result<BrickedFrame, GpuError> {
         let f = r.features;
+        if scene.stream().is_some() && f.has(Feature::HALOS) {
+            return Err(GpuError::Unsupported(Unsupported(
+                "halos on a volume streamed from its file: the halo field needs the whole volume's gradients in memory; the CPU reference draws it in bricks".into(),
+            )));
+        }
         let key = (scene.id(), f.has(Feature::GRADIENTS), r.force_f32);
         let limit = ctx.texture_limit_3d();
         let slot = slot_edge(limit);
@@ -442,7 +450,7 @@ impl Bricks {
                 dims: scene.dims(),
                 values: Vec::new(),
                 grads: Vec::new(),
-                grid: BrickGrid::from_values(scene.values(), scene.dims(), brick, 1),
+                grid: scene.brick_grid(brick, 1),
             };
             self.pool = Some(new_pool(ctx, key, brick, slot, format, f, vec![level0], 2));
         }
@@ -478,6 +486,17 @@ impl Bricks {
             // The pyramid, up to a level of one brick.
             while pool.levels.last().expect("level 0").dims.iter().any(|&d| d > brick) {
                 let last = pool.levels.last().expect("level 0");
+                if scene.stream().is_some() {
+                    let dims = last.dims.map(|d| d.div_ceil(2));
+                    let grid = union_grid(&last.grid, dims);
+                    pool.levels.push(Level {
+                        dims,
+                        values: Vec::new(),
+                        grads: Vec::new(),
+                        grid,
+                    });
+                    continue;
+                }
                 let (values, dims) = if pool.levels.len() == 1 {
                     halve(bytemuck::cast_slice::<f32, [f32; 1]>(scene.values()), last.dims)
                 } else {
@@ -566,6 +585,12 @@ impl Bricks {
             upload_brick(ctx, pool, scene, n, s);
             pool.resident.insert(n, s);
             uploaded += 1;
+            if uploaded % FLUSH_SLOTS == 0 {
+                // The queue stages every write until a submission: flushed now and then, the
+                // staging is let go as it goes, not held the size of the whole pool.
+                ctx.queue.submit([]);
+                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            }
         }
         if pool.empty_value != empty_value {
             fill_empty_slot(ctx, pool, empty_value.unwrap_or(lo as f32), scene);
@@ -775,20 +800,99 @@ fn encode(pool: &BrickPool, scene: &Scene, v: impl Iterator<Item = f32>) -> Vec<
     }
 }
 
+/// Slots uploaded between flushes of the queue's staged writes (16 slots of 64³ texels are
+/// 84 MB of values and gradients).
+const FLUSH_SLOTS: usize = 16;
+
+/// Level-0 voxels at most in memory at once while [`level_block`] averages a block: 2^23, some
+/// 130 MB of values and gradients.
+const BLOCK_VOXELS: usize = 1 << 23;
+
+/// The voxels [lo, hi) of level `l` of a streamed scene's pyramid (level dims `dims[l]`), with
+/// gradients where `grads`: level 0 cut from the volume ([`Scene::block`]), each level above
+/// averaged from the block of the level below it covers, exactly as [`halve`] averages the whole
+/// level, and split along z where the level-0 voxels it covers are more than [`BLOCK_VOXELS`].
+fn level_block(
+    scene: &Scene,
+    dims: &[[usize; 3]],
+    l: usize,
+    lo: [usize; 3],
+    hi: [usize; 3],
+    grads: bool,
+) -> (Vec<f32>, Vec<[f32; 3]>) {
+    if l == 0 {
+        return scene.block(lo, hi, grads);
+    }
+    let covered = (0..3).map(|k| (hi[k] - lo[k]) << l).product::<usize>();
+    if covered > BLOCK_VOXELS && hi[2] - lo[2] > 1 {
+        let mid = lo[2] + (hi[2] - lo[2]) / 2;
+        let (mut v, mut g) = level_block(scene, dims, l, lo, [hi[0], hi[1], mid], grads);
+        let (v2, g2) = level_block(scene, dims, l, [lo[0], lo[1], mid], hi, grads);
+        v.extend(v2);
+        g.extend(g2);
+        return (v, g);
+    }
+    let clo = lo.map(|x| 2 * x);
+    let chi = [0, 1, 2].map(|k| (2 * hi[k]).min(dims[l - 1][k]));
+    let (v, g) = level_block(scene, dims, l - 1, clo, chi, grads);
+    let cd = [0, 1, 2].map(|k| chi[k] - clo[k]);
+    let (v, _) = halve(bytemuck::cast_slice::<f32, [f32; 1]>(&v), cd);
+    let g = if grads { halve(&g, cd).0 } else { Vec::new() };
+    (bytemuck::cast_slice(&v).to_vec(), g)
+}
+
 fn upload_brick(ctx: &GpuContext, pool: &BrickPool, scene: &Scene, (l, i): Node, s: usize) {
     let level = &pool.levels[l];
     let g = level.grid.bricks;
     let c = [i % g[0], (i / g[0]) % g[1], i / (g[0] * g[1])];
+    if scene.stream().is_some() {
+        // The slot's box at this level, clamped to it as `slot_voxels` clamps, made from the
+        // volume.
+        let start = |a: usize| (c[a] * pool.brick).saturating_sub(POOL_HALO);
+        let lo = [0, 1, 2].map(start);
+        let hi = [0, 1, 2].map(|a| (c[a] * pool.brick + pool.slot - POOL_HALO).min(level.dims[a]));
+        let grads = pool.grads.is_some() && scene.params.needs_gradients();
+        let dims: Vec<[usize; 3]> = pool.levels.iter().map(|l| l.dims).collect();
+        let (v, gr) = level_block(scene, &dims, l, lo, hi, grads);
+        let d = [0, 1, 2].map(|k| hi[k] - lo[k]);
+        let idx: Vec<usize> = slot_voxels(pool, level.dims, c)
+            .into_iter()
+            .map(|k| {
+                let p = [
+                    k % level.dims[0],
+                    (k / level.dims[0]) % level.dims[1],
+                    k / (level.dims[0] * level.dims[1]),
+                ];
+                (p[0] - lo[0]) + d[0] * ((p[1] - lo[1]) + d[1] * (p[2] - lo[2]))
+            })
+            .collect();
+        write_texels(ctx, pool, scene, s, &idx, &v, (!gr.is_empty()).then_some(gr.as_slice()));
+        return;
+    }
     let idx = slot_voxels(pool, level.dims, c);
     let values: &[f32] = if l == 0 { scene.values() } else { &level.values };
+    let grads: Option<&[[f32; 3]]> = if l == 0 {
+        scene.gradients().map(|g| g.data.as_slice())
+    } else {
+        Some(&level.grads).filter(|g| !g.is_empty()).map(|g| g.as_slice())
+    };
+    write_texels(ctx, pool, scene, s, &idx, values, grads);
+}
+
+/// Slot `s`'s texels: per texel, the index `idx` gives into `values` and `grads` (zero gradients
+/// where there are none).
+fn write_texels(
+    ctx: &GpuContext,
+    pool: &BrickPool,
+    scene: &Scene,
+    s: usize,
+    idx: &[usize],
+    values: &[f32],
+    grads: Option<&[[f32; 3]]>,
+) {
     let bytes = encode(pool, scene, idx.iter().map(|&k| values[k]));
     write_slot(ctx, pool, &pool.values, s, texel_bytes(pool.format), &bytes);
     if let Some(t) = &pool.grads {
-        let grads: Option<&[[f32; 3]]> = if l == 0 {
-            scene.gradients().map(|g| g.data.as_slice())
-        } else {
-            Some(&level.grads).filter(|g| !g.is_empty()).map(|g| g.as_slice())
-        };
         let texels: Vec<[f32; 4]> = idx
             .iter()
             .map(|&k| grads.map_or([0.0, 0.0, 0.0, values[k]], |g| [g[k][0], g[k][1], g[k][2], values[k]]))

@@ -84,12 +84,45 @@ pub fn gpu_scene(
     }
 }
 
-/// Renders with a fresh device: prepares the scene on the CPU (values, gradients and halo field
-/// only when needed) and ray-marches it on the GPU, through the brick pool where the volume is
-/// over the 3D texture limit or the budget; with the pool's report then ([`bricked::BrickReport::line`]).
+/// Where the scene of `vol` prepared for `p` would be over the memory budget
+/// ([`crate::distributed::serial::budget_bytes_freeing`], `held` bytes of a scene to be replaced
+/// counted as free): what to tell the user of the ray marcher streaming it from the volume
+/// instead ([`Scene::streamed`]).
+pub fn streams(vol: &crate::volume::Volume, p: &RenderParams, held: u64) -> Option<String> {
+    use crate::distributed::serial::{budget_bytes_freeing, scene_bytes_per_voxel, show_bytes, BUDGET_ENV};
+    let whole = vol.voxel_count() as u64 * scene_bytes_per_voxel(p);
+    let budget = budget_bytes_freeing(held);
+    (whole > budget).then(|| {
+        format!(
+            "streamed from the volume: its prepared scene would take {}, over the memory budget of {} ({BUDGET_ENV} sets it), so each brick is made as it is uploaded",
+            show_bytes(whole),
+            show_bytes(budget)
+        )
+    })
+}
+
+/// The scene the ray marcher draws timestep `t` of `vol` from: prepared in memory (values,
+/// gradients and halo field only when needed) where that fits the memory budget, else streamed
+/// from the volume, with the note that says so ([`streams`]).
+pub fn raymarch_scene(
+    vol: &std::sync::Arc<crate::volume::Volume>,
+    t: usize,
+    p: &RenderParams,
+    width: usize,
+    height: usize,
+) -> (Scene, Option<String>) {
+    match streams(vol, p, 0) {
+        Some(note) => (Scene::streamed(vol.clone(), t, p, width, height), Some(note)),
+        None => (Scene::new(vol, t, p, width, height), None),
+    }
+}
+
+/// Renders with a fresh device: prepares the scene ([`raymarch_scene`]) and ray-marches it on
+/// the GPU, through the brick pool where the volume is over the 3D texture limit or the budget,
+/// or streamed; with the notes on how ([`bricked::BrickReport::line`]).
 pub fn render(
     options: &GpuOptions,
-    vol: &crate::volume::Volume,
+    vol: &std::sync::Arc<crate::volume::Volume>,
     t: usize,
     p: &RenderParams,
     width: usize,
@@ -97,8 +130,12 @@ pub fn render(
 ) -> Result<(Image, Option<String>), GpuError> {
     Features::of(p)?;
     let ctx = GpuContext::new(options)?;
-    let scene = Scene::new(vol, t, p, width, height);
+    let (scene, streamed) = raymarch_scene(vol, t, p, width, height);
     let mut rm = RayMarcher::new();
     let img = rm.render(&ctx, &scene, p, width, height)?;
-    Ok((img, rm.last_bricks.map(|r| r.line())))
+    let notes: Vec<String> = [streamed, rm.last_bricks.map(|r| r.line())]
+        .into_iter()
+        .flatten()
+        .collect();
+    Ok((img, (!notes.is_empty()).then(|| notes.join("; "))))
 }

@@ -31,7 +31,7 @@ pub fn skip_applies(f: &Features) -> bool {
 /// pre-classified samples in a brick read the voxels up to one past its far faces (and, with the
 /// texture filter, at its near faces).
 pub fn skip_bricks(scene: &Scene) -> crate::volume::bricks::BrickGrid {
-    crate::volume::bricks::BrickGrid::from_values(scene.values(), scene.dims(), BRICK, 1)
+    scene.brick_grid(BRICK, 1)
 }
 
 /// [`occupancy`] as the shader reads it: brick k's flag is bit k % 32 of word k / 32.

@@ -169,6 +169,10 @@ impl Volumes {
     pub fn ensure(&mut self, ctx: &GpuContext, scene: &Scene, f: &Features) -> Result<Uploaded, GpuError> {
         let dims = scene.dims();
         let limit = ctx.texture_limit_3d();
+        if scene.stream().is_some() {
+            // Only the ray marcher's brick pool reads a streamed scene's samples.
+            return Err(GpuError::Unsupported(Unsupported(format!("one texture of a volume of {} × {} × {} voxels streamed from its file (its prepared scene is over the memory budget); the ray marcher draws it through its brick pool", dims[0], dims[1], dims[2]))));
+        }
         if dims.iter().any(|&d| d > limit) {
             // Refused before wgpu would panic on the texture (the ray marcher bricks such a
             // volume instead, `bricked`); a caller falls back to the CPU.

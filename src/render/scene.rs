@@ -61,12 +61,53 @@ pub struct Scene {
     /// The part of the volume whose samples this scene composites, in voxel coordinates, where
     /// it renders one brick of a distributed render.
     pub(in crate::render) owned: Option<crate::render::brick::Owned>,
+    /// Where the samples stay in the volume's file, for a volume whose prepared scene is over
+    /// the memory budget: `values` is empty, and the GPU's brick pool reads each brick it
+    /// uploads from here ([`Scene::streamed`]).
+    pub(in crate::render) stream: Option<Stream>,
+}
+
+/// The volume and timestep a streamed scene reads its bricks from, and the whole timestep's
+/// gradient normaliser for the estimator it was found with (one streamed pass).
+#[derive(Clone)]
+pub struct Stream {
+    pub vol: std::sync::Arc<Volume>,
+    pub t: usize,
+    gmax: Option<(crate::volume::gradient::GradientMethod, f64)>,
 }
 
 /// A scene identity never used before, for the GPU's upload cache.
 fn next_id() -> u64 {
     static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
     NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Timestep `t` of `vol` in data units in f32, NaN and infinite samples replaced by `lowest` (0
+/// where it is not finite), chunk by chunk, each chunk's mapped pages let go once converted.
+fn data_units(vol: &Volume, t: usize, lowest: f64) -> Vec<f32> {
+    let n = vol.voxel_count();
+    const CHUNK: usize = 1 << 16;
+    let mut values = vec![0f32; n];
+    values.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        let from = t * n + c * CHUNK;
+        data_units_of(vol, from, lowest, out);
+        vol.data.release(from..from + out.len());
+    });
+    values
+}
+
+/// Samples `from..from + out.len()` of `vol` in data units into `out`, as [`data_units`] takes
+/// them: the type dispatched once, not per voxel.
+fn data_units_of(vol: &Volume, from: usize, lowest: f64, out: &mut [f32]) {
+    use crate::volume::Sample;
+    let lo = if lowest.is_finite() { lowest } else { 0.0 } as f32;
+    crate::with_samples!(&vol.data, s => {
+        let n = out.len();
+        for (o, x) in out.iter_mut().zip(&s[from..from + n]) {
+            let y = vol.to_data_units(x.to_f64());
+            *o = if y.is_finite() { y as f32 } else { lo };
+        }
+    })
 }
 
 /// The half extents of the volume's box in the world frame (its longest side spans [−1, 1]).
@@ -149,20 +190,46 @@ impl Scene {
         range: (f64, f64),
         frame: impl FnOnce(&mut Scene),
     ) -> Scene {
-        let n = vol.voxel_count();
         let t = t.min(vol.timesteps.saturating_sub(1));
-        let lo = if range.0.is_finite() { range.0 } else { 0.0 };
-        // Data units in f32, chunk by chunk, each chunk's mapped pages let go once converted.
-        const CHUNK: usize = 1 << 16;
-        let mut values = vec![0f32; n];
-        values.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
-            let from = t * n + c * CHUNK;
-            for (i, o) in out.iter_mut().enumerate() {
-                let x = vol.to_data_units(vol.data.get_f64(from + i));
-                *o = if x.is_finite() { x as f32 } else { lo as f32 };
-            }
-            vol.data.release(from..from + out.len());
-        });
+        let values = data_units(vol, t, range.0);
+        Scene::assemble(vol, t, params, width, height, range, values, None, frame)
+    }
+
+    /// Prepares timestep `t` of `vol` without its samples, which stay in the volume (memory
+    /// mapped from its file): for the GPU ray marcher's brick pool, which reads each brick it
+    /// uploads from the volume ([`Scene::block`]), where the prepared scene would be over the
+    /// memory budget. Halo fields are not made (they need the whole volume's gradients), so a
+    /// frame with halos is refused; the CPU reference renders such a volume in bricks
+    /// (`distributed::serial`).
+    pub fn streamed(
+        vol: std::sync::Arc<Volume>,
+        t: usize,
+        params: &RenderParams,
+        width: usize,
+        height: usize,
+    ) -> Scene {
+        let t = t.min(vol.timesteps.saturating_sub(1));
+        let range = (vol.stats.min, vol.stats.max);
+        let stream = Stream {
+            vol: vol.clone(),
+            t,
+            gmax: None,
+        };
+        Scene::assemble(&vol, t, params, width, height, range, Vec::new(), Some(stream), |_| {})
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        vol: &Volume,
+        t: usize,
+        params: &RenderParams,
+        width: usize,
+        height: usize,
+        range: (f64, f64),
+        values: Vec<f32>,
+        stream: Option<Stream>,
+        frame: impl FnOnce(&mut Scene),
+    ) -> Scene {
         let stored = {
             use crate::volume::VoxelData::*;
             let (bits, signed) = match &vol.data {
@@ -204,6 +271,7 @@ impl Scene {
             gdims: vol.dims,
             offset: [0; 3],
             owned: None,
+            stream,
         };
         frame(&mut s);
         // Everything that depends on the parameters (gradients only when an enabled term needs
@@ -222,7 +290,14 @@ impl Scene {
         let t = t.min(vol.timesteps.saturating_sub(1));
         let regrad = params.needs_gradients()
             && (self.grads.is_none() || params.quality.gradient != self.params.quality.gradient);
-        if regrad {
+        if let Some(st) = &mut self.stream {
+            // The normaliser from one streamed pass; the bricks' gradients as they are uploaded.
+            let method = params.quality.gradient;
+            if params.needs_gradients() && st.gmax.is_none_or(|(m, _)| m != method) {
+                st.gmax = Some((method, crate::render::brick::whole_gradient_max(&st.vol, t, params)));
+                self.id = next_id();
+            }
+        } else if regrad {
             // Gradients of the (reoriented) volume in data units per physical unit, rescaled to
             // the normalised world frame.
             let mut g = gradient::compute(vol, t, params.quality.gradient);
@@ -239,6 +314,10 @@ impl Scene {
             .gradient_normaliser
             .filter(|g| g.is_finite() && *g > 0.0)
             .or_else(|| self.grads.as_ref().map(|g| g.max_magnitude as f64))
+            .or_else(|| {
+                let st = self.stream.as_ref().filter(|_| params.needs_gradients())?;
+                st.gmax.map(|(_, g)| g)
+            })
             .filter(|g| *g > 0.0)
             .unwrap_or(1.0);
         let min_voxel = self.voxel_world.to_array().into_iter().fold(f64::INFINITY, f64::min);
@@ -256,7 +335,7 @@ impl Scene {
     /// view-dependent halo field is recomputed when halos are on.
     pub fn set_camera(&mut self, camera: &Camera, width: usize, height: usize) {
         self.set_camera_keeping_halos(camera, width, height);
-        if self.params.illustration.halos {
+        if self.params.illustration.halos && self.stream.is_none() {
             self.halo = Some(self.halo_field());
         }
     }
@@ -291,9 +370,92 @@ impl Scene {
         self.id
     }
 
-    /// Data-unit values (x fastest), NaN/Inf replaced.
+    /// Data-unit values (x fastest), NaN/Inf replaced; empty for a streamed scene, whose
+    /// samples stay in the volume ([`Scene::block`]).
     pub fn values(&self) -> &[f32] {
         &self.values
+    }
+
+    /// Bytes the scene holds: its values, gradients and halo field (none of them for a streamed
+    /// scene).
+    pub fn bytes(&self) -> u64 {
+        let n = self.values.len() as u64;
+        4 * n
+            + self.grads.as_ref().map_or(0, |g| 12 * g.data.len() as u64)
+            + self.halo.as_ref().map_or(0, |h| 4 * h.len() as u64)
+    }
+
+    /// Where a streamed scene reads its samples ([`Scene::streamed`]); `None` for a scene that
+    /// holds them.
+    pub fn stream(&self) -> Option<&Stream> {
+        self.stream.as_ref()
+    }
+
+    /// The min/max bricks of the scene's values ([`BrickGrid::from_values`]), read a layer of
+    /// bricks at a time from the volume for a streamed scene.
+    pub fn brick_grid(&self, brick: usize, halo: usize) -> crate::volume::bricks::BrickGrid {
+        use crate::volume::bricks::BrickGrid;
+        match &self.stream {
+            None => BrickGrid::from_values(&self.values, self.dims, brick, halo),
+            Some(_) => {
+                let [nx, ny, _] = self.dims;
+                BrickGrid::from_slabs(self.dims, brick, halo, |z0, z1| {
+                    self.block([0, 0, z0], [nx, ny, z1], false).0
+                })
+            }
+        }
+    }
+
+    /// The voxels [lo, hi) of the scene (x fastest): their values, as [`Scene::values`] holds
+    /// them, and with `grads` their gradients, as [`Scene::gradients`] holds them (zero where
+    /// the scene has none). A streamed scene cuts them from its volume with the gradient's
+    /// stencil (one voxel) around them, so they equal the whole volume's: the stencil reaches
+    /// past the box only where the volume goes on.
+    pub fn block(&self, lo: [usize; 3], hi: [usize; 3], grads: bool) -> (Vec<f32>, Vec<[f32; 3]>) {
+        let d = [0, 1, 2].map(|k| hi[k].saturating_sub(lo[k]));
+        let Some(st) = &self.stream else {
+            let [nx, ny, _] = self.dims;
+            let mut v = Vec::with_capacity(d.iter().product());
+            let mut g = Vec::with_capacity(if grads { v.capacity() } else { 0 });
+            for z in lo[2]..hi[2] {
+                for y in lo[1]..hi[1] {
+                    let row = nx * (y + ny * z);
+                    v.extend_from_slice(&self.values[row + lo[0]..row + hi[0]]);
+                    if grads {
+                        match &self.grads {
+                            Some(gr) => g.extend_from_slice(&gr.data[row + lo[0]..row + hi[0]]),
+                            None => g.extend(std::iter::repeat_n([0.0; 3], d[0])),
+                        }
+                    }
+                }
+            }
+            return (v, g);
+        };
+        let m = usize::from(grads);
+        let clo = lo.map(|x| x.saturating_sub(m));
+        let chi = [0, 1, 2].map(|k| (hi[k] + m).min(self.dims[k]));
+        let cut = crate::distributed::source::crop_timestep(&st.vol, st.t, clo, chi);
+        // The box's rows within the cut: (first sample, z, y) in box order.
+        let cd = cut.dims;
+        let rows: Vec<usize> = (lo[2] - clo[2]..hi[2] - clo[2])
+            .flat_map(|z| (lo[1] - clo[1]..hi[1] - clo[1]).map(move |y| lo[0] - clo[0] + cd[0] * (y + cd[1] * z)))
+            .collect();
+        let mut v = vec![0f32; d.iter().product()];
+        v.par_chunks_mut(d[0].max(1))
+            .zip(&rows)
+            .for_each(|(out, &r)| data_units_of(&cut, r, self.vmin, out));
+        let mut g = Vec::new();
+        if grads {
+            let field = gradient::compute(&cut, 0, self.params.quality.gradient);
+            let inv = 1.0 / self.world_scale as f32;
+            g = vec![[0f32; 3]; v.len()];
+            g.par_chunks_mut(d[0].max(1)).zip(&rows).for_each(|(out, &r)| {
+                for (o, f) in out.iter_mut().zip(&field.data[r..r + d[0]]) {
+                    *o = f.map(|c| c * inv);
+                }
+            });
+        }
+        (v, g)
     }
 
     /// The samples' stored width where it is 8 or 16 bits.

@@ -60,7 +60,13 @@ impl StudioApp {
         // One scene within the limit (kept between estimates); over it, the fewest bricks within
         // it, prepared for each estimate, and no scene kept.
         let p = &self.preset.params;
-        let plan = crate::distributed::serial::Plan::new(&self.volume, p, self.accuracy_limit_bytes).and_then(|plan| {
+        let plan = crate::distributed::serial::Plan::new(
+            &self.volume,
+            p,
+            self.accuracy_limit_bytes
+                .min(crate::distributed::serial::budget_bytes()),
+        )
+        .and_then(|plan| {
             let refused = crate::distributed::refusal(p).or_else(|| crate::distributed::refusal(&p.converged()));
             match refused.filter(|_| plan.bricks > 1) {
                 Some(why) => Err(format!(

@@ -147,12 +147,20 @@ impl ViewRenderers {
             self.fitted = Some((volume.clone(), t, Arc::new(small), notice));
         }
         // What the scene is prepared from: the timestep itself, or its downsampling.
-        let (from, ft, notice): (&Volume, usize, Option<String>) = match &self.fitted {
+        let (from, ft, notice): (&Arc<Volume>, usize, Option<String>) = match &self.fitted {
             Some((_, _, small, n)) if !fits => (small, 0, Some(n.clone())),
             _ => (volume, t, None),
         };
-        // A scene of the downsampling and one of the whole volume are not the same scene.
-        let same_volume = same_volume && scene.as_ref().is_some_and(|(_, _, s)| s.dims() == from.dims);
+        // Streamed from the volume where the prepared scene would be over the memory budget,
+        // the bytes the scene it replaces holds counted as free.
+        let held = scene.as_ref().map_or(0, |(_, _, s)| s.bytes());
+        let streamed = crate::gpu::streams(from, p, held);
+        // A scene of the downsampling and one of the whole volume are not the same scene, nor
+        // a streamed scene and one in memory.
+        let same_volume = same_volume
+            && scene
+                .as_ref()
+                .is_some_and(|(_, _, s)| s.dims() == from.dims && s.stream().is_some() == streamed.is_some());
         let same = same && same_volume;
         if same {
             let s = &mut scene.as_mut().expect("checked above").2;
@@ -165,7 +173,13 @@ impl ViewRenderers {
             // Other parameters of the same timestep: the values (and usually the gradients) stay.
             scene.as_mut().expect("checked above").2.set_params(from, ft, p, w, h);
         } else {
-            *scene = Some((volume.clone(), t, crate::render::scene::Scene::new(from, ft, p, w, h)));
+            // The old scene goes first, so the two are never held together.
+            *scene = None;
+            let s = match streamed {
+                Some(_) => crate::render::scene::Scene::streamed(from.clone(), ft, p, w, h),
+                None => crate::render::scene::Scene::new(from, ft, p, w, h),
+            };
+            *scene = Some((volume.clone(), t, s));
         }
         let s = &scene.as_ref().expect("prepared above").2;
         let (r, name) = if which == ViewRenderer::Slices {
@@ -173,11 +187,11 @@ impl ViewRenderers {
         } else {
             (self.rm.render_progressive(ctx, s, p, w, h, progress), "GPU ray march")
         };
-        let notice = notice.or_else(|| {
-            (!slices)
-                .then(|| self.rm.last_bricks.as_ref().map(|b| b.line()))
-                .flatten()
-        });
+        let bricks = (!slices)
+            .then(|| self.rm.last_bricks.as_ref().map(|b| b.line()))
+            .flatten();
+        let notes: Vec<String> = [notice, streamed, bricks].into_iter().flatten().collect();
+        let notice = (!notes.is_empty()).then(|| notes.join(" · "));
         match r {
             Ok(img) => (
                 img,

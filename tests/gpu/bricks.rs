@@ -150,3 +150,115 @@ fn a_volume_over_the_memory_budget_is_bricked_and_its_empty_bricks_never_uploade
     rm.render(&ctx, &Scene::new(&v, 0, &p, w, h), &p, w, h).unwrap();
     assert!(rm.last_bricks.is_none());
 }
+
+/// A u16 phantom written to disk and opened as a volume over the memory budget is: mapped from
+/// its file.
+fn mapped_phantom(dir: &std::path::Path, name: &str, dims: [usize; 3]) -> std::sync::Arc<Volume> {
+    let path = dir.join(format!("{name}.nrrd"));
+    let shape = volstudio::volume::synth::FileShape { dims, timesteps: 1 };
+    volstudio::volume::synth::write_nrrd(name, shape, "u16", &path, &mut |_, _| {}).unwrap();
+    let v = open(path.to_str().unwrap());
+    assert!(v.data.is_mapped(), "{:?}", v.data);
+    std::sync::Arc::new(v)
+}
+
+#[test]
+fn a_streamed_scene_draws_what_the_scene_in_memory_draws_for_every_variant() {
+    // Bricks of 12³ over 37 × 30 × 26 voxels: faces of partial bricks on every axis, so the
+    // bricks cut from the file meet the volume's faces and each other everywhere.
+    let Some(ctx) = limited(64, None) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let v = mapped_phantom(dir.path(), "tissue-bone", [37, 30, 26]);
+    let (w, h) = (40, 40);
+    let mut in_memory = RayMarcher::new();
+    in_memory.volumes.force_bricks = true;
+    let mut streamed = RayMarcher::new();
+    let mut more = variants();
+    // The estimators whose stencils reach across the faces too.
+    for g in [
+        volstudio::volume::gradient::GradientMethod::Sobel,
+        volstudio::volume::gradient::GradientMethod::BSpline,
+    ] {
+        let mut p = RenderParams::default();
+        p.shading.model = ShadingModel::BlinnPhong;
+        p.quality.gradient = g;
+        more.push(p);
+    }
+    let mut refused = 0;
+    for (i, p) in more.into_iter().enumerate() {
+        let s = Scene::streamed(v.clone(), 0, &p, w, h);
+        assert!(
+            s.values().is_empty() && s.gradients().is_none(),
+            "variant {i}: nothing held"
+        );
+        if p.illustration.halos {
+            let e = streamed.render(&ctx, &s, &p, w, h).unwrap_err().to_string();
+            assert!(e.contains("halos") && e.contains("CPU reference"), "{e}");
+            refused += 1;
+            continue;
+        }
+        let m = Scene::new(&v, 0, &p, w, h);
+        assert_eq!(s.gradient_normaliser(), m.gradient_normaliser(), "variant {i}");
+        // Boxes cut from the file are the whole volume's voxels, gradients included: inside,
+        // at the faces of the volume, and one voxel wide.
+        let g = m.gradients().is_some();
+        for (lo, hi) in [
+            ([5, 7, 3], [17, 19, 15]),
+            ([0, 0, 0], [37, 30, 1]),
+            ([36, 29, 20], [37, 30, 26]),
+            ([9, 9, 9], [10, 10, 10]),
+        ] {
+            assert!(
+                s.block(lo, hi, g) == m.block(lo, hi, g),
+                "variant {i}: box {lo:?}..{hi:?}"
+            );
+        }
+        let a = in_memory.render(&ctx, &m, &p, w, h).unwrap();
+        let b = streamed.render(&ctx, &s, &p, w, h).unwrap();
+        let (ra, rb) = (
+            in_memory.last_bricks.clone().unwrap(),
+            streamed.last_bricks.clone().unwrap(),
+        );
+        assert_eq!(ra, rb, "variant {i}");
+        // The same texels in the same slots: the same image, bit for bit.
+        let e = compare(&b, &a);
+        assert!(
+            e.max_abs == 0.0,
+            "variant {i} ({:?}): streamed differs from in memory by {:.3e}",
+            Features::of(&p).map(|f| f.names()),
+            e.max_abs
+        );
+    }
+    assert!(refused > 0, "a halo variant is refused");
+}
+
+#[test]
+fn a_streamed_scene_over_the_budget_shows_the_same_level_of_detail_as_in_memory() {
+    // 150³ under a 128 limit: slots of 32³ (bricks of 28³, 6³ of them), and a budget of 10 MiB
+    // holds 16 slots of values and gradients: a pyramid of four levels, most bricks coarse.
+    let Some(ctx) = limited(128, Some(10)) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let v = mapped_phantom(dir.path(), "tissue-bone", [150, 150, 150]);
+    let mut p = RenderParams::default();
+    p.shading.model = ShadingModel::BlinnPhong;
+    p.camera.azimuth_deg = 30.0;
+    p.camera.distance = 2.2;
+    let (w, h) = (48, 48);
+    let mut a_rm = RayMarcher::new();
+    let a = a_rm.render(&ctx, &Scene::new(&v, 0, &p, w, h), &p, w, h).unwrap();
+    let mut b_rm = RayMarcher::new();
+    let b = b_rm
+        .render(&ctx, &Scene::streamed(v.clone(), 0, &p, w, h), &p, w, h)
+        .unwrap();
+    let (ra, rb) = (a_rm.last_bricks.unwrap(), b_rm.last_bricks.unwrap());
+    eprintln!("{}", rb.line());
+    assert!(!rb.full_resolution() && rb.shown.len() >= 3, "{}", rb.line());
+    assert_eq!(ra, rb);
+    // Every level's bricks averaged from the file as the whole level is: bit for bit.
+    let e = compare(&b, &a);
+    assert!(
+        e.max_abs == 0.0,
+        "streamed level of detail differs by {:.3e}",
+        e.max_abs
+    );
+}

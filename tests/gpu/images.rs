@@ -279,7 +279,7 @@ fn a_volume_over_the_3d_texture_limit_is_drawn_at_full_resolution_bricked_as_the
     let mut p = RenderParams::default();
     p.camera.azimuth_deg = 90.0;
     p.camera.elevation_deg = 0.0;
-    let (gpu, notice) = volstudio::gpu::render(&options, &v, 0, &p, 48, 48).unwrap();
+    let (gpu, notice) = volstudio::gpu::render(&options, &std::sync::Arc::new(v.clone()), 0, &p, 48, 48).unwrap();
     let notice = notice.expect("a notice of the bricking");
     assert!(
         notice.contains("bricks of 28³") && notice.contains("all at full resolution") && notice.contains("limit 128"),
