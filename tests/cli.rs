@@ -202,8 +202,10 @@ fn the_ray_marcher_over_the_memory_budget_streams_the_volume_and_draws_the_same_
             .arg(d.path().join(out))
             .args(more)
             // Bricked in memory too (72 voxels a side over a texture limit of 64), so the two
-            // frames go through the same pool and can be compared bit for bit.
-            .env("VOLSTUDIO_MAX_TEXTURE_3D", "64");
+            // frames go through the same pool and can be compared bit for bit; the pool's
+            // budget set, as on a CPU device it is no more than the memory budget by default.
+            .env("VOLSTUDIO_MAX_TEXTURE_3D", "64")
+            .env("VOLSTUDIO_GPU_BUDGET_MIB", "64");
         if let Some(b) = budget {
             c.env("VOLSTUDIO_CPU_BUDGET_MIB", b);
         }
@@ -225,6 +227,26 @@ fn the_ray_marcher_over_the_memory_budget_streams_the_volume_and_draws_the_same_
     );
     let png = |f: &str| image::open(d.path().join(f)).unwrap().to_rgba8();
     assert_eq!(png("held.png"), png("streamed.png"));
+    // On a CPU device (lavapipe, CI's) the pool is in the machine's memory: with no budget of
+    // its own it keeps within the memory budget.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"))
+        .args([
+            "render",
+            "synth:tissue-bone:72",
+            "--size",
+            "24x24",
+            "--renderer",
+            "gpu",
+            "--out",
+        ])
+        .arg(d.path().join("cap.png"))
+        .env("VOLSTUDIO_CPU_BUDGET_MIB", "3")
+        .env("VOLSTUDIO_MAX_TEXTURE_3D", "64")
+        .env("VOLSTUDIO_ADAPTER", "software")
+        .output()
+        .unwrap();
+    let note = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && note.contains("budget 3 MiB)"), "{note}");
     // Halos need the whole field: the ray marcher asked for by name refuses, saying why; left
     // to choose, the CPU reference draws it in bricks.
     let halos = ["--set", "illustration.halos=true"];
@@ -233,6 +255,36 @@ fn the_ray_marcher_over_the_memory_budget_streams_the_volume_and_draws_the_same_
     assert!(err.contains("halos on a volume streamed from its file"), "{err}");
     let (status, note) = run("halos.png", Some("1"), &halos);
     assert!(status.success() && note.contains("bricks in turn"), "{note}");
+}
+
+#[test]
+fn the_component_count_over_the_memory_budget_is_refused_and_the_geometry_streams() {
+    // 48³ voxels: 1.3 MiB for the component count, over a 1 MiB budget.
+    let run = |more: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_volstudio"))
+            .args(["spectrum", "synth:sphere:48", "--isovalues", "8", "--json"])
+            .args(more)
+            .env("VOLSTUDIO_CPU_BUDGET_MIB", "1")
+            .output()
+            .unwrap();
+        (
+            o.status,
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let (status, _, err) = run(&[]);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("12 bytes a voxel")
+            && err.contains("over the memory budget of 1 MiB")
+            && err.contains("--no-components"),
+        "{err}"
+    );
+    let (status, out, err) = run(&["--no-components"]);
+    assert!(status.success(), "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["area"].as_array().map(|a| a.len()), Some(8), "{out}");
 }
 
 #[test]

@@ -49,6 +49,12 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
 
 pub fn run(a: &SpectrumArgs) -> anyhow::Result<()> {
     let v = a.volume.load(None)?;
+    if !a.no_components {
+        let budget = crate::distributed::serial::budget_bytes();
+        if let Some(why) = crate::spectrum::components_over_budget(&v, budget) {
+            anyhow::bail!("{why}: pass --no-components for the area, volumes and gradient integral, which stream");
+        }
+    }
     let p = SpectrumParams {
         isovalues: a.isovalues,
         range: a.range,

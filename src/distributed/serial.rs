@@ -31,10 +31,11 @@ pub const BUDGET_ENV: &str = "VOLSTUDIO_CPU_BUDGET_MIB";
 /// The most bricks a render is split into: past it a brick is a few voxels wide and all halo.
 pub const MAX_BRICKS: usize = 4096;
 
-/// The CPU reference's memory budget in bytes: `VOLSTUDIO_CPU_BUDGET_MIB`, or half the memory
-/// this process may still take: what the machine has available now (so the studio, holding its
-/// view's scene, leaves room for it), or its control group's limit where lower (a container, a
-/// Slurm job); 8 GiB where neither can be read.
+/// The memory budget in bytes (of the CPU reference, the view's prepared scene and, on a CPU
+/// device, its brick pool): `VOLSTUDIO_CPU_BUDGET_MIB`, or half the memory this process may
+/// still take: what the machine has available now (so the studio, holding its view's scene,
+/// leaves room for it), or what its control group leaves it where less (a container, a Slurm
+/// job); 8 GiB where neither can be read.
 pub fn budget_bytes() -> u64 {
     budget_bytes_freeing(0)
 }
@@ -46,7 +47,7 @@ pub fn budget_bytes_freeing(held: u64) -> u64 {
     crate::gpu::options::positive(&var, BUDGET_ENV).map_or_else(
         || {
             let machine = available_bytes().unwrap_or(16 << 30) + held;
-            cgroup_limit_bytes().map_or(machine, |c| c.min(machine)) / 2
+            cgroup_available_bytes().map_or(machine, |c| (c + held).min(machine)) / 2
         },
         |m| m << 20,
     )
@@ -60,21 +61,43 @@ fn available_bytes() -> Option<u64> {
     Some(kib.trim().trim_end_matches("kB").trim().parse::<u64>().ok()? << 10)
 }
 
-/// The lowest memory limit of this process's control groups (v2 `memory.max`, v1
-/// `memory.limit_in_bytes`), where one is set.
-fn cgroup_limit_bytes() -> Option<u64> {
+/// The least memory this process's control groups leave it (v2 `memory.max` less
+/// `memory.current`, v1 `memory.limit_in_bytes` less `memory.usage_in_bytes`, the inactive page
+/// cache, which the kernel reclaims first, counted as free), where one sets a limit: so the
+/// studio's later work (its accuracy estimate) keeps within what its view's pool left.
+fn cgroup_available_bytes() -> Option<u64> {
     let groups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
-    let read = |path: String| std::fs::read_to_string(path).ok()?.trim().parse::<u64>().ok();
+    let read = |path: &str| std::fs::read_to_string(path).ok()?.trim().parse::<u64>().ok();
+    let stat = |path: &str, key: &str| -> u64 {
+        std::fs::read_to_string(path)
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find_map(|l| l.strip_prefix(key)?.strip_prefix(' ')?.trim().parse().ok())
+            })
+            .unwrap_or(0)
+    };
+    let left = |dir: String, limit: &str, usage: &str, inactive: &str| -> Option<u64> {
+        let limit = read(&format!("{dir}/{limit}"))?;
+        let used = read(&format!("{dir}/{usage}")).unwrap_or(0);
+        let cache = stat(&format!("{dir}/memory.stat"), inactive);
+        Some(limit.saturating_sub(used.saturating_sub(cache)))
+    };
     groups
         .lines()
         .filter_map(|l| {
             let mut f = l.splitn(3, ':');
             let (_, controllers, path) = (f.next()?, f.next()?, f.next()?);
             if controllers.is_empty() {
-                read(format!("/sys/fs/cgroup{path}/memory.max"))
-                    .or_else(|| read(format!("/sys/fs/cgroup/unified{path}/memory.max")))
+                let v2 = |root: &str| left(format!("{root}{path}"), "memory.max", "memory.current", "inactive_file");
+                v2("/sys/fs/cgroup").or_else(|| v2("/sys/fs/cgroup/unified"))
             } else if controllers.split(',').any(|c| c == "memory") {
-                read(format!("/sys/fs/cgroup/memory{path}/memory.limit_in_bytes"))
+                left(
+                    format!("/sys/fs/cgroup/memory{path}"),
+                    "memory.limit_in_bytes",
+                    "memory.usage_in_bytes",
+                    "total_inactive_file",
+                )
             } else {
                 None
             }

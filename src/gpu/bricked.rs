@@ -436,7 +436,7 @@ impl Bricks {
         let max = max_slots(ctx, f, format, slot);
         if max < 2 {
             return Err(GpuError::Unsupported(Unsupported(format!(
-                "a brick pool on this device: slots of {slot}³ texels at {} bytes a voxel do not fit two in the GPU budget of {} MiB (VOLSTUDIO_GPU_BUDGET_MIB) within the 3D texture limit of {limit}; use --renderer cpu",
+                "a brick pool on this device: slots of {slot}³ texels at {} bytes a voxel do not fit two in the GPU budget of {} MiB (VOLSTUDIO_GPU_BUDGET_MIB; on a CPU device at most the memory budget, VOLSTUDIO_CPU_BUDGET_MIB) within the 3D texture limit of {limit}; use --renderer cpu",
                 bytes_per_voxel(f, format),
                 ctx.gpu_budget_bytes() >> 20
             ))));

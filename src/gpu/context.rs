@@ -28,6 +28,11 @@ pub struct GpuContext {
     pub exact_unorm: (bool, bool),
     /// The options this device was created with.
     pub options: GpuOptions,
+    /// The memory budget when the device was made ([`crate::distributed::serial::budget_bytes`]):
+    /// on a CPU device, whose textures are in the machine's memory, the volume textures' default
+    /// budget is no more than it (taken once, so the budget does not follow the memory the
+    /// textures themselves take).
+    pub host_budget: u64,
 }
 
 /// Where the packed values buffer replaces the values texture ([`GpuContext::packed_values`]).
@@ -57,14 +62,16 @@ impl GpuContext {
         self.options.max_texture_3d.map_or(device, |m| m.min(device)) as usize
     }
 
-    /// Bytes the volume textures may take on this device ([`GpuOptions::budget_mib`]).
+    /// Bytes the volume textures may take on this device ([`GpuOptions::budget_mib`]; on a CPU
+    /// device no more than the memory budget by default, [`GpuContext::host_budget`]).
     pub fn gpu_budget_bytes(&self) -> u64 {
-        let default = if self.adapter_info.device_type == wgpu::DeviceType::Cpu {
-            super::bricked::DEFAULT_BUDGET_MIB
-        } else {
-            super::bricked::DEFAULT_GPU_BUDGET_MIB
-        };
-        self.options.budget_mib.unwrap_or(default) << 20
+        match self.options.budget_mib {
+            Some(m) => m << 20,
+            None if self.adapter_info.device_type == wgpu::DeviceType::Cpu => {
+                (super::bricked::DEFAULT_BUDGET_MIB << 20).min(self.host_budget)
+            }
+            None => super::bricked::DEFAULT_GPU_BUDGET_MIB << 20,
+        }
     }
 
     /// Prefers a hardware adapter and falls back to a software one (lavapipe);
@@ -137,6 +144,7 @@ impl GpuContext {
             norm16,
             exact_unorm: (false, false),
             options: *options,
+            host_budget: crate::distributed::serial::budget_bytes(),
         };
         let forced_manual = options.filter == FilterChoice::Manual;
         if !forced_manual && ctx.device.features().contains(wgpu::Features::FLOAT32_FILTERABLE) {

@@ -259,6 +259,25 @@ impl Acc {
     }
 }
 
+/// Bytes a voxel of one timestep the component count holds ([`topology::components`]).
+pub const COMPONENT_BYTES_PER_VOXEL: u64 = 12;
+
+/// Where counting the components of timestep-sized `vol` would hold more than `budget` bytes
+/// (the memory budget, [`crate::distributed::serial::budget_bytes`]): why, to tell the user, who
+/// may still ask for them or raise the budget.
+pub fn components_over_budget(vol: &Volume, budget: u64) -> Option<String> {
+    use crate::distributed::serial::{show_bytes, BUDGET_ENV};
+    let need = vol.voxel_count() as u64 * COMPONENT_BYTES_PER_VOXEL;
+    (need > budget).then(|| {
+        format!(
+            "counting the isosurface components holds {COMPONENT_BYTES_PER_VOXEL} bytes a voxel, {} for {}, over the memory budget of {} ({BUDGET_ENV} sets it)",
+            show_bytes(need),
+            vol.name,
+            show_bytes(budget)
+        )
+    })
+}
+
 /// The spectrum of every timestep of a 4D volume, in order, over one grid of isovalues (the
 /// range defaults to the value range over all timesteps), so that `[timestep][isovalue]` is an
 /// isovalue × time map. Stops at the first error (a cancel included).

@@ -90,6 +90,12 @@ impl StudioApp {
         if let Some(s) = self.spectrum_cache.get(&self.volume, t, &full) {
             self.spectrum = Some(s);
         } else if let Some(s) = self.spectrum_cache.get(&self.volume, t, &geometry) {
+            // Over the memory budget the count waits to be asked for, saying why (asked once).
+            if !self.components_cancelled && self.components_over_budget.is_none() {
+                let budget = crate::distributed::serial::budget_bytes();
+                self.components_over_budget = crate::spectrum::components_over_budget(&self.volume, budget);
+                self.components_cancelled = self.components_over_budget.is_some();
+            }
             if !self.components_cancelled {
                 self.components_job = Some(SpectrumJob::spawn_components(self.volume.clone(), t, s.clone()));
             }
@@ -234,6 +240,7 @@ impl StudioApp {
         self.spectrum_job = None;
         self.components_job = None;
         self.components_cancelled = false;
+        self.components_over_budget = None;
         self.spectrum = None;
         self.timestep = 0;
         self.playing = false;

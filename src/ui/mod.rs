@@ -133,6 +133,9 @@ pub struct StudioApp {
     pub components_job: Option<crate::spectrum::job::SpectrumJob>,
     /// The user cancelled counting components of this volume (not restarted until the volume changes).
     pub components_cancelled: bool,
+    /// Why the component count was not started: it would be over the memory budget (the user
+    /// may still ask for it).
+    pub components_over_budget: Option<String>,
     pub spectrum: Option<Arc<crate::spectrum::Spectrum>>,
     pub spectrum_cache: crate::spectrum::job::SpectrumCache,
     /// Which curves the spectrum plot shows: area, volume below, gradient integral, components.
@@ -289,6 +292,7 @@ impl StudioApp {
             spectrum_job: None,
             components_job: None,
             components_cancelled: false,
+            components_over_budget: None,
             spectrum: None,
             spectrum_cache: Default::default(),
             spectrum_curves: [true, true, true, true],

@@ -29,6 +29,7 @@ impl StudioApp {
             job: self.spectrum_job.as_ref(),
             components_job: self.components_job.as_ref(),
             components_cancelled: &mut self.components_cancelled,
+            components_over_budget: self.components_over_budget.as_deref(),
             curves: &mut self.spectrum_curves,
             opacity: &self.preset.params.transfer.one_d.opacity,
             transform: &mut self.spectrum_transform,
@@ -54,6 +55,7 @@ pub struct SpectrumPlot<'a> {
     pub job: Option<&'a SpectrumJob>,
     pub components_job: Option<&'a SpectrumJob>,
     pub components_cancelled: &'a mut bool,
+    pub components_over_budget: Option<&'a str>,
     /// Area, volume below, gradient integral, components.
     pub curves: &'a mut [bool; 4],
     /// The 1D opacity points.
@@ -106,8 +108,16 @@ fn spectrum_ui(app: SpectrumPlot, ui: &mut egui::Ui) -> Option<f64> {
             ui.checkbox(&mut app.curves[3], "components β₀(w)").on_hover_text(
                 "connected components of the isosurface {f = w}, from the contour tree's join and split sweeps",
             );
-        } else if *app.components_cancelled && ui.button("Count components").clicked() {
-            *app.components_cancelled = false;
+        } else if *app.components_cancelled {
+            let b = match app.components_over_budget {
+                Some(why) => ui
+                    .button("Count components (over the memory budget)")
+                    .on_hover_text(format!("not counted by itself: {why}")),
+                None => ui.button("Count components"),
+            };
+            if b.clicked() {
+                *app.components_cancelled = false;
+            }
         }
         ui.label("— click to place an opacity feature at that isovalue");
     });
