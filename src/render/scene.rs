@@ -218,6 +218,8 @@ impl Scene {
         Scene::assemble(&vol, t, params, width, height, range, Vec::new(), Some(stream), |_| {})
     }
 
+    /// The scene of timestep `t` of `vol` holding `values` (empty for a streamed scene, which
+    /// reads them from `stream`), `frame` setting the geometry before anything is derived.
     #[allow(clippy::too_many_arguments)]
     fn assemble(
         vol: &Volume,
