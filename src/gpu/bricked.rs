@@ -776,19 +776,34 @@ fn write_slot(ctx: &GpuContext, pool: &BrickPool, t: &wgpu::Texture, s: usize, t
 /// The level-`l` voxel indices a slot's texels read for brick `c` (clamped to the level's
 /// faces, which is clamp-to-edge addressing), x fastest.
 fn slot_voxels(pool: &BrickPool, dims: [usize; 3], c: [usize; 3]) -> Vec<usize> {
+    slot_voxels_in(pool, dims, c, ([0; 3], dims))
+}
+
+/// [`slot_voxels`] as indices into the box [lo, hi) of the level, which holds every voxel the
+/// slot reads ([`slot_box`]).
+fn slot_voxels_in(pool: &BrickPool, dims: [usize; 3], c: [usize; 3], (lo, hi): ([usize; 3], [usize; 3])) -> Vec<usize> {
     let e = pool.slot;
+    let d = [0, 1, 2].map(|a| hi[a] - lo[a]);
     let at = |a: usize, t: usize| {
-        ((c[a] * pool.brick + t) as isize - POOL_HALO as isize).clamp(0, dims[a] as isize - 1) as usize
+        ((c[a] * pool.brick + t) as isize - POOL_HALO as isize).clamp(0, dims[a] as isize - 1) as usize - lo[a]
     };
     let mut v = Vec::with_capacity(e * e * e);
     for z in 0..e {
         for y in 0..e {
             for x in 0..e {
-                v.push(at(0, x) + dims[0] * (at(1, y) + dims[1] * at(2, z)));
+                v.push(at(0, x) + d[0] * (at(1, y) + d[1] * at(2, z)));
             }
         }
     }
     v
+}
+
+/// The box [lo, hi) of the level-`dims` voxels the slot of brick `c` reads, clamped to the level
+/// as [`slot_voxels`] clamps.
+fn slot_box(pool: &BrickPool, dims: [usize; 3], c: [usize; 3]) -> ([usize; 3], [usize; 3]) {
+    let lo = [0, 1, 2].map(|a| (c[a] * pool.brick).saturating_sub(POOL_HALO));
+    let hi = [0, 1, 2].map(|a| (c[a] * pool.brick + pool.slot - POOL_HALO).min(dims[a]));
+    (lo, hi)
 }
 
 /// The values texture's bytes of values `v` (data units) in the pool's format.
@@ -846,26 +861,12 @@ fn upload_brick(ctx: &GpuContext, pool: &BrickPool, scene: &Scene, (l, i): Node,
     let g = level.grid.bricks;
     let c = [i % g[0], (i / g[0]) % g[1], i / (g[0] * g[1])];
     if scene.stream().is_some() {
-        // The slot's box at this level, clamped to it as `slot_voxels` clamps, made from the
-        // volume.
-        let start = |a: usize| (c[a] * pool.brick).saturating_sub(POOL_HALO);
-        let lo = [0, 1, 2].map(start);
-        let hi = [0, 1, 2].map(|a| (c[a] * pool.brick + pool.slot - POOL_HALO).min(level.dims[a]));
+        // The slot's box at this level, made from the volume.
+        let (lo, hi) = slot_box(pool, level.dims, c);
         let grads = pool.grads.is_some() && scene.params.needs_gradients();
         let dims: Vec<[usize; 3]> = pool.levels.iter().map(|l| l.dims).collect();
         let (v, gr) = level_block(scene, &dims, l, lo, hi, grads);
-        let d = [0, 1, 2].map(|k| hi[k] - lo[k]);
-        let idx: Vec<usize> = slot_voxels(pool, level.dims, c)
-            .into_iter()
-            .map(|k| {
-                let p = [
-                    k % level.dims[0],
-                    (k / level.dims[0]) % level.dims[1],
-                    k / (level.dims[0] * level.dims[1]),
-                ];
-                (p[0] - lo[0]) + d[0] * ((p[1] - lo[1]) + d[1] * (p[2] - lo[2]))
-            })
-            .collect();
+        let idx = slot_voxels_in(pool, level.dims, c, (lo, hi));
         write_texels(ctx, pool, scene, s, &idx, &v, (!gr.is_empty()).then_some(gr.as_slice()));
         return;
     }

@@ -55,6 +55,8 @@ pub(super) struct ViewRenderers {
     pub(super) sl: crate::gpu::slicer::Slicer,
     /// (volume, timestep, scene) per slot.
     pub(super) scenes: [Option<(Arc<Volume>, usize, crate::render::scene::Scene)>; 2],
+    /// Per slot, why its scene is streamed from the volume ([`crate::gpu::streams`]), if it is.
+    pub(super) stream_notes: [Option<String>; 2],
     /// (volume, timestep, its downsampling and the notice) where the volume is over the
     /// device's 3D texture limit: made once, not again for every edit.
     pub(super) fitted: Option<(Arc<Volume>, usize, Arc<Volume>, String)>,
@@ -152,9 +154,15 @@ impl ViewRenderers {
             _ => (volume, t, None),
         };
         // Streamed from the volume where the prepared scene would be over the memory budget,
-        // the bytes the scene it replaces holds counted as free.
-        let held = scene.as_ref().map_or(0, |(_, _, s)| s.bytes());
-        let streamed = crate::gpu::streams(from, p, held);
+        // the bytes the scene it replaces holds counted as free: decided where a scene is
+        // prepared or takes new parameters, not again for each camera move, which keeps it.
+        let streamed = if same {
+            self.stream_notes[slot].clone()
+        } else {
+            let held = scene.as_ref().map_or(0, |(_, _, s)| s.bytes());
+            crate::gpu::streams(from, p, held)
+        };
+        self.stream_notes[slot] = streamed.clone();
         // A scene of the downsampling and one of the whole volume are not the same scene, nor
         // a streamed scene and one in memory.
         let same_volume = same_volume
@@ -270,6 +278,7 @@ pub(super) fn worker(rx: mpsc::Receiver<Request>, tx: mpsc::Sender<Rendered>, gp
         rm: crate::gpu::RayMarcher::new(),
         sl: crate::gpu::slicer::Slicer::new(),
         scenes: [None, None],
+        stream_notes: [None, None],
         fitted: None,
     };
     let mut next: Option<Request> = None;

@@ -45,9 +45,7 @@ impl BrickGrid {
     pub fn from_values(values: &[f32], dims: [usize; 3], brick: usize, halo: usize) -> BrickGrid {
         let brick = brick.max(1);
         let bricks = BrickGrid::bricks_per_axis(dims, brick);
-        let ranges = ranges_of(values, dims, brick, halo, |x| {
-            Some(if x.is_finite() { x as f64 } else { f64::NAN })
-        });
+        let ranges = ranges_of(values, dims, brick, halo, finite_or_nan);
         let ranges = ranges.into_iter().map(never_skipped_if_poisoned).collect();
         BrickGrid {
             brick,
@@ -70,7 +68,6 @@ impl BrickGrid {
         let bricks = BrickGrid::bricks_per_axis(dims, brick);
         let per_layer = bricks[0] * bricks[1];
         let mut ranges = Vec::with_capacity(per_layer * bricks[2]);
-        let value = |x: f32| Some(if x.is_finite() { x as f64 } else { f64::NAN });
         for bz in 0..bricks[2] {
             let z0 = (bz * brick).saturating_sub(halo);
             let z1 = ((bz + 1) * brick + halo).min(dims[2]);
@@ -78,7 +75,7 @@ impl BrickGrid {
             ranges.par_extend(
                 (bz * per_layer..(bz + 1) * per_layer)
                     .into_par_iter()
-                    .map(|b| brick_range(&v, z0, dims, brick, halo, b, &value))
+                    .map(|b| brick_range(&v, z0, dims, brick, halo, b, &finite_or_nan))
                     .map(never_skipped_if_poisoned),
             );
         }
@@ -98,6 +95,11 @@ impl BrickGrid {
             .map(|r| r[0] > r[1] || !visible(r[0], r[1]))
             .collect()
     }
+}
+
+/// A renderer's value as the ranges take it: a NaN or infinite one poisons its brick's range.
+fn finite_or_nan(x: f32) -> Option<f64> {
+    Some(if x.is_finite() { x as f64 } else { f64::NAN })
 }
 
 /// A range that a NaN poisoned as the whole line, so no transfer function leaves its brick out.
